@@ -1,0 +1,33 @@
+# jaxgait's front door. Every target creates .venv and installs the package (editable,
+# with its dev tools) on first use, through the .venv/.stamp target.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.stamp
+
+.PHONY: install test lint format bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+
+lint: $(STAMP)
+	$(BIN)/ruff check jaxgait tests benchmarks
+	$(BIN)/ruff format --check jaxgait tests benchmarks
+
+format: $(STAMP)
+	$(BIN)/ruff format jaxgait tests benchmarks
+	$(BIN)/ruff check --fix jaxgait tests benchmarks
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_dynamics.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -1,0 +1,40 @@
+"""jaxgait: energy-optimal walking gaits for planar bipeds, batched with JAX.
+
+Importing jaxgait turns on JAX's float64 mode (`jax_enable_x64`), as the study's
+numerics need it. To stay in float32, set the environment variable
+``JAXGAIT_X64=0`` before the import (or call
+``jax.config.update("jax_enable_x64", False)`` after it).
+"""
+
+import os as _os
+
+import jax as _jax
+
+if _os.environ.get("JAXGAIT_X64", "1") not in ("0", "false", "False", "no"):
+    _jax.config.update("jax_enable_x64", True)
+
+from ._dynamics import Impact as Impact
+from ._dynamics import SSPWrench as SSPWrench
+from ._dynamics import coriolis_forces as coriolis_forces
+from ._dynamics import energy as energy
+from ._dynamics import generalized_forces as generalized_forces
+from ._dynamics import gravity_forces as gravity_forces
+from ._dynamics import impact as impact
+from ._dynamics import joint_angles as joint_angles
+from ._dynamics import joint_matrix as joint_matrix
+from ._dynamics import mass_matrix as mass_matrix
+from ._dynamics import relabel as relabel
+from ._dynamics import ssp_inverse_dynamics as ssp_inverse_dynamics
+from ._kinematics import POINTS as POINTS
+from ._kinematics import LegIK as LegIK
+from ._kinematics import leg_inverse_geometry as leg_inverse_geometry
+from ._kinematics import points as points
+from ._kinematics import ssp_coordinates as ssp_coordinates
+from ._robot import JOINTS as JOINTS
+from ._robot import Actuators as Actuators
+from ._robot import Robot as Robot
+from ._robot import hydroid as hydroid
+from ._robot import hydroid_actuators as hydroid_actuators
+from ._robot import stack as stack
+
+__version__ = "0.1.0"

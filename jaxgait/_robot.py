@@ -1,0 +1,257 @@
+"""Robot and actuator parameters: `eqx.Module` pytrees whose numbers are array leaves.
+
+A batch of robots is a stacked pytree (`jaxgait.stack`), so CK and RK robots of any
+radii go through `jax.vmap` together: the knee type is data (CK is RK with r1 = r2 = 0),
+never a Python branch. Values follow ../shared/MODEL.md sections 3 and 4.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+# Fields of Robot that must be strictly positive, and those that must be >= 0.
+_POSITIVE = (
+    "foot_length",
+    "ankle_height",
+    "foot_mass",
+    "foot_inertia",
+    "tibia_length",
+    "tibia_mass",
+    "tibia_inertia",
+    "thigh_length",
+    "thigh_mass",
+    "thigh_inertia",
+    "trunk_length",
+    "trunk_mass",
+    "trunk_inertia",
+    "gravity",
+)
+_NONNEGATIVE = ("heel_to_ankle", "tibia_com", "thigh_com", "trunk_com", "r1", "r2")
+_ANY = ("foot_com_x", "foot_com_z")
+
+
+def _is_concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _as_leaf(name: str, value) -> Array:
+    if isinstance(value, jax.core.Tracer):
+        return value
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name} must be a real number or array, got {value!r}") from e
+    return jnp.asarray(arr, dtype=float)
+
+
+def _fmt(value) -> str:
+    arr = np.asarray(value)
+    return f"{arr.item():g}" if arr.ndim == 0 else np.array2string(arr, precision=6)
+
+
+class Robot(eqx.Module):
+    """Geometry and mass properties of the 7-link planar biped (SI units).
+
+    Every field is an array leaf (a scalar, or an array with a leading batch shape
+    shared by all fields). Lengths in m, masses in kg, inertias about the CoM in kg m^2.
+
+    Feet: sole length `foot_length` (Lp), heel-to-ankle horizontal distance
+    `heel_to_ankle` (lp), ankle height `ankle_height` (hp); CoM at (`foot_com_x`,
+    `foot_com_z`) in the foot frame measured from the sole point below the ankle.
+    Tibia: CoM `tibia_com` from its knee end. Thigh: CoM `thigh_com` from the hip.
+    Trunk: CoM `trunk_com` above the hip. Knee radii `r1` (tibia), `r2` (thigh):
+    r1 = r2 = 0 is the conventional revolute knee (CK), otherwise a rolling knee (RK).
+    """
+
+    foot_length: Float[Array, "*batch"]
+    heel_to_ankle: Float[Array, "*batch"]
+    ankle_height: Float[Array, "*batch"]
+    foot_mass: Float[Array, "*batch"]
+    foot_inertia: Float[Array, "*batch"]
+    foot_com_x: Float[Array, "*batch"]
+    foot_com_z: Float[Array, "*batch"]
+    tibia_length: Float[Array, "*batch"]
+    tibia_mass: Float[Array, "*batch"]
+    tibia_inertia: Float[Array, "*batch"]
+    tibia_com: Float[Array, "*batch"]
+    thigh_length: Float[Array, "*batch"]
+    thigh_mass: Float[Array, "*batch"]
+    thigh_inertia: Float[Array, "*batch"]
+    thigh_com: Float[Array, "*batch"]
+    trunk_length: Float[Array, "*batch"]
+    trunk_mass: Float[Array, "*batch"]
+    trunk_inertia: Float[Array, "*batch"]
+    trunk_com: Float[Array, "*batch"]
+    r1: Float[Array, "*batch"]
+    r2: Float[Array, "*batch"]
+    gravity: Float[Array, "*batch"]
+
+    def __init__(self, **fields):
+        names = [f for f in self.__dataclass_fields__]
+        missing = [n for n in names if n not in fields]
+        unknown = [n for n in fields if n not in names]
+        if unknown:
+            raise ValueError(f"unknown Robot field(s) {unknown}; valid fields are {names}")
+        if missing:
+            raise ValueError(f"missing Robot field(s) {missing}")
+        for n in names:
+            setattr(self, n, _as_leaf(n, fields[n]))
+
+    def __check_init__(self):
+        leaves = {n: getattr(self, n) for n in self.__dataclass_fields__}
+        concrete = {n: np.asarray(v) for n, v in leaves.items() if _is_concrete(v)}
+        shapes = {v.shape for v in concrete.values()}
+        if len(shapes) > 1:
+            detail = ", ".join(f"{n}: {v.shape}" for n, v in concrete.items())
+            raise ValueError(f"Robot fields must all have the same shape, got {detail}")
+        for n, v in concrete.items():
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"Robot.{n} must be finite, got {_fmt(v)}")
+            if n in _POSITIVE and not np.all(v > 0):
+                raise ValueError(f"Robot.{n} must be > 0, got {_fmt(v)}")
+            if n in _NONNEGATIVE and not np.all(v >= 0):
+                raise ValueError(f"Robot.{n} must be >= 0, got {_fmt(v)}")
+        pairs = (
+            ("r1", "tibia_length", "knee radius r1 must be smaller than the tibia length"),
+            ("r2", "thigh_length", "knee radius r2 must be smaller than the thigh length"),
+            ("heel_to_ankle", "foot_length", "heel_to_ankle must be smaller than foot_length"),
+            ("tibia_com", "tibia_length", "tibia_com must not exceed tibia_length"),
+            ("thigh_com", "thigh_length", "thigh_com must not exceed thigh_length"),
+        )
+        for small, big, msg in pairs:
+            if small in concrete and big in concrete:
+                s, b = concrete[small], concrete[big]
+                strict = small in ("r1", "r2", "heel_to_ankle")
+                bad = s >= b if strict else s > b
+                if np.any(bad):
+                    raise ValueError(f"{msg}: Robot.{small}={_fmt(s)}, Robot.{big}={_fmt(b)}")
+
+    @property
+    def total_mass(self) -> Float[Array, "*batch"]:
+        """Sum of the 7 bodies' masses [kg] (2 feet, 2 tibias, 2 thighs, trunk)."""
+        return 2 * (self.foot_mass + self.tibia_mass + self.thigh_mass) + self.trunk_mass
+
+    @property
+    def leg_length(self) -> Float[Array, "*batch"]:
+        """Hip height above the ankle with a straight leg, l1 + l2 (CK and RK alike)."""
+        return self.tibia_length + self.thigh_length
+
+    def replace(self, **changes) -> Robot:
+        """A copy with some fields changed, validated like a new Robot."""
+        fields = {n: getattr(self, n) for n in self.__dataclass_fields__}
+        fields.update(changes)
+        return Robot(**fields)
+
+
+JOINTS = ("support ankle", "support knee", "support hip", "swing hip", "swing knee", "swing ankle")
+
+
+class Actuators(eqx.Module):
+    """Per-joint actuator and friction coefficients, in the theta order of MODEL.md 1.
+
+    `joule` kJ [W/(N m)^2], `coulomb` Cs [N m], `viscous` Fv [N m s]; each (*batch, 6)
+    for [support ankle, support knee, support hip, swing hip, swing knee, swing ankle].
+    """
+
+    joule: Float[Array, "*batch 6"]
+    coulomb: Float[Array, "*batch 6"]
+    viscous: Float[Array, "*batch 6"]
+
+    def __init__(self, joule, coulomb, viscous):
+        self.joule = _as_leaf("joule", joule)
+        self.coulomb = _as_leaf("coulomb", coulomb)
+        self.viscous = _as_leaf("viscous", viscous)
+
+    def __check_init__(self):
+        for n in ("joule", "coulomb", "viscous"):
+            v = getattr(self, n)
+            if not _is_concrete(v):
+                continue
+            v = np.asarray(v)
+            if v.ndim == 0 or v.shape[-1] != 6:
+                raise ValueError(f"Actuators.{n} must have shape (..., 6), got {v.shape}")
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"Actuators.{n} must be finite, got {_fmt(v)}")
+            if not np.all(v >= 0):
+                raise ValueError(f"Actuators.{n} must be >= 0, got {_fmt(v)}")
+        shapes = {np.shape(getattr(self, n)) for n in ("joule", "coulomb", "viscous")}
+        if len(shapes) > 1:
+            raise ValueError(f"Actuators fields must have the same shape, got {shapes}")
+
+
+def hydroid(knee: str = "ck", r1: float = 0.05, r2: float = 0.05) -> Robot:
+    """The HYDROID biped of MODEL.md section 3, with revolute ("ck") or rolling ("rk") knees.
+
+    `r1`, `r2` (m) are the rolling-knee radii on the tibia and on the thigh; they are
+    ignored (set to 0) for knee="ck".
+    """
+    if knee not in ("ck", "rk"):
+        raise ValueError(f"knee must be 'ck' or 'rk', got {knee!r}")
+    for name, r in (("r1", r1), ("r2", r2)):
+        if not isinstance(r, int | float | np.floating | np.integer) or not math.isfinite(r):
+            raise ValueError(f"{name} must be a finite number, got {r!r}")
+    if knee == "ck":
+        r1 = r2 = 0.0
+    return Robot(
+        foot_length=0.207,
+        heel_to_ankle=0.072,
+        ankle_height=0.064,
+        foot_mass=0.678,
+        foot_inertia=0.001,
+        foot_com_x=0.013,
+        foot_com_z=0.032,
+        tibia_length=0.392,
+        tibia_mass=2.188,
+        tibia_inertia=0.028,
+        tibia_com=0.168,
+        thigh_length=0.392,
+        thigh_mass=5.025,
+        thigh_inertia=0.066,
+        thigh_com=0.168,
+        trunk_length=0.543,
+        trunk_mass=29.270,
+        trunk_inertia=0.81,
+        trunk_com=0.192,
+        r1=r1,
+        r2=r2,
+        gravity=9.81,
+    )
+
+
+def hydroid_actuators(coulomb: bool = True) -> Actuators:
+    """HYDROID's actuators (MODEL.md section 4); `coulomb=False` sets Cs = 0."""
+    if not isinstance(coulomb, bool | np.bool_):
+        raise ValueError(f"coulomb must be True or False, got {coulomb!r}")
+    # ankle, knee, hip, hip, knee, ankle
+    kj = [0.016, 0.039, 0.010, 0.010, 0.039, 0.016]
+    cs = [1.608, 1.260, 2.204, 2.204, 1.260, 1.608]
+    fv = [0.367, 0.207, 0.902, 0.902, 0.207, 0.367]
+    return Actuators(joule=kj, coulomb=cs if coulomb else [0.0] * 6, viscous=fv)
+
+
+def stack(items: Sequence[eqx.Module]) -> eqx.Module:
+    """Stack Robots (or Actuators) into one batched pytree with a leading axis."""
+    items = list(items)
+    if not items:
+        raise ValueError("stack needs at least one item, got an empty sequence")
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *items)
+
+
+def check_single(robot: Robot, name: str = "robot") -> Robot:
+    """Raise a ValueError if `robot` carries a batch axis (functions take one robot)."""
+    if not isinstance(robot, Robot):
+        raise ValueError(f"{name} must be a jaxgait.Robot, got {type(robot).__name__}")
+    shape = jnp.shape(robot.r1)
+    if shape != ():
+        raise ValueError(
+            f"{name} has batch shape {shape}; functions take one robot: use jax.vmap over a "
+            "stacked batch"
+        )
+    return robot
