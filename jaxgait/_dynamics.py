@@ -98,17 +98,17 @@ def _masses(robot: Robot):
     return m, i
 
 
-def _generalized_forces(robot, table, G, q, dq, ddq, ddhip):
-    """tau = D ddX + H + Q (9,), given the relative kinematics and the hip acceleration."""
+def _generalized_forces(robot, table, G, rel, q, ddq, ddhip):
+    """tau = D ddX + H + Q (9,), given the relative kinematics `rel` of the table points
+    (from q, dq, ddq) and the hip acceleration."""
     m, inertia = _masses(robot)
-    rel = relative_kinematics(table, G, q, dq, ddq)
     com = jnp.array(COM_ROWS)
     acc = rel.acc[com] + ddhip
     f = m[:, None] * (acc + jnp.stack([0.0 * robot.gravity, robot.gravity]))  # (7, 2)
     jac = point_jacobian(table, G, q)[com]  # (7, 2, 7)
     tau_q = jnp.einsum("bxk,bx->k", jac, f)
     tau_q = tau_q.at[jnp.array(BODY_ANGLE)].add(inertia * ddq[jnp.array(BODY_ANGLE)])
-    return jnp.concatenate([tau_q, f.sum(axis=0)]), rel
+    return jnp.concatenate([tau_q, f.sum(axis=0)])
 
 
 @jax.jit
@@ -116,10 +116,9 @@ def generalized_forces(robot: Robot, X, dX, ddX) -> Float[Array, "9"]:
     """D(X) ddX + H(X, dX) + Q(X) of the free robot [N m for angles, N for xH, zH]."""
     check_single(robot)
     X, dX, ddX = _vec("X", X, 9), _vec("dX", dX, 9), _vec("ddX", ddX, 9)
-    tau, _ = _generalized_forces(
-        robot, point_table(robot), psi_matrix(robot), X[:7], dX[:7], ddX[:7], ddX[7:9]
-    )
-    return tau
+    table, G = point_table(robot), psi_matrix(robot)
+    rel = relative_kinematics(table, G, X[:7], dX[:7], ddX[:7])
+    return _generalized_forces(robot, table, G, rel, X[:7], ddX[:7], ddX[7:9])
 
 
 @jax.jit
@@ -212,12 +211,19 @@ def ssp_inverse_dynamics(robot: Robot, q, dq, ddq) -> SSPWrench:
     """
     check_single(robot)
     q, dq, ddq = _vec("q", q, 7), _vec("dq", dq, 7), _vec("ddq", ddq, 7)
-    table, G = point_table(robot), psi_matrix(robot)
-    _, _, ddhip, _ = support_hip(table, G, q, dq, ddq)
-    tau, _ = _generalized_forces(robot, table, G, q, dq, ddq, ddhip)
+    wrench, _ = ssp_sample(robot, point_table(robot), psi_matrix(robot), q, dq, ddq)
+    return wrench
+
+
+def ssp_sample(robot, table, G, q, dq, ddq):
+    """SSP inverse dynamics and the absolute positions of all table points (P, 2), for
+    callers that precomputed the robot's table and G (the gait criterion)."""
+    hip, _, ddhip, rel = support_hip(table, G, q, dq, ddq)
+    tau = _generalized_forces(robot, table, G, rel, q, ddq, ddhip)
     jac_sole = point_jacobian(table, G, q)[IDX["sole0"]]
     torque, force = _back_substitute(tau, jac_sole)
-    return SSPWrench(torque=torque, force=force, zmp=_safe_div(force[2], force[1]))
+    wrench = SSPWrench(torque=torque, force=force, zmp=_safe_div(force[2], force[1]))
+    return wrench, rel.pos + hip
 
 
 class Impact(NamedTuple):

@@ -1,0 +1,320 @@
+"""Energy criterion, constraints and the penalised criterion of one step (MODEL.md 7, 7b).
+
+C(p) = (1/L) int_0^T sum_j [kJ_j Gamma_j^2 + Cs_j |dtheta_j| + Fv_j dtheta_j^2] dt  [J/m]
+
+Quadrature (docs/gait.md): the Coulomb term is integrated *exactly* as Cs_j times the
+total variation of theta_j (theta is piecewise cubic, so its extrema are roots of a
+quadratic); the viscous term is a polynomial, integrated exactly by the composite
+Gauss-Lobatto rule; the Joule term is smooth on each half-step, where the Lobatto rule
+converges spectrally. Constraints are sampled on the same nodes, and `feasible` is
+judged again on a uniform grid 8x denser.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from ._dynamics import joint_matrix, ssp_sample
+from ._gait import N_PARAMS, build_step, joint_total_variation, lobatto_nodes, sample
+from ._kinematics import IDX, point_table, psi_matrix
+from ._robot import Actuators, Robot, check_single
+
+K_PENALTY = 1e6
+EXP_CLIP = 600.0
+FEAS_TOL = -1e-9
+T_MIN = 1e-2  # s: shorter periods are penalised (and clamped) to keep C_E finite
+BIG = 1e300
+DEFAULT_SAMPLES = 33
+
+SSP_CONSTRAINTS = (
+    "Fz",  # Psi1
+    "zmp_heel",  # Psi2 = x_zmp + lp
+    "zmp_toe",  # Psi3 = (Lp - lp) - x_zmp
+    "support_knee",  # Psi4 = q2 - q1
+    "swing_knee",  # Psi5 = q3 - q4
+    "swing_heel_z",  # Psi6
+    "swing_toe_z",  # Psi7
+    "heel_clearance",  # Psi8  = z heel - e(s)            (physical)
+    "toe_clearance",  # Psi8' = z toe - e(s)              (physical)
+    "no_slip_forward",  # Psi9  = mu Fz - Fx              (physical)
+    "no_slip_backward",  # Psi9' = mu Fz + Fx             (physical)
+)
+IMPACT_CONSTRAINTS = (
+    "impact_Iz",
+    "impact_no_slip_forward",  # mu Iz - Ix
+    "impact_no_slip_backward",  # mu Iz + Ix
+    "impact_cop_heel",  # My + lp Iz
+    "impact_cop_toe",  # (Lp - lp) Iz - My
+)
+N_PAPER = 7
+
+
+class Constraints(eqx.Module):
+    """A constraint set as data, so one batch can mix sets (MODEL.md 7 and 7b).
+
+    `physical` = 1 adds swing-foot clearance (envelope `clearance` (4 s (1-s))^2, m), no
+    slip with friction coefficient `mu`, and a possible impact; 0 is the study's "paper"
+    set. The extra traces are always computed; `physical` switches their penalties and
+    their part in `feasible`.
+    """
+
+    physical: Float[Array, "*batch"]
+    clearance: Float[Array, "*batch"]
+    mu: Float[Array, "*batch"]
+
+    def __init__(self, physical, clearance=0.02, mu=0.8):
+        self.physical = jnp.asarray(physical, dtype=float)
+        self.clearance = jnp.asarray(clearance, dtype=float)
+        self.mu = jnp.asarray(mu, dtype=float)
+
+    def __check_init__(self):
+        for n in ("physical", "clearance", "mu"):
+            v = getattr(self, n)
+            if isinstance(v, jax.core.Tracer):
+                continue
+            v = np.asarray(v)
+            if not np.all(np.isfinite(v)) or not np.all(v >= 0):
+                raise ValueError(f"Constraints.{n} must be finite and >= 0, got {v}")
+        if not isinstance(self.physical, jax.core.Tracer):
+            if not np.all(np.isin(np.asarray(self.physical), (0.0, 1.0))):
+                raise ValueError(f"Constraints.physical must be 0 or 1, got {self.physical}")
+
+    @property
+    def active(self) -> Bool[Array, "11"]:
+        """Mask of the SSP constraints of SSP_CONSTRAINTS that this set enforces."""
+        on = self.physical > 0.5
+        return jnp.concatenate([jnp.ones(N_PAPER, bool), jnp.broadcast_to(on, (4,))])
+
+
+def constraint_set(name="physical", clearance: float = 0.02, mu: float = 0.8) -> Constraints:
+    """"paper" (the study's Psi1..Psi7) or "physical" (the default: + 7b's conditions)."""
+    if isinstance(name, Constraints):
+        return name
+    if name not in ("paper", "physical"):
+        raise ValueError(f"constraints must be 'paper' or 'physical', got {name!r}")
+    return Constraints(physical=float(name == "physical"), clearance=clearance, mu=mu)
+
+
+class Evaluation(NamedTuple):
+    """Everything `evaluate` computes for one gait (units: SI; see MODEL.md 7).
+
+    criterion C [J/m]; penalized C_E [J/m]; cost_of_transport C / (M g); feasible;
+    t (N,) [s] from 0 to T inclusive; q, dq, ddq (N, 7); torque (N, 6) [N m];
+    force (N, 3) = [Fx, Fz, My] at O0; zmp (N,) [m]; psi (N, 11) the SSP constraint
+    traces (SSP_CONSTRAINTS order; `active` says which the set enforces); psi_min (11,)
+    on the search samples, psi_min_dense (11,) on the 8x denser grid; impact_psi (5,)
+    (IMPACT_CONSTRAINTS); impulse (3,) [N s, N s, N m s]; impact_loss_per_m [J/m] (the
+    kinetic energy lost at landing over L); out_of_reach [m]; step_length [m]; period [s];
+    energy terms per metre: joule, coulomb, viscous [J/m].
+    """
+
+    criterion: Array
+    penalized: Array
+    cost_of_transport: Array
+    feasible: Array
+    t: Array
+    q: Array
+    dq: Array
+    ddq: Array
+    torque: Array
+    force: Array
+    zmp: Array
+    psi: Array
+    active: Array
+    psi_min: Array
+    psi_min_dense: Array
+    impact_psi: Array
+    impulse: Array
+    impact_loss_per_m: Array
+    out_of_reach: Array
+    step_length: Array
+    period: Array
+    joule: Array
+    coulomb: Array
+    viscous: Array
+
+
+def _traces(robot, cons, table, G, q, dq, ddq, s):
+    """SSP constraint traces (n, 11), wrench, and the sampled torques."""
+    wrench, pos = jax.vmap(lambda a, b, c: ssp_sample(robot, table, G, a, b, c))(q, dq, ddq)
+    fx, fz = wrench.force[:, 0], wrench.force[:, 1]
+    zmp = wrench.zmp
+    lp, Lp = robot.heel_to_ankle, robot.foot_length
+    heel, toe = pos[:, IDX["heel5"], 1], pos[:, IDX["toe5"], 1]
+    env = cons.clearance * (4 * s * (1 - s)) ** 2
+    psi = jnp.stack(
+        [
+            fz,
+            zmp + lp,
+            (Lp - lp) - zmp,
+            q[:, 2] - q[:, 1],
+            q[:, 3] - q[:, 4],
+            heel,
+            toe,
+            heel - env,
+            toe - env,
+            cons.mu * fz - fx,
+            cons.mu * fz + fx,
+        ],
+        axis=-1,
+    )
+    return psi, wrench
+
+
+def _penalty(psi):
+    """exp(|psi| - psi) - 1 with the exponent clipped (never overflows)."""
+    return jnp.exp(jnp.minimum(jnp.abs(psi) - psi, EXP_CLIP)) - 1.0
+
+
+def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical):
+    check_single(robot)
+    p = jnp.asarray(p, dtype=float)
+    if p.shape != (N_PARAMS,):
+        raise ValueError(f"p must have shape ({N_PARAMS},) (vmap for batches), got {p.shape}")
+    speed = jnp.asarray(speed, dtype=float)
+    if speed.shape != ():
+        raise ValueError(f"speed must be a scalar (vmap for batches), got shape {speed.shape}")
+    p_finite = jnp.all(jnp.isfinite(p)) & jnp.isfinite(speed)
+    p = jnp.where(jnp.isfinite(p), p, 0.0)
+    T_raw = p[15]
+    p = p.at[15].set(jnp.maximum(T_raw, T_MIN))
+    v = jnp.where(speed > 1e-6, speed, 1e-6)
+
+    table, G = point_table(robot), psi_matrix(robot)
+    S7 = joint_matrix()[:, :7]
+    step = build_step(robot, p, v)
+    T, L = step.period, step.step_length
+
+    s_np, w_np = lobatto_nodes(n_samples)
+    s, w = jnp.asarray(s_np), jnp.asarray(w_np)
+    q, dq, ddq = sample(step, s)
+    psi, wrench = _traces(robot, cons, table, G, q, dq, ddq, s)
+    dtheta = dq @ S7.T
+    gamma = wrench.torque
+    if joule_on_motor:  # Joule losses on the motor torque Gamma_m (MODEL.md 4)
+        gamma = gamma + act.viscous * dtheta + act.coulomb * jnp.sign(dtheta)
+    joule = T * jnp.sum(w * jnp.sum(act.joule * gamma**2, axis=-1)) / L
+    viscous = T * jnp.sum(w * jnp.sum(act.viscous * dtheta**2, axis=-1)) / L
+    coulomb = jnp.sum(act.coulomb * joint_total_variation(step, S7)) / L
+    impact_loss = step.impact_loss / L
+    C = joule + coulomb + viscous + (impact_loss if electrical else 0.0)
+
+    # penalties (MODEL.md 7): SSP integral, impact conditions, out of reach, T too small
+    active = cons.active
+    ssp_pen = T * jnp.sum(w * jnp.sum(jnp.where(active, _penalty(psi), 0.0), axis=-1)) / L
+    Ix, Iz, My = step.impulse
+    lp, Lp = robot.heel_to_ankle, robot.foot_length
+    imp_psi = jnp.stack([Iz, cons.mu * Iz - Ix, cons.mu * Iz + Ix, My + lp * Iz, (Lp - lp) * Iz - My])
+    imp_pen = cons.physical * jnp.sum(_penalty(imp_psi)) * T / L
+    err = jnp.minimum(step.out_of_reach, 1e6)
+    err_pen = jnp.where(err > 0, K_PENALTY * (1.0 + err), 0.0)
+    t_pen = jnp.where(T_raw < T_MIN, K_PENALTY * (1.0 + jnp.minimum(T_MIN - T_raw, 1e6)), 0.0)
+    CE = C + K_PENALTY * (ssp_pen + imp_pen) + err_pen + t_pen
+    CE = jnp.where(jnp.isnan(CE), BIG, jnp.minimum(CE, BIG))
+    CE = jnp.where(p_finite, CE, jnp.inf)
+
+    psi_min = jnp.min(psi, axis=0)
+    if dense:
+        sd = jnp.linspace(0.0, 1.0, 8 * (n_samples - 1) + 1)
+        qd, dqd, ddqd = sample(step, sd)
+        psi_d, _ = _traces(robot, cons, table, G, qd, dqd, ddqd, sd)
+        psi_min_dense = jnp.minimum(jnp.min(psi_d, axis=0), psi_min)
+    else:
+        psi_min_dense = psi_min
+    ok_ssp = jnp.all(jnp.where(active, psi_min_dense >= FEAS_TOL, True))
+    ok_imp = jnp.all(imp_psi >= FEAS_TOL) | (cons.physical < 0.5)
+    feasible = ok_ssp & ok_imp & (step.out_of_reach == 0) & (T_raw >= T_MIN) & p_finite
+
+    return Evaluation(
+        criterion=C,
+        penalized=CE,
+        cost_of_transport=C / (robot.total_mass * robot.gravity),
+        feasible=feasible,
+        t=s * T,
+        q=q,
+        dq=dq,
+        ddq=ddq,
+        torque=wrench.torque,
+        force=wrench.force,
+        zmp=wrench.zmp,
+        psi=psi,
+        active=active,
+        psi_min=psi_min,
+        psi_min_dense=psi_min_dense,
+        impact_psi=imp_psi,
+        impulse=step.impulse,
+        impact_loss_per_m=impact_loss,
+        out_of_reach=step.out_of_reach,
+        step_length=L,
+        period=T,
+        joule=joule,
+        coulomb=coulomb,
+        viscous=viscous,
+    )
+
+
+_STATIC = ("n_samples", "dense", "joule_on_motor", "electrical")
+_evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
+
+
+def _check_inputs(robot, act, p, speed, n_samples):
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a jaxgait.Robot, got {type(robot).__name__}")
+    if not isinstance(act, Actuators):
+        raise ValueError(f"actuators must be a jaxgait.Actuators, got {type(act).__name__}")
+    if not isinstance(n_samples, int | np.integer) or n_samples < 5 or n_samples % 2 == 0:
+        raise ValueError(f"n_samples must be an odd integer >= 5, got {n_samples!r}")
+    lobatto_nodes(int(n_samples))
+    for name, x in (("p", p), ("speed", speed)):
+        if isinstance(x, jax.core.Tracer):
+            continue
+        arr = np.asarray(x, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite, got {arr}")
+        if name == "speed" and not np.all(arr > 0):
+            raise ValueError(f"speed must be > 0 m/s, got {arr}")
+
+
+def evaluate(
+    robot: Robot,
+    actuators: Actuators,
+    p: Float[Array, "16"],
+    speed,
+    n_samples: int = DEFAULT_SAMPLES,
+    constraints="physical",
+    *,
+    dense: bool = True,
+    joule_on_motor: bool = False,
+    electrical: bool = False,
+) -> Evaluation:
+    """Evaluate one gait: criterion, penalised criterion, constraints, trajectory, wrench.
+
+    robot, actuators: one of each (vmap for batches); p: the 16 gait parameters of
+    MODEL.md 6; speed [m/s] > 0; n_samples: odd number of quadrature nodes (composite
+    Gauss-Lobatto, 0 and T included); constraints: "paper", "physical" or a
+    `Constraints`. `dense=False` skips the 8x resampling behind `feasible` (cheaper:
+    `psi_min_dense` then equals `psi_min`). `joule_on_motor` charges Joule losses on the
+    motor torque Gamma + Fv dtheta + Cs sign(dtheta) instead of Gamma; `electrical` adds
+    the impact's kinetic-energy loss per metre to C (MODEL.md 7b).
+
+    Non-finite p or speed: a ValueError when they are concrete; under jit/vmap, where
+    values cannot be inspected, C_E = +inf (worst for searches).
+    """
+    _check_inputs(robot, actuators, p, speed, n_samples)
+    cons = constraint_set(constraints)
+    return _evaluate_jit(
+        robot, actuators, cons, p, speed,
+        n_samples=int(n_samples), dense=dense, joule_on_motor=joule_on_motor,
+        electrical=electrical,
+    )  # fmt: skip
+
+
+def penalized(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints="physical"):
+    """C_E alone (no dense resampling): the objective a search minimises."""
+    return evaluate(robot, actuators, p, speed, n_samples, constraints, dense=False).penalized

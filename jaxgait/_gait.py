@@ -1,0 +1,183 @@
+"""One walking step from the 16 gait parameters: splines, start posture, cyclic closure.
+
+MODEL.md section 6. Each angle q_i, i = 1..6, is a cubic f_i(s) = sum_j a_ij s^j on
+s = t/T in [0, 1/2] and a cubic g_i(s) = sum_j b_ij (1 - s)^j on [1/2, 1]; q_0 = 0.
+
+p = [xH(0), zH(0), a_60, b_11..b_61, a_12..a_62, T]  (16 numbers)
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._dynamics import impact, relabel
+from ._kinematics import leg_inverse_geometry
+from ._robot import Robot
+
+N_PARAMS = 16
+PARAM_NAMES = (
+    ("xH0", "zH0", "a60")
+    + tuple(f"b{i}1" for i in range(1, 7))
+    + tuple(f"a{i}2" for i in range(1, 7))
+    + ("T",)
+)
+
+# NOTE: C0, C1, C2 continuity at s = 1/2 fixes (a3, b2, b3) linearly from
+# (a0, a1, a2, b0, b1): M @ [a3, b2, b3] = N @ [a0, a1, a2, b0, b1]. With h = 1/2,
+#   C0: a3 h^3 - b2 h^2 - b3 h^3 = b0 + b1 h - a0 - a1 h - a2 h^2
+#   C1: 3 a3 h^2 + 2 b2 h + 3 b3 h^2 = -a1 - 2 a2 h - b1      (d/ds of (1-s)^j flips sign)
+#   C2: 6 a3 h - 2 b2 - 6 b3 h = -2 a2
+_H = 0.5
+_M = np.array(
+    [
+        [_H**3, -(_H**2), -(_H**3)],
+        [3 * _H**2, 2 * _H, 3 * _H**2],
+        [6 * _H, -2.0, -6 * _H],
+    ]
+)
+_N = np.array(
+    [
+        [-1.0, -_H, -(_H**2), 1.0, _H],
+        [0.0, -1.0, -2 * _H, 0.0, -1.0],
+        [0.0, 0.0, -2.0, 0.0, 0.0],
+    ]
+)
+_CONT = np.linalg.solve(_M, _N)  # [a3, b2, b3] = _CONT @ [a0, a1, a2, b0, b1]
+
+
+def close_splines(a0, a1, a2, b0, b1):
+    """The C2-closing coefficients (a3, b2, b3), each shaped like the inputs."""
+    rhs = jnp.stack([a0, a1, a2, b0, b1])
+    a3, b2, b3 = jnp.tensordot(jnp.asarray(_CONT), rhs, axes=1)
+    return a3, b2, b3
+
+
+class Step(NamedTuple):
+    """Spline coefficients of one step, and what the inverse geometry reported.
+
+    a, b: (7, 4) coefficients for q0..q6 (row 0 is zero); period T [s]; step length
+    L = v T [m]; out_of_reach [m] summed over both legs (0 when both are reachable);
+    the impact of the end state (from which the start velocities follow).
+    """
+
+    a: Float[Array, "7 4"]
+    b: Float[Array, "7 4"]
+    period: Array
+    step_length: Array
+    out_of_reach: Array
+    impulse: Float[Array, "3"]
+    impact_loss: Array
+    dq_end: Float[Array, "7"]
+
+
+def start_posture(robot: Robot, hip, step_length):
+    """q(0) from the hip position, both feet flat: support sole at x = 0, swing at -L."""
+    hp = robot.ankle_height
+    sup = leg_inverse_geometry(robot, hip - jnp.stack([0.0 * hp, hp]))
+    sw = leg_inverse_geometry(robot, hip - jnp.stack([-step_length, hp]))
+    z = 0.0 * hp
+    q = jnp.stack([z, sup.tibia, sup.thigh, sw.thigh, sw.tibia, z, z])
+    return q, sup.out_of_reach + sw.out_of_reach
+
+
+def build_step(robot: Robot, p: Float[Array, "16"], speed) -> Step:
+    """Spline coefficients of the step defined by p at walking speed `speed` [m/s].
+
+    NOTE: the gait is cyclic: the end posture is the relabelled start posture, and the
+    start velocities are the relabelled post-impact velocities of the end state, which
+    depend only on end quantities (b_i0, b_i1, T) — so the construction is explicit.
+    """
+    T = p[15]
+    L = speed * T
+    q0, err = start_posture(robot, p[0:2], L)
+    q0 = q0.at[6].set(p[2])
+    b0 = relabel(q0)  # end posture
+    z1 = jnp.zeros(1, dtype=p.dtype)
+    b1 = jnp.concatenate([z1, p[3:9]])
+    a2 = jnp.concatenate([z1, p[9:15]])
+    # dq(T-) = -b1 / T; guard T <= 0 (C_E penalises it; values must stay finite)
+    T_safe = jnp.where(T > 1e-3, T, 1e-3)
+    dq_end = -b1 / T_safe
+    imp = impact(robot, b0, dq_end)
+    a1 = T_safe * relabel(imp.dX[:7])
+    a3, b2, b3 = close_splines(q0, a1, a2, b0, b1)
+    a = jnp.stack([q0, a1, a2, a3], axis=-1)
+    b = jnp.stack([b0, b1, b2, b3], axis=-1)
+    return Step(a, b, T, L, err, imp.impulse, imp.kinetic_energy_loss, dq_end)
+
+
+def _poly(c, x):
+    """c (7, 4) cubic coefficients at x (...): value, d/dx, d2/dx2, each (..., 7)."""
+    x = x[..., None]
+    val = c[:, 0] + x * (c[:, 1] + x * (c[:, 2] + x * c[:, 3]))
+    d1 = c[:, 1] + x * (2 * c[:, 2] + 3 * x * c[:, 3])
+    d2 = 2 * c[:, 2] + 6 * x * c[:, 3]
+    return val, d1, d2
+
+
+def sample(step: Step, s: Float[Array, " n"]):
+    """q, dq, ddq (n, 7) at normalised times s in [0, 1] (time derivatives, 1/s, 1/s^2)."""
+    T = jnp.where(step.period > 1e-3, step.period, 1e-3)
+    fa = _poly(step.a, s)
+    fb = _poly(step.b, 1.0 - s)
+    first = (s <= 0.5)[..., None]
+    q = jnp.where(first, fa[0], fb[0])
+    dq = jnp.where(first, fa[1], -fb[1]) / T
+    ddq = jnp.where(first, fa[2], fb[2]) / T**2
+    return q, dq, ddq
+
+
+@functools.lru_cache(maxsize=32)
+def lobatto_nodes(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Composite Gauss-Lobatto rule on [0, 1/2] and [1/2, 1], n = 2m - 1 nodes in all.
+
+    Nodes include 0, 1/2 and 1 (so the SSP's ends and the spline joint are sampled).
+    Each half is exact for polynomials of degree 2m - 3.
+    """
+    if n < 5 or n % 2 == 0:
+        raise ValueError(f"n_samples must be an odd integer >= 5, got {n}")
+    m = (n + 1) // 2
+    P = np.polynomial.legendre.Legendre.basis(m - 1)
+    inner = np.sort(P.deriv().roots().real)
+    x = np.concatenate([[-1.0], inner, [1.0]])
+    w = 2.0 / (m * (m - 1) * P(x) ** 2)
+    half_x, half_w = (x + 1) / 4, w / 4  # mapped to [0, 1/2]
+    s = np.concatenate([half_x, half_x[1:] + 0.5])
+    wt = np.concatenate([half_w, half_w[1:]])
+    wt[m - 1] += half_w[0]
+    return s, wt
+
+
+def _tv_cubic_half(c):
+    """Total variation of c0 + c1 x + c2 x^2 + c3 x^3 over x in [0, 1/2]; c (..., 4).
+
+    NOTE: the variation is summed between the interval ends and the real roots of the
+    derivative (clipped into the interval; a spurious point on a monotone piece adds
+    nothing), so it is exact, and differentiable wherever no root sits on a boundary.
+    """
+    qa, qb, qc = 3 * c[..., 3], 2 * c[..., 2], c[..., 1]
+    disc = qb**2 - 4 * qa * qc
+    real = disc > 0
+    sq = jnp.sqrt(jnp.where(real, disc, 1.0))
+    sgn = jnp.where(qb >= 0, 1.0, -1.0)
+    qq = -0.5 * (qb + sgn * sq)  # stable quadratic roots: qq / qa and qc / qq
+    ok1 = real & (jnp.abs(qa) > 1e-300)
+    ok2 = real & (jnp.abs(qq) > 1e-300)
+    r1 = jnp.where(ok1, qq / jnp.where(ok1, qa, 1.0), 0.0)
+    r2 = jnp.where(ok2, qc / jnp.where(ok2, qq, 1.0), 0.0)
+    pts = jnp.sort(
+        jnp.stack([jnp.zeros_like(r1), jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5), 0.5 + 0 * r1]),
+        axis=0,
+    )
+    vals = c[..., 0] + pts * (c[..., 1] + pts * (c[..., 2] + pts * c[..., 3]))
+    return jnp.sum(jnp.abs(jnp.diff(vals, axis=0)), axis=0)
+
+
+def joint_total_variation(step: Step, S7: Float[Array, "6 7"]) -> Float[Array, "6"]:
+    """Exact total variation of each joint angle theta_j = S7 q over the step [rad]."""
+    return _tv_cubic_half(S7 @ step.a) + _tv_cubic_half(S7 @ step.b)
