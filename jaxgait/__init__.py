@@ -56,3 +56,4 @@ from ._nelder_mead import nelder_mead as nelder_mead
 from ._refine import RefineResult as RefineResult
 from ._refine import refine as refine
 from ._initial import initial_params as initial_params
+from ._nelder_mead import initial_simplex as initial_simplex

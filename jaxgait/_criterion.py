@@ -22,7 +22,7 @@ from jaxtyping import Array, Bool, Float
 
 from ._dynamics import joint_matrix, ssp_sample
 from ._gait import N_PARAMS, build_step, joint_total_variation, lobatto_nodes, sample
-from ._kinematics import IDX, point_table, psi_matrix
+from ._kinematics import point_table, psi_matrix
 from ._robot import Actuators, Robot, check_single
 
 K_PENALTY = 1e6
@@ -146,7 +146,7 @@ def _traces(robot, cons, table, G, q, dq, ddq, s):
     fx, fz = wrench.force[:, 0], wrench.force[:, 1]
     zmp = wrench.zmp
     lp, Lp = robot.heel_to_ankle, robot.foot_length
-    heel, toe = pos[:, IDX["heel5"], 1], pos[:, IDX["toe5"], 1]
+    heel, toe = pos[:, 0, 1], pos[:, 1, 1]
     env = cons.clearance * (4 * s * (1 - s)) ** 2
     psi = jnp.stack(
         [

@@ -20,13 +20,17 @@ from jaxtyping import Array, Float
 
 from ._kinematics import (
     BODY_ANGLE,
-    COM_ROWS,
-    IDX,
+    COMS,
+    _jacobian_rows,
+    _kin_point,
+    _psi,
+    _to_q,
+    _trig,
+    _unit,
     point_jacobian,
     point_table,
     psi_matrix,
     relative_kinematics,
-    support_hip,
 )
 from ._robot import Robot, check_single
 
@@ -98,17 +102,28 @@ def _masses(robot: Robot):
     return m, i
 
 
-def _generalized_forces(robot, table, G, rel, q, ddq, ddhip):
-    """tau = D ddX + H + Q (9,), given the relative kinematics `rel` of the table points
-    (from q, dq, ddq) and the hip acceleration."""
+def _generalized_forces(robot, table, G, trig, dpsi, ddpsi, ddq, ddhip):
+    """tau = D ddX + H + Q (9,) from the bodies' CoM accelerations, unrolled:
+    tau_psi_k = sum_b m_b (a_b + g e_z) . d(CoM_b)/d psi_k, then the chain rule to q."""
     m, inertia = _masses(robot)
-    com = jnp.array(COM_ROWS)
-    acc = rel.acc[com] + ddhip
-    f = m[:, None] * (acc + jnp.stack([0.0 * robot.gravity, robot.gravity]))  # (7, 2)
-    jac = point_jacobian(table, G, q)[com]  # (7, 2, 7)
-    tau_q = jnp.einsum("bxk,bx->k", jac, f)
-    tau_q = tau_q.at[jnp.array(BODY_ANGLE)].add(inertia * ddq[jnp.array(BODY_ANGLE)])
-    return jnp.concatenate([tau_q, f.sum(axis=0)])
+    tau_psi = [None] * 9
+    fx_tot = fz_tot = 0.0
+    for b, name in enumerate(COMS):
+        _, _, (ax, az) = _kin_point(table[name], trig, dpsi, ddpsi)
+        fx = m[b] * (ax + ddhip[0])
+        fz = m[b] * (az + ddhip[1] + robot.gravity)
+        fx_tot, fz_tot = fx_tot + fx, fz_tot + fz
+        for k, kind, coef in table[name]:
+            _, (dx, dz) = _unit(trig, k, kind)
+            t = coef * (dx * fx + dz * fz)
+            tau_psi[k] = t if tau_psi[k] is None else tau_psi[k] + t
+    tau_q = [t + inertia[i] * ddq[i] for i, t in enumerate(_to_q(G, tau_psi))]
+    return jnp.stack(tau_q + [fx_tot, fz_tot])
+
+
+def _kin(G, q, dq, ddq):
+    trig = _trig(_psi(G, q))
+    return trig, _psi(G, dq), _psi(G, ddq)
 
 
 @jax.jit
@@ -117,8 +132,8 @@ def generalized_forces(robot: Robot, X, dX, ddX) -> Float[Array, "9"]:
     check_single(robot)
     X, dX, ddX = _vec("X", X, 9), _vec("dX", dX, 9), _vec("ddX", ddX, 9)
     table, G = point_table(robot), psi_matrix(robot)
-    rel = relative_kinematics(table, G, X[:7], dX[:7], ddX[:7])
-    return _generalized_forces(robot, table, G, rel, X[:7], ddX[:7], ddX[7:9])
+    trig, dpsi, ddpsi = _kin(G, X[:7], dX[:7], ddX[:7])
+    return _generalized_forces(robot, table, G, trig, dpsi, ddpsi, ddX[:7], ddX[7:9])
 
 
 @jax.jit
@@ -128,7 +143,7 @@ def mass_matrix(robot: Robot, X) -> Float[Array, "9 9"]:
     X = _vec("X", X, 9)
     table, G = point_table(robot), psi_matrix(robot)
     m, inertia = _masses(robot)
-    jq = point_jacobian(table, G, X[:7])[jnp.array(COM_ROWS)]  # (7, 2, 7)
+    jq = point_jacobian(table, G, X[:7], COMS)  # (7, 2, 7)
     eye = jnp.broadcast_to(jnp.eye(2, dtype=jq.dtype), (7, 2, 2))
     J = jnp.concatenate([jq, eye], axis=-1)  # (7, 2, 9)
     D = jnp.einsum("b,bxi,bxj->ij", m, J, J)
@@ -159,10 +174,9 @@ def energy(robot: Robot, X, dX) -> tuple[Array, Array]:
     X, dX = _vec("X", X, 9), _vec("dX", dX, 9)
     table, G = point_table(robot), psi_matrix(robot)
     m, inertia = _masses(robot)
-    rel = relative_kinematics(table, G, X[:7], dX[:7], dX[:7] * 0)
-    com = jnp.array(COM_ROWS)
-    v = rel.vel[com] + dX[7:9]
-    z = rel.pos[com, 1] + X[8]
+    rel = relative_kinematics(table, G, X[:7], dX[:7], dX[:7] * 0, COMS)
+    v = rel.vel + dX[7:9]
+    z = rel.pos[:, 1] + X[8]
     kin = 0.5 * jnp.sum(m * jnp.sum(v**2, axis=-1)) + 0.5 * jnp.sum(
         inertia * dX[jnp.array(BODY_ANGLE)] ** 2
     )
@@ -184,10 +198,11 @@ def _back_substitute(tau, jac_sole):
 
     NOTE: S^T is bidiagonal along each leg and A's columns for xH, zH are the identity,
     so the 9 x 9 system is triangular after a permutation: no solve is needed.
-    `jac_sole` (2, 7) is d(O0 - H)/dq.
+    `jac_sole` = (x row, z row) of d(O0 - H)/dq (lists of scalars).
     """
     fx, fz = tau[7], tau[8]
-    fg = jnp.stack([fx, fz]) @ jac_sole  # (A^T F)_q without My, (7,)
+    jx, jz = jac_sole
+    fg = [fx * a + fz * b for a, b in zip(jx[:3], jz[:3], strict=True)]  # (A^T F)_q0..2
     g5 = -tau[5]
     g4 = g5 - tau[4]
     g3 = g4 - tau[3]
@@ -215,15 +230,20 @@ def ssp_inverse_dynamics(robot: Robot, q, dq, ddq) -> SSPWrench:
     return wrench
 
 
-def ssp_sample(robot, table, G, q, dq, ddq):
-    """SSP inverse dynamics and the absolute positions of all table points (P, 2), for
-    callers that precomputed the robot's table and G (the gait criterion)."""
-    hip, _, ddhip, rel = support_hip(table, G, q, dq, ddq)
-    tau = _generalized_forces(robot, table, G, rel, q, ddq, ddhip)
-    jac_sole = point_jacobian(table, G, q)[IDX["sole0"]]
-    torque, force = _back_substitute(tau, jac_sole)
+def ssp_sample(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
+    """SSP inverse dynamics and the absolute positions (len(names), 2) of the named points,
+    for callers that precomputed the robot's table and G (the gait criterion)."""
+    trig, dpsi, ddpsi = _kin(G, q, dq, ddq)
+    (px, pz), _, (ax, az) = _kin_point(table["sole0"], trig, dpsi, ddpsi)
+    hip, ddhip = (-px, -pz), (-ax, -az)  # O0 is fixed at the origin
+    tau = _generalized_forces(robot, table, G, trig, dpsi, ddpsi, ddq, ddhip)
+    jx, jz = _jacobian_rows(table["sole0"], trig, G)
+    torque, force = _back_substitute(tau, (jx, jz))
     wrench = SSPWrench(torque=torque, force=force, zmp=_safe_div(force[2], force[1]))
-    return wrench, rel.pos + hip
+    pos = [_kin_point(table[n], trig, dpsi, ddpsi)[0] for n in names]
+    z = jnp.zeros_like(q[0])
+    pos = jnp.stack([jnp.stack([hip[0] + x + z, hip[1] + y + z]) for x, y in pos])
+    return wrench, pos
 
 
 class Impact(NamedTuple):
@@ -250,11 +270,13 @@ def impact(robot: Robot, q, dq) -> Impact:
     check_single(robot)
     q, dq = _vec("q", q, 7), _vec("dq", dq, 7)
     table, G = point_table(robot), psi_matrix(robot)
-    hip, dhip, _, _ = support_hip(table, G, q, dq, dq * 0)
+    trig, dpsi, ddpsi = _kin(G, q, dq, dq * 0)
+    (px, pz), (vx, vz), _ = _kin_point(table["sole0"], trig, dpsi, ddpsi)
+    hip, dhip = -jnp.stack([px, pz]), -jnp.stack([vx, vz])
     X = jnp.concatenate([q, hip])
     dXm = jnp.concatenate([dq, dhip])
     D = mass_matrix(robot, X)
-    jsole = point_jacobian(table, G, q)[IDX["sole5"]]  # (2, 7)
+    jsole = point_jacobian(table, G, q, ("sole5",))[0]  # (2, 7)
     A = jnp.zeros((3, 9), dtype=D.dtype)
     A = A.at[:2, :7].set(jsole).at[:2, 7:].set(jnp.eye(2)).at[2, 5].set(1.0)
     kkt = jnp.block([[D, -A.T], [A, jnp.zeros((3, 3), dtype=D.dtype)]])

@@ -5,9 +5,12 @@ NOTE: every point of the robot is written as
 with u(a) = (-sin a, cos a) (the link direction of MODEL.md 1), v(a) = (cos a, sin a)
 (the sole direction of a foot), and the angle basis psi = [q0..q6, g1, g2], where the
 rolling-knee bar angles g1 = w1 q1 + w2 q2 and g2 = w1 q4 + w2 q3, w_i = r_i / (r1 + r2)
-(MODEL.md 2). The coefficients depend only on the robot, so a table of them (one row
-per point) is built once and positions, velocities, accelerations and Jacobians are
-small matrix products. CK is r1 = r2 = 0: the bar has zero length and w = 1/2.
+(MODEL.md 2). The coefficients depend only on the robot; which (point, angle) pairs
+are non-zero is fixed, so a point's table is a short static list of terms and every
+position, velocity, acceleration and Jacobian is unrolled into scalar arithmetic.
+Under vmap that is elementwise work XLA fuses into a few loops (docs/dynamics.md and
+benchmarks/NOTES.md give the measured effect). CK is r1 = r2 = 0: the bar has zero
+length and w = 1/2.
 """
 
 from __future__ import annotations
@@ -47,7 +50,8 @@ POINTS = (
     "toe5",
 )
 IDX = {name: i for i, name in enumerate(POINTS)}
-COM_ROWS = tuple(range(7))  # body i's CoM is row i
+COMS = POINTS[:7]  # body i's CoM
+COM_ROWS = tuple(range(7))
 BODY_ANGLE = (0, 1, 2, 3, 4, 5, 6)  # body i rotates with q_i (for RK too)
 
 
@@ -63,18 +67,40 @@ def knee_weights(robot: Robot) -> tuple[Array, Array]:
     return w1, 1.0 - w1
 
 
-def psi_matrix(robot: Robot) -> Float[Array, "9 7"]:
-    """G with psi = G q: the 7 absolute angles followed by the two bar angles g1, g2."""
-    w1, w2 = knee_weights(robot)
-    z = jnp.zeros_like(w1)
-    top = jnp.eye(7, dtype=w1.dtype)
-    g1 = jnp.stack([z, w1, w2, z, z, z, z])
-    g2 = jnp.stack([z, z, z, w2, w1, z, z])
-    return jnp.concatenate([top, g1[None], g2[None]], axis=0)
+def psi_matrix(robot: Robot):
+    """The map q -> psi, as the knee weights (w1, w2): psi = [q, w1 q1 + w2 q2, w1 q4 + w2 q3]."""
+    return knee_weights(robot)
 
 
-def point_table(robot: Robot) -> tuple[Float[Array, "P 9"], Float[Array, "P 9"]]:
-    """Coefficients (cu, cv) of every point of `POINTS` relative to the hip (module doc)."""
+def _psi(G, q):
+    """psi (9 scalars) from q (7,) and the knee weights G = (w1, w2)."""
+    w1, w2 = G
+    qs = [q[i] for i in range(7)]
+    return qs + [w1 * qs[1] + w2 * qs[2], w1 * qs[4] + w2 * qs[3]]
+
+
+def _to_q(G, d_psi):
+    """Chain rule: a row over psi (9 entries, None = 0) -> a row over q (7 entries)."""
+    w1, w2 = G
+    out = list(d_psi[:7])
+
+    def add(i, x):
+        out[i] = x if out[i] is None else out[i] + x
+
+    if d_psi[G1] is not None:
+        add(1, w1 * d_psi[G1])
+        add(2, w2 * d_psi[G1])
+    if d_psi[G2] is not None:
+        add(4, w1 * d_psi[G2])
+        add(3, w2 * d_psi[G2])
+    return out
+
+
+Table = dict  # point name -> tuple of (angle index k, "u" | "v", coefficient)
+
+
+def point_table(robot: Robot) -> Table:
+    """The terms (k, kind, coefficient) of every point of `POINTS` relative to the hip."""
     r = robot
     R = r.r1 + r.r2
     l1p = r.tibia_length - r.r1  # l1'
@@ -82,51 +108,37 @@ def point_table(robot: Robot) -> tuple[Float[Array, "P 9"], Float[Array, "P 9"]]
     hp, lp, Lp = r.ankle_height, r.heel_to_ankle, r.foot_length
     sx, sz = r.foot_com_x, r.foot_com_z
     tib = r.tibia_length - r.tibia_com  # tibia CoM from the ankle
-    zero = jnp.zeros_like(R)
-
-    def row(**terms):
-        """terms like u2=-l2p, v0=sx: coefficient of u(psi_2), v(psi_0)."""
-        coef = {"u": [zero] * N_PSI, "v": [zero] * N_PSI}
-        for key, val in terms.items():
-            coef[key[0]][int(key[1:])] = coef[key[0]][int(key[1:])] + val
-        return jnp.stack(coef["u"]), jnp.stack(coef["v"])
-
     # Support leg, from the hip down: H - l2' u(q2) - R u(g1) - l1' u(q1) = A1.
-    a1 = dict(u2=-l2p, u7=-R, u1=-l1p)
+    a1 = ((2, "u", -l2p), (G1, "u", -R), (1, "u", -l1p))
     # Swing leg: H - l2' u(q3) - R u(g2) - l1' u(q4) = A2.
-    a2 = dict(u3=-l2p, u8=-R, u4=-l1p)
+    a2 = ((3, "u", -l2p), (G2, "u", -R), (4, "u", -l1p))
 
-    def plus(base, **more):
-        out = dict(base)
-        for k, v in more.items():
-            out[k] = out.get(k, 0.0) + v
-        return out
+    def foot(ankle, k, x, z):  # the point (x, z) of foot k's frame (origin at its ankle)
+        return ankle + ((k, "v", x), (k, "u", z))
 
-    rows = {
-        "com_foot0": plus(a1, v0=sx, u0=sz - hp),
-        "com_tibia1": plus(a1, u1=tib),
-        "com_thigh2": dict(u2=-r.thigh_com),
-        "com_thigh3": dict(u3=-r.thigh_com),
-        "com_tibia4": plus(a2, u4=tib),
-        "com_foot5": plus(a2, v5=sx, u5=sz - hp),
-        "com_trunk6": dict(u6=r.trunk_com),
+    return {
+        "com_foot0": foot(a1, 0, sx, sz - hp),
+        "com_tibia1": a1[:2] + ((1, "u", tib - l1p),),
+        "com_thigh2": ((2, "u", -r.thigh_com),),
+        "com_thigh3": ((3, "u", -r.thigh_com),),
+        "com_tibia4": a2[:2] + ((4, "u", tib - l1p),),
+        "com_foot5": foot(a2, 5, sx, sz - hp),
+        "com_trunk6": ((6, "u", r.trunk_com),),
         "ankle0": a1,
-        "knee_c1": dict(u2=-l2p, u7=-R),
-        "knee_c2": dict(u2=-l2p),
-        "hip": {},
-        "knee_c2_swing": dict(u3=-l2p),
-        "knee_c1_swing": dict(u3=-l2p, u8=-R),
+        "knee_c1": a1[:2],
+        "knee_c2": a1[:1],
+        "hip": (),
+        "knee_c2_swing": a2[:1],
+        "knee_c1_swing": a2[:2],
         "ankle5": a2,
-        "trunk_top": dict(u6=r.trunk_length),
-        "sole0": plus(a1, u0=-hp),
-        "heel0": plus(a1, v0=-lp, u0=-hp),
-        "toe0": plus(a1, v0=Lp - lp, u0=-hp),
-        "sole5": plus(a2, u5=-hp),
-        "heel5": plus(a2, v5=-lp, u5=-hp),
-        "toe5": plus(a2, v5=Lp - lp, u5=-hp),
+        "trunk_top": ((6, "u", r.trunk_length),),
+        "sole0": foot(a1, 0, 0.0, -hp),
+        "heel0": foot(a1, 0, -lp, -hp),
+        "toe0": foot(a1, 0, Lp - lp, -hp),
+        "sole5": foot(a2, 5, 0.0, -hp),
+        "heel5": foot(a2, 5, -lp, -hp),
+        "toe5": foot(a2, 5, Lp - lp, -hp),
     }
-    cu, cv = zip(*(row(**rows[name]) for name in POINTS), strict=True)
-    return jnp.stack(cu), jnp.stack(cv)
 
 
 class PointKinematics(NamedTuple):
@@ -137,36 +149,72 @@ class PointKinematics(NamedTuple):
     acc: Float[Array, "P 2"]
 
 
-def _basis(psi):
-    s, c = jnp.sin(psi), jnp.cos(psi)
-    U = jnp.stack([-s, c], axis=-1)  # u(psi_k), (9, 2)
-    V = jnp.stack([c, s], axis=-1)  # v(psi_k)
-    return U, V
+class _Trig(NamedTuple):
+    s: list
+    c: list
 
 
-def relative_kinematics(table, G, q, dq, ddq) -> PointKinematics:
-    """Kinematics of every table point relative to the hip (the hip's own motion excluded).
+def _trig(psi):
+    return _Trig([jnp.sin(a) for a in psi], [jnp.cos(a) for a in psi])
+
+
+def _unit(trig, k, kind):
+    """(x, z) of u(psi_k) or v(psi_k), and of its derivative d/dpsi_k."""
+    s, c = trig.s[k], trig.c[k]
+    if kind == "u":  # u = (-s, c), u' = -v = (-c, -s)
+        return (-s, c), (-c, -s)
+    return (c, s), (-s, c)  # v = (c, s), v' = u
+
+
+def _kin_point(terms, trig, dpsi, ddpsi):
+    """pos, vel, acc (each an (x, z) pair of scalars) of one point, unrolled."""
+    px = pz = vx = vz = ax = az = 0.0
+    for k, kind, coef in terms:
+        (ex, ez), (dx, dz) = _unit(trig, k, kind)
+        w, al = dpsi[k], ddpsi[k]
+        cw, cw2 = coef * w, coef * w * w
+        px, pz = px + coef * ex, pz + coef * ez
+        vx, vz = vx + cw * dx, vz + cw * dz
+        # d2/dt2 e(psi) = e'(psi) ddpsi - e(psi) dpsi^2  (e'' = -e for u and v)
+        ax, az = ax + coef * al * dx - cw2 * ex, az + coef * al * dz - cw2 * ez
+    return (px, pz), (vx, vz), (ax, az)
+
+
+def _stack_pairs(pairs, like):
+    z = jnp.zeros_like(like)
+    return jnp.stack([jnp.stack([z + x, z + y]) for x, y in pairs])
+
+
+def relative_kinematics(table, G, q, dq, ddq, names=POINTS) -> PointKinematics:
+    """Kinematics of the named points relative to the hip (the hip's own motion excluded).
 
     `table` = point_table(robot), `G` = psi_matrix(robot); q, dq, ddq are the 7 angles.
     """
-    cu, cv = table
-    psi, dpsi, ddpsi = G @ q, G @ dq, G @ ddq
-    U, V = _basis(psi)
-    # d/dt u = -v dpsi, d/dt v = u dpsi; second derivatives add the centripetal terms.
-    dU, dV = -V * dpsi[:, None], U * dpsi[:, None]
-    w2 = (dpsi**2)[:, None]
-    ddU = -V * ddpsi[:, None] - U * w2
-    ddV = U * ddpsi[:, None] - V * w2
-    return PointKinematics(cu @ U + cv @ V, cu @ dU + cv @ dV, cu @ ddU + cv @ ddV)
+    trig = _trig(_psi(G, q))
+    dpsi, ddpsi = _psi(G, dq), _psi(G, ddq)
+    out = [_kin_point(table[n], trig, dpsi, ddpsi) for n in names]
+    return PointKinematics(*(_stack_pairs([o[i] for o in out], q[0]) for i in range(3)))
 
 
-def point_jacobian(table, G, q) -> Float[Array, "P 2 7"]:
-    """d(point - hip)/dq for every table point, (P, 2, 7)."""
-    cu, cv = table
-    U, V = _basis(G @ q)
-    # d u(psi_k)/d psi_k = -v(psi_k), d v/d psi_k = u(psi_k).
-    jpsi = -cu[:, None, :] * V.T[None] + cv[:, None, :] * U.T[None]  # (P, 2, 9)
-    return jpsi @ G
+def _jacobian_rows(terms, trig, G):
+    """d(point - hip)/dq as two rows (x, z) of 7 entries each (None = 0)."""
+    jx, jz = [None] * N_PSI, [None] * N_PSI
+    for k, kind, coef in terms:
+        _, (dx, dz) = _unit(trig, k, kind)
+        jx[k] = coef * dx if jx[k] is None else jx[k] + coef * dx
+        jz[k] = coef * dz if jz[k] is None else jz[k] + coef * dz
+    return _to_q(G, jx), _to_q(G, jz)
+
+
+def point_jacobian(table, G, q, names=POINTS) -> Float[Array, "P 2 7"]:
+    """d(point - hip)/dq for the named points, (P, 2, 7)."""
+    trig = _trig(_psi(G, q))
+    z = jnp.zeros_like(q[0])
+    rows = []
+    for n in names:
+        jx, jz = _jacobian_rows(table[n], trig, G)
+        rows.append(jnp.stack([jnp.stack([z if e is None else z + e for e in r]) for r in (jx, jz)]))
+    return jnp.stack(rows)
 
 
 def points(robot: Robot, X: Float[Array, "9"]) -> dict[str, Float[Array, "2"]]:
@@ -178,11 +226,12 @@ def points(robot: Robot, X: Float[Array, "9"]) -> dict[str, Float[Array, "2"]]:
     return {name: hip + rel[i] for i, name in enumerate(POINTS)}
 
 
-def support_hip(table, G, q, dq, ddq):
+def support_hip(table, G, q, dq, ddq, names=POINTS):
     """Hip position, velocity, acceleration when the support sole point O0 is fixed at the
-    origin (the single-support phase), plus the relative kinematics of all points."""
-    rel = relative_kinematics(table, G, q, dq, ddq)
-    i = IDX["sole0"]
+    origin (the single-support phase), plus the relative kinematics of the named points
+    (which must include "sole0")."""
+    rel = relative_kinematics(table, G, q, dq, ddq, names)
+    i = names.index("sole0")
     return -rel.pos[i], -rel.vel[i], -rel.acc[i], rel
 
 

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, UInt
 
-__all__ = ["nelder_mead", "NelderMeadResult", "RESULT_MESSAGES"]
+__all__ = ["nelder_mead", "NelderMeadResult", "RESULT_MESSAGES", "initial_simplex"]
 
 #: Meaning of ``NelderMeadResult.result``.
 RESULT_MESSAGES = (
@@ -260,16 +260,20 @@ def _step(eval_1, eval_b, c: _Coeffs, state: _NMState, lim: _Limits) -> _NMState
 
 
 @eqx.filter_jit
+def initial_simplex(x0: Float[Array, "B n"]) -> Float[Array, "B n+1 n"]:
+    """scipy's initial simplex: x0 plus, per coordinate k, x0 with x_k scaled by 1.05 (or
+    set to 0.00025 where x_k == 0). Passing it as x0 gives the same search as passing the
+    points, and keeps one input shape across resumed chunks (no recompilation)."""
+    x0 = jnp.asarray(x0)
+    n = x0.shape[-1]
+    eye = jnp.eye(n, dtype=bool)[None]
+    bumped = jnp.where(x0 != 0, (1 + _NONZDELT) * x0, _ZDELT)[:, None, :]
+    return jnp.concatenate([x0[:, None], jnp.where(eye, bumped, x0[:, None])], axis=1)
+
+
 def _solve(f, x0, args, lim: _Limits, in_axes: tuple, adaptive: bool, history: int):
     n = x0.shape[-1]
-    if x0.ndim == 2:
-        # scipy's initial simplex: x0 plus, per coordinate k, x0 with x_k scaled by 1.05
-        # (or set to 0.00025 where x_k == 0).
-        eye = jnp.eye(n, dtype=bool)[None]
-        bumped = jnp.where(x0 != 0, (1 + _NONZDELT) * x0, _ZDELT)[:, None, :]
-        simplex = jnp.concatenate([x0[:, None], jnp.where(eye, bumped, x0[:, None])], axis=1)
-    else:
-        simplex = x0
+    simplex = initial_simplex(x0) if x0.ndim == 2 else x0
     dtype = simplex.dtype
 
     def f_scalar(x, *a):
