@@ -5,7 +5,10 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stamp
 
-.PHONY: install test lint format bench clean
+.PHONY: install test lint format bench clean friction-study radius-study
+
+# `make friction-study QUICK=1` runs the tiny variant (sweeps/quick.toml).
+STUDY_CONFIG := $(if $(QUICK),sweeps/quick.toml,sweeps/friction_study.toml)
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -28,6 +31,12 @@ format: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_dynamics.py
+
+friction-study: $(STAMP)
+	$(BIN)/jaxgait study $(STUDY_CONFIG)
+
+radius-study: $(STAMP)
+	$(BIN)/jaxgait study sweeps/radius_study.toml
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

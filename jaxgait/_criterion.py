@@ -110,7 +110,8 @@ class Evaluation(NamedTuple):
     traces (SSP_CONSTRAINTS order; `active` says which the set enforces); psi_min (11,)
     on the search samples, psi_min_dense (11,) on the 8x denser grid; impact_psi (5,)
     (IMPACT_CONSTRAINTS); impulse (3,) [N s, N s, N m s]; impact_loss_per_m [J/m] (the
-    kinetic energy lost at landing over L); out_of_reach [m]; step_length [m]; period [s];
+    kinetic energy lost at landing over L); out_of_reach [m]; reach_slack (2,) [m] of the
+    support and swing legs at t = 0 (signed, smooth); step_length [m]; period [s];
     energy terms per metre: joule, coulomb, viscous [J/m].
     """
 
@@ -129,10 +130,12 @@ class Evaluation(NamedTuple):
     active: Array
     psi_min: Array
     psi_min_dense: Array
+    psi_dense: Array
     impact_psi: Array
     impulse: Array
     impact_loss_per_m: Array
     out_of_reach: Array
+    reach_slack: Array
     step_length: Array
     period: Array
     joule: Array
@@ -226,7 +229,7 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
         psi_d, _ = _traces(robot, cons, table, G, qd, dqd, ddqd, sd)
         psi_min_dense = jnp.minimum(jnp.min(psi_d, axis=0), psi_min)
     else:
-        psi_min_dense = psi_min
+        psi_d, psi_min_dense = psi, psi_min
     ok_ssp = jnp.all(jnp.where(active, psi_min_dense >= FEAS_TOL, True))
     ok_imp = jnp.all(imp_psi >= FEAS_TOL) | (cons.physical < 0.5)
     feasible = ok_ssp & ok_imp & (step.out_of_reach == 0) & (T_raw >= T_MIN) & p_finite
@@ -247,10 +250,12 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
         active=active,
         psi_min=psi_min,
         psi_min_dense=psi_min_dense,
+        psi_dense=psi_d,
         impact_psi=imp_psi,
         impulse=step.impulse,
         impact_loss_per_m=impact_loss,
         out_of_reach=step.out_of_reach,
+        reach_slack=step.reach_slack,
         step_length=L,
         period=T,
         joule=joule,

@@ -61,7 +61,8 @@ class Step(NamedTuple):
     """Spline coefficients of one step, and what the inverse geometry reported.
 
     a, b: (7, 4) coefficients for q0..q6 (row 0 is zero); period T [s]; step length
-    L = v T [m]; out_of_reach [m] summed over both legs (0 when both are reachable);
+    L = v T [m]; out_of_reach [m] summed over both legs (0 when both are reachable),
+    and each leg's signed reach slack [m] (smooth; > 0 inside the reach);
     the impact of the end state (from which the start velocities follow).
     """
 
@@ -73,6 +74,7 @@ class Step(NamedTuple):
     impulse: Float[Array, "3"]
     impact_loss: Array
     dq_end: Float[Array, "7"]
+    reach_slack: Float[Array, "2"]
 
 
 def start_posture(robot: Robot, hip, step_length):
@@ -82,7 +84,7 @@ def start_posture(robot: Robot, hip, step_length):
     sw = leg_inverse_geometry(robot, hip - jnp.stack([-step_length, hp]))
     z = 0.0 * hp
     q = jnp.stack([z, sup.tibia, sup.thigh, sw.thigh, sw.tibia, z, z])
-    return q, sup.out_of_reach + sw.out_of_reach
+    return q, sup.out_of_reach + sw.out_of_reach, jnp.stack([sup.slack, sw.slack])
 
 
 def build_step(robot: Robot, p: Float[Array, "16"], speed) -> Step:
@@ -94,7 +96,7 @@ def build_step(robot: Robot, p: Float[Array, "16"], speed) -> Step:
     """
     T = p[15]
     L = speed * T
-    q0, err = start_posture(robot, p[0:2], L)
+    q0, err, slack = start_posture(robot, p[0:2], L)
     q0 = q0.at[6].set(p[2])
     b0 = relabel(q0)  # end posture
     z1 = jnp.zeros(1, dtype=p.dtype)
@@ -108,7 +110,7 @@ def build_step(robot: Robot, p: Float[Array, "16"], speed) -> Step:
     a3, b2, b3 = close_splines(q0, a1, a2, b0, b1)
     a = jnp.stack([q0, a1, a2, a3], axis=-1)
     b = jnp.stack([b0, b1, b2, b3], axis=-1)
-    return Step(a, b, T, L, err, imp.impulse, imp.kinetic_energy_loss, dq_end)
+    return Step(a, b, T, L, err, imp.impulse, imp.kinetic_energy_loss, dq_end, slack)
 
 
 def _poly(c, x):

@@ -257,6 +257,7 @@ class LegIK(NamedTuple):
     thigh: Array
     knee: Array
     out_of_reach: Array
+    slack: Array  # signed, smooth: min(d_max - d, d - d_min) [m], > 0 inside the reach
 
 
 def _leg_vector(l1p, l2p, R, w1, w2, phi):
@@ -323,4 +324,5 @@ def leg_inverse_geometry(robot: Robot, hip_minus_ankle: Float[Array, "2"], newto
     beta = jnp.arctan2(-jnp.where(d_ok, dx, 0.0), jnp.where(d_ok, dz, 1.0))
     delta = jnp.arctan2(-x, z)
     tibia = beta - delta
-    return LegIK(tibia=tibia, thigh=tibia + phi, knee=phi, out_of_reach=out)
+    slack = jnp.minimum(d_max - d, d - d_min)
+    return LegIK(tibia=tibia, thigh=tibia + phi, knee=phi, out_of_reach=out, slack=slack)

@@ -20,7 +20,7 @@ import numpy as np
 from ._criterion import DEFAULT_SAMPLES, N_PAPER, _evaluate_jit, constraint_set
 
 # constraint units (N, m, m, rad, rad, m, m, m, m, N, N) and the impact's (N s, N m s)
-SSP_SCALE = np.array([100.0, 0.01, 0.01, 0.02, 0.02, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0])
+SSP_SCALE = np.array([100.0, 0.01, 0.01, 0.1, 0.1, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0])
 IMPACT_SCALE = np.array([1.0, 1.0, 1.0, 0.05, 0.05])
 # feet heights and clearances are identically 0 at both ends: not imposed there
 _END_ZERO = np.array([False] * 5 + [True] * 4 + [False] * 2)
@@ -44,8 +44,12 @@ class RefineResult(NamedTuple):
     wall_time: float
 
 
+# foot heights and clearances also on the dense uniform grid (they can dip between nodes)
+_DENSE_ROWS = np.array([5, 6, 7, 8])
+
+
 def _parts(robot, act, cons, p, speed, n_samples, margin):
-    ev = _evaluate_jit(robot, act, cons, p, speed, n_samples, False, False, False)
+    ev = _evaluate_jit(robot, act, cons, p, speed, n_samples, True, False, False)
     g = ev.psi / SSP_SCALE - margin  # (n, 11)
     n = g.shape[0]
     keep = np.ones((n, 11), bool)
@@ -53,19 +57,27 @@ def _parts(robot, act, cons, p, speed, n_samples, margin):
     g = jnp.where(jnp.asarray(keep), g, 1.0)
     # inactive SSP constraints become a constant +1 (always satisfied)
     g = jnp.where(ev.active[None, :], g, 1.0)
+    gd = ev.psi_dense[1:-1, _DENSE_ROWS] / SSP_SCALE[_DENSE_ROWS] - margin
+    gd = jnp.where(ev.active[None, _DENSE_ROWS], gd, 1.0)
     gi = ev.impact_psi / IMPACT_SCALE - margin
     gi = jnp.where(cons.physical > 0.5, gi, 1.0)
-    cons_vec = jnp.concatenate([g.ravel(), gi, -ev.out_of_reach[None]])
+    reach = ev.reach_slack / 0.002 - margin  # both legs inside their reach, smoothly
+    cons_vec = jnp.concatenate([g.ravel(), gd.ravel(), gi, reach])
     return ev.criterion, cons_vec
 
 
-def _make_fns(n_samples, margin):
-    def fun(robot, act, cons, p, speed):
-        return _parts(robot, act, cons, p, speed, n_samples, margin)
+def _make_fn(n_samples):
+    """One compiled function giving C, the constraints and both Jacobians (forward mode:
+    16 tangents, the primal computed once). The margin is traced: no recompilation."""
 
-    value = jax.jit(fun)
-    jac = jax.jit(jax.jacfwd(fun, argnums=3))
-    return value, jac
+    def both(robot, act, cons, p, speed, margin):
+        f = lambda x: _parts(robot, act, cons, x, speed, n_samples, margin)
+        primal, tangents = jax.vmap(lambda t: jax.jvp(f, (p,), (t,)), out_axes=(None, 0))(
+            jnp.eye(p.shape[0], dtype=p.dtype)
+        )
+        return primal[0], primal[1], tangents[0], tangents[1].T
+
+    return jax.jit(both)
 
 
 _FNS: dict = {}
@@ -78,83 +90,81 @@ def refine(
     speed,
     constraints="physical",
     n_samples: int = DEFAULT_SAMPLES,
-    margin: float = 0.0,
+    margins=(0.05, 0.3, 1.0),
     maxiter: int = 200,
     bounds: bool = True,
 ) -> RefineResult:
     """Minimise C subject to the constraint set, from p0, with SLSQP (scipy).
 
-    `margin` asks each scaled constraint to be >= margin (SSP_SCALE units) instead of 0.
-    `bounds` keeps p within LOWER/UPPER (walking gaits). Returns the best feasible point
-    met (p0 if none improves on it and p0 is feasible).
+    Each scaled constraint (SSP_SCALE units: 1 = 100 N, 1 cm of ZMP, 0.02 rad, 2 mm of
+    foot height, 20 N of friction margin) is asked to be >= margin on the quadrature
+    nodes; the result must then pass the dense feasibility check of `evaluate`, which a
+    solution pressed against a constraint between nodes can fail — so the margins are
+    tried in turn (each from the best point so far) until one passes. `bounds` keeps p
+    within LOWER/UPPER (walking gaits). Returns the best feasible point met (p0 itself
+    when nothing improves on it and p0 is feasible).
     """
     from scipy.optimize import minimize  # edge dependency, imported on use
 
     from ._criterion import evaluate
 
     cons = constraint_set(constraints)
-    key = (int(n_samples), float(margin))
-    if key not in _FNS:
-        _FNS[key] = _make_fns(*key)
-    value, jac = _FNS[key]
+    if int(n_samples) not in _FNS:
+        _FNS[int(n_samples)] = _make_fn(int(n_samples))
+    both = _FNS[int(n_samples)]
     speed = float(speed)
     counts = {"f": 0, "g": 0}
     cache: dict = {}
 
-    def get(x, want_jac):
-        k = x.tobytes()
-        if k not in cache or (want_jac and "J" not in cache[k]):
-            xj = jnp.asarray(x)
-            entry = cache.get(k, {})
-            if "v" not in entry:
-                c, g = value(robot, actuators, cons, xj, speed)
-                entry["v"] = (float(c), np.asarray(g))
-                counts["f"] += 1
-            if want_jac:
-                dc, dg = jac(robot, actuators, cons, xj, speed)
-                entry["J"] = (np.asarray(dc), np.asarray(dg))
-                counts["g"] += 1
+    def get(x, margin, want_jac=False):
+        k = (x.tobytes(), margin)
+        if k not in cache:
+            c, g, dc, dg = both(robot, actuators, cons, jnp.asarray(x), speed, margin)
             cache.clear()
-            cache[k] = entry
+            cache[k] = (float(c), np.asarray(g), np.asarray(dc), np.asarray(dg))
+            counts["f"] += 1
+        counts["g"] += int(want_jac)
         return cache[k]
 
-    t0 = time.perf_counter()
-    x0 = np.clip(np.asarray(p0, dtype=float), LOWER, UPPER) if bounds else np.asarray(p0, float)
-    res = minimize(
-        lambda x: get(x, False)["v"][0],
-        x0,
-        jac=lambda x: get(x, True)["J"][0],
-        method="SLSQP",
-        bounds=list(zip(LOWER, UPPER, strict=True)) if bounds else None,
-        constraints=[
-            {
-                "type": "ineq",
-                "fun": lambda x: get(x, False)["v"][1],
-                "jac": lambda x: get(x, True)["J"][1],
-            }
-        ],
-        options={"maxiter": maxiter, "ftol": 1e-10},
-    )
-    wall = time.perf_counter() - t0
-    candidates = [np.asarray(res.x), np.asarray(p0, dtype=float)]
-    best = None
-    for x in candidates:
+    def check(x):
         ev = evaluate(robot, actuators, jnp.asarray(x), speed, n_samples, cons)
-        if bool(ev.feasible) and (best is None or float(ev.criterion) < best[1]):
-            best = (x, float(ev.criterion), True)
-    if best is None:
-        ev = evaluate(robot, actuators, jnp.asarray(res.x), speed, n_samples, cons)
-        best = (np.asarray(res.x), float(ev.criterion), False)
+        return bool(ev.feasible), float(ev.criterion)
+
+    t0 = time.perf_counter()
+    p0 = np.asarray(p0, dtype=float)
+    ok0, c0 = check(p0)
+    best = (p0, c0, ok0)
+    scale = max(abs(c0), 1.0)
+    x = np.clip(p0, LOWER, UPPER) if bounds else p0
+    res = None
+    for margin in margins:
+        m = float(margin)
+        res = minimize(
+            lambda x, m=m: get(x, m)[0] / scale,
+            x,
+            jac=lambda x, m=m: get(x, m, True)[2] / scale,
+            method="SLSQP",
+            bounds=list(zip(LOWER, UPPER, strict=True)) if bounds else None,
+            constraints=[{
+                "type": "ineq",
+                "fun": lambda x, m=m: get(x, m)[1],
+                "jac": lambda x, m=m: get(x, m, True)[3],
+            }],
+            options={"maxiter": maxiter, "ftol": 1e-10},
+        )  # fmt: skip
+        ok, c = check(res.x)
+        if ok and (not best[2] or c < best[1]):
+            best = (np.asarray(res.x), c, True)
+        if ok:
+            break
+        x = np.asarray(res.x)  # the next, larger margin starts from here
     return RefineResult(
         p=best[0],
         criterion=best[1],
         feasible=best[2],
-        success=bool(res.success),
-        message=str(res.message),
+        success=bool(res.success) if res is not None else False,
+        message=str(res.message) if res is not None else "no margin given",
         n_fun=counts["f"],
         n_grad=counts["g"],
-        wall_time=wall,
+        wall_time=time.perf_counter() - t0,
     )
-
-
-__all__ = ["refine", "RefineResult", "N_PAPER"]

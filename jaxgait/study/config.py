@@ -1,0 +1,180 @@
+"""Study configuration files (TOML), validated before any work starts.
+
+Unknown keys and bad values raise `ConfigError` naming the key and the value; the
+command line turns it into exit code 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A bad study configuration (names the key and the value)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyConfig:
+    """One sweep: problems = knees x coulomb x constraints x speeds (x radii), each with
+    `starts` searches. See sweeps/friction_study.toml for every key with its meaning."""
+
+    name: str = "study"
+    output: str = "results/study"
+    seed: int = 0
+    knees: tuple[str, ...] = ("ck", "rk")
+    r1: float = 0.05
+    r2: float = 0.05
+    radii: tuple[tuple[float, float], ...] = ()  # explicit (r1, r2) pairs; overrides knees
+    coulomb: tuple[bool, ...] = (False, True)
+    constraints: tuple[str, ...] = ("paper", "physical")
+    speeds: tuple[float, ...] = tuple(round(0.2 + 0.1 * i, 10) for i in range(13))
+    starts: int = 4
+    start_spread: float = 0.05
+    n_samples: int = 33
+    max_evals: int = 3000
+    chunk_iters: int = 300
+    xatol: float = 1e-6
+    fatol: float = 1e-6
+    adaptive: bool = True
+    continuation: bool = True
+    refine: bool = True
+    refine_maxiter: int = 60
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+_SECTIONS = {
+    "study": ("name", "output", "seed", "knees", "r1", "r2", "radii", "coulomb", "constraints",
+              "speeds", "starts", "start_spread"),
+    "search": ("n_samples", "max_evals", "chunk_iters", "xatol", "fatol", "adaptive",
+               "continuation", "refine", "refine_maxiter"),
+}  # fmt: skip
+
+
+def _fail(key, value, why):
+    raise ConfigError(f"{key} = {value!r}: {why}")
+
+
+def _num(key, value, lo=None, hi=None, integer=False, strict_lo=False):
+    ok_type = isinstance(value, int) if integer else isinstance(value, int | float)
+    if isinstance(value, bool) or not ok_type:
+        _fail(key, value, "must be an integer" if integer else "must be a number")
+    if not math.isfinite(value):
+        _fail(key, value, "must be finite")
+    if lo is not None and (value <= lo if strict_lo else value < lo):
+        _fail(key, value, f"must be {'>' if strict_lo else '>='} {lo}")
+    if hi is not None and value > hi:
+        _fail(key, value, f"must be <= {hi}")
+    return value
+
+
+def _speeds(value):
+    key = "study.speeds"
+    if isinstance(value, dict):
+        extra = set(value) - {"start", "stop", "step"}
+        if extra or len(value) != 3:
+            _fail(key, value, "a table needs exactly start, stop, step")
+        a = _num(f"{key}.start", value["start"], 0, strict_lo=True)
+        b = _num(f"{key}.stop", value["stop"], a)
+        h = _num(f"{key}.step", value["step"], 0, strict_lo=True)
+        n = int(math.floor((b - a) / h + 1e-9)) + 1
+        value = [round(a + i * h, 10) for i in range(n)]
+    if not isinstance(value, list) or not value:
+        _fail(key, value, "must be a non-empty list of speeds or {start, stop, step}")
+    for v in value:
+        _num(key, v, 0, 5.0, strict_lo=True)
+    if len(set(value)) != len(value):
+        _fail(key, value, "speeds must be distinct")
+    return tuple(sorted(float(v) for v in value))
+
+
+def _choices(key, value, allowed, kind=str):
+    if not isinstance(value, list) or not value:
+        _fail(key, value, f"must be a non-empty list drawn from {list(allowed)}")
+    for v in value:
+        if type(v) is not kind or v not in allowed:
+            _fail(key, v, f"must be one of {list(allowed)}")
+    if len(set(value)) != len(value):
+        _fail(key, value, "entries must be distinct")
+    return tuple(value)
+
+
+def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
+    """Validate a parsed TOML document and build a StudyConfig."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a TOML table")
+    for section in data:
+        if section not in _SECTIONS:
+            _fail(section, data[section], f"unknown section; expected {list(_SECTIONS)}")
+    kw: dict[str, Any] = {}
+    for section, keys in _SECTIONS.items():
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            _fail(section, table, "must be a table")
+        for key, value in table.items():
+            if key not in keys:
+                _fail(f"{section}.{key}", value, f"unknown key; expected one of {list(keys)}")
+            kw[key] = value
+    out: dict[str, Any] = {}
+    for key, value in kw.items():
+        full = f"{'search' if key in _SECTIONS['search'] else 'study'}.{key}"
+        if key in ("name", "output"):
+            if not isinstance(value, str) or not value.strip():
+                _fail(full, value, "must be a non-empty string")
+            out[key] = value
+        elif key == "seed":
+            out[key] = _num(full, value, 0, integer=True)
+        elif key == "knees":
+            out[key] = _choices(full, value, ("ck", "rk"))
+        elif key in ("r1", "r2"):
+            out[key] = float(_num(full, value, 0.0, 0.3))
+        elif key == "radii":
+            if not isinstance(value, list) or not all(
+                isinstance(x, list) and len(x) == 2 for x in value
+            ):
+                _fail(full, value, "must be a list of [r1, r2] pairs")
+            out[key] = tuple((float(_num(full, a, 0, 0.3)), float(_num(full, b, 0, 0.3)))
+                             for a, b in value)  # fmt: skip
+        elif key == "coulomb":
+            out[key] = _choices(full, value, (False, True), kind=bool)
+        elif key == "constraints":
+            out[key] = _choices(full, value, ("paper", "physical"))
+        elif key == "speeds":
+            out[key] = _speeds(value)
+        elif key in ("starts", "max_evals", "chunk_iters", "refine_maxiter"):
+            lo = 0 if key == "refine_maxiter" else 1
+            out[key] = _num(full, value, lo, 10**7, integer=True)
+        elif key == "n_samples":
+            _num(full, value, 5, 10**4, integer=True)
+            if value % 2 == 0:
+                _fail(full, value, "must be odd (composite Gauss-Lobatto nodes)")
+            out[key] = value
+        elif key in ("xatol", "fatol"):
+            out[key] = float(_num(full, value, 0.0))
+        elif key == "start_spread":
+            out[key] = float(_num(full, value, 0.0, 1.0))
+        elif key in ("adaptive", "continuation", "refine"):
+            if not isinstance(value, bool):
+                _fail(full, value, "must be true or false")
+            out[key] = value
+    return StudyConfig(**out)
+
+
+def load_config(path: str | Path, overrides: dict[str, Any] | None = None) -> StudyConfig:
+    """Read and validate a study TOML file; `overrides` ({section: {key: value}}) apply on top."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    for section, table in (overrides or {}).items():
+        data.setdefault(section, {}).update(table)
+    return parse_config(data, str(path))
