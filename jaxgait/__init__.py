@@ -57,3 +57,4 @@ from ._refine import RefineResult as RefineResult
 from ._refine import refine as refine
 from ._initial import initial_params as initial_params
 from ._nelder_mead import initial_simplex as initial_simplex
+from ._criterion import evaluate_many as evaluate_many

@@ -12,6 +12,7 @@ judged again on a uniform grid 8x denser.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import equinox as eqx
@@ -53,6 +54,13 @@ IMPACT_CONSTRAINTS = (
     "impact_cop_toe",  # (Lp - lp) Iz - My
 )
 N_PAPER = 7
+# Units in which a constraint's margin is counted (N, m, m, rad, rad, m, m, m, m, N, N)
+# and the impact's (N s, N s, N s, N m s, N m s): 1 = 100 N, 1 cm of ZMP, 0.1 rad of
+# knee, 2 mm of foot height, 20 N of friction margin, 1 N s, 5 cm N s.
+SSP_SCALE = np.array([100.0, 0.01, 0.01, 0.1, 0.1, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0])
+IMPACT_SCALE = np.array([1.0, 1.0, 1.0, 0.05, 0.05])
+# foot heights and clearances are identically 0 at both ends of the step
+END_ZERO = np.array([False] * 5 + [True] * 4 + [False] * 2)
 
 
 class Constraints(eqx.Module):
@@ -61,20 +69,25 @@ class Constraints(eqx.Module):
     `physical` = 1 adds swing-foot clearance (envelope `clearance` (4 s (1-s))^2, m), no
     slip with friction coefficient `mu`, and a possible impact; 0 is the study's "paper"
     set. The extra traces are always computed; `physical` switches their penalties and
-    their part in `feasible`.
+    their part in `feasible`. `margin` (default 0) tightens the constraints *inside the
+    penalty only* by margin x SSP_SCALE / IMPACT_SCALE: an exterior penalty's minimiser
+    sits slightly outside its constraints, and a search on C_E with a small margin ends
+    inside them, where the dense feasibility check (always at margin 0) passes.
     """
 
     physical: Float[Array, "*batch"]
     clearance: Float[Array, "*batch"]
     mu: Float[Array, "*batch"]
+    margin: Float[Array, "*batch"]
 
-    def __init__(self, physical, clearance=0.02, mu=0.8):
+    def __init__(self, physical, clearance=0.02, mu=0.8, margin=0.0):
         self.physical = jnp.asarray(physical, dtype=float)
         self.clearance = jnp.asarray(clearance, dtype=float)
         self.mu = jnp.asarray(mu, dtype=float)
+        self.margin = jnp.asarray(margin, dtype=float)
 
     def __check_init__(self):
-        for n in ("physical", "clearance", "mu"):
+        for n in ("physical", "clearance", "mu", "margin"):
             v = getattr(self, n)
             if isinstance(v, jax.core.Tracer):
                 continue
@@ -92,13 +105,16 @@ class Constraints(eqx.Module):
         return jnp.concatenate([jnp.ones(N_PAPER, bool), jnp.broadcast_to(on, (4,))])
 
 
-def constraint_set(name="physical", clearance: float = 0.02, mu: float = 0.8) -> Constraints:
+def constraint_set(
+    name="physical", clearance: float = 0.02, mu: float = 0.8, margin: float = 0.0
+) -> Constraints:
     """"paper" (the study's Psi1..Psi7) or "physical" (the default: + 7b's conditions)."""
     if isinstance(name, Constraints):
         return name
     if name not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {name!r}")
-    return Constraints(physical=float(name == "physical"), clearance=clearance, mu=mu)
+    return Constraints(physical=float(name == "physical"), clearance=clearance, mu=mu,
+                       margin=margin)  # fmt: skip
 
 
 class Evaluation(NamedTuple):
@@ -210,11 +226,17 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
 
     # penalties (MODEL.md 7): SSP integral, impact conditions, out of reach, T too small
     active = cons.active
-    ssp_pen = T * jnp.sum(w * jnp.sum(jnp.where(active, _penalty(psi), 0.0), axis=-1)) / L
+    n = psi.shape[0]
+    ends = np.zeros((n, 11), bool)
+    ends[0], ends[-1] = END_ZERO, END_ZERO
+    shift = jnp.where(jnp.asarray(ends), 0.0, cons.margin * jnp.asarray(SSP_SCALE))
+    pen = jnp.where(active, _penalty(psi - shift), 0.0)
+    ssp_pen = T * jnp.sum(w * jnp.sum(pen, axis=-1)) / L
     Ix, Iz, My = step.impulse
     lp, Lp = robot.heel_to_ankle, robot.foot_length
     imp_psi = jnp.stack([Iz, cons.mu * Iz - Ix, cons.mu * Iz + Ix, My + lp * Iz, (Lp - lp) * Iz - My])
-    imp_pen = cons.physical * jnp.sum(_penalty(imp_psi)) * T / L
+    imp_shift = cons.margin * jnp.asarray(IMPACT_SCALE)
+    imp_pen = cons.physical * jnp.sum(_penalty(imp_psi - imp_shift)) * T / L
     err = jnp.minimum(step.out_of_reach, 1e6)
     err_pen = jnp.where(err > 0, K_PENALTY * (1.0 + err), 0.0)
     t_pen = jnp.where(T_raw < T_MIN, K_PENALTY * (1.0 + jnp.minimum(T_MIN - T_raw, 1e6)), 0.0)
@@ -323,3 +345,50 @@ def evaluate(
 def penalized(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints="physical"):
     """C_E alone (no dense resampling): the objective a search minimises."""
     return evaluate(robot, actuators, p, speed, n_samples, constraints, dense=False).penalized
+
+
+def evaluate_many(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints="physical",
+                  *, dense: bool = True, joule_on_motor: bool = False, electrical: bool = False):
+    """`evaluate` over broadcast batches, NumPy style, in one jitted call.
+
+    The leading (batch) shapes of robot (its leaves' shape), actuators (leaves' shape
+    minus the trailing 6), p (minus the trailing 16), speed and constraints broadcast
+    together; every output field gets that batch shape in front. For example robots
+    stacked as (2, 1, 1), actuators as (1, 2, 1), p as (13, 16) and speeds (13,) give
+    results of shape (2, 2, 13). The same is available through nested `jax.vmap`.
+    """
+    cons = constraint_set(constraints) if isinstance(constraints, str) else constraints
+    if not isinstance(robot, Robot) or not isinstance(actuators, Actuators):
+        raise ValueError("evaluate_many needs a jaxgait.Robot and a jaxgait.Actuators")
+    p = jnp.asarray(p, dtype=float)
+    speed = jnp.asarray(speed, dtype=float)
+    if p.ndim == 0 or p.shape[-1] != N_PARAMS:
+        raise ValueError(f"p must have shape (..., {N_PARAMS}), got {p.shape}")
+    _check_inputs(robot, actuators, p, speed, n_samples)
+    shapes = [jnp.shape(robot.r1), jnp.shape(actuators.joule)[:-1], p.shape[:-1], speed.shape,
+              jnp.shape(cons.physical)]  # fmt: skip
+    try:
+        batch = np.broadcast_shapes(*shapes)
+    except ValueError as e:
+        raise ValueError(
+            f"batch shapes do not broadcast: robot {shapes[0]}, actuators {shapes[1]}, "
+            f"p {shapes[2]}, speed {shapes[3]}, constraints {shapes[4]}"
+        ) from e
+    size = int(np.prod(batch)) if batch else 1
+
+    def flat(x, tail=()):
+        return jnp.broadcast_to(x, batch + tail).reshape((size,) + tail)
+
+    r = jax.tree.map(flat, robot)
+    a = jax.tree.map(lambda x: flat(x, (6,)), actuators)
+    c = jax.tree.map(flat, cons)
+    out = _evaluate_many_jit(r, a, c, flat(p, (N_PARAMS,)), flat(speed), int(n_samples), dense,
+                             joule_on_motor, electrical)  # fmt: skip
+    return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
+
+
+@functools.partial(jax.jit, static_argnums=(5, 6, 7, 8))
+def _evaluate_many_jit(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical):
+    fn = lambda r, a, c, p, v: _evaluate(r, a, c, p, v, n_samples, dense, joule_on_motor,
+                                         electrical)  # fmt: skip
+    return jax.vmap(fn)(r, a, c, p, v)

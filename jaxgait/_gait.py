@@ -172,10 +172,9 @@ def _tv_cubic_half(c):
     ok2 = real & (jnp.abs(qq) > 1e-300)
     r1 = jnp.where(ok1, qq / jnp.where(ok1, qa, 1.0), 0.0)
     r2 = jnp.where(ok2, qc / jnp.where(ok2, qq, 1.0), 0.0)
-    pts = jnp.sort(
-        jnp.stack([jnp.zeros_like(r1), jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5), 0.5 + 0 * r1]),
-        axis=0,
-    )
+    # the clipped roots lie in [0, 1/2]: sorting the four points is one min and one max
+    c1, c2 = jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5)
+    pts = jnp.stack([jnp.zeros_like(r1), jnp.minimum(c1, c2), jnp.maximum(c1, c2), 0.5 + 0 * r1])
     vals = c[..., 0] + pts * (c[..., 1] + pts * (c[..., 2] + pts * c[..., 3]))
     return jnp.sum(jnp.abs(jnp.diff(vals, axis=0)), axis=0)
 

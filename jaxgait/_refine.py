@@ -17,13 +17,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._criterion import DEFAULT_SAMPLES, N_PAPER, _evaluate_jit, constraint_set
-
-# constraint units (N, m, m, rad, rad, m, m, m, m, N, N) and the impact's (N s, N m s)
-SSP_SCALE = np.array([100.0, 0.01, 0.01, 0.1, 0.1, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0])
-IMPACT_SCALE = np.array([1.0, 1.0, 1.0, 0.05, 0.05])
-# feet heights and clearances are identically 0 at both ends: not imposed there
-_END_ZERO = np.array([False] * 5 + [True] * 4 + [False] * 2)
+from ._criterion import (
+    DEFAULT_SAMPLES,
+    IMPACT_SCALE,
+    N_PAPER,
+    SSP_SCALE,
+    _evaluate_jit,
+    constraint_set,
+)
+from ._criterion import END_ZERO as _END_ZERO
 
 # Parameter bounds that keep a search among walking gaits [m, m, rad, rad, rad/s^2.., s].
 LOWER = np.array([-0.6, 0.45, -0.5] + [-4.0] * 6 + [-8.0] * 6 + [0.15])

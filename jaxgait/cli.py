@@ -121,8 +121,16 @@ def _show(args) -> int:
     return 0
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    import signal
+
+    # SIGTERM like Ctrl-C: stop at once; checkpoints are atomic, so the run resumes.
+    signal.signal(signal.SIGTERM, _terminate)
     if args.cmd in ("study", "optimize"):
         from .study.run import enable_compilation_cache
 

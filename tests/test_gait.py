@@ -257,3 +257,20 @@ def test_no_recompilation():
     n = jg._criterion._evaluate_jit._cache_size()
     jg.evaluate(CK, OFF, ps[1], 0.7)
     assert jg._criterion._evaluate_jit._cache_size() == n
+
+
+def test_evaluate_many_broadcasts_like_nested_vmap():
+    robots = jax.tree.map(lambda x: x[:, None, None], jg.stack([CK, RK]))
+    acts = jax.tree.map(lambda x: x[None, :, None], jg.stack([OFF, ON]))
+    speeds = jnp.array([0.4, 0.9, 1.3])
+    ps = jax.vmap(lambda v: jg.initial_params(CK, v))(speeds)
+    out = jg.evaluate_many(robots, acts, ps, speeds)
+    assert out.criterion.shape == (2, 2, 3) and out.q.shape[:3] == (2, 2, 3)
+    for i, r in enumerate((CK, RK)):
+        for j, a in enumerate((OFF, ON)):
+            for k in range(3):
+                ev = jg.evaluate(r, a, ps[k], speeds[k])
+                np.testing.assert_allclose(out.criterion[i, j, k], ev.criterion, rtol=1e-12)
+                assert bool(out.feasible[i, j, k]) == bool(ev.feasible)
+    with pytest.raises(ValueError, match="broadcast"):
+        jg.evaluate_many(jg.stack([CK, RK]), ON, ps, speeds)

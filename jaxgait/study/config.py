@@ -40,6 +40,7 @@ class StudyConfig:
     xatol: float = 1e-6
     fatol: float = 1e-6
     adaptive: bool = True
+    margin: float = 0.05
     continuation: bool = True
     refine: bool = True
     refine_maxiter: int = 60
@@ -53,7 +54,7 @@ _SECTIONS = {
     "study": ("name", "output", "seed", "knees", "r1", "r2", "radii", "coulomb", "constraints",
               "speeds", "starts", "start_spread"),
     "search": ("n_samples", "max_evals", "chunk_iters", "xatol", "fatol", "adaptive",
-               "continuation", "refine", "refine_maxiter"),
+               "margin", "continuation", "refine", "refine_maxiter"),
 }  # fmt: skip
 
 
@@ -157,6 +158,8 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
             out[key] = value
         elif key in ("xatol", "fatol"):
             out[key] = float(_num(full, value, 0.0))
+        elif key == "margin":
+            out[key] = float(_num(full, value, 0.0, 10.0))
         elif key == "start_spread":
             out[key] = float(_num(full, value, 0.0, 1.0))
         elif key in ("adaptive", "continuation", "refine"):

@@ -73,11 +73,12 @@ def _robot(pr: Problem) -> jg.Robot:
     return jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
 
 
-def problem_batch(problems: list[Problem]):
-    """Stacked Robot, Actuators, Constraints pytrees and speeds, one entry per problem."""
+def problem_batch(problems: list[Problem], margin: float = 0.0):
+    """Stacked Robot, Actuators, Constraints pytrees and speeds, one entry per problem.
+    `margin` tightens the constraints inside the search's penalty (jg.Constraints)."""
     robots = jg.stack([_robot(p) for p in problems])
     acts = jg.stack([jg.hydroid_actuators(p.coulomb) for p in problems])
-    cons = jg.stack([jg.constraint_set(p.constraints) for p in problems])
+    cons = jg.stack([jg.constraint_set(p.constraints, margin=margin) for p in problems])
     speeds = jnp.asarray([p.speed for p in problems])
     return robots, acts, cons, speeds
 
@@ -346,7 +347,7 @@ def run_study(cfg: StudyConfig, output: str | Path | None = None, fresh: bool = 
 
     problems = build_problems(cfg)
     P, S = len(problems), cfg.starts
-    robots, acts, cons, speeds = problem_batch(problems)
+    robots, acts, cons, speeds = problem_batch(problems, cfg.margin)
     rep = np.repeat(np.arange(P), S)
     args = (_take(robots, rep), _take(acts, rep), _take(cons, rep), speeds[rep])
     total_units = 1.0 + (1.0 if cfg.continuation else 0.0) + (1.0 if cfg.refine else 0.0)

@@ -1,0 +1,138 @@
+"""The study layer: config validation, the CLI, and a run killed mid-way that resumes."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from jaxgait.cli import main
+from jaxgait.study.config import ConfigError, load_config, parse_config
+from jaxgait.study.run import build_problems
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = """
+[study]
+name = "tiny"
+seed = 3
+knees = ["ck", "rk"]
+coulomb = [true]
+constraints = ["physical"]
+speeds = [0.6, 1.0]
+starts = 2
+
+[search]
+n_samples = 9
+max_evals = 120
+chunk_iters = 15
+refine = false
+"""
+
+
+def test_default_config_has_the_104_problems():
+    cfg = load_config(ROOT / "sweeps" / "friction_study.toml")
+    problems = build_problems(cfg)
+    assert len(problems) == 104
+    assert {p.knee for p in problems} == {"ck", "rk"}
+    assert {p.constraints for p in problems} == {"paper", "physical"}
+    assert sorted({p.speed for p in problems}) == pytest.approx([0.2 + 0.1 * i for i in range(13)])
+    rk = [p for p in problems if p.knee == "rk"]
+    assert all(p.r1 == 0.05 and p.r2 == 0.05 for p in rk)
+    load_config(ROOT / "sweeps" / "quick.toml")
+    load_config(ROOT / "sweeps" / "radius_study.toml")
+
+
+@pytest.mark.parametrize(
+    "doc, key",
+    [
+        ({"study": {"speedz": [1.0]}}, "study.speedz"),
+        ({"studdy": {}}, "studdy"),
+        ({"study": {"speeds": [-1.0]}}, "study.speeds"),
+        ({"study": {"speeds": {"start": 0.2, "stop": 1.4}}}, "study.speeds"),
+        ({"study": {"knees": ["xk"]}}, "study.knees"),
+        ({"study": {"coulomb": ["on"]}}, "study.coulomb"),
+        ({"study": {"constraints": ["strict"]}}, "study.constraints"),
+        ({"study": {"starts": 0}}, "study.starts"),
+        ({"study": {"seed": -1}}, "study.seed"),
+        ({"study": {"r1": 0.5}}, "study.r1"),
+        ({"study": {"r1": float("nan")}}, "study.r1"),
+        ({"search": {"n_samples": 32}}, "search.n_samples"),
+        ({"search": {"max_evals": 1.5}}, "search.max_evals"),
+        ({"search": {"xatol": -1.0}}, "search.xatol"),
+        ({"search": {"refine": "yes"}}, "search.refine"),
+    ],
+)
+def test_bad_config_names_key_and_value(doc, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        parse_config(doc)
+
+
+def test_cli_bad_config_exits_2_before_any_work(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[study]\nspeeds = [0.5, "fast"]\n')
+    assert main(["study", str(bad), "--output", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "study.speeds" in err and "fast" in err
+    assert not (tmp_path / "out").exists()
+    assert main(["study", str(tmp_path / "missing.toml")]) == 2
+    assert main(["show", str(tmp_path / "nothing")]) == 2
+
+
+def _run(config, out, env, kill_after=None):
+    cmd = [sys.executable, "-m", "jaxgait.cli", "study", str(config), "--output", str(out)]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    if kill_after is None:
+        output, _ = proc.communicate(timeout=600)
+        assert proc.returncode == 0, output.decode()[-3000:]
+        return None
+    # wait for the first chunks' checkpoint, then kill the process without warning
+    ckpt = out / "checkpoint.npz"
+    t0 = time.time()
+    while time.time() - t0 < 600:
+        if ckpt.exists() and ckpt.stat().st_mtime > t0 and kill_after(ckpt):
+            break
+        if proc.poll() is not None:
+            pytest.fail("the run finished before it could be killed")
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    return proc.returncode
+
+
+def _records(out):
+    data = json.loads((out / "gaits.json").read_text())
+    return data["records"]
+
+
+def test_killed_run_resumes_to_the_same_results(tmp_path):
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY)
+    env = dict(os.environ, JAXGAIT_CACHE=str(tmp_path / "xla"), PYTHONPATH=str(ROOT))
+    full = tmp_path / "full"
+    _run(config, full, env)
+    killed = tmp_path / "killed"
+
+    def mid_way(ckpt):
+        import numpy as np
+
+        with np.load(ckpt) as z:
+            meta = json.loads(str(z["__meta__"]))
+        return meta.get("nelder-mead_chunk", 0) >= 2
+
+    rc = _run(config, killed, env, kill_after=mid_way)
+    assert rc == -signal.SIGKILL
+    assert not (killed / "gaits.json").exists()
+    _run(config, killed, env)  # resumes from the checkpoint
+    a, b = _records(full), _records(killed)
+    assert len(a) == len(b) == 4
+    for ra, rb in zip(a, b, strict=True):
+        for k in ("knee", "speed", "p", "criterion", "feasible", "source", "n_evals"):
+            assert ra[k] == rb[k], k
+    assert all(r["feasible"] for r in a)
+    # no temporary files are left behind
+    assert not [p for p in killed.iterdir() if ".tmp" in p.name]
