@@ -30,7 +30,7 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix jaxgait tests benchmarks
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_dynamics.py
+	$(BIN)/python benchmarks/run_all.py
 
 friction-study: $(STAMP)
 	$(BIN)/jaxgait study $(STUDY_CONFIG)

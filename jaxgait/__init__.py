@@ -58,3 +58,5 @@ from ._refine import refine as refine
 from ._initial import initial_params as initial_params
 from ._nelder_mead import initial_simplex as initial_simplex
 from ._criterion import evaluate_many as evaluate_many
+from ._sharding import batch_mesh as batch_mesh
+from ._sharding import shard_batch as shard_batch

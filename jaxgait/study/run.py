@@ -232,10 +232,12 @@ def nm_phase(name, ckpt, x0, args, cfg, progress, offset, n_problems, per_proble
     chunk = ckpt.meta[pre + "chunk"]
     while chunk < n_chunks and not ckpt.arrays[pre + "done"].all():
         start = ckpt.arrays.get(pre + "simplex", ckpt.arrays[pre + "x0"])
+        # the batch axis is sharded over all local devices (a no-op with one)
+        start_d, args_d = jg.shard_batch((jnp.asarray(start), args))
         res = jg.nelder_mead(
             f,
-            jnp.asarray(start),
-            *args,
+            start_d,
+            *args_d,
             adaptive=cfg.adaptive,
             xatol=cfg.xatol,
             fatol=cfg.fatol,
@@ -291,8 +293,15 @@ def _dense_fn(n_samples):
     return _DENSE[n_samples]
 
 
-def _neighbour_starts(problems, best_x):
-    """For each problem, the best gaits of the problems at the neighbouring speeds."""
+K_POOL = 6
+
+
+def pool_indices(problems: list[Problem]) -> np.ndarray:
+    """(P, K_POOL) indices of the problems whose best gaits are candidates for each one:
+    itself, the neighbouring speeds (same knee, friction, set), the other friction
+    setting (the constraints do not depend on the actuators), and for the "paper" set
+    the "physical" problems (their gaits satisfy the paper set too). Padded with itself.
+    """
     index = {(p.key(), p.speed): i for i, p in enumerate(problems)}
     speeds_of: dict = {}
     for p in problems:
@@ -301,26 +310,24 @@ def _neighbour_starts(problems, best_x):
     for i, p in enumerate(problems):
         sp = sorted(speeds_of[p.key()])
         j = sp.index(p.speed)
-        nb = [sp[j - 1] if j > 0 else p.speed, sp[j + 1] if j + 1 < len(sp) else p.speed]
-        out.append([best_x[index[(p.key(), s)]] if s != p.speed else best_x[i] for s in nb])
-    return np.asarray(out)  # (P, 2, 16)
+        cand = [i]
+        for s in (sp[j - 1] if j > 0 else None, sp[j + 1] if j + 1 < len(sp) else None):
+            if s is not None:
+                cand.append(index[(p.key(), s)])
+        sets = ("paper", "physical") if p.constraints == "paper" else ("physical",)
+        for c in (p.coulomb, not p.coulomb):
+            for cs in sets:
+                k = ((p.knee, p.r1, p.r2, c, cs), p.speed)
+                if k in index and index[k] not in cand:
+                    cand.append(index[k])
+        cand = (cand + [i] * K_POOL)[:K_POOL]
+        out.append(cand)
+    return np.asarray(out)
 
 
-def _choose(cands_x, cands, problems):
-    """Per problem, the feasible candidate with the lowest criterion (or the lowest C_E)."""
-    n_cand = len(cands)
-    crit = np.stack([c["criterion"] for c in cands], axis=1)
-    pen = np.stack([c["penalized"] for c in cands], axis=1)
-    feas = np.stack([c["feasible"] for c in cands], axis=1)
-    score = np.where(feas, crit, np.inf)
-    pick = np.where(feas.any(axis=1), score.argmin(axis=1), pen.argmin(axis=1))
-    rows = np.arange(len(problems))
-    x = np.stack(cands_x, axis=1)[rows, pick]
-    chosen = {k: np.stack([c[k] for c in cands], axis=1)[rows, pick] for k in cands[0]}
-    return x, chosen, pick, n_cand
-
-
-SOURCES = ("start", "nelder-mead", "continuation")
+def _rank(ev):
+    """Sort key per candidate: feasible ones by criterion first, then the rest by C_E."""
+    return np.where(ev["feasible"], ev["criterion"], 1e200 + np.minimum(ev["penalized"], 1e250))
 
 
 def run_study(cfg: StudyConfig, output: str | Path | None = None, fresh: bool = False,
@@ -375,23 +382,36 @@ def run_study(cfg: StudyConfig, output: str | Path | None = None, fresh: bool = 
     evals = e1.reshape(P, S).sum(axis=1)
     best1 = x1[np.arange(P), np.nanargmin(np.where(np.isfinite(f1), f1, np.inf), axis=1)]
 
-    cands_x = [x_start[:, 0], best1]
+    pool = pool_indices(problems)  # (P, K)
+    K = pool.shape[1]
+    size = P * max(S, K + 2)
+    flat_pr = [problems[i] for i in np.repeat(np.arange(P), K)]
+    sources = np.array(["start", "nelder-mead", "continuation", "cross"])
     if cfg.continuation:
-        # S searches per problem (the same batch shape as phase 1: no recompilation),
-        # cycling through the best gaits of the neighbouring speeds and the problem's own
-        nb = _neighbour_starts(problems, best1)  # (P, 2, 16)
-        pool = np.concatenate([nb, best1[:, None]], axis=1)  # (P, 3, 16)
-        x2_start = pool[:, np.arange(S) % 3]
+        # S searches per problem (the batch shape of phase 1: no recompilation) from the
+        # best candidates of its pool, judged with the problem's own settings
+        ev = _dense_eval(flat_pr, best1[pool].reshape(P * K, 16), cfg, size)
+        order = np.argsort(_rank(ev).reshape(P, K), axis=1, kind="stable")
+        x2_start = best1[pool[np.arange(P)[:, None], order[:, np.arange(S) % K]]]
         x2, f2, e2 = nm_phase("continuation", ckpt, x2_start.reshape(P * S, 16), args, cfg,
                               bar, 1.0, P, S)  # fmt: skip
         f2 = f2.reshape(P, S)
         x2 = x2.reshape(P, S, 16)
         evals = evals + e2.reshape(P, S).sum(axis=1)
-        cands_x.append(x2[np.arange(P), np.argmin(np.where(np.isfinite(f2), f2, np.inf), axis=1)])
-    size = P * (S + 3)
-    cands = [_dense_eval(problems, cx, cfg, size) for cx in cands_x]
-    x_best, chosen, pick, _ = _choose(cands_x, cands, problems)
-    sources = [SOURCES[i] for i in pick]
+        best2 = x2[np.arange(P), np.argmin(np.where(np.isfinite(f2), f2, np.inf), axis=1)]
+    else:
+        best2 = best1
+    # final candidates: the start, the two phases' bests, and the pool's phase-2 bests
+    cands_x = np.concatenate([x_start[:, :1], best1[:, None], best2[:, None], best2[pool[:, 1:]]],
+                             axis=1)  # (P, K + 2, 16)  # fmt: skip
+    n_c = cands_x.shape[1]
+    ev = _dense_eval([problems[i] for i in np.repeat(np.arange(P), n_c)],
+                     cands_x.reshape(P * n_c, 16), cfg, size)  # fmt: skip
+    pick = np.argmin(_rank(ev).reshape(P, n_c), axis=1)
+    rows = np.arange(P)
+    x_best = cands_x[rows, pick]
+    chosen = {k: v.reshape(P, n_c)[rows, pick] for k, v in ev.items()}
+    sources = list(sources[np.minimum(pick, 3)])
 
     # spread of the starts' final criteria (phase 1), feasible ones only
     spread_eval = _dense_eval([problems[i] for i in rep], x1.reshape(P * S, 16), cfg, size)

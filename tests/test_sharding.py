@@ -1,0 +1,46 @@
+"""Sharding the batch over devices gives the same results as one device."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SCRIPT = r"""
+import json, sys
+import jax, jax.numpy as jnp, numpy as np
+import jaxgait as jg
+from jaxgait._criterion import _evaluate
+B = 8
+r = jg.stack([jg.hydroid("ck"), jg.hydroid("rk")] * 4)
+a = jg.stack([jg.hydroid_actuators(True), jg.hydroid_actuators(False)] * 4)
+c = jg.stack([jg.constraint_set("physical"), jg.constraint_set("paper")] * 4)
+v = jnp.linspace(0.5, 1.2, B)
+x0 = jax.vmap(lambda s: jg.initial_params(None, s))(v)
+f = lambda x, r, a, c, s: _evaluate(r, a, c, x, s, 9, False, False, False).penalized
+x0d, args = jg.shard_batch((x0, (r, a, c, v)))
+res = jg.nelder_mead(f, x0d, *args, max_iters=40)
+ev = jg.evaluate_many(*jg.shard_batch((r, a)), x0d, args[3], 9)
+json.dump({"devices": len(jax.devices()), "shards": len(res.x.sharding.device_set),
+           "x": np.asarray(res.x).tolist(), "f": np.asarray(res.f).tolist(),
+           "n_evals": np.asarray(res.n_evals).tolist(),
+           "criterion": np.asarray(ev.criterion).tolist()}, sys.stdout)
+"""
+
+
+def _run(n_devices, tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={n_devices}"
+    out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
+                         text=True, timeout=600, cwd=tmp_path)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout)
+
+
+def test_two_devices_give_identical_results(tmp_path):
+    one, two = _run(1, tmp_path), _run(2, tmp_path)
+    assert one["devices"] == 1 and two["devices"] == 2 and two["shards"] == 2
+    for key in ("x", "f", "n_evals", "criterion"):
+        assert one[key] == two[key], key
