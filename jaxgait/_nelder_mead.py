@@ -259,7 +259,6 @@ def _step(eval_1, eval_b, c: _Coeffs, state: _NMState, lim: _Limits) -> _NMState
     return eqx.tree_at(lambda s: s.done, new, _terminate(new, lim))
 
 
-@eqx.filter_jit
 def initial_simplex(x0: Float[Array, "B n"]) -> Float[Array, "B n+1 n"]:
     """scipy's initial simplex: x0 plus, per coordinate k, x0 with x_k scaled by 1.05 (or
     set to 0.00025 where x_k == 0). Passing it as x0 gives the same search as passing the
@@ -271,6 +270,7 @@ def initial_simplex(x0: Float[Array, "B n"]) -> Float[Array, "B n+1 n"]:
     return jnp.concatenate([x0[:, None], jnp.where(eye, bumped, x0[:, None])], axis=1)
 
 
+@eqx.filter_jit
 def _solve(f, x0, args, lim: _Limits, in_axes: tuple, adaptive: bool, history: int):
     n = x0.shape[-1]
     simplex = initial_simplex(x0) if x0.ndim == 2 else x0

@@ -58,13 +58,14 @@ def _parser() -> argparse.ArgumentParser:
 
 def _study(args) -> int:
     from .study.config import ConfigError, load_config
-    from .study.run import run_study
+    from .study.run import enable_compilation_cache, run_study
 
     try:
         cfg = load_config(args.config)
     except ConfigError as e:
         print(f"jaxgait: bad configuration: {e}", file=sys.stderr)
         return 2
+    enable_compilation_cache()
     try:
         res = run_study(cfg, output=args.output, fresh=args.fresh, progress=not args.quiet)
     except KeyboardInterrupt:
@@ -79,7 +80,7 @@ def _study(args) -> int:
 
 def _optimize(args) -> int:
     from .study.config import ConfigError, parse_config
-    from .study.run import run_study
+    from .study.run import enable_compilation_cache, run_study
 
     if args.starts < 1:
         print(f"jaxgait: --starts must be >= 1, got {args.starts}", file=sys.stderr)
@@ -98,6 +99,7 @@ def _optimize(args) -> int:
     except ConfigError as e:
         print(f"jaxgait: bad argument: {e}", file=sys.stderr)
         return 2
+    enable_compilation_cache()
     res = run_study(cfg, output=out, fresh=True, progress=True)
     r = res["records"][0]
     print(f"{args.knee.upper()} at {args.speed:g} m/s, Coulomb {'on' if args.coulomb else 'off'}, "
@@ -131,10 +133,6 @@ def main(argv=None) -> int:
 
     # SIGTERM like Ctrl-C: stop at once; checkpoints are atomic, so the run resumes.
     signal.signal(signal.SIGTERM, _terminate)
-    if args.cmd in ("study", "optimize"):
-        from .study.run import enable_compilation_cache
-
-        enable_compilation_cache()
     return {"study": _study, "optimize": _optimize, "show": _show}[args.cmd](args)
 
 

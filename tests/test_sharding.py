@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 SCRIPT = r"""
@@ -42,5 +44,7 @@ def _run(n_devices, tmp_path):
 def test_two_devices_give_identical_results(tmp_path):
     one, two = _run(1, tmp_path), _run(2, tmp_path)
     assert one["devices"] == 1 and two["devices"] == 2 and two["shards"] == 2
-    for key in ("x", "f", "n_evals", "criterion"):
+    # the searches are bit-identical; a sharded evaluation may round its last bit apart
+    for key in ("x", "f", "n_evals"):
         assert one[key] == two[key], key
+    np.testing.assert_allclose(one["criterion"], two["criterion"], rtol=1e-13, atol=0)

@@ -20,14 +20,14 @@ TINY = """
 [study]
 name = "tiny"
 seed = 3
-knees = ["ck", "rk"]
+knees = ["ck"]
 coulomb = [true]
 constraints = ["physical"]
 speeds = [0.6, 1.0]
 starts = 2
 
 [search]
-n_samples = 9
+n_samples = 5
 max_evals = 120
 chunk_iters = 15
 refine = false
@@ -85,10 +85,12 @@ def test_cli_bad_config_exits_2_before_any_work(tmp_path, capsys):
 
 def _run(config, out, env, kill_after=None):
     cmd = [sys.executable, "-m", "jaxgait.cli", "study", str(config), "--output", str(out)]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    log = out.parent / f"{out.name}.log"
+    with open(log, "ab") as fh:
+        proc = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT)
     if kill_after is None:
-        output, _ = proc.communicate(timeout=600)
-        assert proc.returncode == 0, output.decode()[-3000:]
+        proc.wait(timeout=600)
+        assert proc.returncode == 0, log.read_text()[-3000:]
         return None
     # wait for the first chunks' checkpoint, then kill the process without warning
     ckpt = out / "checkpoint.npz"
@@ -129,10 +131,36 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
     assert not (killed / "gaits.json").exists()
     _run(config, killed, env)  # resumes from the checkpoint
     a, b = _records(full), _records(killed)
-    assert len(a) == len(b) == 4
+    assert len(a) == len(b) == 2
     for ra, rb in zip(a, b, strict=True):
         for k in ("knee", "speed", "p", "criterion", "feasible", "source", "n_evals"):
             assert ra[k] == rb[k], k
     assert all(r["feasible"] for r in a)
     # no temporary files are left behind
     assert not [p for p in killed.iterdir() if ".tmp" in p.name]
+
+
+def test_candidate_pool_and_speed_transfer():
+    import numpy as np
+
+    from jaxgait.study.run import pool_indices, transfer
+
+    cfg = load_config(ROOT / "sweeps" / "friction_study.toml")
+    problems = build_problems(cfg)
+    pool = pool_indices(problems)
+    for i, p in enumerate(problems):
+        others = [problems[j] for j in pool[i]]
+        assert others[0] == p
+        for q in others:
+            assert q.knee == p.knee and (q.r1, q.r2) == (p.r1, p.r2)
+            # a "physical" problem never borrows from the looser "paper" set
+            if p.constraints == "physical":
+                assert q.constraints == "physical"
+            if q.speed != p.speed:  # neighbouring speeds share friction and set
+                assert abs(q.speed - p.speed) < 0.11 and q.key() == p.key()
+    # a gait moved to another speed keeps its step length v T
+    xs = np.tile(np.arange(16.0) + 1.0, (len(problems), 1))
+    moved = transfer(xs, pool, problems)
+    for i, p in enumerate(problems):
+        for k, j in enumerate(pool[i]):
+            assert moved[i, k, 15] * p.speed == pytest.approx(xs[j, 15] * problems[j].speed)

@@ -325,6 +325,16 @@ def pool_indices(problems: list[Problem]) -> np.ndarray:
     return np.asarray(out)
 
 
+def transfer(xs, pool, problems):
+    """Candidate gaits of the pool, moved to each problem's speed: a gait found at speed
+    v' keeps its step length at v when its period becomes T v' / v (the same path in
+    normalised time, walked faster): (P, K, 16)."""
+    v = np.array([p.speed for p in problems])
+    out = np.array(xs)[pool]
+    out[..., 15] *= v[pool] / v[:, None]
+    return out
+
+
 def _rank(ev):
     """Sort key per candidate: feasible ones by criterion first, then the rest by C_E."""
     return np.where(ev["feasible"], ev["criterion"], 1e200 + np.minimum(ev["penalized"], 1e250))
@@ -390,9 +400,10 @@ def run_study(cfg: StudyConfig, output: str | Path | None = None, fresh: bool = 
     if cfg.continuation:
         # S searches per problem (the batch shape of phase 1: no recompilation) from the
         # best candidates of its pool, judged with the problem's own settings
-        ev = _dense_eval(flat_pr, best1[pool].reshape(P * K, 16), cfg, size)
+        moved = transfer(best1, pool, problems)  # (P, K, 16)
+        ev = _dense_eval(flat_pr, moved.reshape(P * K, 16), cfg, size)
         order = np.argsort(_rank(ev).reshape(P, K), axis=1, kind="stable")
-        x2_start = best1[pool[np.arange(P)[:, None], order[:, np.arange(S) % K]]]
+        x2_start = moved[np.arange(P)[:, None], order[:, np.arange(S) % K]]
         x2, f2, e2 = nm_phase("continuation", ckpt, x2_start.reshape(P * S, 16), args, cfg,
                               bar, 1.0, P, S)  # fmt: skip
         f2 = f2.reshape(P, S)
@@ -402,8 +413,8 @@ def run_study(cfg: StudyConfig, output: str | Path | None = None, fresh: bool = 
     else:
         best2 = best1
     # final candidates: the start, the two phases' bests, and the pool's phase-2 bests
-    cands_x = np.concatenate([x_start[:, :1], best1[:, None], best2[:, None], best2[pool[:, 1:]]],
-                             axis=1)  # (P, K + 2, 16)  # fmt: skip
+    cands_x = np.concatenate([x_start[:, :1], best1[:, None], best2[:, None],
+                              transfer(best2, pool, problems)[:, 1:]], axis=1)  # fmt: skip
     n_c = cands_x.shape[1]
     ev = _dense_eval([problems[i] for i in np.repeat(np.arange(P), n_c)],
                      cands_x.reshape(P * n_c, 16), cfg, size)  # fmt: skip
