@@ -22,8 +22,8 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 lint: $(STAMP)
-	$(BIN)/ruff check jaxgait tests benchmarks
-	$(BIN)/ruff format --check jaxgait tests benchmarks
+	$(BIN)/ruff check jaxgait tests benchmarks sweeps
+	$(BIN)/ruff format --check jaxgait tests benchmarks sweeps
 
 format: $(STAMP)
 	$(BIN)/ruff format jaxgait tests benchmarks

@@ -76,8 +76,10 @@ def main():
             f"{knee:4} {n:8d} {fast_rate:12.4g} {slow_rate:12.4g} {np_rate:12.4g} "
             f"{fast_rate / np_rate:9.1f} {fast_rate / slow_rate:11.1f}"
         )
-    print("(numpy: a per-state Python loop over 2,000 states; autodiff-L: the test oracle, "
-          "jit+vmap, dense 9x9 solve; not run at 100,000)")
+    print(
+        "(numpy: a per-state Python loop over 2,000 states; autodiff-L: the test oracle, "
+        "jit+vmap, dense 9x9 solve; not run at 100,000)"
+    )
 
 
 if __name__ == "__main__":

@@ -76,7 +76,8 @@ def main():
             for name, crit, feas, fev, gev, wall in (
                 ("NM alone", nm_c, nm_f, nm_evals, 0.0, t_nm),
                 ("NM + refine", np.array([r.criterion for r in rr_nm]),
-                 np.array([r.feasible for r in rr_nm]), nm_evals + np.mean([r.n_fun for r in rr_nm]),
+                 np.array([r.feasible for r in rr_nm]),
+                 nm_evals + np.mean([r.n_fun for r in rr_nm]),
                  np.mean([r.n_grad for r in rr_nm]), t_nm + t_rnm),
                 ("refine alone", np.array([r.criterion for r in rr_0]),
                  np.array([r.feasible for r in rr_0]), np.mean([r.n_fun for r in rr_0]),
@@ -88,13 +89,17 @@ def main():
                                  g_evals=float(gev), wall=wall, compile=t_compile))  # fmt: skip
                 print(rows[-1], flush=True)
     print()
-    print("| knee | Coulomb | method | best feasible C [J/m] | feasible / starts | "
-          "f evals / start | grad evals / start | wall [s] |")
+    print(
+        "| knee | Coulomb | method | best feasible C [J/m] | feasible / starts | "
+        "f evals / start | grad evals / start | wall [s] |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['knee'].upper()} | {'on' if r['coulomb'] else 'off'} | {r['method']} | "
-              f"{r['best']:.1f} | {r['feasible']}/{args.starts} | {r['f_evals']:.0f} | "
-              f"{r['g_evals']:.0f} | {r['wall']:.1f} |")
+        print(
+            f"| {r['knee'].upper()} | {'on' if r['coulomb'] else 'off'} | {r['method']} | "
+            f"{r['best']:.1f} | {r['feasible']}/{args.starts} | {r['f_evals']:.0f} | "
+            f"{r['g_evals']:.0f} | {r['wall']:.1f} |"
+        )
     out = Path(__file__).parent / "results" / "compare_refine.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(rows, indent=1))

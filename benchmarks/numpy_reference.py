@@ -30,11 +30,28 @@ class NumpyRobot:
         rs = self.r1 + self.r2
         self.w1 = self.r1 / rs if rs > 0 else 0.5
         self.w2 = 1.0 - self.w1
-        self.m = np.array([self.foot_mass, self.tibia_mass, self.thigh_mass, self.thigh_mass,
-                           self.tibia_mass, self.foot_mass, self.trunk_mass])
-        self.inertia = np.array([self.foot_inertia, self.tibia_inertia, self.thigh_inertia,
-                                 self.thigh_inertia, self.tibia_inertia, self.foot_inertia,
-                                 self.trunk_inertia])
+        self.m = np.array(
+            [
+                self.foot_mass,
+                self.tibia_mass,
+                self.thigh_mass,
+                self.thigh_mass,
+                self.tibia_mass,
+                self.foot_mass,
+                self.trunk_mass,
+            ]
+        )
+        self.inertia = np.array(
+            [
+                self.foot_inertia,
+                self.tibia_inertia,
+                self.thigh_inertia,
+                self.thigh_inertia,
+                self.tibia_inertia,
+                self.foot_inertia,
+                self.trunk_inertia,
+            ]
+        )
 
 
 def _terms(r):

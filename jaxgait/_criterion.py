@@ -108,7 +108,7 @@ class Constraints(eqx.Module):
 def constraint_set(
     name="physical", clearance: float = 0.02, mu: float = 0.8, margin: float = 0.0
 ) -> Constraints:
-    """"paper" (the study's Psi1..Psi7) or "physical" (the default: + 7b's conditions)."""
+    """ "paper" (the study's Psi1..Psi7) or "physical" (the default: + 7b's conditions)."""
     if isinstance(name, Constraints):
         return name
     if name not in ("paper", "physical"):
@@ -234,7 +234,9 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     ssp_pen = T * jnp.sum(w * jnp.sum(pen, axis=-1)) / L
     Ix, Iz, My = step.impulse
     lp, Lp = robot.heel_to_ankle, robot.foot_length
-    imp_psi = jnp.stack([Iz, cons.mu * Iz - Ix, cons.mu * Iz + Ix, My + lp * Iz, (Lp - lp) * Iz - My])
+    imp_psi = jnp.stack(
+        [Iz, cons.mu * Iz - Ix, cons.mu * Iz + Ix, My + lp * Iz, (Lp - lp) * Iz - My]
+    )
     imp_shift = cons.margin * jnp.asarray(IMPACT_SCALE)
     imp_pen = cons.physical * jnp.sum(_penalty(imp_psi - imp_shift)) * T / L
     err = jnp.minimum(step.out_of_reach, 1e6)
@@ -347,8 +349,18 @@ def penalized(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints
     return evaluate(robot, actuators, p, speed, n_samples, constraints, dense=False).penalized
 
 
-def evaluate_many(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints="physical",
-                  *, dense: bool = True, joule_on_motor: bool = False, electrical: bool = False):
+def evaluate_many(
+    robot,
+    actuators,
+    p,
+    speed,
+    n_samples=DEFAULT_SAMPLES,
+    constraints="physical",
+    *,
+    dense: bool = True,
+    joule_on_motor: bool = False,
+    electrical: bool = False,
+):
     """`evaluate` over broadcast batches, NumPy style, in one jitted call.
 
     The leading (batch) shapes of robot (its leaves' shape), actuators (leaves' shape

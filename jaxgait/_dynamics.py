@@ -86,7 +86,15 @@ def _vec(name: str, x, n: int) -> Array:
 def _masses(robot: Robot):
     r = robot
     m = jnp.stack(
-        [r.foot_mass, r.tibia_mass, r.thigh_mass, r.thigh_mass, r.tibia_mass, r.foot_mass, r.trunk_mass]
+        [
+            r.foot_mass,
+            r.tibia_mass,
+            r.thigh_mass,
+            r.thigh_mass,
+            r.tibia_mass,
+            r.foot_mass,
+            r.trunk_mass,
+        ]
     )
     i = jnp.stack(
         [

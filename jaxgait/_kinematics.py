@@ -213,7 +213,9 @@ def point_jacobian(table, G, q, names=POINTS) -> Float[Array, "P 2 7"]:
     rows = []
     for n in names:
         jx, jz = _jacobian_rows(table[n], trig, G)
-        rows.append(jnp.stack([jnp.stack([z if e is None else z + e for e in r]) for r in (jx, jz)]))
+        rows.append(
+            jnp.stack([jnp.stack([z if e is None else z + e for e in r]) for r in (jx, jz)])
+        )
     return jnp.stack(rows)
 
 

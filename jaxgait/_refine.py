@@ -20,7 +20,6 @@ import numpy as np
 from ._criterion import (
     DEFAULT_SAMPLES,
     IMPACT_SCALE,
-    N_PAPER,
     SSP_SCALE,
     _evaluate_jit,
     constraint_set,

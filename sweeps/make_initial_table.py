@@ -65,8 +65,14 @@ def solve(p0, v):
     candidates = []
     for margin in (0.5, 1.0, 2.0):
         fg = lambda x, m=margin: tuple(np.asarray(y, float) for y in stage1(jnp.asarray(x), v, m))
-        r1 = minimize(fg, np.clip(p0, lo, hi), jac=True, method="L-BFGS-B", bounds=bounds,
-                      options={"maxiter": 3000})
+        r1 = minimize(
+            fg,
+            np.clip(p0, lo, hi),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options={"maxiter": 3000},
+        )
         r2 = refine(ROBOTS[0], ACT, r1.x, v, "physical", N, margins=(0.3,), maxiter=300)
         for cand in (r2.p, r1.x):
             if feasible_everywhere(cand, v):

@@ -67,7 +67,15 @@ def body_frames(r, X):
 
 def masses(r):
     m = jnp.stack(
-        [r.foot_mass, r.tibia_mass, r.thigh_mass, r.thigh_mass, r.tibia_mass, r.foot_mass, r.trunk_mass]
+        [
+            r.foot_mass,
+            r.tibia_mass,
+            r.thigh_mass,
+            r.thigh_mass,
+            r.tibia_mass,
+            r.foot_mass,
+            r.trunk_mass,
+        ]
     )
     i = jnp.stack(
         [

@@ -100,7 +100,9 @@ def rel_err(a, b):
 
 def central_fd(f, x, h):
     e = jnp.eye(x.size)
-    return jnp.stack([(f(x + h[i] * e[i]) - f(x - h[i] * e[i])) / (2 * h[i]) for i in range(x.size)])
+    return jnp.stack(
+        [(f(x + h[i] * e[i]) - f(x - h[i] * e[i])) / (2 * h[i]) for i in range(x.size)]
+    )
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])

@@ -340,8 +340,13 @@ def _rank(ev):
     return np.where(ev["feasible"], ev["criterion"], 1e200 + np.minimum(ev["penalized"], 1e250))
 
 
-def run_study(cfg: StudyConfig, output: str | Path | None = None, fresh: bool = False,
-              progress: bool = True, stop_after_chunks: int | None = None) -> dict:
+def run_study(
+    cfg: StudyConfig,
+    output: str | Path | None = None,
+    fresh: bool = False,
+    progress: bool = True,
+    stop_after_chunks: int | None = None,
+) -> dict:
     """Run (or resume) a study and write its results. Returns {"records", "run_info"}.
 
     `stop_after_chunks` (testing aid) stops after that many checkpointed chunks in this
