@@ -152,12 +152,12 @@ def test_candidate_pool_and_speed_transfer():
         others = [problems[j] for j in pool[i]]
         assert others[0] == p
         for q in others:
-            assert q.knee == p.knee and (q.r1, q.r2) == (p.r1, p.r2)
             # a "physical" problem never borrows from the looser "paper" set
             if p.constraints == "physical":
                 assert q.constraints == "physical"
-            if q.speed != p.speed:  # neighbouring speeds share friction and set
+            if q.speed != p.speed:  # neighbouring speeds share legs, friction and set
                 assert abs(q.speed - p.speed) < 0.11 and q.key() == p.key()
+        assert {q.knee for q in others} == {"ck", "rk"}  # the other knee is a candidate
     # a gait moved to another speed keeps its step length v T
     xs = np.tile(np.arange(16.0) + 1.0, (len(problems), 1))
     moved = transfer(xs, pool, problems)

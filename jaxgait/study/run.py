@@ -293,19 +293,18 @@ def _dense_fn(n_samples):
     return _DENSE[n_samples]
 
 
-K_POOL = 6
-
-
 def pool_indices(problems: list[Problem]) -> np.ndarray:
-    """(P, K_POOL) indices of the problems whose best gaits are candidates for each one:
-    itself, the neighbouring speeds (same knee, friction, set), the other friction
-    setting (the constraints do not depend on the actuators), and for the "paper" set
-    the "physical" problems (their gaits satisfy the paper set too). Padded with itself.
+    """(P, K) indices of the problems whose best gaits are candidates for each one:
+    itself, the neighbouring speeds (same legs, friction, set), the other friction
+    setting (the constraints do not depend on the actuators), for the "paper" set the
+    "physical" problems (their gaits satisfy the paper set too), and the other knees or
+    radii at the same speed (the dense check decides). Padded with itself.
     """
     index = {(p.key(), p.speed): i for i, p in enumerate(problems)}
     speeds_of: dict = {}
     for p in problems:
         speeds_of.setdefault(p.key(), []).append(p.speed)
+    legs = sorted({(p.knee, p.r1, p.r2) for p in problems})
     out = []
     for i, p in enumerate(problems):
         sp = sorted(speeds_of[p.key()])
@@ -315,14 +314,15 @@ def pool_indices(problems: list[Problem]) -> np.ndarray:
             if s is not None:
                 cand.append(index[(p.key(), s)])
         sets = ("paper", "physical") if p.constraints == "paper" else ("physical",)
-        for c in (p.coulomb, not p.coulomb):
-            for cs in sets:
-                k = ((p.knee, p.r1, p.r2, c, cs), p.speed)
-                if k in index and index[k] not in cand:
-                    cand.append(index[k])
-        cand = (cand + [i] * K_POOL)[:K_POOL]
+        for leg in [(p.knee, p.r1, p.r2)] + [g for g in legs if g != (p.knee, p.r1, p.r2)]:
+            for c in (p.coulomb, not p.coulomb):
+                for cs in sets:
+                    k = ((*leg, c, cs), p.speed)
+                    if k in index and index[k] not in cand:
+                        cand.append(index[k])
         out.append(cand)
-    return np.asarray(out)
+    K = max(len(c) for c in out)
+    return np.asarray([(c + [c[0]] * K)[:K] for c in out])
 
 
 def transfer(xs, pool, problems):
