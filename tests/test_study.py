@@ -136,7 +136,7 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
         for k in ("knee", "speed", "p", "criterion", "feasible", "source", "n_evals"):
             assert ra[k] == rb[k], k
     assert all(r["feasible"] for r in a)
-    # no temporary files are left behind
+    # no temporary files are left behind (the resumed run removes the killed one's)
     assert not [p for p in killed.iterdir() if ".tmp" in p.name]
 
 

@@ -357,6 +357,10 @@ def run_study(
     out = Path(output or cfg.output)
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / "checkpoint.npz"
+    # temporary files of a process killed while writing (SIGKILL leaves them behind);
+    # the files they were to replace are intact, as every write is an os.replace
+    for stale in list(out.glob(".*.tmp-*")) + list(out.glob(".tmp-*")):
+        stale.unlink(missing_ok=True)
     if fresh and ckpt_path.exists():
         ckpt_path.unlink()
     ckpt = Checkpoint(ckpt_path, fingerprint(cfg))
