@@ -178,7 +178,7 @@ def test_constraint_sets_mix_in_one_batch():
 
 
 def test_paper_set_ignores_clearance():
-    """A gait that scrapes the swing foot only just above the ground is paper-feasible."""
+    """The paper set drops the physical terms: same criterion, a penalty never larger."""
     p = p_at(CK, 1.0)
     ev = jg.evaluate(CK, ON, p, 1.0, constraints="physical")
     ev_paper = jg.evaluate(CK, ON, p, 1.0, constraints="paper")

@@ -345,13 +345,8 @@ def run_study(
     output: str | Path | None = None,
     fresh: bool = False,
     progress: bool = True,
-    stop_after_chunks: int | None = None,
 ) -> dict:
-    """Run (or resume) a study and write its results. Returns {"records", "run_info"}.
-
-    `stop_after_chunks` (testing aid) stops after that many checkpointed chunks in this
-    call, as if the process had been killed there.
-    """
+    """Run (or resume) a study and write its results. Returns {"records", "run_info"}."""
     from .report import write_results
 
     out = Path(output or cfg.output)
@@ -381,17 +376,13 @@ def run_study(
     if resumed:
         print(f"resuming from {ckpt_path}", file=sys.stderr)
 
-    saved = [0]
-    original_save = ckpt.save
+    save = ckpt.save
 
-    def counting_save():
+    def save_with_elapsed():  # the wall time so far travels with the checkpoint
         ckpt.meta["elapsed"] = elapsed0 + time.perf_counter() - t_start
-        original_save()
-        saved[0] += 1
-        if stop_after_chunks is not None and saved[0] >= stop_after_chunks:
-            raise KeyboardInterrupt("stopped after the requested number of chunks")
+        save()
 
-    ckpt.save = counting_save
+    ckpt.save = save_with_elapsed
 
     x_start = start_points(problems, cfg)  # (P, S, 16)
     x1, f1, e1 = nm_phase("nelder-mead", ckpt, x_start.reshape(P * S, 16), args, cfg, bar,
