@@ -4,13 +4,26 @@ Importing jaxgait turns on JAX's float64 mode (`jax_enable_x64`), as the study's
 numerics need it. To stay in float32, set the environment variable
 ``JAXGAIT_X64=0`` before the import (or call
 ``jax.config.update("jax_enable_x64", False)`` after it).
+
+It also asks XLA's CPU compiler for 512-bit vectors (``--xla_cpu_prefer_vector_width=512``
+appended to ``XLA_FLAGS``; the criterion's loops run ~2-3x faster on CPUs with AVX-512
+and nothing changes on others, benchmarks/NOTES.md). XLA reads the flags when its CPU
+backend starts, so this holds when jaxgait is imported before any JAX computation has
+run; ``JAXGAIT_XLA_FLAGS=0`` leaves ``XLA_FLAGS`` alone, and a width the user set
+there is kept.
 """
 
 import os as _os
 
-import jax as _jax
+_FALSE = ("0", "false", "False", "no")
+if _os.environ.get("JAXGAIT_XLA_FLAGS", "1") not in _FALSE:
+    _flags = _os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_prefer_vector_width" not in _flags:
+        _os.environ["XLA_FLAGS"] = (_flags + " --xla_cpu_prefer_vector_width=512").strip()
 
-if _os.environ.get("JAXGAIT_X64", "1") not in ("0", "false", "False", "no"):
+import jax as _jax  # noqa: E402
+
+if _os.environ.get("JAXGAIT_X64", "1") not in _FALSE:
     _jax.config.update("jax_enable_x64", True)
 
 from ._dynamics import Impact as Impact

@@ -25,6 +25,7 @@ from ._dynamics import SSPWrench, _safe_div, joint_matrix, ssp_point
 from ._gait import (
     N_PARAMS,
     build_step,
+    coulomb_total_variation,
     joint_total_variation,
     lobatto_nodes,
     sample,
@@ -453,8 +454,7 @@ def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, elec
     step, T_raw, p_finite = _prepare(robot, p, speed)
     T, L = step.period, step.step_length
     integral = _sample_sum(step.a, step.b, 1.0 / T, robot, act, cons, n_samples, joule_on_motor)
-    S7 = joint_matrix()[:, :7]
-    coulomb = jnp.sum(act.coulomb * joint_total_variation(step, S7)) / L
+    coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
     C = T * integral / L + coulomb + (step.impact_loss / L if electrical else 0.0)
     _, gait_pen, _ = _gait_penalties(robot, cons, step, T_raw)
     return _finish(C, gait_pen, p_finite)

@@ -31,6 +31,7 @@ from ._kinematics import (
     psi_matrix,
     relative_kinematics,
 )
+from ._fusion import materialize
 from ._robot import Robot, check_single
 
 # theta = S X (MODEL.md 1): [q1-q0, q2-q1, q6-q2, q6-q3, q3-q4, q4-q5]
@@ -170,31 +171,6 @@ def _mass_entries(robot, table, G, trig):
     return D
 
 
-def _cholesky(M):
-    """Lower Cholesky factor of a symmetric positive definite matrix (nested lists)."""
-    n = len(M)
-    L = [[None] * n for _ in range(n)]
-    for j in range(n):
-        d = M[j][j] - sum((L[j][k] ** 2 for k in range(j)), 0.0)
-        L[j][j] = jnp.sqrt(jnp.maximum(d, 1e-300))
-        inv = 1.0 / L[j][j]
-        for i in range(j + 1, n):
-            L[i][j] = (M[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), 0.0)) * inv
-    return L
-
-
-def _cho_solve(L, b):
-    """Solve (L L^T) x = b (lists of scalars)."""
-    n = len(L)
-    y = [None] * n
-    for i in range(n):
-        y[i] = (b[i] - sum((L[i][k] * y[k] for k in range(i)), 0.0)) / L[i][i]
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), 0.0)) / L[i][i]
-    return x
-
-
 @jax.jit
 def mass_matrix(robot: Robot, X) -> Float[Array, "9 9"]:
     """D(X) = sum_b m_b J_b^T J_b + I_b e_b e_b^T of the free robot (symmetric, > 0)."""
@@ -329,7 +305,8 @@ def impact(robot: Robot, q, dq) -> Impact:
     q, dq (7,): the SSP state just before landing (support foot at rest, O0 at the
     origin). NOTE: perfectly inelastic, no slip, the old support foot leaves with no
     impulse: D (dX+ - dX-) = A^T I, A dX+ = 0, A = d[x, z of O5, q5]/dX (3 x 9), solved
-    by a Cholesky factorisation of D and the 3 x 3 system of the impulse.
+    in the 6 angles left free (a 6 x 6 L D L^T solve; the 12 x 12 KKT form gives the
+    derivatives).
     """
     check_single(robot)
     q, dq = _vec("q", q, 7), _vec("dq", dq, 7)
@@ -350,34 +327,101 @@ def _landing_system(robot, q, dq):
     return _mass_entries(robot, table, G, trig), A, dXm
 
 
+_FREE = (0, 1, 2, 3, 4, 6)  # the angles left free once the landing foot 5 is at rest
+
+
+def _ldl_solve(M, b):
+    """Solve M x = b for a symmetric positive definite M (nested lists of scalars) by
+    L D L^T with one reciprocal per pivot (no square roots)."""
+    n = len(M)
+    L = [[None] * n for _ in range(n)]
+    d, inv = [None] * n, [None] * n
+    for j in range(n):
+        d[j] = M[j][j] - sum((L[j][k] * L[j][k] * d[k] for k in range(j)), 0.0)
+        inv[j] = 1.0 / jnp.maximum(d[j], 1e-300)
+        for i in range(j + 1, n):
+            L[i][j] = (M[i][j] - sum((L[i][k] * L[j][k] * d[k] for k in range(j)), 0.0)) * inv[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), 0.0)
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] * inv[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), 0.0)
+    return x
+
+
+def _row(r):
+    return [0.0 if e is None else e for e in r]
+
+
 @jax.custom_jvp
 def _impact(robot, q, dq):
-    # NOTE: unrolled scalar algebra (elementwise under vmap; a batched LAPACK solve of the
-    # 12 x 12 KKT system took ~3 ms per 1,024 impacts). With D = L L^T and the rows A of
-    # the landing-foot constraint, the impulse solves (A D^-1 A^T) I = -A dX-, then
-    # dX+ = dX- + D^-1 A^T I, and the kinetic energy lost is I . (A D^-1 A^T) I / 2.
-    D, A, dXm = _landing_system(robot, q, dq)
-    L = _cholesky(D)
-    Y = [_cho_solve(L, row) for row in A]  # rows of (D^-1 A^T)^T
-    S = [[sum(A[r][k] * Y[c][k] for k in range(9)) for c in range(3)] for r in range(3)]
-    S = [[0.5 * (S[r][c] + S[c][r]) for c in range(3)] for r in range(3)]
-    rhs = [-sum(A[r][k] * dXm[k] for k in range(9)) for r in range(3)]
-    imp = _cho_solve(_cholesky(S), rhs)
-    dXp = [dXm[k] + sum(Y[r][k] * imp[r] for r in range(3)) for k in range(9)]
+    # NOTE: reduced to the 6 free angles (benchmarks/NOTES.md). After landing, foot 5 is
+    # at rest: dq5+ = 0 and the hip moves with vH+ = -J5 dq+ (J5 = d(O5 - H)/dq), so
+    # dX+ = N nu for the free rates nu. N^T A^T = 0, hence N^T D N nu = N^T D dX-: a 6 x 6
+    # system whose matrix is the mass matrix of the chain pivoting on O5 (CoM Jacobians
+    # relative to O5) and whose right side is the pre-impact momentum about it. The
+    # impulse is read off rows xH, zH and q5 of D (dX+ - dX-) = A^T I (A's columns for
+    # xH, zH are the identity), with no further solve. `_impact_kkt` is the 12 x 12 form.
+    table, G = point_table(robot), psi_matrix(robot)
+    m, inertia = _masses(robot)
+    trig = _trig(_psi(G, q))
+    trig = type(trig)([materialize(x) for x in trig.s], [materialize(x) for x in trig.c])
+    j5 = [_row(r) for r in _jacobian_rows(table["sole5"], trig, G)]
+    j0 = [_row(r) for r in _jacobian_rows(table["sole0"], trig, G)]
+    nq = len(_FREE)
+    rel, v_minus = [], []
+    for name in COMS:
+        jb = [_row(r) for r in _jacobian_rows(table[name], trig, G)]
+        rel.append([[jb[a][k] - j5[a][k] for k in _FREE] for a in range(2)])
+        # pre-impact CoM velocity: the support sole O0 is at rest
+        v_minus.append([sum((jb[a][k] - j0[a][k]) * dq[k] for k in range(7)) for a in range(2)])
+    M = [[None] * nq for _ in range(nq)]
+    for i in range(nq):
+        for j in range(i, nq):
+            e = sum(m[b] * (rel[b][0][i] * rel[b][0][j] + rel[b][1][i] * rel[b][1][j])
+                    for b in range(7))  # fmt: skip
+            if i == j:
+                e = e + inertia[_FREE[i]]  # body k turns with q_k (BODY_ANGLE)
+            M[i][j] = M[j][i] = materialize(e)
+    rhs = [
+        sum(m[b] * (rel[b][0][i] * v_minus[b][0] + rel[b][1][i] * v_minus[b][1]) for b in range(7))
+        + inertia[_FREE[i]] * dq[_FREE[i]]
+        for i in range(nq)
+    ]
+    rhs = [materialize(e) for e in rhs]
+    nu = [materialize(x) for x in _ldl_solve(M, rhs)]
     z = jnp.zeros_like(q[0])
-    dXp[5] = z  # the landing foot's angular velocity, exactly (A's third row)
-    loss = 0.5 * sum(imp[r] * rhs[r] for r in range(3))
+    dq_plus = [z] * 7
+    for i, k in enumerate(_FREE):
+        dq_plus[k] = nu[i]
+    v_plus = [[sum(rel[b][a][i] * nu[i] for i in range(nq)) for a in range(2)] for b in range(7)]
+    ix = sum(m[b] * (v_plus[b][0] - v_minus[b][0]) for b in range(7))
+    iz = sum(m[b] * (v_plus[b][1] - v_minus[b][1]) for b in range(7))
+    # row q5 of D (dX+ - dX-): only foot 5's CoM moves with q5
+    jf5 = [_row(r) for r in _jacobian_rows(table[COMS[5]], trig, G)]
+    row5 = m[5] * (jf5[0][5] * (v_plus[5][0] - v_minus[5][0])
+                   + jf5[1][5] * (v_plus[5][1] - v_minus[5][1])) - inertia[5] * dq[5]  # fmt: skip
+    my = row5 - j5[0][5] * ix - j5[1][5] * iz
+    ke_minus = sum(m[b] * (v_minus[b][0] ** 2 + v_minus[b][1] ** 2) + inertia[b] * dq[b] ** 2
+                   for b in range(7))  # fmt: skip
+    ke_plus = sum(m[b] * (v_plus[b][0] ** 2 + v_plus[b][1] ** 2) for b in range(7)) + sum(
+        inertia[k] * dq_plus[k] ** 2 for k in _FREE
+    )
+    # the hip's velocity after landing: vH+ = -J5 dq+
+    vh = [-sum(j5[a][k] * dq_plus[k] for k in range(7)) for a in range(2)]
     return Impact(
-        dX=jnp.stack([z + e for e in dXp]),
-        impulse=jnp.stack(imp),
-        kinetic_energy_loss=loss,
+        dX=jnp.stack([z + e for e in dq_plus + vh]),
+        impulse=jnp.stack([ix, iz, my]),
+        kinetic_energy_loss=0.5 * (ke_minus - ke_plus),
     )
 
 
 def _impact_kkt(robot, q, dq):
     """The same impact from the 12 x 12 KKT system (jnp.linalg.solve): the derivatives of
-    `_impact` (reverse mode through the unrolled factorisation made XLA emit kernels
-    that recompute it per output: 80x slower than this, benchmarks/NOTES.md)."""
+    `_impact`, and a second implementation for the tests (reverse mode through the
+    unrolled factorisation made XLA emit kernels that recompute it per output: 80x
+    slower than this, benchmarks/NOTES.md)."""
     z = jnp.zeros_like(q[0])
     D, A, dXm = _landing_system(robot, q, dq)
     D = jnp.stack([jnp.stack([z + e for e in row]) for row in D])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -80,11 +81,12 @@ class Step(NamedTuple):
 def start_posture(robot: Robot, hip, step_length):
     """q(0) from the hip position, both feet flat: support sole at x = 0, swing at -L."""
     hp = robot.ankle_height
-    sup = leg_inverse_geometry(robot, hip - jnp.stack([0.0 * hp, hp]))
-    sw = leg_inverse_geometry(robot, hip - jnp.stack([-step_length, hp]))
     z = 0.0 * hp
-    q = jnp.stack([z, sup.tibia, sup.thigh, sw.thigh, sw.tibia, z, z])
-    return q, sup.out_of_reach + sw.out_of_reach, jnp.stack([sup.slack, sw.slack])
+    # both legs in one call (elementwise over the pair: half the kernels under vmap)
+    targets = jnp.stack([hip - jnp.stack([z, hp]), hip - jnp.stack([-step_length, hp])])
+    ik = jax.vmap(lambda t: leg_inverse_geometry(robot, t))(targets)
+    q = jnp.stack([z, ik.tibia[0], ik.thigh[0], ik.thigh[1], ik.tibia[1], z, z])
+    return q, ik.out_of_reach[0] + ik.out_of_reach[1], ik.slack
 
 
 def build_step(robot: Robot, p: Float[Array, "16"], speed) -> Step:
@@ -187,3 +189,37 @@ def _tv_cubic_half(c):
 def joint_total_variation(step: Step, S7: Float[Array, "6 7"]) -> Float[Array, "6"]:
     """Exact total variation of each joint angle theta_j = S7 q over the step [rad]."""
     return _tv_cubic_half(S7 @ step.a) + _tv_cubic_half(S7 @ step.b)
+
+
+def _tv_cubic_half_scalar(c0, c1, c2, c3):
+    """`_tv_cubic_half` for one cubic given as four scalars (no stacking: it fuses)."""
+    qa, qb, qc = 3 * c3, 2 * c2, c1
+    disc = qb**2 - 4 * qa * qc
+    real = disc > 0
+    sq = jnp.sqrt(jnp.where(real, disc, 1.0))
+    qq = -0.5 * (qb + jnp.where(qb >= 0, sq, -sq))
+    ok1 = real & (jnp.abs(qa) > 1e-300)
+    ok2 = real & (jnp.abs(qq) > 1e-300)
+    r1 = jnp.where(ok1, qq / jnp.where(ok1, qa, 1.0), 0.0)
+    r2 = jnp.where(ok2, qc / jnp.where(ok2, qq, 1.0), 0.0)
+    x1, x2 = jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5)
+    pts = (0.0, jnp.minimum(x1, x2), jnp.maximum(x1, x2), 0.5)
+    v = [c0 + x * (c1 + x * (c2 + x * c3)) for x in pts]
+    return jnp.abs(v[1] - v[0]) + jnp.abs(v[2] - v[1]) + jnp.abs(v[3] - v[2])
+
+
+# theta_j = q[PLUS[j]] - q[MINUS[j]] (MODEL.md 1, the rows of joint_matrix())
+_PLUS, _MINUS = (1, 2, 6, 6, 3, 4), (0, 1, 2, 3, 4, 5)
+
+
+def coulomb_total_variation(a, b, coulomb):
+    """sum_j coulomb_j x (total variation of theta_j over the step): the same as
+    `coulomb @ joint_total_variation(step, S7)`, written as scalar arithmetic per joint
+    for the search objective (one output, so that XLA computes it in one kernel)."""
+    total = 0.0
+    for j in range(6):
+        i, k = _PLUS[j], _MINUS[j]
+        tv = _tv_cubic_half_scalar(*(a[i, n] - a[k, n] for n in range(4)))
+        tv = tv + _tv_cubic_half_scalar(*(b[i, n] - b[k, n] for n in range(4)))
+        total = total + coulomb[j] * tv
+    return total

@@ -15,11 +15,13 @@ length and w = 1/2.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._fusion import materialize
 from ._robot import Robot, check_single
 from ._trig import sincos
 
@@ -251,69 +253,87 @@ class LegIK(NamedTuple):
     slack: Array  # signed, smooth: min(d_max - d, d - d_min) [m], > 0 inside the reach
 
 
-def _leg_vector(l1p, l2p, R, w1, w2, phi):
-    """Hip minus ankle, in the tibia frame, for knee angle phi (MODEL.md 2)."""
-    x = -(R * jnp.sin(w2 * phi) + l2p * jnp.sin(phi))
-    z = l1p + R * jnp.cos(w2 * phi) + l2p * jnp.cos(phi)
-    return x, z
+# cos(sqrt y) and sin(sqrt y) / sqrt y as power series in y: entire functions, so the
+# knee angle can be solved for in u = phi^2 without arccos, sqrt or a division by sin
+# (accurate to ~1e-17 on y in [0, pi^2], the whole knee range).
+_N_SERIES = 16
+_COS_SERIES = tuple((-1.0) ** n / math.factorial(2 * n) for n in range(_N_SERIES))
+_SIN_SERIES = tuple((-1.0) ** n / math.factorial(2 * n + 1) for n in range(_N_SERIES))
 
 
-def _sinc(x):
-    """sin(x)/x, smooth and finite at 0."""
-    return jnp.sinc(x / jnp.pi)
+def _cos_sqrt(y):
+    """(cos sqrt(y), sin sqrt(y) / sqrt(y)) for 0 <= y <= pi^2, by Horner."""
+    c, s = _COS_SERIES[-1], _SIN_SERIES[-1]
+    for a, b in zip(_COS_SERIES[-2::-1], _SIN_SERIES[-2::-1], strict=True):
+        c, s = a + y * c, b + y * s
+    return c, s
 
 
-def leg_inverse_geometry(robot: Robot, hip_minus_ankle: Float[Array, "2"], newton_steps=6):
+def _leg_terms(l1p, l2p, R, w1, w2, u):
+    """The leg vector (MODEL.md 2) for a knee angle phi = sqrt(u): (x / phi, z), the
+    squared length |(x, z)|^2 and its derivative d/du (< 0 for 0 <= u < pi^2).
+
+    x = -(R sin(w2 phi) + l2' sin(phi)),  z = l1' + R cos(w2 phi) + l2' cos(phi),
+    |(x, z)|^2 = l1'^2 + R^2 + l2'^2 + 2 l1' R cos(w2 phi) + 2 l1' l2' cos(phi)
+                 + 2 R l2' cos(w1 phi).
+    """
+    c, s = _cos_sqrt(u)
+    c2, s2 = _cos_sqrt(w2 * w2 * u)
+    c1, s1 = _cos_sqrt(w1 * w1 * u)
+    x_over_phi = -(R * w2 * s2 + l2p * s)
+    z = l1p + R * c2 + l2p * c
+    f = l1p**2 + R**2 + l2p**2 + 2 * (l1p * R * c2 + l1p * l2p * c + R * l2p * c1)
+    df = -(l1p * R * w2**2 * s2 + l1p * l2p * s + R * l2p * w1**2 * s1)
+    return x_over_phi, z, f, df
+
+
+def leg_inverse_geometry(robot: Robot, hip_minus_ankle: Float[Array, "2"], newton_steps=5):
     """Tibia and thigh angles placing the hip at `hip_minus_ankle` = (dx, dz) from the ankle.
 
-    Works for CK and RK with any r1, r2, l1, l2. The squared leg length as a function of
-    c = cos(knee) is monotone, linear for CK and nearly so for RK: Newton's method in c,
-    started from the CK closed form, converges in a few steps (exact in one for CK). Out
-    of reach (too far or too close) it returns the closest reachable posture (the leg
-    straight, or folded) and the distance in `out_of_reach`; never NaN.
+    Works for CK and RK with any r1, r2, l1, l2. NOTE: the squared leg length is an even
+    function of the knee angle phi, so it is solved for in u = phi^2, where it is smooth,
+    decreasing and convex on [0, pi^2] (power series, `_leg_terms`): Newton's method,
+    started from the CK closed form (its arcsin from a short series), converges to
+    rounding in 3-4 steps (tests/test_robot_kinematics.py). The
+    arithmetic is multiplications and additions (no arccos, no sin/cos), which XLA fuses
+    into one kernel with the rest of the step (benchmarks/NOTES.md). Out of reach (too far
+    or too close) it returns the closest reachable posture (the leg straight, or folded)
+    and the distance in `out_of_reach`; never NaN.
     """
     check_single(robot)
     dx, dz = hip_minus_ankle[0], hip_minus_ankle[1]
     l1, l2 = robot.tibia_length, robot.thigh_length
     l1p, l2p, R = l1 - robot.r1, l2 - robot.r2, robot.r1 + robot.r2
     w1, w2 = knee_weights(robot)
+    u_max = jnp.pi**2
 
     d2 = dx**2 + dz**2
     d_ok = d2 > 0
     d = jnp.where(d_ok, jnp.sqrt(jnp.where(d_ok, d2, 1.0)), 0.0)
-    fx, fz = _leg_vector(l1p, l2p, R, w1, w2, jnp.pi)
+    _, _, f_pi, _ = _leg_terms(l1p, l2p, R, w1, w2, u_max)
     d_max = l1p + R + l2p
-    d_min = jnp.sqrt(fx**2 + fz**2)
+    d_min = jnp.sqrt(jnp.maximum(f_pi, 0.0))
     out = jnp.maximum(d - d_max, 0.0) + jnp.maximum(d_min - d, 0.0)
-    dc = jnp.clip(d, d_min, d_max)
+    dc2 = jnp.clip(d, d_min, d_max) ** 2
 
-    def safe_arccos(c):
-        # NOTE: arccos has infinite slope at c = +-1 (straight or folded knee); clipping
-        # keeps gradients finite there, at a knee-angle error below 2e-7 rad.
-        return jnp.arccos(jnp.clip(c, -1.0 + 1e-14, 1.0 - 1e-14))
-
-    def f_and_df(c):
-        phi = safe_arccos(c)
-        x, z = _leg_vector(l1p, l2p, R, w1, w2, phi)
-        s = _sinc(phi)
-        safe_s = jnp.where(s > 1e-6, s, 1e-6)
-        # d/dc cos(w phi) = w^2 sinc(w phi) / sinc(phi)
-        df = 2 * (
-            l1p * l2p
-            + l1p * R * w2**2 * _sinc(w2 * phi) / safe_s
-            + R * l2p * w1**2 * _sinc(w1 * phi) / safe_s
-        )
-        return x**2 + z**2 - dc**2, df
-
-    c = jnp.clip((dc**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
+    # seed: CK's knee phi = 2 arcsin(t), t^2 = (1 - cos phi) / 2, from the series
+    # arcsin(t)^2 = t^2 + t^4/3 + 8 t^6/45 + ... for t^2 <= 1/2, and otherwise
+    # phi = pi - 2 arcsin(x), x = sqrt(1 - t^2), arcsin(x) = x + x^3/6 + 3 x^5/40 + ...
+    t2 = jnp.clip(((l1 + l2) ** 2 - dc2) / (4 * l1 * l2), 0.0, 1.0)
+    u_small = 4 * t2 * (1 + t2 * (1 / 3 + t2 * (8 / 45 + t2 * (4 / 35 + t2 * (128 / 1575)))))
+    x2 = 1.0 - t2
+    x = jnp.sqrt(jnp.maximum(x2, 0.0))
+    arcsin_x = x * (1 + x2 * (1 / 6 + x2 * (3 / 40 + x2 * (5 / 112 + x2 * (35 / 1152)))))
+    u = jnp.where(t2 <= 0.5, u_small, (jnp.pi - 2 * arcsin_x) ** 2)
     for _ in range(newton_steps):
-        f, df = f_and_df(c)
-        c = jnp.clip(c - f / df, -1.0, 1.0)
-    phi = safe_arccos(c)
-    x, z = _leg_vector(l1p, l2p, R, w1, w2, phi)
+        _, _, f, df = _leg_terms(l1p, l2p, R, w1, w2, u)
+        u = jnp.clip(u - (f - dc2) / jnp.minimum(df, -1e-12), 0.0, u_max)
+    u = materialize(u)  # computed once: every output below reads it
+    phi = jnp.sqrt(jnp.maximum(u, 1e-28))  # finite derivative at u = 0 (straight)
+    x_over_phi, z, _, _ = _leg_terms(l1p, l2p, R, w1, w2, u)
     # direction of the hip from the ankle, and of the leg vector in the tibia frame
     beta = jnp.arctan2(-jnp.where(d_ok, dx, 0.0), jnp.where(d_ok, dz, 1.0))
-    delta = jnp.arctan2(-x, z)
+    delta = jnp.arctan2(-x_over_phi * phi, z)
     tibia = beta - delta
     slack = jnp.minimum(d_max - d, d - d_min)
     return LegIK(tibia=tibia, thigh=tibia + phi, knee=phi, out_of_reach=out, slack=slack)

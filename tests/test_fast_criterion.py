@@ -85,3 +85,56 @@ def test_penalized_options_equal_evaluate(joule_on_motor, electrical):
         lambda p, v: _evaluate(RK, ON, c, p, v, 33, False, joule_on_motor, electrical).penalized
     )(p, v)
     np.testing.assert_allclose(fast, ref, rtol=1e-11)
+
+
+@pytest.mark.parametrize("robot", [CK, RK, jg.hydroid("rk", r1=0.02, r2=0.09)], ids=["ck", "rk", "rk-asym"])
+def test_reduced_impact_equals_kkt_solve(robot):
+    """The 6 x 6 impact (the value used everywhere) against the 12 x 12 KKT solve, on
+    random landing states: velocities, impulse and energy loss."""
+    from jaxgait._dynamics import _impact, _impact_kkt
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.normal(0.0, 0.4, 7)
+        q[0] = 0.0
+        dq = rng.normal(0.0, 2.0, 7)
+        fast, kkt = _impact(robot, q, dq), _impact_kkt(robot, q, dq)
+        scale = 1.0 + np.max(np.abs(kkt.dX))
+        np.testing.assert_allclose(fast.dX, kkt.dX, atol=1e-12 * scale)
+        np.testing.assert_allclose(fast.impulse, kkt.impulse, atol=1e-11 * scale)
+        np.testing.assert_allclose(fast.kinetic_energy_loss, kkt.kinetic_energy_loss,
+                                   rtol=1e-10, atol=1e-12)  # fmt: skip
+        assert float(fast.dX[5]) == 0.0
+
+
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+def test_coulomb_sum_equals_vectorised_total_variation(knee):
+    """The objective's scalar Coulomb term against `joint_total_variation` (the one
+    `evaluate` reports), on perturbed gaits whose joints change direction."""
+    from jaxgait._gait import coulomb_total_variation, joint_total_variation
+
+    robot = KNEES[knee]
+    S7 = jg.joint_matrix()[:, :7]
+    rng = np.random.default_rng(4)
+    for v in (0.3, 0.6, 1.0):
+        p = np.asarray(jg.initial_params(robot, v)) * (1 + rng.normal(0, 0.2, 16))
+        p[15] = abs(p[15]) + 0.1
+        step = jg.build_step(robot, jnp.asarray(p), v)
+        tv = joint_total_variation(step, S7)
+        assert float(jnp.max(tv)) > 0
+        np.testing.assert_allclose(
+            coulomb_total_variation(step.a, step.b, ON.coulomb), ON.coulomb @ tv, rtol=1e-13
+        )
+
+
+def test_materialize_is_the_identity():
+    """`materialize` changes no bit of its argument (signed zeros, huge, tiny, infinite
+    and NaN values included; subnormals are flushed to zero, as by any XLA CPU
+    arithmetic) and its derivative is 1."""
+    from jaxgait._fusion import materialize
+
+    x = jnp.array([0.0, -0.0, 1.0, -3.5, 1e-300, 1e300, -1e300, np.inf, -np.inf, np.nan])
+    y = np.asarray(jax.jit(materialize)(x))
+    np.testing.assert_array_equal(y.view(np.int64)[:9], np.asarray(x).view(np.int64)[:9])
+    assert np.isnan(y[9])
+    assert float(jax.grad(lambda t: materialize(t) ** 2)(3.0)) == 6.0

@@ -70,7 +70,7 @@ def test_penalized_gradient_wrt_robot_and_actuators():
 @pytest.mark.parametrize("knee", ["rk"])  # CK is the same code with r1 = r2 = 0
 def test_impact_derivatives(knee):
     """The impact's derivative rule (the KKT form) is the derivative of its value (the
-    unrolled Cholesky form): forward and reverse mode against central differences."""
+    reduced 6 x 6 form): forward and reverse mode against central differences."""
     robot = KNEES[knee]
     step = jg.build_step(robot, jg.initial_params(robot, 0.8), 0.8)
     q0, dq0 = np.asarray(step.b[:, 0]), np.asarray(step.dq_end)
