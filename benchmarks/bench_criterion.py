@@ -82,15 +82,16 @@ def aot(jitted, *args):
 def loop_body_cost(robot, act, batch=1024):
     """XLA's count of one iteration of C_E's sample loop (one sample of every gait), per
     gait: the body `_integrand` compiled alone, vmapped over the batch."""
-    from jaxgait._criterion import _integrand
+    from jaxgait._criterion import _coefficient_rows, _integrand
 
     cons = jg.constraint_set("physical")
     coef = jnp.zeros((batch, 7, 4))
-    f = jax.jit(
-        jax.vmap(
-            lambda a, b, t: _integrand(a, b, t, robot, act, cons, 5, jg.DEFAULT_SAMPLES, False)
-        )
-    )
+
+    def one(a, b, t):
+        rows = _coefficient_rows(a)
+        return _integrand(rows, False, t, robot, act, cons, 5, jg.DEFAULT_SAMPLES, False)
+
+    f = jax.jit(jax.vmap(one))
     return cm.cost(f.lower(coef, coef, jnp.ones(batch)).compile(), batch)
 
 

@@ -170,18 +170,6 @@ class Evaluation(NamedTuple):
     viscous: Array
 
 
-def _spline_at(a, b, inv_T, s):
-    """q, dq, ddq (7,) of the step's splines at one normalised time s (a scalar)."""
-    first = s <= 0.5
-    x = jnp.where(first, s, 1.0 - s)
-    c = jnp.where(first, a, b)
-    sg = jnp.where(first, inv_T, -inv_T)
-    q = c[:, 0] + x * (c[:, 1] + x * (c[:, 2] + x * c[:, 3]))
-    dq = sg * (c[:, 1] + x * (2 * c[:, 2] + 3 * x * c[:, 3]))
-    ddq = (2 * c[:, 2] + 6 * x * c[:, 3]) * inv_T**2
-    return q, dq, ddq
-
-
 def _point(robot, cons, table, G, q, dq, ddq, s):
     """SSP constraint traces (a list of 11 scalars), torques (6) and [Fx, Fz, My] at one
     sample. NOTE: the two ZMP traces are two different quotients by Fz, not one x_zmp
@@ -219,7 +207,7 @@ def _traces(robot, cons, table, G, q, dq, ddq, s):
 
 def _joint_rates(dq):
     """dtheta (6 entries of dq's shape minus its last axis): theta = S q (MODEL.md 1)."""
-    d = [dq[..., i] for i in range(7)]
+    d = list(dq) if isinstance(dq, list | tuple) else [dq[..., i] for i in range(7)]
     return [d[1] - d[0], d[2] - d[1], d[6] - d[2], d[6] - d[3], d[3] - d[4], d[4] - d[5]]
 
 
@@ -380,12 +368,26 @@ _STATIC = ("n_samples", "dense", "joule_on_motor", "electrical")
 _evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
 
 
-def _integrand(a, b, inv_T, robot, act, cons, i, n_samples, joule_on_motor):
-    """w_i (Joule + viscous + K x SSP penalties) at sample i of the composite rule."""
+def _coefficient_rows(c):
+    """Rows 1..6 of spline coefficients c (7, 4) as lists of 4 scalars; row 0 (q0, zero
+    in single support) as Python zeros, so that its terms drop out of the traced code."""
+    return [[0.0] * 4] + [[c[j, k] for k in range(4)] for j in range(1, 7)]
+
+
+def _integrand(rows, second, inv_T, robot, act, cons, i, n_samples, joule_on_motor):
+    """w_i (Joule + viscous + K x SSP penalties) at sample i of the composite rule, from
+    the coefficient rows (`_coefficient_rows`) of the half-step it lies in: the first
+    (cubics in s) or the second (`second`: cubics in 1 - s)."""
     s_np, w_np = lobatto_nodes(n_samples)
     s, w = jnp.asarray(s_np)[i], jnp.asarray(w_np)[i]
     table, G = point_table(robot), psi_matrix(robot)
-    q, dq, ddq = _spline_at(a, b, inv_T, s)
+    x, sg = (1.0 - s, -inv_T) if second else (s, inv_T)
+    q, dq, ddq = [0.0] * 7, [0.0] * 7, [0.0] * 7
+    for j in range(1, 7):
+        c = rows[j]
+        q[j] = c[0] + x * (c[1] + x * (c[2] + x * c[3]))
+        dq[j] = sg * (c[1] + x * (2 * c[2] + 3 * x * c[3]))
+        ddq[j] = (2 * c[2] + 6 * x * c[3]) * inv_T**2
     psi, torque, _ = _point(robot, cons, table, G, q, dq, ddq, s)
     joule, viscous = _power_terms(act, torque, dq, joule_on_motor)
     end = (i == 0) | (i == n_samples - 1)
@@ -401,13 +403,24 @@ def _integrand(a, b, inv_T, robot, act, cons, i, n_samples, joule_on_motor):
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(6, 7))
 def _sample_sum(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
-    """sum_i _integrand(i): a loop over the samples; under vmap each iteration is one
-    elementwise kernel over the batch, and nothing is stacked or stored between samples."""
+    """sum_i _integrand(i): two loops over the samples, one per half-step; under vmap
+    each iteration is one elementwise kernel over the batch, and nothing is stacked or
+    stored between samples. NOTE: the coefficients enter the loops as separate arrays
+    (contiguous over the batch: read from the (batch, 7, 4) stack they were strided),
+    and each half reads only its own; with q0's row dropped, 1.7x faster than one loop
+    over both halves (benchmarks/NOTES.md)."""
+    m = (n_samples + 1) // 2  # samples 0..m-1 lie in [0, 1/2]
+    first, second = _coefficient_rows(a), _coefficient_rows(b)
 
-    def body(i, acc):
-        return acc + _integrand(a, b, inv_T, robot, act, cons, i, n_samples, joule_on_motor)
+    def body(rows, half):
+        def f(i, acc):
+            return acc + _integrand(rows, half, inv_T, robot, act, cons, i, n_samples,
+                                    joule_on_motor)  # fmt: skip
 
-    return jax.lax.fori_loop(0, n_samples, body, jnp.zeros_like(inv_T))
+        return f
+
+    acc = jax.lax.fori_loop(0, m, body(first, False), jnp.zeros_like(inv_T))
+    return jax.lax.fori_loop(m, n_samples, body(second, True), acc)
 
 
 def _sample_sum_jvp(n_samples, joule_on_motor, primals, tangents):
