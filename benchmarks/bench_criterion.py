@@ -88,8 +88,8 @@ def loop_body_cost(robot, act, batch=1024):
     coef = jnp.zeros((batch, 7, 4))
 
     def one(a, b, t):
-        rows = _coefficient_rows(a)
-        return _integrand(rows, False, t, robot, act, cons, 5, jg.DEFAULT_SAMPLES, False)
+        rows = _coefficient_rows(a), _coefficient_rows(b)
+        return _integrand(*rows, t, robot, act, cons, 5, jg.DEFAULT_SAMPLES, False)
 
     f = jax.jit(jax.vmap(one))
     return cm.cost(f.lower(coef, coef, jnp.ones(batch)).compile(), batch)

@@ -25,6 +25,7 @@ from ._dynamics import SSPWrench, _safe_div, joint_matrix, ssp_point
 from ._gait import (
     N_PARAMS,
     build_step,
+    coefficient_lists,
     coulomb_total_variation,
     joint_total_variation,
     lobatto_nodes,
@@ -371,20 +372,22 @@ _evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
 def _coefficient_rows(c):
     """Rows 1..6 of spline coefficients c (7, 4) as lists of 4 scalars; row 0 (q0, zero
     in single support) as Python zeros, so that its terms drop out of the traced code."""
-    return [[0.0] * 4] + [[c[j, k] for k in range(4)] for j in range(1, 7)]
+    return [[0.0] * 4] + coefficient_lists(c)[1:]
 
 
-def _integrand(rows, second, inv_T, robot, act, cons, i, n_samples, joule_on_motor):
+def _integrand(first, second, inv_T, robot, act, cons, i, n_samples, joule_on_motor):
     """w_i (Joule + viscous + K x SSP penalties) at sample i of the composite rule, from
-    the coefficient rows (`_coefficient_rows`) of the half-step it lies in: the first
-    (cubics in s) or the second (`second`: cubics in 1 - s)."""
+    the coefficient rows (`_coefficient_rows`) of the two half-steps: `first` (cubics in
+    s, for s <= 1/2) and `second` (cubics in 1 - s)."""
     s_np, w_np = lobatto_nodes(n_samples)
     s, w = jnp.asarray(s_np)[i], jnp.asarray(w_np)[i]
     table, G = point_table(robot), psi_matrix(robot)
-    x, sg = (1.0 - s, -inv_T) if second else (s, inv_T)
+    in_first = s <= 0.5
+    x = jnp.where(in_first, s, 1.0 - s)
+    sg = jnp.where(in_first, inv_T, -inv_T)
     q, dq, ddq = [0.0] * 7, [0.0] * 7, [0.0] * 7
     for j in range(1, 7):
-        c = rows[j]
+        c = [jnp.where(in_first, u, v) for u, v in zip(first[j], second[j], strict=True)]
         q[j] = c[0] + x * (c[1] + x * (c[2] + x * c[3]))
         dq[j] = sg * (c[1] + x * (2 * c[2] + 3 * x * c[3]))
         ddq[j] = (2 * c[2] + 6 * x * c[3]) * inv_T**2
@@ -403,24 +406,19 @@ def _integrand(rows, second, inv_T, robot, act, cons, i, n_samples, joule_on_mot
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(6, 7))
 def _sample_sum(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
-    """sum_i _integrand(i): two loops over the samples, one per half-step; under vmap
-    each iteration is one elementwise kernel over the batch, and nothing is stacked or
-    stored between samples. NOTE: the coefficients enter the loops as separate arrays
-    (contiguous over the batch: read from the (batch, 7, 4) stack they were strided),
-    and each half reads only its own; with q0's row dropped, 1.7x faster than one loop
-    over both halves (benchmarks/NOTES.md)."""
-    m = (n_samples + 1) // 2  # samples 0..m-1 lie in [0, 1/2]
+    """sum_i _integrand(i): a loop over the samples; under vmap each iteration is one
+    elementwise kernel over the batch, and nothing is stacked or stored between samples.
+    NOTE: the spline coefficients enter the loop as 48 separate arrays, contiguous over
+    the batch (sliced from the (batch, 7, 4) stacks inside the loop, every read was
+    strided), and q0's row, zero in single support, is dropped: 1.7x faster
+    (benchmarks/NOTES.md)."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
 
-    def body(rows, half):
-        def f(i, acc):
-            return acc + _integrand(rows, half, inv_T, robot, act, cons, i, n_samples,
-                                    joule_on_motor)  # fmt: skip
+    def body(i, acc):
+        return acc + _integrand(first, second, inv_T, robot, act, cons, i, n_samples,
+                                joule_on_motor)  # fmt: skip
 
-        return f
-
-    acc = jax.lax.fori_loop(0, m, body(first, False), jnp.zeros_like(inv_T))
-    return jax.lax.fori_loop(m, n_samples, body(second, True), acc)
+    return jax.lax.fori_loop(0, n_samples, body, jnp.zeros_like(inv_T))
 
 
 def _sample_sum_jvp(n_samples, joule_on_motor, primals, tangents):

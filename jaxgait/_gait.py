@@ -82,11 +82,12 @@ def start_posture(robot: Robot, hip, step_length):
     """q(0) from the hip position, both feet flat: support sole at x = 0, swing at -L."""
     hp = robot.ankle_height
     z = 0.0 * hp
-    # both legs in one call (elementwise over the pair: half the kernels under vmap)
-    targets = jnp.stack([hip - jnp.stack([z, hp]), hip - jnp.stack([-step_length, hp])])
-    ik = jax.vmap(lambda t: leg_inverse_geometry(robot, t))(targets)
-    q = jnp.stack([z, ik.tibia[0], ik.thigh[0], ik.thigh[1], ik.tibia[1], z, z])
-    return q, ik.out_of_reach[0] + ik.out_of_reach[1], ik.slack
+    # NOTE: one call per leg: vmapped over the pair, the legs' arrays had a minor axis of
+    # 2 under the batch's vmap, and the inverse geometry ran 2.3x slower
+    sup = leg_inverse_geometry(robot, hip - jnp.stack([z, hp]))
+    sw = leg_inverse_geometry(robot, hip - jnp.stack([-step_length, hp]))
+    q = jnp.stack([z, sup.tibia, sup.thigh, sw.thigh, sw.tibia, z, z])
+    return q, sup.out_of_reach + sw.out_of_reach, jnp.stack([sup.slack, sw.slack])
 
 
 def build_step(robot: Robot, p: Float[Array, "16"], speed) -> Step:
@@ -212,14 +213,42 @@ def _tv_cubic_half_scalar(c0, c1, c2, c3):
 _PLUS, _MINUS = (1, 2, 6, 6, 3, 4), (0, 1, 2, 3, 4, 5)
 
 
+@jax.custom_jvp
 def coulomb_total_variation(a, b, coulomb):
     """sum_j coulomb_j x (total variation of theta_j over the step): the same as
     `coulomb @ joint_total_variation(step, S7)`, written as scalar arithmetic per joint
-    for the search objective (one output, so that XLA computes it in one kernel)."""
+    for the search objective (one output, so that XLA computes it in one kernel).
+    NOTE: its derivative is that of the vectorised form: reverse mode through the
+    scalar one made the gradient of C_E take 3-5 s longer to compile."""
+    ca, cb = coefficient_lists(a), coefficient_lists(b)
     total = 0.0
     for j in range(6):
         i, k = _PLUS[j], _MINUS[j]
-        tv = _tv_cubic_half_scalar(*(a[i, n] - a[k, n] for n in range(4)))
-        tv = tv + _tv_cubic_half_scalar(*(b[i, n] - b[k, n] for n in range(4)))
+        tv = _tv_cubic_half_scalar(*(ca[i][n] - ca[k][n] for n in range(4)))
+        tv = tv + _tv_cubic_half_scalar(*(cb[i][n] - cb[k][n] for n in range(4)))
         total = total + coulomb[j] * tv
     return total
+
+
+def coefficient_lists(c):
+    """c (7, 4) as 7 lists of 4 scalars. NOTE: by jnp.unstack, whose reverse-mode
+    derivative is one stack; indexing each entry made 28 scatters into zeros of
+    c's shape, and the gradient of C_E took 6 s longer to compile."""
+    return [jnp.unstack(row) for row in jnp.unstack(c)]
+
+
+def _coulomb_tv_vectorised(a, b, coulomb):
+    S7 = jnp.asarray(_S7)
+    return coulomb @ (_tv_cubic_half(S7 @ a) + _tv_cubic_half(S7 @ b))
+
+
+@coulomb_total_variation.defjvp
+def _coulomb_tv_jvp(primals, tangents):
+    _, tan = jax.jvp(_coulomb_tv_vectorised, primals, tangents)
+    return coulomb_total_variation(*primals), tan
+
+
+# rows of joint_matrix() over q0..q6 (theta = S7 q)
+_S7 = np.zeros((6, 7))
+for _j, (_i, _k) in enumerate(zip(_PLUS, _MINUS, strict=True)):
+    _S7[_j, _i], _S7[_j, _k] = 1.0, -1.0

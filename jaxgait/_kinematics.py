@@ -15,9 +15,11 @@ length and w = 1/2.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -256,7 +258,7 @@ class LegIK(NamedTuple):
 # cos(sqrt y) and sin(sqrt y) / sqrt y as power series in y: entire functions, so the
 # knee angle can be solved for in u = phi^2 without arccos, sqrt or a division by sin
 # (accurate to ~1e-17 on y in [0, pi^2], the whole knee range).
-_N_SERIES = 16
+_N_SERIES = 14
 _COS_SERIES = tuple((-1.0) ** n / math.factorial(2 * n) for n in range(_N_SERIES))
 _SIN_SERIES = tuple((-1.0) ** n / math.factorial(2 * n + 1) for n in range(_N_SERIES))
 
@@ -285,6 +287,43 @@ def _leg_terms(l1p, l2p, R, w1, w2, u):
     f = l1p**2 + R**2 + l2p**2 + 2 * (l1p * R * c2 + l1p * l2p * c + R * l2p * c1)
     df = -(l1p * R * w2**2 * s2 + l1p * l2p * s + R * l2p * w1**2 * s1)
     return x_over_phi, z, f, df
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(8,))
+def _knee_u(l1p, l2p, R, w1, w2, l1, l2, dc2, newton_steps):
+    """u = phi^2 with |leg vector(phi)|^2 = dc2 (dc2 within the reach), by Newton's method.
+
+    NOTE: the derivative is the implicit one, -dF / (dF/du) of the residual F = f(u) - dc2
+    at the solution, instead of autodiff through the iterations (a smaller graph: the
+    gradient of C_E compiled in less time, at the same values to rounding)."""
+    u_max = jnp.pi**2
+    # seed: CK's knee phi = 2 arcsin(t), t^2 = (1 - cos phi) / 2, from the series
+    # arcsin(t)^2 = t^2 + t^4/3 + 8 t^6/45 + ... for t^2 <= 1/2, and otherwise
+    # phi = pi - 2 arcsin(x), x = sqrt(1 - t^2), arcsin(x) = x + x^3/6 + 3 x^5/40 + ...
+    t2 = jnp.clip(((l1 + l2) ** 2 - dc2) / (4 * l1 * l2), 0.0, 1.0)
+    u_small = 4 * t2 * (1 + t2 * (1 / 3 + t2 * (8 / 45 + t2 * (4 / 35 + t2 * (128 / 1575)))))
+    x2 = 1.0 - t2
+    x = jnp.sqrt(jnp.maximum(x2, 0.0))
+    arcsin_x = x * (1 + x2 * (1 / 6 + x2 * (3 / 40 + x2 * (5 / 112 + x2 * (35 / 1152)))))
+    u = jnp.where(t2 <= 0.5, u_small, (jnp.pi - 2 * arcsin_x) ** 2)
+    for _ in range(newton_steps):
+        _, _, f, df = _leg_terms(l1p, l2p, R, w1, w2, u)
+        u = jnp.clip(u - (f - dc2) / jnp.minimum(df, -1e-12), 0.0, u_max)
+    return u
+
+
+@_knee_u.defjvp
+def _knee_u_jvp(newton_steps, primals, tangents):
+    u = _knee_u(*primals, newton_steps)
+    l1p, l2p, R, w1, w2, _, _, dc2 = primals
+    dl1p, dl2p, dR, dw1, dw2, _, _, ddc2 = tangents
+
+    def residual(l1p, l2p, R, w1, w2, dc2):
+        return _leg_terms(l1p, l2p, R, w1, w2, u)[2] - dc2
+
+    _, dF = jax.jvp(residual, (l1p, l2p, R, w1, w2, dc2), (dl1p, dl2p, dR, dw1, dw2, ddc2))
+    df = _leg_terms(l1p, l2p, R, w1, w2, u)[3]
+    return u, -dF / jnp.minimum(df, -1e-12)
 
 
 def leg_inverse_geometry(robot: Robot, hip_minus_ankle: Float[Array, "2"], newton_steps=5):
@@ -316,18 +355,7 @@ def leg_inverse_geometry(robot: Robot, hip_minus_ankle: Float[Array, "2"], newto
     out = jnp.maximum(d - d_max, 0.0) + jnp.maximum(d_min - d, 0.0)
     dc2 = jnp.clip(d, d_min, d_max) ** 2
 
-    # seed: CK's knee phi = 2 arcsin(t), t^2 = (1 - cos phi) / 2, from the series
-    # arcsin(t)^2 = t^2 + t^4/3 + 8 t^6/45 + ... for t^2 <= 1/2, and otherwise
-    # phi = pi - 2 arcsin(x), x = sqrt(1 - t^2), arcsin(x) = x + x^3/6 + 3 x^5/40 + ...
-    t2 = jnp.clip(((l1 + l2) ** 2 - dc2) / (4 * l1 * l2), 0.0, 1.0)
-    u_small = 4 * t2 * (1 + t2 * (1 / 3 + t2 * (8 / 45 + t2 * (4 / 35 + t2 * (128 / 1575)))))
-    x2 = 1.0 - t2
-    x = jnp.sqrt(jnp.maximum(x2, 0.0))
-    arcsin_x = x * (1 + x2 * (1 / 6 + x2 * (3 / 40 + x2 * (5 / 112 + x2 * (35 / 1152)))))
-    u = jnp.where(t2 <= 0.5, u_small, (jnp.pi - 2 * arcsin_x) ** 2)
-    for _ in range(newton_steps):
-        _, _, f, df = _leg_terms(l1p, l2p, R, w1, w2, u)
-        u = jnp.clip(u - (f - dc2) / jnp.minimum(df, -1e-12), 0.0, u_max)
+    u = _knee_u(l1p, l2p, R, w1, w2, l1, l2, dc2, newton_steps)
     u = materialize(u)  # computed once: every output below reads it
     phi = jnp.sqrt(jnp.maximum(u, 1e-28))  # finite derivative at u = 0 (straight)
     x_over_phi, z, _, _ = _leg_terms(l1p, l2p, R, w1, w2, u)

@@ -1,0 +1,154 @@
+"""C_E throughput of this tree beside earlier commits of jaxgait, in one run.
+
+    .venv/bin/python benchmarks/bench_versions.py [--rounds 3] [--commits A B ...]
+
+Each version's jaxgait/ (from `git archive`; this tree's from the working copy) is put
+first on PYTHONPATH of a fresh process that times `jax.jit(jax.vmap(penalized))` at batch
+1,024 (HYDROID CK and RK, Coulomb on, "physical", 33 samples, the gaits of
+bench_criterion.py) and its parts: the step alone (`build_step`) and C_E with the sample
+loop replaced by zero. The processes run in turns, `--rounds` times, and each figure is
+the best over all rounds (the machine is shared). Every commit runs twice: with XLA_FLAGS
+as that commit leaves it, and with `--xla_cpu_prefer_vector_width=512` (or without it,
+for the commits that set it), so that the flag's effect is measured apart from the code.
+Writes benchmarks/results/bench_versions.json; benchmarks/NOTES.md section 10 explains
+which change each commit made.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
+from io import BytesIO
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+import _common as cm  # noqa: E402
+
+# (commit, what it is): the end of session 2, then this session's changes
+COMMITS = (
+    ("e953146", "before: polynomial sincos, 9 x 9 Cholesky impact, arccos inverse geometry"),
+    ("f88a7d7", "step: series inverse geometry, 6 x 6 impact, materialize, 512-bit flag"),
+)
+WIDTH = "--xla_cpu_prefer_vector_width=512"
+
+CHILD = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+import jax, jax.numpy as jnp
+import jaxgait as jg
+from jaxgait import _criterion as C
+import bench_criterion as bc
+out = {"xla_flags": __import__("os").environ.get("XLA_FLAGS", "")}
+for knee in ("ck", "rk"):
+    robot, act = jg.hydroid(knee), jg.hydroid_actuators(True)
+    cons = jg.constraint_set("physical")
+    p, v = (jnp.asarray(a) for a in bc.gaits(robot, 1024))
+    full = jax.jit(jax.vmap(lambda p, v: jg.penalized(robot, act, p, v)))
+    step = jax.jit(jax.vmap(lambda p, v: jg.build_step(robot, p, v)))
+    loop = C._sample_sum
+    C._sample_sum = lambda a, b, t, *r: 0.0 * t
+    no_loop = jax.jit(jax.vmap(lambda p, v: C._penalized(robot, act, cons, p, v, 33)))
+    no_loop = no_loop.lower(p, v).compile()
+    C._sample_sum = loop
+    for name, fn in (("C_E", full), ("step", step), ("C_E without samples", no_loop)):
+        jax.block_until_ready(fn(p, v))
+        best = float("inf")
+        for _ in range(5):
+            n, t0 = 0, time.perf_counter()
+            while time.perf_counter() - t0 < 0.2:
+                jax.block_until_ready(fn(p, v))
+                n += 1
+            best = min(best, (time.perf_counter() - t0) / n)
+        out[f"{knee} {name} [ms]"] = best * 1e3
+print("RESULT " + json.dumps(out))
+"""
+
+
+def extract(commit: str, dest: Path) -> Path:
+    """jaxgait/ of `commit` under dest/commit (via git archive)."""
+    data = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "jaxgait"], check=True,
+                          capture_output=True).stdout  # fmt: skip
+    target = dest / commit
+    with tarfile.open(fileobj=BytesIO(data)) as tar:
+        tar.extractall(target, filter="data")
+    return target
+
+
+def flags_for(sets_width: bool, flip: bool) -> dict:
+    """Environment of one run: the commit's own XLA_FLAGS behaviour, or the flag flipped."""
+    base = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "vector_width" not in f)
+    if sets_width:  # jaxgait appends the flag itself unless JAXGAIT_XLA_FLAGS=0
+        return {"XLA_FLAGS": base, "JAXGAIT_XLA_FLAGS": "0" if flip else "1"}
+    return {"XLA_FLAGS": (base + " " + WIDTH).strip() if flip else base}
+
+
+def run_one(path: Path, env: dict) -> dict:
+    proc = subprocess.run([sys.executable, "-c", CHILD, str(path)], capture_output=True,
+                          text=True, cwd=str(HERE), env={**os.environ, **env})  # fmt: skip
+    if proc.returncode != 0:
+        raise RuntimeError(f"benchmark of {path} failed:\n{proc.stderr[-3000:]}")
+    line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1]
+    return json.loads(line[len("RESULT ") :])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--commits", nargs="*", default=[c for c, _ in COMMITS])
+    a = ap.parse_args()
+    if a.rounds < 1:
+        ap.error(f"--rounds must be >= 1, got {a.rounds}")
+    notes = dict(COMMITS)
+    with tempfile.TemporaryDirectory(prefix="jaxgait-versions-") as tmp:
+        versions = [(c, extract(c, Path(tmp)), c != "e953146") for c in a.commits]
+        versions.append(("this tree", ROOT, True))
+        runs = [(name, path, sets, flip) for name, path, sets in versions for flip in (False, True)]
+        best: dict[tuple, dict] = {}
+        for r in range(a.rounds):
+            for name, path, sets, flip in runs:
+                print(f"round {r + 1}/{a.rounds}: {name}, flag {'flipped' if flip else 'as is'}",
+                      flush=True)  # fmt: skip
+                res = run_one(path, flags_for(sets, flip))
+                key = (name, flip)
+                old = best.get(key)
+                best[key] = res if old is None else {
+                    k: (min(v, old[k]) if isinstance(v, float) else v) for k, v in res.items()
+                }  # fmt: skip
+    ref = best[(versions[0][0], False)]
+    rows = []
+    for name, _, sets in versions:
+        for flip in (False, True):
+            res = best[(name, flip)]
+            width = (not flip) if sets else flip
+            row = {"version": name, "512-bit flag": width, "note": notes.get(name, "")}
+            for knee in ("ck", "rk"):
+                ms = res[f"{knee} C_E [ms]"]
+                row[f"{knee} C_E [ms]"] = ms
+                row[f"{knee} C_E [k/s]"] = 1024 / ms
+                row[f"{knee} speed-up"] = ref[f"{knee} C_E [ms]"] / ms
+                row[f"{knee} step [ms]"] = res[f"{knee} step [ms]"]
+                row[f"{knee} samples [ms]"] = ms - res[f"{knee} C_E without samples [ms]"]
+            rows.append(row)
+    print(f"\nC_E at batch 1,024 (float64), best of {a.rounds} rounds; speed-up against "
+          f"{versions[0][0]} as it was")  # fmt: skip
+    head = f"{'version':>10} {'512':>5} | {'CK ms':>6} {'k/s':>5} {'x':>5} | " \
+           f"{'RK ms':>6} {'k/s':>5} {'x':>5} | {'RK step':>7} {'RK samples':>10}"  # fmt: skip
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['version']:>10} {str(r['512-bit flag']):>5} | "
+              f"{r['ck C_E [ms]']:6.2f} {r['ck C_E [k/s]']:5.0f} {r['ck speed-up']:5.2f} | "
+              f"{r['rk C_E [ms]']:6.2f} {r['rk C_E [k/s]']:5.0f} {r['rk speed-up']:5.2f} | "
+              f"{r['rk step [ms]']:7.2f} {r['rk samples [ms]']:10.2f}")  # fmt: skip
+    cm.write_json("bench_versions.json", {"rounds": a.rounds, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
