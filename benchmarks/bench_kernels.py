@@ -2,7 +2,7 @@
 replaced, in one run (float64, batch 1,024, best of 5 rounds of >= 0.2 s each):
 
 * sin and cos of 33 x 9 angles per gait: `jaxgait._trig.sincos` vs jnp.sin + jnp.cos;
-* the flat-foot impact: unrolled Cholesky (`_impact`) vs the 12 x 12 KKT solve (`_impact_kkt`,
+* the flat-foot impact: the 6 x 6 L D L^T form (`_impact`) vs the 12 x 12 KKT solve (`_impact_kkt`,
   which now only supplies the derivatives), and the gradient of each;
 * C_E: the sample loop (`jg.penalized`) vs the vectorised reference
   (`jg.evaluate(..., dense=False).penalized`), and their gradients.

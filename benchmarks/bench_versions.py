@@ -17,8 +17,10 @@ which change each commit made.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
+import resource
 import subprocess
 import sys
 import tarfile
@@ -108,7 +110,10 @@ def main():
     notes = dict(COMMITS)
     with tempfile.TemporaryDirectory(prefix="jaxgait-versions-") as tmp:
         versions = [(c, extract(c, Path(tmp)), c != "e953146") for c in a.commits]
-        versions.append(("this tree", ROOT, True))
+        # this tree: the jaxgait on the import path (run_all.py's snapshot, or the checkout)
+        spec = importlib.util.find_spec("jaxgait")
+        here = Path(spec.origin).parent.parent if spec and spec.origin else ROOT
+        versions.append(("this tree", here, True))
         runs = [(name, path, sets, flip) for name, path, sets in versions for flip in (False, True)]
         best: dict[tuple, dict] = {}
         for r in range(a.rounds):
@@ -147,7 +152,10 @@ def main():
               f"{r['ck C_E [ms]']:6.2f} {r['ck C_E [k/s]']:5.0f} {r['ck speed-up']:5.2f} | "
               f"{r['rk C_E [ms]']:6.2f} {r['rk C_E [k/s]']:5.0f} {r['rk speed-up']:5.2f} | "
               f"{r['rk step [ms]']:7.2f} {r['rk samples [ms]']:10.2f}")  # fmt: skip
-    cm.write_json("bench_versions.json", {"rounds": a.rounds, "rows": rows})
+    # peak RSS: of the largest child process (the timing runs), in MiB
+    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    meta = cm.meta() | {"rounds": a.rounds, "peak_rss_mib": rss}
+    cm.write_json("bench_versions.json", {"meta": meta, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -43,6 +43,7 @@ RUNS = (  # (name, script, arguments, extra environment, JSON it writes)
     ("nelder_mead", "bench_nelder_mead.py", [], {}, "bench_nelder_mead.json"),
     ("study", "bench_study.py", [], {}, "bench_study.json"),
     ("kernels", "bench_kernels.py", [], {}, "bench_kernels.json"),
+    ("versions", "bench_versions.py", [], {}, "bench_versions.json"),
 )
 
 
@@ -259,6 +260,17 @@ def table(res):
             k["speedup"],
             "baseline: the kernel it replaced (benchmarks/NOTES.md); ratio = speed-up",
         )
+    ver = (res.get("versions") or {}).get("rows", [])
+    for v in ver[1:]:
+        for knee in ("ck", "rk"):
+            add(
+                f"C_E ms {knee.upper()} batch 1024, {v['version']} "
+                f"(512-bit flag {'on' if v['512-bit flag'] else 'off'})",
+                v[f"{knee} C_E [ms]"],
+                ver[0][f"{knee} C_E [ms]"],
+                v[f"{knee} speed-up"],
+                f"baseline: commit {ver[0]['version']}, same run; ratio = speed-up",
+            )
     nm = res.get("nelder_mead")
     if nm:
         for w in nm["rows"]:

@@ -13,17 +13,12 @@ run; ``JAXGAIT_XLA_FLAGS=0`` leaves ``XLA_FLAGS`` alone, and a width the user se
 there is kept.
 """
 
-import os as _os
+from . import _env  # sets XLA_FLAGS: first (XLA reads them when its backend starts)
 
-_FALSE = ("0", "false", "False", "no")
-if _os.environ.get("JAXGAIT_XLA_FLAGS", "1") not in _FALSE:
-    _flags = _os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_prefer_vector_width" not in _flags:
-        _os.environ["XLA_FLAGS"] = (_flags + " --xla_cpu_prefer_vector_width=512").strip()
+# isort: split
+import jax as _jax
 
-import jax as _jax  # noqa: E402
-
-if _os.environ.get("JAXGAIT_X64", "1") not in _FALSE:
+if _env.X64:
     _jax.config.update("jax_enable_x64", True)
 
 from ._dynamics import Impact as Impact

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._fusion import materialize
 from ._kinematics import (
     BODY_ANGLE,
     COMS,
@@ -31,7 +32,6 @@ from ._kinematics import (
     psi_matrix,
     relative_kinematics,
 )
-from ._fusion import materialize
 from ._robot import Robot, check_single
 
 # theta = S X (MODEL.md 1): [q1-q0, q2-q1, q6-q2, q6-q3, q3-q4, q4-q5]

@@ -87,7 +87,9 @@ def test_penalized_options_equal_evaluate(joule_on_motor, electrical):
     np.testing.assert_allclose(fast, ref, rtol=1e-11)
 
 
-@pytest.mark.parametrize("robot", [CK, RK, jg.hydroid("rk", r1=0.02, r2=0.09)], ids=["ck", "rk", "rk-asym"])
+@pytest.mark.parametrize(
+    "robot", [CK, RK, jg.hydroid("rk", r1=0.02, r2=0.09)], ids=["ck", "rk", "rk-asym"]
+)
 def test_reduced_impact_equals_kkt_solve(robot):
     """The 6 x 6 impact (the value used everywhere) against the 12 x 12 KKT solve, on
     random landing states: velocities, impulse and energy loss."""
@@ -138,3 +140,26 @@ def test_materialize_is_the_identity():
     np.testing.assert_array_equal(y.view(np.int64)[:9], np.asarray(x).view(np.int64)[:9])
     assert np.isnan(y[9])
     assert float(jax.grad(lambda t: materialize(t) ** 2)(3.0)) == 6.0
+
+
+def test_import_sets_the_vector_width_unless_told_not_to():
+    """`import jaxgait` appends the 512-bit flag to XLA_FLAGS, keeps a width the user
+    set, and leaves XLA_FLAGS alone with JAXGAIT_XLA_FLAGS=0 (jaxgait/_env.py)."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import os, jaxgait; print(repr(os.environ.get('XLA_FLAGS')))"
+    cases = [
+        ({}, "'--xla_cpu_prefer_vector_width=512'"),
+        ({"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"},
+         "'--xla_cpu_prefer_vector_width=256'"),
+        ({"XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
+         "'--xla_force_host_platform_device_count=2 --xla_cpu_prefer_vector_width=512'"),
+        ({"JAXGAIT_XLA_FLAGS": "0"}, "None"),
+    ]  # fmt: skip
+    for extra, expected in cases:
+        env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXGAIT_XLA_FLAGS")}
+        out = subprocess.run([sys.executable, "-c", code], env=env | extra, capture_output=True,
+                             text=True, check=True)  # fmt: skip
+        assert out.stdout.strip() == expected, (extra, out.stdout)
