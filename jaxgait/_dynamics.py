@@ -370,9 +370,9 @@ def _impact(robot, q, dq):
     j5 = [_row(r) for r in _jacobian_rows(table["sole5"], trig, G)]
     j0 = [_row(r) for r in _jacobian_rows(table["sole0"], trig, G)]
     nq = len(_FREE)
+    jac = [[_row(r) for r in _jacobian_rows(table[name], trig, G)] for name in COMS]
     rel, v_minus = [], []
-    for name in COMS:
-        jb = [_row(r) for r in _jacobian_rows(table[name], trig, G)]
+    for jb in jac:
         rel.append([[jb[a][k] - j5[a][k] for k in _FREE] for a in range(2)])
         # pre-impact CoM velocity: the support sole O0 is at rest
         v_minus.append([sum((jb[a][k] - j0[a][k]) * dq[k] for k in range(7)) for a in range(2)])
@@ -383,13 +383,12 @@ def _impact(robot, q, dq):
                     for b in range(7))  # fmt: skip
             if i == j:
                 e = e + inertia[_FREE[i]]  # body k turns with q_k (BODY_ANGLE)
-            M[i][j] = M[j][i] = materialize(e)
+            M[i][j] = M[j][i] = e
     rhs = [
         sum(m[b] * (rel[b][0][i] * v_minus[b][0] + rel[b][1][i] * v_minus[b][1]) for b in range(7))
         + inertia[_FREE[i]] * dq[_FREE[i]]
         for i in range(nq)
     ]
-    rhs = [materialize(e) for e in rhs]
     nu = [materialize(x) for x in _ldl_solve(M, rhs)]
     z = jnp.zeros_like(q[0])
     dq_plus = [z] * 7
@@ -399,7 +398,7 @@ def _impact(robot, q, dq):
     ix = sum(m[b] * (v_plus[b][0] - v_minus[b][0]) for b in range(7))
     iz = sum(m[b] * (v_plus[b][1] - v_minus[b][1]) for b in range(7))
     # row q5 of D (dX+ - dX-): only foot 5's CoM moves with q5
-    jf5 = [_row(r) for r in _jacobian_rows(table[COMS[5]], trig, G)]
+    jf5 = jac[5]
     row5 = m[5] * (jf5[0][5] * (v_plus[5][0] - v_minus[5][0])
                    + jf5[1][5] * (v_plus[5][1] - v_minus[5][1])) - inertia[5] * dq[5]  # fmt: skip
     my = row5 - j5[0][5] * ix - j5[1][5] * iz

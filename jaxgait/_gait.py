@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._dynamics import impact, relabel
+from ._dynamics import impact, joint_matrix, relabel
 from ._kinematics import leg_inverse_geometry
 from ._robot import Robot
 
@@ -164,27 +164,32 @@ def lobatto_nodes(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _tv_cubic_half(c):
-    """Total variation of c0 + c1 x + c2 x^2 + c3 x^3 over x in [0, 1/2]; c (..., 4).
+    """Total variation of c0 + c1 x + c2 x^2 + c3 x^3 over x in [0, 1/2]; c (..., 4)."""
+    return _tv_cubic(c[..., 0], c[..., 1], c[..., 2], c[..., 3])
+
+
+def _tv_cubic(c0, c1, c2, c3):
+    """`_tv_cubic_half` with the four coefficients as separate (broadcasting) arrays, so
+    that the search objective's scalar form stacks nothing.
 
     NOTE: the variation is summed between the interval ends and the real roots of the
     derivative (clipped into the interval; a spurious point on a monotone piece adds
     nothing), so it is exact, and differentiable wherever no root sits on a boundary.
     """
-    qa, qb, qc = 3 * c[..., 3], 2 * c[..., 2], c[..., 1]
+    qa, qb, qc = 3 * c3, 2 * c2, c1
     disc = qb**2 - 4 * qa * qc
     real = disc > 0
     sq = jnp.sqrt(jnp.where(real, disc, 1.0))
-    sgn = jnp.where(qb >= 0, 1.0, -1.0)
-    qq = -0.5 * (qb + sgn * sq)  # stable quadratic roots: qq / qa and qc / qq
+    qq = -0.5 * (qb + jnp.where(qb >= 0, sq, -sq))  # stable roots: qq / qa and qc / qq
     ok1 = real & (jnp.abs(qa) > 1e-300)
     ok2 = real & (jnp.abs(qq) > 1e-300)
     r1 = jnp.where(ok1, qq / jnp.where(ok1, qa, 1.0), 0.0)
     r2 = jnp.where(ok2, qc / jnp.where(ok2, qq, 1.0), 0.0)
     # the clipped roots lie in [0, 1/2]: sorting the four points is one min and one max
-    c1, c2 = jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5)
-    pts = jnp.stack([jnp.zeros_like(r1), jnp.minimum(c1, c2), jnp.maximum(c1, c2), 0.5 + 0 * r1])
-    vals = c[..., 0] + pts * (c[..., 1] + pts * (c[..., 2] + pts * c[..., 3]))
-    return jnp.sum(jnp.abs(jnp.diff(vals, axis=0)), axis=0)
+    x1, x2 = jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5)
+    v = [c0 + x * (c1 + x * (c2 + x * c3)) for x in (0.0, jnp.minimum(x1, x2),
+                                                     jnp.maximum(x1, x2), 0.5)]  # fmt: skip
+    return jnp.abs(v[1] - v[0]) + jnp.abs(v[2] - v[1]) + jnp.abs(v[3] - v[2])
 
 
 def joint_total_variation(step: Step, S7: Float[Array, "6 7"]) -> Float[Array, "6"]:
@@ -192,25 +197,10 @@ def joint_total_variation(step: Step, S7: Float[Array, "6 7"]) -> Float[Array, "
     return _tv_cubic_half(S7 @ step.a) + _tv_cubic_half(S7 @ step.b)
 
 
-def _tv_cubic_half_scalar(c0, c1, c2, c3):
-    """`_tv_cubic_half` for one cubic given as four scalars (no stacking: it fuses)."""
-    qa, qb, qc = 3 * c3, 2 * c2, c1
-    disc = qb**2 - 4 * qa * qc
-    real = disc > 0
-    sq = jnp.sqrt(jnp.where(real, disc, 1.0))
-    qq = -0.5 * (qb + jnp.where(qb >= 0, sq, -sq))
-    ok1 = real & (jnp.abs(qa) > 1e-300)
-    ok2 = real & (jnp.abs(qq) > 1e-300)
-    r1 = jnp.where(ok1, qq / jnp.where(ok1, qa, 1.0), 0.0)
-    r2 = jnp.where(ok2, qc / jnp.where(ok2, qq, 1.0), 0.0)
-    x1, x2 = jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5)
-    pts = (0.0, jnp.minimum(x1, x2), jnp.maximum(x1, x2), 0.5)
-    v = [c0 + x * (c1 + x * (c2 + x * c3)) for x in pts]
-    return jnp.abs(v[1] - v[0]) + jnp.abs(v[2] - v[1]) + jnp.abs(v[3] - v[2])
-
-
-# theta_j = q[PLUS[j]] - q[MINUS[j]] (MODEL.md 1, the rows of joint_matrix())
-_PLUS, _MINUS = (1, 2, 6, 6, 3, 4), (0, 1, 2, 3, 4, 5)
+# theta_j = q[_PLUS[j]] - q[_MINUS[j]]: the rows of joint_matrix() over q0..q6
+_S7 = np.asarray(joint_matrix())[:, :7]
+_PLUS = tuple(int(i) for i in np.argmax(_S7 == 1.0, axis=1))
+_MINUS = tuple(int(i) for i in np.argmax(_S7 == -1.0, axis=1))
 
 
 @jax.custom_jvp
@@ -224,8 +214,8 @@ def coulomb_total_variation(a, b, coulomb):
     total = 0.0
     for j in range(6):
         i, k = _PLUS[j], _MINUS[j]
-        tv = _tv_cubic_half_scalar(*(ca[i][n] - ca[k][n] for n in range(4)))
-        tv = tv + _tv_cubic_half_scalar(*(cb[i][n] - cb[k][n] for n in range(4)))
+        tv = _tv_cubic(*(ca[i][n] - ca[k][n] for n in range(4)))
+        tv = tv + _tv_cubic(*(cb[i][n] - cb[k][n] for n in range(4)))
         total = total + coulomb[j] * tv
     return total
 
@@ -246,9 +236,3 @@ def _coulomb_tv_vectorised(a, b, coulomb):
 def _coulomb_tv_jvp(primals, tangents):
     _, tan = jax.jvp(_coulomb_tv_vectorised, primals, tangents)
     return coulomb_total_variation(*primals), tan
-
-
-# rows of joint_matrix() over q0..q6 (theta = S7 q)
-_S7 = np.zeros((6, 7))
-for _j, (_i, _k) in enumerate(zip(_PLUS, _MINUS, strict=True)):
-    _S7[_j, _i], _S7[_j, _k] = 1.0, -1.0

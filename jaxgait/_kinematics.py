@@ -257,7 +257,7 @@ class LegIK(NamedTuple):
 
 # cos(sqrt y) and sin(sqrt y) / sqrt y as power series in y: entire functions, so the
 # knee angle can be solved for in u = phi^2 without arccos, sqrt or a division by sin
-# (accurate to ~1e-17 on y in [0, pi^2], the whole knee range).
+# (truncation below 3e-16 on y in [0, pi^2], the whole knee range).
 _N_SERIES = 14
 _COS_SERIES = tuple((-1.0) ** n / math.factorial(2 * n) for n in range(_N_SERIES))
 _SIN_SERIES = tuple((-1.0) ** n / math.factorial(2 * n + 1) for n in range(_N_SERIES))
@@ -333,9 +333,10 @@ def leg_inverse_geometry(robot: Robot, hip_minus_ankle: Float[Array, "2"], newto
     function of the knee angle phi, so it is solved for in u = phi^2, where it is smooth,
     decreasing and convex on [0, pi^2] (power series, `_leg_terms`): Newton's method,
     started from the CK closed form (its arcsin from a short series), converges to
-    rounding in 3-4 steps (tests/test_robot_kinematics.py). The
+    rounding in 4 steps up to 2.5 rad and in 5 (the default) up to nearly folded
+    (tests/test_robot_kinematics.py). The
     arithmetic is multiplications and additions (no arccos, no sin/cos), which XLA fuses
-    into one kernel with the rest of the step (benchmarks/NOTES.md). Out of reach (too far
+    into a couple of kernels (benchmarks/NOTES.md). Out of reach (too far
     or too close) it returns the closest reachable posture (the leg straight, or folded)
     and the distance in `out_of_reach`; never NaN.
     """

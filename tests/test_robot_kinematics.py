@@ -150,3 +150,25 @@ def test_leg_inverse_geometry_gradient_matches_finite_differences():
     h = 1e-6
     fd = [(f(p + h * e) - f(p - h * e)) / (2 * h) for e in jnp.eye(2)]
     np.testing.assert_allclose(g, fd, rtol=1e-7)
+
+
+@pytest.mark.parametrize("robot", LEGS, ids=["ck", "rk", "rk-asym", "rk-r2=0", "rk-lengths"])
+def test_leg_inverse_geometry_converges_on_the_whole_knee_range(robot):
+    """Newton's method in u = knee^2 reaches rounding in 4 steps up to 2.5 rad, and in 5
+    (the default) up to nearly folded (3.1 rad). The knees come from the forward
+    kinematics of the legs, an independent code path."""
+    hp = float(robot.ankle_height)
+    knee = jnp.linspace(0.01, 3.1, 400)
+
+    def target(k):
+        q = jnp.zeros(7).at[1].set(0.2).at[2].set(0.2 + k)
+        return jg.ssp_coordinates(robot, q)[0][7:9] - jnp.array([0.0, hp])
+
+    tg = jax.vmap(target)(knee)
+    for steps, upto in ((4, 2.5), (5, 3.1)):
+        sol = jax.jit(jax.vmap(lambda t, n=steps: jg.leg_inverse_geometry(robot, t, n)))(tg)
+        m = knee <= upto
+        np.testing.assert_allclose(sol.knee[m], knee[m], atol=1e-11, rtol=0)
+        np.testing.assert_allclose(sol.tibia[m], 0.2, atol=1e-11)
+    few = jax.jit(jax.vmap(lambda t: jg.leg_inverse_geometry(robot, t, 1)))(tg)
+    assert float(jnp.max(jnp.abs(few.knee - knee))) > 1e-9  # the test can tell
