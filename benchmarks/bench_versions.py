@@ -10,8 +10,11 @@ loop replaced by zero. The processes run in turns, `--rounds` times, and each fi
 the best over all rounds (the machine is shared). Every commit runs twice: with XLA_FLAGS
 as that commit leaves it, and with `--xla_cpu_prefer_vector_width=512` (or without it,
 for the commits that set it), so that the flag's effect is measured apart from the code.
-Writes benchmarks/results/bench_versions.json; benchmarks/NOTES.md section 10 explains
-which change each commit made.
+Then the gradient: `jax.jit(jax.vmap(jax.grad(penalized)))` at batch 1,024 beside the
+value, for this tree and the `--grad-commits` (default: e10a680, the end of session 3),
+with XLA_FLAGS as each leaves them, in turns; the cost ratio gradient / value is printed.
+Writes benchmarks/results/bench_versions.json; benchmarks/NOTES.md sections 10 and 18
+explain which change each commit made.
 """
 
 from __future__ import annotations
@@ -33,11 +36,13 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 import _common as cm  # noqa: E402
 
-# (commit, what it is): the end of session 2, then this session's changes
+# (commit, what it is): the end of session 2, then session 3's changes
 COMMITS = (
     ("e953146", "before: polynomial sincos, 9 x 9 Cholesky impact, arccos inverse geometry"),
     ("f88a7d7", "step: series inverse geometry, 6 x 6 impact, materialize, 512-bit flag"),
 )
+# the gradient before session 4: reverse mode through the vectorised samples
+GRAD_COMMITS = (("e10a680", "end of session 3: vectorised reverse-mode gradient"),)
 WIDTH = "--xla_cpu_prefer_vector_width=512"
 
 CHILD = r"""
@@ -48,6 +53,37 @@ import jaxgait as jg
 from jaxgait import _criterion as C
 import bench_criterion as bc
 out = {"xla_flags": __import__("os").environ.get("XLA_FLAGS", "")}
+
+
+def best_of(fn, p, v, rounds=5):
+    jax.block_until_ready(fn(p, v))
+    best = float("inf")
+    for _ in range(rounds):
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < 0.2:
+            jax.block_until_ready(fn(p, v))
+            n += 1
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best * 1e3
+
+
+if sys.argv[2] == "grad":
+    for knee in ("ck", "rk"):
+        robot, act = jg.hydroid(knee), jg.hydroid_actuators(True)
+        p, v = (jnp.asarray(a) for a in bc.gaits(robot, 1024))
+        value = jax.jit(jax.vmap(lambda p, v: jg.penalized(robot, act, p, v)))
+        grad = jax.jit(jax.vmap(jax.grad(lambda p, v: jg.penalized(robot, act, p, v))))
+        t0 = time.perf_counter()
+        grad = grad.lower(p, v).compile()
+        out[f"{knee} grad compile [s]"] = time.perf_counter() - t0
+        # in turns, so that both see the same machine
+        for _ in range(2):
+            for name, fn in (("C_E", value), ("grad", grad)):
+                ms = best_of(fn, p, v, 3)
+                key = f"{knee} {name} [ms]"
+                out[key] = min(ms, out.get(key, ms))
+    print("RESULT " + json.dumps(out))
+    sys.exit(0)
 for knee in ("ck", "rk"):
     robot, act = jg.hydroid(knee), jg.hydroid_actuators(True)
     cons = jg.constraint_set("physical")
@@ -60,15 +96,7 @@ for knee in ("ck", "rk"):
     no_loop = no_loop.lower(p, v).compile()
     C._sample_sum = loop
     for name, fn in (("C_E", full), ("step", step), ("C_E without samples", no_loop)):
-        jax.block_until_ready(fn(p, v))
-        best = float("inf")
-        for _ in range(5):
-            n, t0 = 0, time.perf_counter()
-            while time.perf_counter() - t0 < 0.2:
-                jax.block_until_ready(fn(p, v))
-                n += 1
-            best = min(best, (time.perf_counter() - t0) / n)
-        out[f"{knee} {name} [ms]"] = best * 1e3
+        out[f"{knee} {name} [ms]"] = best_of(fn, p, v)
 print("RESULT " + json.dumps(out))
 """
 
@@ -91,8 +119,8 @@ def flags_for(sets_width: bool, flip: bool) -> dict:
     return {"XLA_FLAGS": (base + " " + WIDTH).strip() if flip else base}
 
 
-def run_one(path: Path, env: dict) -> dict:
-    proc = subprocess.run([sys.executable, "-c", CHILD, str(path)], capture_output=True,
+def run_one(path: Path, env: dict, what: str = "value") -> dict:
+    proc = subprocess.run([sys.executable, "-c", CHILD, str(path), what], capture_output=True,
                           text=True, cwd=str(HERE), env={**os.environ, **env})  # fmt: skip
     if proc.returncode != 0:
         raise RuntimeError(f"benchmark of {path} failed:\n{proc.stderr[-3000:]}")
@@ -104,16 +132,20 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--commits", nargs="*", default=[c for c, _ in COMMITS])
+    ap.add_argument("--grad-commits", nargs="*", default=[c for c, _ in GRAD_COMMITS])
     a = ap.parse_args()
     if a.rounds < 1:
         ap.error(f"--rounds must be >= 1, got {a.rounds}")
-    notes = dict(COMMITS)
+    notes = dict(COMMITS) | dict(GRAD_COMMITS)
     with tempfile.TemporaryDirectory(prefix="jaxgait-versions-") as tmp:
         versions = [(c, extract(c, Path(tmp)), c != "e953146") for c in a.commits]
+        grad_versions = [(c, extract(c, Path(tmp)) if c not in a.commits else Path(tmp) / c)
+                         for c in a.grad_commits]  # fmt: skip
         # this tree: the jaxgait on the import path (run_all.py's snapshot, or the checkout)
         spec = importlib.util.find_spec("jaxgait")
         here = Path(spec.origin).parent.parent if spec and spec.origin else ROOT
         versions.append(("this tree", here, True))
+        grad_versions.append(("this tree", here))
         runs = [(name, path, sets, flip) for name, path, sets in versions for flip in (False, True)]
         best: dict[tuple, dict] = {}
         for r in range(a.rounds):
@@ -124,6 +156,15 @@ def main():
                 key = (name, flip)
                 old = best.get(key)
                 best[key] = res if old is None else {
+                    k: (min(v, old[k]) if isinstance(v, float) else v) for k, v in res.items()
+                }  # fmt: skip
+        grad_best: dict[str, dict] = {}
+        for r in range(a.rounds):
+            for name, path in grad_versions:
+                print(f"round {r + 1}/{a.rounds}: gradient, {name}", flush=True)
+                res = run_one(path, flags_for(True, False), "grad")
+                old = grad_best.get(name)
+                grad_best[name] = res if old is None else {
                     k: (min(v, old[k]) if isinstance(v, float) else v) for k, v in res.items()
                 }  # fmt: skip
     ref = best[(versions[0][0], False)]
@@ -152,10 +193,34 @@ def main():
               f"{r['ck C_E [ms]']:6.2f} {r['ck C_E [k/s]']:5.0f} {r['ck speed-up']:5.2f} | "
               f"{r['rk C_E [ms]']:6.2f} {r['rk C_E [k/s]']:5.0f} {r['rk speed-up']:5.2f} | "
               f"{r['rk step [ms]']:7.2f} {r['rk samples [ms]']:10.2f}")  # fmt: skip
+    grad_rows = []
+    for name, _ in grad_versions:
+        res = grad_best[name]
+        row = {"version": name, "note": notes.get(name, "")}
+        for knee in ("ck", "rk"):
+            row[f"{knee} C_E [ms]"] = res[f"{knee} C_E [ms]"]
+            row[f"{knee} grad [ms]"] = res[f"{knee} grad [ms]"]
+            row[f"{knee} grad/value"] = res[f"{knee} grad [ms]"] / res[f"{knee} C_E [ms]"]
+            row[f"{knee} grad compile [s]"] = res[f"{knee} grad compile [s]"]
+        grad_rows.append(row)
+    g0 = grad_rows[0]
+    print(f"\nGradient of C_E w.r.t. p at batch 1,024 (float64), best of {a.rounds} rounds; "
+          f"speed-up against {g0['version']}")  # fmt: skip
+    head = f"{'version':>10} | {'knee':>4} {'value ms':>8} {'grad ms':>8} {'grad/value':>10} " \
+           f"{'speed-up':>8} {'compile s':>9}"  # fmt: skip
+    print(head)
+    print("-" * len(head))
+    for r in grad_rows:
+        for knee in ("ck", "rk"):
+            up = g0[f"{knee} grad [ms]"] / r[f"{knee} grad [ms]"]
+            r[f"{knee} grad speed-up"] = up
+            print(f"{r['version']:>10} | {knee:>4} {r[f'{knee} C_E [ms]']:8.2f} "
+                  f"{r[f'{knee} grad [ms]']:8.2f} {r[f'{knee} grad/value']:10.2f} {up:8.2f} "
+                  f"{r[f'{knee} grad compile [s]']:9.1f}")  # fmt: skip
     # peak RSS: of the largest child process (the timing runs), in MiB
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     meta = cm.meta() | {"rounds": a.rounds, "peak_rss_mib": rss}
-    cm.write_json("bench_versions.json", {"meta": meta, "rows": rows})
+    cm.write_json("bench_versions.json", {"meta": meta, "rows": rows, "gradient": grad_rows})
 
 
 if __name__ == "__main__":

@@ -271,6 +271,18 @@ def table(res):
                 v[f"{knee} speed-up"],
                 f"baseline: commit {ver[0]['version']}, same run; ratio = speed-up",
             )
+    grad = (res.get("versions") or {}).get("gradient", [])
+    for g in grad[1:]:
+        for knee in ("ck", "rk"):
+            add(
+                f"grad C_E ms {knee.upper()} batch 1024, {g['version']}",
+                g[f"{knee} grad [ms]"],
+                grad[0][f"{knee} grad [ms]"],
+                g[f"{knee} grad speed-up"],
+                f"baseline: commit {grad[0]['version']}, same run; ratio = speed-up; "
+                f"grad/value {g[f'{knee} grad/value']:.2f} (was "
+                f"{grad[0][f'{knee} grad/value']:.2f})",
+            )
     nm = res.get("nelder_mead")
     if nm:
         for w in nm["rows"]:

@@ -22,6 +22,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from ._dynamics import SSPWrench, _safe_div, joint_matrix, ssp_point
+from ._fusion import materialize
 from ._gait import (
     N_PARAMS,
     build_step,
@@ -375,13 +376,10 @@ def _coefficient_rows(c):
     return [[0.0] * 4] + coefficient_lists(c)[1:]
 
 
-def _integrand(first, second, inv_T, robot, act, cons, i, n_samples, joule_on_motor):
-    """w_i (Joule + viscous + K x SSP penalties) at sample i of the composite rule, from
-    the coefficient rows (`_coefficient_rows`) of the two half-steps: `first` (cubics in
-    s, for s <= 1/2) and `second` (cubics in 1 - s)."""
-    s_np, w_np = lobatto_nodes(n_samples)
-    s, w = jnp.asarray(s_np)[i], jnp.asarray(w_np)[i]
-    table, G = point_table(robot), psi_matrix(robot)
+def _sample_state(first, second, inv_T, s):
+    """q, dq, ddq (lists of 7; q0's entries Python zeros) at node s from the coefficient
+    rows (`_coefficient_rows`) of the two half-steps: `first` (cubics in s, for s <= 1/2)
+    and `second` (cubics in 1 - s); also x (the cubics' variable) and ds/dt x dx/ds."""
     in_first = s <= 0.5
     x = jnp.where(in_first, s, 1.0 - s)
     sg = jnp.where(in_first, inv_T, -inv_T)
@@ -391,7 +389,19 @@ def _integrand(first, second, inv_T, robot, act, cons, i, n_samples, joule_on_mo
         q[j] = c[0] + x * (c[1] + x * (c[2] + x * c[3]))
         dq[j] = sg * (c[1] + x * (2 * c[2] + 3 * x * c[3]))
         ddq[j] = (2 * c[2] + 6 * x * c[3]) * inv_T**2
+    return q, dq, ddq, x, sg
+
+
+def _sample_value(q, dq, ddq, i, robot, act, cons, n_samples, joule_on_motor, keep=None):
+    """w_i (Joule + viscous + K x SSP penalties) at sample i from q, dq, ddq there.
+    `keep` (the gradient's loop: `materialize`) is applied to the constraint traces and
+    the torques, so that they and their cotangents are computed once."""
+    s_np, w_np = lobatto_nodes(n_samples)
+    s, w = jnp.asarray(s_np)[i], jnp.asarray(w_np)[i]
+    table, G = point_table(robot), psi_matrix(robot)
     psi, torque, _ = _point(robot, cons, table, G, q, dq, ddq, s)
+    if keep is not None:
+        psi, torque = [keep(x) for x in psi], [keep(x) for x in torque]
     joule, viscous = _power_terms(act, torque, dq, joule_on_motor)
     end = (i == 0) | (i == n_samples - 1)
     shift = cons.margin * jnp.asarray(SSP_SCALE)
@@ -402,6 +412,62 @@ def _integrand(first, second, inv_T, robot, act, cons, i, n_samples, joule_on_mo
         term = _penalty(psi[k] - sh)
         pen = pen + (term if k < N_PAPER else jnp.where(phys, term, 0.0))
     return w * (joule + viscous + K_PENALTY * pen)
+
+
+def _integrand(first, second, inv_T, robot, act, cons, i, n_samples, joule_on_motor):
+    """`_sample_value` at sample i of the composite rule, from the coefficient rows."""
+    s = jnp.asarray(lobatto_nodes(n_samples)[0])[i]
+    q, dq, ddq, _, _ = _sample_state(first, second, inv_T, s)
+    return _sample_value(q, dq, ddq, i, robot, act, cons, n_samples, joule_on_motor)
+
+
+def _sample_sum_grad(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
+    """`_sample_sum` and its gradient w.r.t. a, b (7, 4) and inv_T, by a loop over the
+    samples that runs each sample's reverse pass (from q, dq, ddq there) and carries the
+    gradient of the coefficients: nothing is stored per sample.
+
+    NOTE: the cotangents of q, dq, ddq, the constraint traces and the torques are stored
+    (`materialize`): XLA's CPU backend otherwise recomputes the sample's dynamics in each
+    of the ~50 gradient outputs' kernels. 5-6x faster than reverse mode through the
+    vectorised samples (benchmarks/NOTES.md)."""
+    first, second = _coefficient_rows(a), _coefficient_rows(b)
+    nodes = jnp.asarray(lobatto_nodes(n_samples)[0])
+
+    def body(i, carry):
+        val, ga, gb, gT = carry
+        s = nodes[i]
+        q, dq, ddq, x, sg = _sample_state(first, second, inv_T, s)
+
+        def f(*v):
+            z = [0.0]
+            q, dq, ddq = z + list(v[0:6]), z + list(v[6:12]), z + list(v[12:18])
+            return _sample_value(q, dq, ddq, i, robot, act, cons, n_samples, joule_on_motor,
+                                 materialize)  # fmt: skip
+
+        v, pull = jax.vjp(f, *q[1:], *dq[1:], *ddq[1:])
+        g = [materialize(t) for t in pull(jnp.ones_like(v))]
+        in_first = s <= 0.5
+        it2 = inv_T**2
+        ga, gb = list(ga), list(gb)
+        dT = 0.0
+        for j in range(6):
+            gq, gdq, gddq = g[j], sg * g[6 + j], it2 * g[12 + j]
+            dc = [gq, x * gq + gdq, x * (x * gq + 2 * gdq) + 2 * gddq,
+                  x * x * (x * gq + 3 * gdq) + 6 * x * gddq]  # fmt: skip
+            for k in range(4):
+                ga[4 * j + k] = ga[4 * j + k] + jnp.where(in_first, dc[k], 0.0)
+                gb[4 * j + k] = gb[4 * j + k] + jnp.where(in_first, 0.0, dc[k])
+            dT = dT + g[6 + j] * dq[j + 1] + 2 * g[12 + j] * ddq[j + 1]
+        return val + v, ga, gb, gT + dT / inv_T
+
+    z = jnp.zeros_like(inv_T)
+    val, ga, gb, gT = jax.lax.fori_loop(0, n_samples, body, (z, [z] * 24, [z] * 24, z))
+
+    def rows(g):
+        return jnp.stack([jnp.zeros(4, z.dtype)] + [jnp.stack(g[4 * j : 4 * j + 4])
+                                                    for j in range(6)])  # fmt: skip
+
+    return val, (rows(ga), rows(gb), gT)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(6, 7))
@@ -422,12 +488,14 @@ def _sample_sum(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
 
 
 def _sample_sum_jvp(n_samples, joule_on_motor, primals, tangents):
-    """NOTE: the derivative is reverse mode through `_sample_terms` (the samples
-    vectorised, as `_evaluate` computes them), restricted to the inputs whose tangents
-    are not symbolic zeros; the tangent is its dot product with theirs, linear, so
-    jax.grad transposes it. Autodiff through the loop itself, or a per-sample gradient
-    inside it, made XLA's CPU backend recompute each sample's dynamics once per output:
-    10-20x slower (benchmarks/NOTES.md).
+    """The derivative as a gradient dotted with the tangents (linear in them, so that
+    jax.grad transposes it), restricted to the inputs whose tangents are not symbolic
+    zeros. When only the spline coefficients and 1/T vary (derivatives w.r.t. p, what a
+    search or `refine` takes), the gradient comes from `_sample_sum_grad`'s loop; when
+    the robot, actuators or constraints vary too, from reverse mode through
+    `_sample_terms` (the samples vectorised, as `_evaluate` computes them), 5-6x slower.
+    NOTE: autodiff through the loop itself made XLA's CPU backend recompute each
+    sample's dynamics once per output: 10-20x slower (benchmarks/NOTES.md).
     """
 
     def live(t):
@@ -444,7 +512,11 @@ def _sample_sum_jvp(n_samples, joule_on_motor, primals, tangents):
 
     if not argnums:
         return _sample_sum(*primals, n_samples, joule_on_motor), jnp.zeros_like(primals[2])
-    val, grads = jax.value_and_grad(total, argnums=argnums)(*primals)
+    if set(argnums) <= {0, 1, 2}:
+        val, grads = _sample_sum_grad(*primals, n_samples, joule_on_motor)
+        grads = [grads[k] for k in argnums]
+    else:
+        val, grads = jax.value_and_grad(total, argnums=argnums)(*primals)
     tan = 0.0
     for g, k in zip(grads, argnums, strict=True):
         for gl, tl in zip(jax.tree.leaves(g), jax.tree.leaves(tangents[k]), strict=True):

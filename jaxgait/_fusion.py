@@ -20,10 +20,17 @@ def materialize(x):
     """x, unchanged (bit for bit; NaN stays NaN; subnormals flush to zero, as in all of
     XLA's CPU arithmetic), computed once and stored by XLA instead
     of being recomputed in every kernel that uses it: x / d with d = 1 + 0 min(|x|, 1),
-    a division by exactly 1 that XLA cannot fold away. The derivative is the identity."""
-    return x / (1.0 + 0.0 * jnp.minimum(jnp.abs(x), 1.0))
+    a division by exactly 1 that XLA cannot fold away. The derivative is the identity,
+    written as the same division (linear in the tangent), so that in reverse mode the
+    cotangent, too, is computed once and stored."""
+    return x / _one(x)
+
+
+def _one(x):
+    return 1.0 + 0.0 * jnp.minimum(jnp.abs(x), 1.0)
 
 
 @materialize.defjvp
 def _materialize_jvp(primals, tangents):
-    return materialize(primals[0]), tangents[0]
+    (x,), (t,) = primals, tangents
+    return materialize(x), t / _one(x)

@@ -168,13 +168,17 @@ def _tv_cubic_half(c):
     return _tv_cubic(c[..., 0], c[..., 1], c[..., 2], c[..., 3])
 
 
-def _tv_cubic(c0, c1, c2, c3):
+def _tv_cubic(c0, c1, c2, c3, with_grad=False):
     """`_tv_cubic_half` with the four coefficients as separate (broadcasting) arrays, so
-    that the search objective's scalar form stacks nothing.
+    that the search objective's scalar form stacks nothing. `with_grad`: also the
+    derivatives w.r.t. c1, c2, c3 (that w.r.t. c0 is 0).
 
     NOTE: the variation is summed between the interval ends and the real roots of the
     derivative (clipped into the interval; a spurious point on a monotone piece adds
     nothing), so it is exact, and differentiable wherever no root sits on a boundary.
+    There the points' own motion does not change the sum (the derivative of the cubic
+    vanishes at an interior root; a clipped point is fixed), so the gradient is the sum
+    of sign(v_k - v_{k-1}) (x_k^n - x_{k-1}^n) over the pieces.
     """
     qa, qb, qc = 3 * c3, 2 * c2, c1
     disc = qb**2 - 4 * qa * qc
@@ -187,9 +191,14 @@ def _tv_cubic(c0, c1, c2, c3):
     r2 = jnp.where(ok2, qc / jnp.where(ok2, qq, 1.0), 0.0)
     # the clipped roots lie in [0, 1/2]: sorting the four points is one min and one max
     x1, x2 = jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5)
-    v = [c0 + x * (c1 + x * (c2 + x * c3)) for x in (0.0, jnp.minimum(x1, x2),
-                                                     jnp.maximum(x1, x2), 0.5)]  # fmt: skip
-    return jnp.abs(v[1] - v[0]) + jnp.abs(v[2] - v[1]) + jnp.abs(v[3] - v[2])
+    xs = (0.0, jnp.minimum(x1, x2), jnp.maximum(x1, x2), 0.5)
+    v = [c0 + x * (c1 + x * (c2 + x * c3)) for x in xs]
+    tv = jnp.abs(v[1] - v[0]) + jnp.abs(v[2] - v[1]) + jnp.abs(v[3] - v[2])
+    if not with_grad:
+        return tv
+    sg = [jnp.sign(v[k + 1] - v[k]) for k in range(3)]
+    grad = [sum(sg[k] * (xs[k + 1] ** n - xs[k] ** n) for k in range(3)) for n in (1, 2, 3)]
+    return tv, grad
 
 
 def joint_total_variation(step: Step, S7: Float[Array, "6 7"]) -> Float[Array, "6"]:
@@ -207,17 +216,34 @@ _MINUS = tuple(int(i) for i in np.argmax(_S7 == -1.0, axis=1))
 def coulomb_total_variation(a, b, coulomb):
     """sum_j coulomb_j x (total variation of theta_j over the step): the same as
     `coulomb @ joint_total_variation(step, S7)`, written as scalar arithmetic per joint
-    for the search objective (one output, so that XLA computes it in one kernel).
-    NOTE: its derivative is that of the vectorised form: reverse mode through the
-    scalar one made the gradient of C_E take 3-5 s longer to compile."""
-    ca, cb = coefficient_lists(a), coefficient_lists(b)
+    for the search objective (one output, so that XLA computes it in one kernel)."""
+    return _coulomb_tv(a, b, coulomb, False)
+
+
+def _coulomb_tv(a, b, coulomb, with_grad):
+    """coulomb_total_variation and (with_grad) its gradient w.r.t. a, b, coulomb."""
     total = 0.0
-    for j in range(6):
-        i, k = _PLUS[j], _MINUS[j]
-        tv = _tv_cubic(*(ca[i][n] - ca[k][n] for n in range(4)))
-        tv = tv + _tv_cubic(*(cb[i][n] - cb[k][n] for n in range(4)))
-        total = total + coulomb[j] * tv
-    return total
+    grads, g_coulomb = [], []
+    for c in (a, b):
+        rows = coefficient_lists(c)
+        g = [[0.0] * 4 for _ in range(7)]
+        for j in range(6):
+            i, k = _PLUS[j], _MINUS[j]
+            out = _tv_cubic(*(rows[i][n] - rows[k][n] for n in range(4)), with_grad=with_grad)
+            tv, dtv = out if with_grad else (out, None)
+            total = total + coulomb[j] * tv
+            g_coulomb.append(tv)
+            if with_grad:
+                for n in (1, 2, 3):
+                    g[i][n] = g[i][n] + coulomb[j] * dtv[n - 1]
+                    g[k][n] = g[k][n] - coulomb[j] * dtv[n - 1]
+        if with_grad:
+            z = jnp.zeros_like(total + c[0, 0])
+            grads.append(jnp.stack([jnp.stack([z + x for x in row]) for row in g]))
+    if not with_grad:
+        return total
+    g_coulomb = jnp.stack([g_coulomb[j] + g_coulomb[6 + j] for j in range(6)])
+    return total, (grads[0], grads[1], g_coulomb)
 
 
 def coefficient_lists(c):
@@ -227,12 +253,11 @@ def coefficient_lists(c):
     return [jnp.unstack(row) for row in jnp.unstack(c)]
 
 
-def _coulomb_tv_vectorised(a, b, coulomb):
-    S7 = jnp.asarray(_S7)
-    return coulomb @ (_tv_cubic_half(S7 @ a) + _tv_cubic_half(S7 @ b))
-
-
 @coulomb_total_variation.defjvp
 def _coulomb_tv_jvp(primals, tangents):
-    _, tan = jax.jvp(_coulomb_tv_vectorised, primals, tangents)
-    return coulomb_total_variation(*primals), tan
+    """NOTE: the closed-form gradient (`_tv_cubic`) dotted with the tangents: reverse
+    mode through the scalar form made the gradient of C_E compile 3-5 s longer, and
+    forward mode through the vectorised one cost 2.2 ms per 1,024 gaits (NOTES.md)."""
+    total, grads = _coulomb_tv(*primals, True)
+    tan = sum(jnp.sum(g * t) for g, t in zip(grads, tangents, strict=True))
+    return total, tan

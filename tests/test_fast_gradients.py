@@ -1,5 +1,6 @@
-"""Derivatives of the search objective's fast path (custom JVP rules of the sample loop
-and of the impact) against finite differences and the reference path, and float32 mode."""
+"""Derivatives of the search objective's fast path (the sample loop's gradient, the
+Coulomb term's rule, the impact's rule, `materialize`) against finite
+differences, the reference path and second implementations, and float32 mode."""
 
 import os
 import subprocess
@@ -84,6 +85,87 @@ def test_impact_derivatives(knee):
     for jac in (jax.jacfwd(out), jax.jacrev(out)):
         J = np.asarray(jac(jnp.asarray(x)))
         assert np.max(np.abs(J - fd)) < 1e-6 * np.max(np.abs(fd))
+
+
+@pytest.mark.parametrize(
+    "knee,cons,joule_on_motor", [("ck", "physical", True), ("rk", "paper", False)]
+)
+def test_sample_loop_gradient_equals_vectorised_reverse_mode(knee, cons, joule_on_motor):
+    """The sample loop's own gradient (`_sample_sum_grad`, what jax.grad of C_E w.r.t. p
+    uses) against reverse mode through the vectorised samples, on gaits perturbed until
+    penalties are active, with a margin (shifted constraints)."""
+    from jaxgait._criterion import _prepare, _sample_sum_grad, _sample_terms
+    from jaxgait._gait import lobatto_nodes
+
+    robot, c = KNEES[knee], jg.constraint_set(cons, margin=0.05)
+    w = jnp.asarray(lobatto_nodes(33)[1])
+
+    def vectorised(a, b, inv_T):
+        _, (joule, viscous, pen) = _sample_terms(a, b, inv_T, robot, ON, c, 33, joule_on_motor)
+        return jnp.sum(w * (joule + viscous + K_PENALTY * pen))
+
+    loop = jax.jit(lambda a, b, t: _sample_sum_grad(a, b, t, robot, ON, c, 33, joule_on_motor))
+    ref = jax.jit(jax.value_and_grad(vectorised, argnums=(0, 1, 2)))
+    rng = np.random.default_rng(7)
+    penalised = 0
+    for v in (0.4, 0.9):
+        p = np.asarray(jg.initial_params(robot, v)) * (1 + rng.normal(0, 0.05, 16))
+        step, _, _ = _prepare(robot, jnp.asarray(p), v)
+        args = (step.a, step.b, 1.0 / step.period)
+        (val, grads), (val_ref, grads_ref) = loop(*args), ref(*args)
+        np.testing.assert_allclose(val, val_ref, rtol=1e-12)
+        penalised += float(val_ref) > 1e3
+        # row 0 (q0, zero in single support) does not enter the loop's value, so its
+        # gradient there is 0; the vectorised form reads it (no p moves it: build_step)
+        for g, gr in zip(grads, grads_ref, strict=True):
+            scale = float(jnp.max(jnp.abs(gr)))
+            assert scale > 0
+            if g.ndim == 2:
+                assert not np.any(np.asarray(g[0]))
+                g, gr = g[1:], gr[1:]
+            np.testing.assert_allclose(g, gr, atol=1e-11 * scale)
+    assert penalised >= 1  # the penalties' derivatives were exercised
+
+
+def test_coulomb_gradient_rule_equals_autodiff_of_the_roots():
+    """The closed-form derivative of the Coulomb term (`_tv_cubic`: the sign of each
+    piece times the change of x^n over it) against reverse mode through the root
+    formulas of the vectorised form, and against central differences, on random
+    splines whose joints change direction up to twice per half-step."""
+    from jaxgait._gait import _tv_cubic_half, coulomb_total_variation
+
+    S7 = jnp.asarray(jg.joint_matrix()[:, :7])
+
+    def vectorised(a, b, cs):
+        return cs @ (_tv_cubic_half(S7 @ a) + _tv_cubic_half(S7 @ b))
+
+    rule = jax.jit(jax.grad(coulomb_total_variation, argnums=(0, 1, 2)))
+    auto = jax.jit(jax.grad(vectorised, argnums=(0, 1, 2)))
+    value = jax.jit(coulomb_total_variation)
+    rng = np.random.default_rng(11)
+    for k in range(10):
+        a, b = (jnp.asarray(rng.normal(0, 1.0, (7, 4))) for _ in range(2))
+        cs = jnp.asarray(rng.uniform(0.5, 2.0, 6))
+        grads = rule(a, b, cs)
+        for g, ga in zip(grads, auto(a, b, cs), strict=True):
+            np.testing.assert_allclose(g, ga, rtol=1e-10, atol=1e-12)
+        if k < 3:
+            f = lambda z: float(value(jnp.asarray(z.reshape(7, 4)), b, cs))
+            fd = central_fd(f, np.asarray(a).ravel(), np.full(28, 1e-6))
+            np.testing.assert_allclose(np.asarray(grads[0]).ravel(), fd, atol=1e-6)
+
+
+def test_materialize_derivatives_are_the_identity():
+    """`materialize`'s tangent (a division by an exact 1, so that cotangents are stored
+    too) is exactly the identity in forward, reverse and second-order mode."""
+    from jaxgait._fusion import materialize
+
+    x = jnp.array([0.5, -2.0, 3e5])
+    f = lambda t: jnp.sum(jnp.sin(materialize(t * t)))
+    ref = lambda t: jnp.sum(jnp.sin(t * t))
+    np.testing.assert_array_equal(jax.grad(f)(x), jax.grad(ref)(x))
+    np.testing.assert_array_equal(jax.jacfwd(f)(x), jax.jacfwd(ref)(x))
+    np.testing.assert_array_equal(jax.hessian(f)(x), jax.hessian(ref)(x))
 
 
 def test_float32_mode():
