@@ -65,8 +65,12 @@ def run_benchmarks(only=None, base_env=None):
             continue
         print(f"\n===== {script} {' '.join(args)} =====", flush=True)
         t0 = time.perf_counter()
+        # NOTE: base_env (the snapshot's PYTHONPATH) was once dropped here, and every
+        # benchmark imported the working copy (the editable install) instead
         subprocess.run(
-            [sys.executable, str(HERE / script), *args], check=True, env={**os.environ, **env}
+            [sys.executable, str(HERE / script), *args],
+            check=True,
+            env={**os.environ, **(base_env or {}), **env},
         )
         walls[name] = time.perf_counter() - t0
     return walls
