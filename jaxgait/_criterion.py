@@ -428,8 +428,9 @@ def _sample_sum_grad(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
 
     NOTE: the cotangents of q, dq, ddq, the constraint traces and the torques are stored
     (`materialize`): XLA's CPU backend otherwise recomputes the sample's dynamics in each
-    of the ~50 gradient outputs' kernels. 5-6x faster than reverse mode through the
-    vectorised samples (benchmarks/NOTES.md)."""
+    of the ~50 gradient outputs' kernels. With it, the gradient of C_E is 4x faster than
+    with reverse mode through the vectorised samples (16 against 64 ms per 1,024 gaits,
+    `benchmarks/bench_kernels.py`; benchmarks/NOTES.md 18)."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
     nodes = jnp.asarray(lobatto_nodes(n_samples)[0])
 
@@ -493,7 +494,7 @@ def _sample_sum_jvp(n_samples, joule_on_motor, primals, tangents):
     zeros. When only the spline coefficients and 1/T vary (derivatives w.r.t. p, what a
     search or `refine` takes), the gradient comes from `_sample_sum_grad`'s loop; when
     the robot, actuators or constraints vary too, from reverse mode through
-    `_sample_terms` (the samples vectorised, as `_evaluate` computes them), 5-6x slower.
+    `_sample_terms` (the samples vectorised, as `_evaluate` computes them), ~4x slower.
     NOTE: autodiff through the loop itself made XLA's CPU backend recompute each
     sample's dynamics once per output: 10-20x slower (benchmarks/NOTES.md).
     """

@@ -257,7 +257,7 @@ def coefficient_lists(c):
 def _coulomb_tv_jvp(primals, tangents):
     """NOTE: the closed-form gradient (`_tv_cubic`) dotted with the tangents: reverse
     mode through the scalar form made the gradient of C_E compile 3-5 s longer, and
-    forward mode through the vectorised one cost 2.2 ms per 1,024 gaits (NOTES.md)."""
+    forward mode through the vectorised one cost ~2.2 ms per 1,024 gaits (NOTES.md 18)."""
     total, grads = _coulomb_tv(*primals, True)
     tan = sum(jnp.sum(g * t) for g, t in zip(grads, tangents, strict=True))
     return total, tan
