@@ -128,6 +128,13 @@ def run_one(path: Path, env: dict, what: str = "value") -> dict:
     return json.loads(line[len("RESULT ") :])
 
 
+def merge_best(old: dict | None, res: dict) -> dict:
+    """The best (smallest) of each timing over two rounds' results; other entries from res."""
+    if old is None:
+        return res
+    return {k: (min(v, old[k]) if isinstance(v, float) else v) for k, v in res.items()}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=2)
@@ -153,20 +160,13 @@ def main():
                 print(f"round {r + 1}/{a.rounds}: {name}, flag {'flipped' if flip else 'as is'}",
                       flush=True)  # fmt: skip
                 res = run_one(path, flags_for(sets, flip))
-                key = (name, flip)
-                old = best.get(key)
-                best[key] = res if old is None else {
-                    k: (min(v, old[k]) if isinstance(v, float) else v) for k, v in res.items()
-                }  # fmt: skip
+                best[name, flip] = merge_best(best.get((name, flip)), res)
         grad_best: dict[str, dict] = {}
         for r in range(a.rounds):
             for name, path in grad_versions:
                 print(f"round {r + 1}/{a.rounds}: gradient, {name}", flush=True)
                 res = run_one(path, flags_for(True, False), "grad")
-                old = grad_best.get(name)
-                grad_best[name] = res if old is None else {
-                    k: (min(v, old[k]) if isinstance(v, float) else v) for k, v in res.items()
-                }  # fmt: skip
+                grad_best[name] = merge_best(grad_best.get(name), res)
     ref = best[(versions[0][0], False)]
     rows = []
     for name, _, sets in versions:
