@@ -1,6 +1,6 @@
 """`make bench`: every benchmark, one after the other, then ONE summary table.
 
-    .venv/bin/python benchmarks/run_all.py                  (about 6 minutes on 2 cores)
+    .venv/bin/python benchmarks/run_all.py                  (about 15 minutes on 2 cores)
     .venv/bin/python benchmarks/run_all.py --summary-only   (re-read the JSON files)
     .venv/bin/python benchmarks/run_all.py --only study     (run some, re-read the rest)
 
