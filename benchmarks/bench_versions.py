@@ -135,6 +135,14 @@ def merge_best(old: dict | None, res: dict) -> dict:
     return {k: (min(v, old[k]) if isinstance(v, float) else v) for k, v in res.items()}
 
 
+def print_table(title: str, head: str, lines: list[str]) -> None:
+    print(f"\n{title}")
+    print(head)
+    print("-" * len(head))
+    for line in lines:
+        print(line)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=2)
@@ -182,17 +190,16 @@ def main():
                 row[f"{knee} step [ms]"] = res[f"{knee} step [ms]"]
                 row[f"{knee} samples [ms]"] = ms - res[f"{knee} C_E without samples [ms]"]
             rows.append(row)
-    print(f"\nC_E at batch 1,024 (float64), best of {a.rounds} rounds; speed-up against "
-          f"{versions[0][0]} as it was")  # fmt: skip
-    head = f"{'version':>10} {'512':>5} | {'CK ms':>6} {'k/s':>5} {'x':>5} | " \
-           f"{'RK ms':>6} {'k/s':>5} {'x':>5} | {'RK step':>7} {'RK samples':>10}"  # fmt: skip
-    print(head)
-    print("-" * len(head))
-    for r in rows:
-        print(f"{r['version']:>10} {str(r['512-bit flag']):>5} | "
-              f"{r['ck C_E [ms]']:6.2f} {r['ck C_E [k/s]']:5.0f} {r['ck speed-up']:5.2f} | "
-              f"{r['rk C_E [ms]']:6.2f} {r['rk C_E [k/s]']:5.0f} {r['rk speed-up']:5.2f} | "
-              f"{r['rk step [ms]']:7.2f} {r['rk samples [ms]']:10.2f}")  # fmt: skip
+    print_table(
+        f"C_E at batch 1,024 (float64), best of {a.rounds} rounds; speed-up against "
+        f"{versions[0][0]} as it was",
+        f"{'version':>10} {'512':>5} | {'CK ms':>6} {'k/s':>5} {'x':>5} | "
+        f"{'RK ms':>6} {'k/s':>5} {'x':>5} | {'RK step':>7} {'RK samples':>10}",
+        [f"{r['version']:>10} {str(r['512-bit flag']):>5} | "
+         f"{r['ck C_E [ms]']:6.2f} {r['ck C_E [k/s]']:5.0f} {r['ck speed-up']:5.2f} | "
+         f"{r['rk C_E [ms]']:6.2f} {r['rk C_E [k/s]']:5.0f} {r['rk speed-up']:5.2f} | "
+         f"{r['rk step [ms]']:7.2f} {r['rk samples [ms]']:10.2f}" for r in rows],
+    )  # fmt: skip
     grad_rows = []
     for name, _ in grad_versions:
         res = grad_best[name]
@@ -204,19 +211,21 @@ def main():
             row[f"{knee} grad compile [s]"] = res[f"{knee} grad compile [s]"]
         grad_rows.append(row)
     g0 = grad_rows[0]
-    print(f"\nGradient of C_E w.r.t. p at batch 1,024 (float64), best of {a.rounds} rounds; "
-          f"speed-up against {g0['version']}")  # fmt: skip
-    head = f"{'version':>10} | {'knee':>4} {'value ms':>8} {'grad ms':>8} {'grad/value':>10} " \
-           f"{'speed-up':>8} {'compile s':>9}"  # fmt: skip
-    print(head)
-    print("-" * len(head))
+    lines = []
     for r in grad_rows:
         for knee in ("ck", "rk"):
             up = g0[f"{knee} grad [ms]"] / r[f"{knee} grad [ms]"]
             r[f"{knee} grad speed-up"] = up
-            print(f"{r['version']:>10} | {knee:>4} {r[f'{knee} C_E [ms]']:8.2f} "
-                  f"{r[f'{knee} grad [ms]']:8.2f} {r[f'{knee} grad/value']:10.2f} {up:8.2f} "
-                  f"{r[f'{knee} grad compile [s]']:9.1f}")  # fmt: skip
+            lines.append(f"{r['version']:>10} | {knee:>4} {r[f'{knee} C_E [ms]']:8.2f} "
+                         f"{r[f'{knee} grad [ms]']:8.2f} {r[f'{knee} grad/value']:10.2f} "
+                         f"{up:8.2f} {r[f'{knee} grad compile [s]']:9.1f}")  # fmt: skip
+    print_table(
+        f"Gradient of C_E w.r.t. p at batch 1,024 (float64), best of {a.rounds} rounds; "
+        f"speed-up against {g0['version']}",
+        f"{'version':>10} | {'knee':>4} {'value ms':>8} {'grad ms':>8} {'grad/value':>10} "
+        f"{'speed-up':>8} {'compile s':>9}",
+        lines,
+    )
     # peak RSS: of the largest child process (the timing runs), in MiB
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     meta = cm.meta() | {"rounds": a.rounds, "peak_rss_mib": rss}

@@ -494,7 +494,8 @@ def _sample_sum_jvp(n_samples, joule_on_motor, primals, tangents):
     zeros. When only the spline coefficients and 1/T vary (derivatives w.r.t. p, what a
     search or `refine` takes), the gradient comes from `_sample_sum_grad`'s loop; when
     the robot, actuators or constraints vary too, from reverse mode through
-    `_sample_terms` (the samples vectorised, as `_evaluate` computes them), ~4x slower.
+    `_sample_terms` (the samples vectorised, as `_evaluate` computes them; for p, 4x
+    slower, `benchmarks/bench_kernels.py`).
     NOTE: autodiff through the loop itself made XLA's CPU backend recompute each
     sample's dynamics once per output: 10-20x slower (benchmarks/NOTES.md).
     """

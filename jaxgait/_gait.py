@@ -232,8 +232,8 @@ def _coulomb_tv(a, b, coulomb, with_grad):
             out = _tv_cubic(*(rows[i][n] - rows[k][n] for n in range(4)), with_grad=with_grad)
             tv, dtv = out if with_grad else (out, None)
             total = total + coulomb[j] * tv
-            g_coulomb.append(tv)
             if with_grad:
+                g_coulomb.append(tv)
                 for n in (1, 2, 3):
                     g[i][n] = g[i][n] + coulomb[j] * dtv[n - 1]
                     g[k][n] = g[k][n] - coulomb[j] * dtv[n - 1]
