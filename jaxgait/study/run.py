@@ -31,6 +31,11 @@ from jaxgait._criterion import _evaluate, _penalized
 from .config import StudyConfig
 
 
+class StudyError(Exception):
+    """A study cannot run as asked (unreadable checkpoint, folder locked by another run):
+    the command line prints the message in one line and exits with code 2."""
+
+
 def enable_compilation_cache(path: str | Path | None = None) -> None:
     """Keep compiled XLA programs on disk (default ~/.cache/jaxgait/xla, or the
     JAXGAIT_CACHE environment variable) so that a second run skips the compilation of
