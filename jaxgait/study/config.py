@@ -36,13 +36,19 @@ class StudyConfig:
     start_spread: float = 0.05
     n_samples: int = 33
     max_evals: int = 3000
-    chunk_iters: int = 300
+    restart_evals: int = 2000
+    lineages: int = 6
+    restart_rounds: int = 8
+    restart_tol: float = 1e-3
+    agree_tol: float = 0.01
+    cross_rounds: int = 4
+    lanes: int = 512
+    batch: int = 2048
     xatol: float = 1e-6
     fatol: float = 1e-6
     adaptive: bool = True
     margin: float = 0.05
-    continuation: bool = True
-    refine: bool = True
+    refine: bool = False
     refine_maxiter: int = 60
 
     def to_dict(self) -> dict[str, Any]:
@@ -53,8 +59,9 @@ class StudyConfig:
 _SECTIONS = {
     "study": ("name", "output", "seed", "knees", "r1", "r2", "radii", "coulomb", "constraints",
               "speeds", "starts", "start_spread"),
-    "search": ("n_samples", "max_evals", "chunk_iters", "xatol", "fatol", "adaptive",
-               "margin", "continuation", "refine", "refine_maxiter"),
+    "search": ("n_samples", "max_evals", "restart_evals", "lineages", "restart_rounds",
+               "restart_tol", "agree_tol", "cross_rounds", "lanes", "batch", "xatol", "fatol",
+               "adaptive", "margin", "refine", "refine_maxiter"),
 }  # fmt: skip
 
 
@@ -148,9 +155,12 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
             out[key] = _choices(full, value, ("paper", "physical"))
         elif key == "speeds":
             out[key] = _speeds(value)
-        elif key in ("starts", "max_evals", "chunk_iters", "refine_maxiter"):
-            lo = 0 if key == "refine_maxiter" else 1
+        elif key in ("starts", "max_evals", "restart_evals", "lineages", "lanes", "batch",
+                     "restart_rounds", "cross_rounds", "refine_maxiter"):
+            lo = 0 if key in ("refine_maxiter", "restart_rounds", "cross_rounds") else 1
             out[key] = _num(full, value, lo, 10**7, integer=True)
+        elif key in ("restart_tol", "agree_tol"):
+            out[key] = float(_num(full, value, 0.0, 1.0))
         elif key == "n_samples":
             _num(full, value, 5, 10**4, integer=True)
             if value % 2 == 0:
@@ -162,7 +172,7 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
             out[key] = float(_num(full, value, 0.0, 10.0))
         elif key == "start_spread":
             out[key] = float(_num(full, value, 0.0, 1.0))
-        elif key in ("adaptive", "continuation", "refine"):
+        elif key in ("adaptive", "refine"):
             if not isinstance(value, bool):
                 _fail(full, value, "must be true or false")
             out[key] = value
