@@ -1,6 +1,10 @@
 # ruff: noqa: F722  (jaxtyping shape strings such as "B n" are not forward references)
 """Batched Nelder-Mead: B independent simplex searches in one jitted ``lax.while_loop``.
 
+Each of L lanes runs one search as a state machine (its phase says which point it needs
+next), so a loop pass evaluates exactly one point per lane in one vmapped call of ``f``; the
+B starts form a queue that a lane draws from when its search ends.
+
 The decision logic (reflection / expansion / outside and inside contraction / shrink), the
 initial simplex, the stopping tests and their order, and the iteration / evaluation counters
 follow ``scipy.optimize.minimize(method="Nelder-Mead")`` (scipy 1.17 ``_minimize_neldermead``).
@@ -49,8 +53,8 @@ class NelderMeadResult(eqx.Module):
       3 best value not finite (see ``RESULT_MESSAGES``).
     - ``simplex``, ``simplex_f``: final simplex sorted by value (best first); pass
       ``simplex`` back as ``x0`` to resume.
-    - ``history_f``: best value after each loop pass (scipy's ``callback``), NaN once the
-      search has ended; ``None`` unless ``history > 0``.
+    - ``history_f``: best value after each iteration (what scipy's ``callback`` sees), NaN
+      after the search's last iteration; ``None`` unless ``history > 0``.
     """
 
     x: Float[Array, "B n"]
@@ -71,24 +75,52 @@ class _Coeffs(NamedTuple):
     sigma: float  # shrink
 
 
+# Phase of a lane's search: which point the next loop pass evaluates for it.
+_INIT = 0  # vertex `vertex` of the initial simplex
+_REFLECT = 1  # the reflection of the worst vertex (first point of an iteration)
+_EXPAND = 2  # the expansion (the reflection beat the best vertex)
+_CONTRACT_OUT = 3  # the outside contraction (reflection between second-worst and worst)
+_CONTRACT_IN = 4  # the inside contraction (reflection no better than the worst)
+_SHRINK = 5  # vertex `vertex` (1..n) of a shrink towards the best vertex
+_IDLE = 6  # no search left for this lane (the queue of starts is empty)
+
+
 class _Limits(eqx.Module):
     xatol: Float[Array, ""]
     fatol: Float[Array, ""]
     max_iters: Int[Array, ""]
     max_evals: Int[Array, ""]
-    zero_bits: UInt[Array, "B n"]  # runtime zeros for _opaque
+    zero_bits: UInt[Array, "L n"]  # runtime zeros for _opaque
 
 
-class _NMState(eqx.Module):
-    """Every simplex of the batch, sorted best-first, plus per-search counters."""
+class _Out(eqx.Module):
+    """Per-start results (leading axis B), written when a start's search terminates."""
 
     simplex: Float[Array, "B n+1 n"]
     simplex_f: Float[Array, "B n+1"]
     n_iters: Int[Array, " B"]
     n_evals: Int[Array, " B"]
-    done: Bool[Array, " B"]
-    step: Int[Array, ""]  # number of loop passes so far (global)
     history: Float[Array, "B K"] | None
+
+
+class _NMState(eqx.Module):
+    """L lanes, each running one search (one start) through its own phases, plus the queue.
+
+    Between iterations a lane's simplex is sorted best-first; during ``_INIT`` it holds the
+    initial simplex with ``+inf`` for the vertices not yet evaluated, during ``_SHRINK`` the
+    vertices ``1 .. vertex-1`` have been moved and evaluated, the others not yet.
+    """
+
+    simplex: Float[Array, "L n+1 n"]
+    simplex_f: Float[Array, "L n+1"]
+    phase: Int[Array, " L"]
+    vertex: Int[Array, " L"]  # vertex index in _INIT and _SHRINK
+    f_reflect: Float[Array, " L"]  # value of this iteration's reflection point
+    n_iters: Int[Array, " L"]
+    n_evals: Int[Array, " L"]
+    start: Int[Array, " L"]  # index of the start this lane works on; B when idle
+    next_start: Int[Array, ""]  # head of the queue of starts
+    out: _Out
 
 
 def _coeffs(n: int, adaptive: bool) -> _Coeffs:
@@ -134,42 +166,46 @@ def _sort(simplex: Array, fsim: Array) -> tuple[Array, Array]:
     return sorted_simplex, jnp.take_along_axis(fsim, order, axis=1)
 
 
-def _terminate(state: _NMState, lim: _Limits) -> Bool[Array, " B"]:
+def _stopped(sim, fsim, n_iters, n_evals, lim: _Limits) -> Bool[Array, " L"]:
     """Scipy's tests at the top of its loop: budget exhausted, or simplex small in x and f."""
-    sim, fsim = state.simplex, state.simplex_f
     x_small = jnp.max(jnp.abs(sim[:, 1:] - sim[:, :1]), axis=(1, 2)) <= lim.xatol
     # NOTE: inf - inf = NaN and NaN <= fatol is False, so an all-inf simplex never converges.
     f_small = jnp.max(jnp.abs(fsim[:, :1] - fsim[:, 1:]), axis=1) <= lim.fatol
-    out_of_budget = (state.n_evals >= lim.max_evals) | (state.n_iters >= lim.max_iters)
-    return state.done | out_of_budget | (x_small & f_small)
+    out_of_budget = (n_evals >= lim.max_evals) | (n_iters >= lim.max_iters)
+    return out_of_budget | (x_small & f_small)
 
 
-def _init(eval_b, simplex, lim: _Limits, history: int) -> _NMState:
-    B, n1, _ = simplex.shape
-    fsim = _finite(eval_b(simplex))
-    # NOTE: scipy stops evaluating the initial simplex at max_evals; the rest stay +inf.
-    fsim = jnp.where(jnp.arange(n1)[None, :] < lim.max_evals, fsim, jnp.inf)
-    simplex, fsim = _sort(simplex, fsim)
-    hist = None if history == 0 else jnp.full((B, history), jnp.nan, simplex.dtype)
-    state = _NMState(
-        simplex=simplex,
-        simplex_f=fsim,
-        n_iters=jnp.ones(B, jnp.int32),
-        n_evals=jnp.full(B, jnp.minimum(n1, lim.max_evals), jnp.int32),
-        done=jnp.zeros(B, bool),
-        step=jnp.array(0, jnp.int32),
-        history=hist,
+def _init(starts: Array, lanes: int, history: int) -> _NMState:
+    """Lane l takes start l (phase _INIT, vertex 0); the queue holds starts lanes .. B-1."""
+    B, n1, _ = starts.shape
+    i32 = lambda v, size: jnp.full(size, v, jnp.int32)
+    out = _Out(
+        simplex=starts,
+        simplex_f=jnp.full((B, n1), jnp.inf, starts.dtype),
+        n_iters=i32(1, B),
+        n_evals=i32(0, B),
+        history=None if history == 0 else jnp.full((B, history), jnp.nan, starts.dtype),
     )
-    return eqx.tree_at(lambda s: s.done, state, _terminate(state, lim))
+    return _NMState(
+        simplex=starts[:lanes],
+        simplex_f=jnp.full((lanes, n1), jnp.inf, starts.dtype),
+        phase=i32(_INIT, lanes),
+        vertex=i32(0, lanes),
+        f_reflect=jnp.full(lanes, jnp.inf, starts.dtype),
+        n_iters=i32(1, lanes),
+        n_evals=i32(0, lanes),
+        start=jnp.arange(lanes, dtype=jnp.int32),
+        next_start=jnp.array(lanes, jnp.int32),
+        out=out,
+    )
 
 
-def _step(eval_1, eval_b, c: _Coeffs, state: _NMState, lim: _Limits) -> _NMState:
-    """One scipy iteration for every search that has not terminated."""
-    sim, fsim = state.simplex, state.simplex_f
-    n = sim.shape[2]
-    active = ~state.done
-    worst = sim[:, -1]
-    f_best, f_second, f_worst = fsim[:, 0], fsim[:, -2], fsim[:, -1]
+def _step(eval_lanes, c: _Coeffs, state: _NMState, starts: Array, lim: _Limits) -> _NMState:
+    """One loop pass: ONE evaluation per lane, at the point its phase asks for, then every
+    lane's state machine advances (scipy's decisions); finished lanes take the next start."""
+    sim, fsim, phase, k = state.simplex, state.simplex_f, state.phase, state.vertex
+    L, n1, n = sim.shape
+    B = starts.shape[0]
     z = lim.zero_bits
     # a x + b y with both products rounded, as numpy evaluates it
     lin = lambda a, x, b, y: _opaque(a * x, z) + _opaque(b * y, z)
@@ -177,86 +213,100 @@ def _step(eval_1, eval_b, c: _Coeffs, state: _NMState, lim: _Limits) -> _NMState
     # centroid is bit-identical to scipy's.
     xbar = functools.reduce(jnp.add, [sim[:, j] for j in range(n)])
     xbar = xbar / _opaque(jnp.full_like(xbar, n), z)
-
+    worst = sim[:, -1]
     xr = lin(1 + c.rho, xbar, -c.rho, worst)
-    fxr = _finite(eval_1(xr))
-    expand = fxr < f_best
-    accept_r = ~expand & (fxr < f_second)
-    outside = ~expand & ~accept_r & (fxr < f_worst)
-    inside = ~expand & ~accept_r & ~outside
-
     xe = lin(1 + c.rho * c.chi, xbar, -(c.rho * c.chi), worst)
     xc = lin(1 + c.psi * c.rho, xbar, -(c.psi * c.rho), worst)
     xcc = lin(1 - c.psi, xbar, c.psi, worst)
-    x2 = jnp.where(expand[:, None], xe, jnp.where(outside[:, None], xc, xcc))
-    need2 = active & ~accept_r
-    # NOTE: one vmapped call for the second point of every search (expansion OR outside OR
-    # inside contraction); skipped entirely when every active search accepted xr.
-    fx2 = jax.lax.cond(
-        jnp.any(need2), lambda: _finite(eval_1(x2)), lambda: jnp.full_like(fxr, jnp.inf)
-    )
+    vk = jnp.take_along_axis(sim, k[:, None, None], axis=1)[:, 0]  # vertex `vertex`
+    # NOTE: shrink towards the best vertex, as scipy: v_k <- v_0 + sigma (v_k - v_0).
+    xs = sim[:, 0] + _opaque(c.sigma * (vk - sim[:, 0]), z)
+    cands = jnp.stack([vk, xr, xe, xc, xcc, xs, vk])  # indexed by phase
+    point = jnp.take_along_axis(cands, phase[None, :, None], axis=0)[0]
+    # NOTE: the only evaluation of the pass: one vmapped call of f on L points.
+    fx = _finite(eval_lanes(point, jnp.minimum(state.start, B - 1)))
 
-    remaining = lim.max_evals - state.n_evals  # >= 1 for active searches
+    is_ = lambda p: phase == p
+    init, refl, expd, c_out, c_in, shr = (is_(p) for p in range(_IDLE))
+    n_evals = state.n_evals + (phase != _IDLE).astype(jnp.int32)
     # NOTE: scipy raises _MaxFuncCallError when a call would exceed max_evals; the iteration
     # is then abandoned (not counted) with whatever was already done kept.
-    has2 = remaining >= 2
-    accept_c = (outside & (fx2 <= fxr)) | (inside & (fx2 < f_worst))
-    shrink = (outside | inside) & ~accept_c & has2
-    new_last = jnp.where((expand & (fx2 < fxr))[:, None], xe, xr)
-    new_last = jnp.where(accept_c[:, None], x2, new_last)
-    new_last_f = jnp.where(expand, jnp.minimum(fx2, fxr), jnp.where(accept_c, fx2, fxr))
-    replace = accept_r | ((expand | accept_c) & has2)
-    n_shrink = jnp.where(shrink, jnp.minimum(n, remaining - 2), 0)
-    completed = accept_r | (has2 & ~shrink) | (shrink & (remaining - 2 >= n))
+    can_eval = n_evals < lim.max_evals
+    f_best, f_second, f_worst = fsim[:, 0], fsim[:, -2], fsim[:, -1]
+    f_reflect = jnp.where(refl, fx, state.f_reflect)
 
-    replace = replace & active
-    new_last = jnp.where(replace[:, None], new_last, worst)
-    new_last_f = jnp.where(replace, new_last_f, f_worst)
+    to_expand = fx < f_best
+    accept_r = refl & ~to_expand & (fx < f_second)
+    to_out = ~to_expand & (fx < f_worst)
+    after_r = jnp.where(to_expand, _EXPAND, jnp.where(to_out, _CONTRACT_OUT, _CONTRACT_IN))
+    keep_r = expd & ~(fx < f_reflect)  # the expansion did not beat the reflection
+    accept_c = (c_out & (fx <= f_reflect)) | (c_in & (fx < f_worst))
+    to_shrink = (c_out | c_in) & ~accept_c
+    replace = accept_r | expd | accept_c  # the worst vertex is replaced
+    completed = replace | (shr & (k == n))
+    needs_more = (refl & ~accept_r) | to_shrink | (shr & (k < n))
+    abandoned = needs_more & ~can_eval
+    init_end = init & ((k == n) | ~can_eval)
+    end_iter = completed | abandoned
 
-    def insert_last():
-        # NOTE: without a shrink only the worst vertex changes, so instead of a full sort the
-        # new one is inserted after every kept vertex with f <= its f (what a stable sort
-        # does). Unchanged searches get p = n, i.e. the identity.
-        keep, keep_f = sim[:, :n], fsim[:, :n]
-        p = jnp.sum(keep_f <= new_last_f[:, None], axis=1)[:, None]
-        i = jnp.arange(n + 1)[None, :]
+    # write the new point: the worst vertex (replace) or vertex k (shrink; init: its value)
+    new_x = jnp.where((refl | keep_r)[:, None], xr, point)
+    new_f = jnp.where(keep_r, f_reflect, fx)
+    slot = jnp.where(replace, n, k)
+    at_slot = (jnp.arange(n1)[None, :] == slot[:, None]) & (replace | shr | init)[:, None]
+    sim_w = jnp.where((at_slot & ~init[:, None])[:, :, None], new_x[:, None, :], sim)
+    fsim_w = jnp.where(at_slot, new_f[:, None], fsim)
+    # NOTE: after a replacement only the worst vertex changed, and a stable sort puts it
+    # after every kept vertex with f <= its f: the insertion scipy's argsort makes (up to
+    # ties). After the initial simplex and after a (possibly truncated) shrink the sort is
+    # a full one, as scipy's. Mid-init and mid-shrink the vertex order must be kept.
+    s_sim, s_f = _sort(sim_w, fsim_w)
+    resort = init_end | end_iter
+    sim_w = jnp.where(resort[:, None, None], s_sim, sim_w)
+    fsim_w = jnp.where(resort[:, None], s_f, fsim_w)
 
-        def place(v, new):
-            head = jnp.concatenate([v, v[:, -1:]], axis=1)  # head[i] = v[i]
-            tail = jnp.concatenate([v[:, :1], v], axis=1)  # tail[i] = v[i - 1]
-            shape = (*i.shape, *([1] * (v.ndim - 2)))
-            ii, pp = i.reshape(shape), p.reshape(p.shape + (1,) * (v.ndim - 2))
-            return jnp.where(ii < pp, head, jnp.where(ii == pp, new[:, None], tail))
+    n_iters = state.n_iters + completed.astype(jnp.int32)
+    out = state.out
+    if out.history is not None:
+        # scipy's callback after every iteration, completed or abandoned
+        row = jnp.where(end_iter, state.start, B)
+        hist = out.history.at[row, state.n_iters - 1].set(fsim_w[:, 0], mode="drop")
+        out = eqx.tree_at(lambda o: o.history, out, hist)
 
-        return place(keep, new_last), place(keep_f, new_last_f)
+    check = init_end | end_iter  # scipy's loop tests run here
+    finished = check & _stopped(sim_w, fsim_w, n_iters, n_evals, lim)
+    new_phase = jnp.where(needs_more & can_eval, jnp.where(refl, after_r, _SHRINK), phase)
+    new_phase = jnp.where(check, _REFLECT, new_phase)
+    stay = (init & ~init_end) | (shr & (k < n) & can_eval)
+    new_k = jnp.where(stay, k + 1, jnp.where(to_shrink, 1, 0))
 
-    def shrink_and_sort():
-        # NOTE: shrink towards the best vertex, as scipy: v_j <- v_0 + sigma (v_j - v_0).
-        # Only the first n_shrink vertices of a truncated shrink (max_evals) are moved.
-        sim_new, f_new = sim.at[:, -1].set(new_last), fsim.at[:, -1].set(new_last_f)
-        moved = sim[:, :1] + _opaque(c.sigma * (sim[:, 1:] - sim[:, :1]), z[:, None])
-        f_moved = _finite(eval_b(moved))
-        take = (jnp.arange(n)[None, :] < n_shrink[:, None]) & active[:, None]
-        sim_new = sim_new.at[:, 1:].set(jnp.where(take[:, :, None], moved, sim_new[:, 1:]))
-        f_new = f_new.at[:, 1:].set(jnp.where(take, f_moved, f_new[:, 1:]))
-        return _sort(sim_new, f_new)  # identity for searches that did not change
-
-    sim_new, f_new = jax.lax.cond(jnp.any(shrink & active), shrink_and_sort, insert_last)
-    used = 1 + (need2 & has2).astype(jnp.int32) + n_shrink
-    hist = state.history
-    if hist is not None:
-        row = jnp.where(active, f_new[:, 0], jnp.nan)
-        hist = hist.at[:, state.step].set(row, mode="drop")
-    new = _NMState(
-        simplex=sim_new,
-        simplex_f=f_new,
-        n_iters=state.n_iters + (active & completed).astype(jnp.int32),
-        n_evals=state.n_evals + jnp.where(active, used, 0).astype(jnp.int32),
-        done=state.done,
-        step=state.step + 1,
-        history=hist,
+    # finished searches: store their result, the lane takes the next start of the queue
+    row = jnp.where(finished, state.start, B)  # B: dropped
+    out = eqx.tree_at(
+        lambda o: (o.simplex, o.simplex_f, o.n_iters, o.n_evals),
+        out,
+        (
+            out.simplex.at[row].set(sim_w, mode="drop"),
+            out.simplex_f.at[row].set(fsim_w, mode="drop"),
+            out.n_iters.at[row].set(n_iters, mode="drop"),
+            out.n_evals.at[row].set(n_evals, mode="drop"),
+        ),
     )
-    return eqx.tree_at(lambda s: s.done, new, _terminate(new, lim))
+    nxt = state.next_start + jnp.cumsum(finished.astype(jnp.int32)) - 1
+    take = finished & (nxt < B)
+    fresh = starts[jnp.minimum(nxt, B - 1)]
+    return _NMState(
+        simplex=jnp.where(take[:, None, None], fresh, sim_w),
+        simplex_f=jnp.where(take[:, None], jnp.inf, fsim_w),
+        phase=jnp.where(take, _INIT, jnp.where(finished, _IDLE, new_phase)),
+        vertex=jnp.where(take, 0, new_k),
+        f_reflect=f_reflect,
+        n_iters=jnp.where(take, 1, n_iters),
+        n_evals=jnp.where(take, 0, n_evals),
+        start=jnp.where(take, nxt, jnp.where(finished, B, state.start)),
+        next_start=jnp.minimum(state.next_start + jnp.sum(finished), B).astype(jnp.int32),
+        out=out,
+    )
 
 
 def initial_simplex(x0: Float[Array, "B n"]) -> Float[Array, "B n+1 n"]:
@@ -272,9 +322,10 @@ def initial_simplex(x0: Float[Array, "B n"]) -> Float[Array, "B n+1 n"]:
 
 @eqx.filter_jit
 def _solve(f, x0, args, lim: _Limits, in_axes: tuple, adaptive: bool, history: int):
-    n = x0.shape[-1]
-    simplex = initial_simplex(x0) if x0.ndim == 2 else x0
-    dtype = simplex.dtype
+    B, n = x0.shape[0], x0.shape[-1]
+    lanes = lim.zero_bits.shape[0]
+    starts = initial_simplex(x0) if x0.ndim == 2 else x0
+    dtype = starts.dtype
 
     def f_scalar(x, *a):
         out = jnp.asarray(f(x, *a))
@@ -282,35 +333,37 @@ def _solve(f, x0, args, lim: _Limits, in_axes: tuple, adaptive: bool, history: i
             raise ValueError(f"f must return a scalar per point, got shape {out.shape}")
         return out.astype(dtype)
 
-    none = (None,) * len(args)
-    eval_1 = lambda x: jax.vmap(f_scalar, in_axes=(0, *in_axes))(x, *args)  # (B, n) -> (B,)
-    inner = jax.vmap(f_scalar, in_axes=(0, *none))  # (m, n) -> (m,)
-    eval_b = lambda xs: jax.vmap(inner, in_axes=(0, *in_axes))(xs, *args)  # (B,m,n)->(B,m)
+    def eval_lanes(points, rows):  # (L, n) points of the starts `rows` -> (L,)
+        lane_args = [
+            a if ax is None else jax.tree.map(lambda leaf: leaf[rows], a)
+            for a, ax in zip(args, in_axes, strict=True)
+        ]
+        return jax.vmap(f_scalar, in_axes=(0, *in_axes))(points, *lane_args)
 
     c = _coeffs(n, adaptive)
-    state = _init(eval_b, simplex, lim, history)
-    # Safety cap: every pass uses >= 1 evaluation and completes <= 1 iteration.
-    cap = jnp.minimum(lim.max_iters, lim.max_evals)
+    # NOTE: every search terminates (max_evals or max_iters is finite, and each pass spends
+    # one evaluation of every busy lane), so the loop needs no cap of its own.
     state = jax.lax.while_loop(
-        lambda s: jnp.any(~s.done) & (s.step < cap),
-        lambda s: _step(eval_1, eval_b, c, s, lim),
-        state,
+        lambda s: jnp.any(s.phase != _IDLE),
+        lambda s: _step(eval_lanes, c, s, starts, lim),
+        _init(starts, lanes, history),
     )
-    f_best = state.simplex_f[:, 0]
+    out = state.out
+    f_best = out.simplex_f[:, 0]
     result = jnp.where(
-        state.n_evals >= lim.max_evals, 2, jnp.where(state.n_iters >= lim.max_iters, 1, 0)
+        out.n_evals >= lim.max_evals, 2, jnp.where(out.n_iters >= lim.max_iters, 1, 0)
     )
     result = jnp.where(jnp.isfinite(f_best), result, 3).astype(jnp.int32)
     return NelderMeadResult(
-        x=state.simplex[:, 0],
+        x=out.simplex[:, 0],
         f=f_best,
-        n_iters=state.n_iters,
-        n_evals=state.n_evals,
+        n_iters=out.n_iters,
+        n_evals=out.n_evals,
         converged=result == 0,
         result=result,
-        simplex=state.simplex,
-        simplex_f=state.simplex_f,
-        history_f=state.history,
+        simplex=out.simplex,
+        simplex_f=out.simplex_f,
+        history_f=out.history,
     )
 
 
@@ -341,6 +394,7 @@ def nelder_mead(
     max_evals: int | None = None,
     args_in_axes: int | None | tuple[int | None, ...] = 0,
     history: int = 0,
+    lanes: int | None = None,
 ) -> NelderMeadResult:
     """Minimise ``f`` with B independent Nelder-Mead searches run together (scipy's rules).
 
@@ -361,8 +415,12 @@ def nelder_mead(
             ``n_iters < max_iters`` and ``n_evals < max_evals`` (``n_iters`` starts at 1).
         args_in_axes: 0 (every leaf of every arg has a leading batch axis of size B),
             None (all args shared by every search), or one 0/None per arg.
-        history: if K > 0, record the best value after each of the first K loop passes
-            in ``result.history_f`` of shape ``(B, K)``.
+        history: if K > 0, record the best value after each of the first K iterations of
+            every search (scipy's ``callback``) in ``result.history_f`` of shape ``(B, K)``.
+        lanes: number of searches run at once (the batch size of every evaluation of
+            ``f``); None: B. With ``lanes < B`` the B starts form a queue and a lane whose
+            search has ended takes the next one. The result of every start is the same,
+            bit for bit, whatever ``lanes`` is. At most B lanes are used.
 
     Returns:
         A :class:`NelderMeadResult` with per-search arrays of leading size B.
@@ -383,6 +441,11 @@ def nelder_mead(
     B, n = x0.shape[0], x0.shape[-1]
     if not isinstance(history, numbers.Integral) or isinstance(history, bool) or history < 0:
         raise ValueError(f"history must be a non-negative int, got {history!r}")
+    if lanes is None:
+        lanes = B
+    elif isinstance(lanes, bool) or not isinstance(lanes, numbers.Integral) or lanes <= 0:
+        raise ValueError(f"lanes must be a positive int or None, got {lanes!r}")
+    lanes = min(int(lanes), B)
 
     if max_iters is None and max_evals is None:
         max_iters = max_evals = 200 * n
@@ -391,7 +454,7 @@ def nelder_mead(
         fatol=_check_tol("fatol", fatol),
         max_iters=jnp.asarray(_check_limit("max_iters", max_iters), jnp.int32),
         max_evals=jnp.asarray(_check_limit("max_evals", max_evals), jnp.int32),
-        zero_bits=jnp.zeros((B, n), _UINT[jnp.dtype(x0.dtype).itemsize]),
+        zero_bits=jnp.zeros((lanes, n), _UINT[jnp.dtype(x0.dtype).itemsize]),
     )
 
     in_axes = (args_in_axes,) * len(args) if not isinstance(args_in_axes, tuple) else args_in_axes
