@@ -29,8 +29,12 @@ starts = 2
 [search]
 n_samples = 5
 max_evals = 120
-chunk_iters = 15
-refine = false
+restart_evals = 60
+lineages = 2
+restart_rounds = 2
+cross_rounds = 1
+batch = 2
+lanes = 2
 """
 
 
@@ -124,7 +128,7 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
 
         with np.load(ckpt) as z:
             meta = json.loads(str(z["__meta__"]))
-        return meta.get("nelder-mead_chunk", 0) >= 2
+        return meta.get("calls", 0) >= 2
 
     rc = _run(config, killed, env, kill_after=mid_way)
     assert rc == -signal.SIGKILL
@@ -133,34 +137,21 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
     a, b = _records(full), _records(killed)
     assert len(a) == len(b) == 2
     for ra, rb in zip(a, b, strict=True):
-        for k in ("knee", "speed", "p", "criterion", "feasible", "source", "n_evals"):
+        for k in ("knee", "speed", "p", "criterion", "feasible", "source", "n_evals",
+                  "n_agree", "converged", "lineages"):
             assert ra[k] == rb[k], k
     assert all(r["feasible"] for r in a)
     # no temporary files are left behind (the resumed run removes the killed one's)
     assert not [p for p in killed.iterdir() if ".tmp" in p.name]
 
 
-def test_candidate_pool_and_speed_transfer():
+def test_speed_transfer_keeps_the_step_length():
     import numpy as np
 
-    from jaxgait.study.run import pool_indices, transfer
+    from jaxgait.study.search import move_to_speed
 
-    cfg = load_config(ROOT / "sweeps" / "friction_study.toml")
-    problems = build_problems(cfg)
-    pool = pool_indices(problems)
-    for i, p in enumerate(problems):
-        others = [problems[j] for j in pool[i]]
-        assert others[0] == p
-        for q in others:
-            # a "physical" problem never borrows from the looser "paper" set
-            if p.constraints == "physical":
-                assert q.constraints == "physical"
-            if q.speed != p.speed:  # neighbouring speeds share legs, friction and set
-                assert abs(q.speed - p.speed) < 0.11 and q.key() == p.key()
-        assert {q.knee for q in others} == {"ck", "rk"}  # the other knee is a candidate
-    # a gait moved to another speed keeps its step length v T
-    xs = np.tile(np.arange(16.0) + 1.0, (len(problems), 1))
-    moved = transfer(xs, pool, problems)
-    for i, p in enumerate(problems):
-        for k, j in enumerate(pool[i]):
-            assert moved[i, k, 15] * p.speed == pytest.approx(xs[j, 15] * problems[j].speed)
+    xs = np.tile(np.arange(16.0) + 1.0, (3, 1))
+    v_from, v_to = np.array([0.5, 1.0, 1.4]), np.array([1.0, 1.0, 0.2])
+    moved = move_to_speed(xs, v_from, v_to)
+    np.testing.assert_allclose(moved[:, 15] * v_to, xs[:, 15] * v_from)
+    np.testing.assert_array_equal(moved[:, :15], xs[:, :15])
