@@ -29,7 +29,13 @@ format: $(STAMP)
 	$(BIN)/ruff format jaxgait tests benchmarks
 	$(BIN)/ruff check --fix jaxgait tests benchmarks
 
-bench: $(STAMP)
+# the benchmarks' own tools (the bench extra) on top of the dev install, once
+BENCH_STAMP := $(VENV)/.stamp-bench
+$(BENCH_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e ".[dev,bench]"
+	touch $(BENCH_STAMP)
+
+bench: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 friction-study: $(STAMP)
