@@ -137,8 +137,18 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
     a, b = _records(full), _records(killed)
     assert len(a) == len(b) == 2
     for ra, rb in zip(a, b, strict=True):
-        for k in ("knee", "speed", "p", "criterion", "feasible", "source", "n_evals",
-                  "n_agree", "converged", "lineages"):
+        for k in (
+            "knee",
+            "speed",
+            "p",
+            "criterion",
+            "feasible",
+            "source",
+            "n_evals",
+            "n_agree",
+            "converged",
+            "lineages",
+        ):
             assert ra[k] == rb[k], k
     assert all(r["feasible"] for r in a)
     # no temporary files are left behind (the resumed run removes the killed one's)

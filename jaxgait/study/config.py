@@ -1,7 +1,11 @@
 """Study configuration files (TOML), validated before any work starts.
 
 Unknown keys and bad values raise `ConfigError` naming the key and the value; the
-command line turns it into exit code 2.
+command line turns it into exit code 2. So does a file that says nothing to run: an empty
+file, or one without a `[study]` table (a full default sweep is never started by accident).
+
+NOTE: this module imports only the standard library: the command line (`jaxgait_cli`)
+loads it before JAX, to reject a bad file at once.
 """
 
 from __future__ import annotations
@@ -82,6 +86,9 @@ def _num(key, value, lo=None, hi=None, integer=False, strict_lo=False):
     return value
 
 
+_MAX_SPEEDS = 1000
+
+
 def _speeds(value):
     key = "study.speeds"
     if isinstance(value, dict):
@@ -92,6 +99,8 @@ def _speeds(value):
         b = _num(f"{key}.stop", value["stop"], a)
         h = _num(f"{key}.step", value["step"], 0, strict_lo=True)
         n = int(math.floor((b - a) / h + 1e-9)) + 1
+        if n > _MAX_SPEEDS:
+            _fail(key, value, f"gives {n} speeds; at most {_MAX_SPEEDS}")
         value = [round(a + i * h, 10) for i in range(n)]
     if not isinstance(value, list) or not value:
         _fail(key, value, "must be a non-empty list of speeds or {start, stop, step}")
@@ -121,6 +130,7 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
         if section not in _SECTIONS:
             _fail(section, data[section], f"unknown section; expected {list(_SECTIONS)}")
     kw: dict[str, Any] = {}
+    given: dict[str, str] = {}  # key -> "section.key", for the cross-key checks below
     for section, keys in _SECTIONS.items():
         table = data.get(section, {})
         if not isinstance(table, dict):
@@ -129,6 +139,7 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
             if key not in keys:
                 _fail(f"{section}.{key}", value, f"unknown key; expected one of {list(keys)}")
             kw[key] = value
+            given[key] = f"{section}.{key}"
     out: dict[str, Any] = {}
     for key, value in kw.items():
         full = f"{'search' if key in _SECTIONS['search'] else 'study'}.{key}"
@@ -143,10 +154,10 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
         elif key in ("r1", "r2"):
             out[key] = float(_num(full, value, 0.0, 0.3))
         elif key == "radii":
-            if not isinstance(value, list) or not all(
-                isinstance(x, list) and len(x) == 2 for x in value
-            ):
-                _fail(full, value, "must be a list of [r1, r2] pairs")
+            pairs = isinstance(value, list) and all(isinstance(x, list) and len(x) == 2
+                                                    for x in value)  # fmt: skip
+            if not pairs or not value:
+                _fail(full, value, "must be a non-empty list of [r1, r2] pairs")
             out[key] = tuple((float(_num(full, a, 0, 0.3)), float(_num(full, b, 0, 0.3)))
                              for a, b in value)  # fmt: skip
         elif key == "coulomb":
@@ -156,7 +167,7 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
         elif key == "speeds":
             out[key] = _speeds(value)
         elif key in ("starts", "max_evals", "restart_evals", "lineages", "lanes", "batch",
-                     "restart_rounds", "cross_rounds", "refine_maxiter"):
+                     "restart_rounds", "cross_rounds", "refine_maxiter"):  # fmt: skip
             lo = 0 if key in ("refine_maxiter", "restart_rounds", "cross_rounds") else 1
             out[key] = _num(full, value, lo, 10**7, integer=True)
         elif key in ("restart_tol", "agree_tol"):
@@ -176,7 +187,28 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
             if not isinstance(value, bool):
                 _fail(full, value, "must be true or false")
             out[key] = value
+    _check_consistent(data, out, given, source)
     return StudyConfig(**out)
+
+
+def _check_consistent(data, out, given, source) -> None:
+    """Keys that are valid alone but say nothing, or contradict each other."""
+    if not data.get("study"):
+        raise ConfigError(
+            f"{source}: no [study] table (the file is empty or has only [search]); say what "
+            "to sweep, e.g. knees, coulomb, constraints, speeds: sweeps/friction_study.toml "
+            "lists every key"
+        )
+    if "radii" in out:
+        why = "study.radii sets the knees and their radii; give one or the other"
+        for key in ("knees", "r1", "r2"):
+            if key in out:
+                _fail(given[key], data["study"][key], why)
+    elif out.get("knees") == ("ck",):
+        why = "a rolling-knee radius, unused with knees = ['ck']; drop it or add 'rk'"
+        for key in ("r1", "r2"):
+            if key in out:
+                _fail(given[key], out[key], why)
 
 
 def load_config(path: str | Path, overrides: dict[str, Any] | None = None) -> StudyConfig:

@@ -30,8 +30,17 @@ from .checkpoint import Checkpoint, StudyError, atomic_write_bytes
 from .config import StudyConfig
 from .search import ORIGINS, SearchOutcome, Solver, design_starts, global_search, move_to_speed
 
-__all__ = ["StudyError", "Checkpoint", "atomic_write_bytes", "run_study", "build_problems",
-           "Problem", "problem_batch", "enable_compilation_cache", "dominance_violations"]  # fmt: skip
+__all__ = [
+    "StudyError",
+    "Checkpoint",
+    "atomic_write_bytes",
+    "run_study",
+    "build_problems",
+    "Problem",
+    "problem_batch",
+    "enable_compilation_cache",
+    "dominance_violations",
+]
 
 
 def enable_compilation_cache(path: str | Path | None = None) -> None:
@@ -235,7 +244,7 @@ def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> li
         if take_foreign and np.isfinite(crit_f[j]):
             pick = {k: evf[k][j] for k in FIELDS}
             x = fx[j]
-            source = "start" if fsrc[j] < 0 else "cross"
+            source = "start" if fsrc[j] < 0 else "final-check"
         else:
             pick = {k: ev[k][i * K + own[i]] for k in FIELDS}
             x = best_x[i]
@@ -257,7 +266,10 @@ def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> li
             "n_lineages": int(K),
             "n_agree": n_agree,
             "last_improvement": gain,
-            "converged": bool(n_agree >= 3 and gain < cfg.restart_tol and np.isfinite(best)),
+            "cross_pending": bool(outcome.pending[i]),
+            "converged": bool(n_agree >= 3 and gain < cfg.restart_tol and np.isfinite(best)
+                              and not outcome.pending[i]
+                              and source not in ("start", "final-check")),
             "agree_range": ([float(agree_vals.min()), float(agree_vals.max())]
                             if n_agree else None),  # fmt: skip
             "lineages": sorted(float(t) for t in crit[i][ok]),

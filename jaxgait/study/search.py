@@ -236,35 +236,29 @@ def multistart(solver: Solver, starts: np.ndarray, K: int) -> tuple[Lineages, np
 
 
 def restart_rounds(solver: Solver, lin: Lineages, active: np.ndarray, tag: str):
-    """Stage 2 for the problems marked active. Returns the relative improvement of each
-    problem's best in its last round (0 for problems not run) and the rounds run."""
+    """Stage 2: every lineage of the problems marked active restarts from its end point
+    (a fresh simplex), round after round, until a restart improves it by less than
+    `restart_tol` (or `restart_rounds` rounds). Returns, per problem, the relative
+    improvement of its best in the last round one of its lineages ran (0 if none ran)."""
     cfg = solver.cfg
     P, K = lin.f.shape
     last = np.zeros(P)
-    active = active.copy()
-    rounds = np.zeros(P, np.int64)
+    run = np.repeat(active[:, None], K, axis=1)  # (P, K): lineages still improving
     for r in range(cfg.restart_rounds):
-        if not active.any():
+        if not run.any():
             break
-        probs = np.flatnonzero(active)
-        idx = np.repeat(probs, K)
-        x0 = lin.x[probs].reshape(-1, 16)
-        x, f, _ = solver.minimize(f"{tag}.r{r}", idx, x0, cfg.restart_evals)
-        x, f = x.reshape(len(probs), K, 16), f.reshape(len(probs), K)
-        old_best, old_f = lin.best_f[probs], lin.f[probs]
-        better = f < old_f
-        lin.x[probs] = np.where(better[..., None], x, lin.x[probs])
-        lin.f[probs] = np.where(better, f, old_f)
-        gain = relative_gain(old_best, lin.best_f[probs])
-        lineage_gain = relative_gain(old_f, lin.f[probs]).max(axis=1)
-        last[probs] = gain
-        rounds[probs] += 1
-        # settled: the best stopped improving and so did the lineages (or they agree)
-        agree = (lin.f[probs] <= lin.best_f[probs, None] * (1 + cfg.agree_tol)).sum(axis=1)
-        active[probs] = (gain >= cfg.restart_tol) | (
-            (agree < 3) & (lineage_gain >= cfg.restart_tol)
-        )
-    return last, rounds
+        pi, ki = np.nonzero(run)
+        x, f, _ = solver.minimize(f"{tag}.r{r}", pi, lin.x[pi, ki], cfg.restart_evals)
+        old_best = lin.best_f.copy()
+        old = lin.f[pi, ki]
+        better = f < old
+        lin.x[pi, ki] = np.where(better[:, None], x, lin.x[pi, ki])
+        lin.f[pi, ki] = np.where(better, f, old)
+        probs = np.unique(pi)
+        last[probs] = relative_gain(old_best[probs], lin.best_f[probs])
+        run[:] = False
+        run[pi, ki] = relative_gain(old, lin.f[pi, ki]) >= cfg.restart_tol
+    return last
 
 
 def cross_candidates(problems, lin: Lineages) -> tuple[np.ndarray, np.ndarray]:
@@ -312,6 +306,7 @@ class SearchOutcome:
     multistart_f: np.ndarray  # (P, S) final values of the first stage's searches
     n_evals: np.ndarray
     cross_changes: list  # number of problems changed by each cross-seeding round
+    pending: np.ndarray  # (P,) a cross-seeding round would still change it (out of rounds)
 
 
 def global_search(solver: Solver, starts: np.ndarray) -> SearchOutcome:
@@ -322,15 +317,23 @@ def global_search(solver: Solver, starts: np.ndarray) -> SearchOutcome:
     K = min(K, starts.shape[1])
     lin, f_multi = multistart(solver, starts, K)
     stage_best = {"multistart": lin.best_f.copy()}
-    last, _ = restart_rounds(solver, lin, np.ones(P, bool), "restart0")
+    last = restart_rounds(solver, lin, np.ones(P, bool), "restart0")
     stage_best["restarts"] = lin.best_f.copy()
     changes = []
-    for c in range(1, cfg.cross_rounds + 1):
-        changed = cross_seed(solver, lin, cfg.restart_tol)
+    pending = np.zeros(P, bool)
+    for c in range(1, cfg.cross_rounds + 2):
+        trial = dataclasses.replace(lin, **{k: v.copy() for k, v in
+                                            dataclasses.asdict(lin).items()})  # fmt: skip
+        changed = cross_seed(solver, trial, cfg.restart_tol)
+        if c > cfg.cross_rounds:  # out of rounds: what would still change is not settled
+            pending = changed
+            break
         changes.append(int(changed.sum()))
         if not changed.any():
             break
-        gain, _ = restart_rounds(solver, lin, changed, f"restart{c}")
+        lin = trial
+        gain = restart_rounds(solver, lin, changed, f"restart{c}")
         last = np.where(changed, gain, last)
     stage_best["cross"] = lin.best_f.copy()
-    return SearchOutcome(lin, last, stage_best, f_multi, solver.n_evals.copy(), changes)
+    return SearchOutcome(lin, last, stage_best, f_multi, solver.n_evals.copy(), changes,
+                         pending)  # fmt: skip
