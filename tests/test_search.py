@@ -1,0 +1,126 @@
+"""The study's global search, piece by piece, on stand-ins for the solver (no compile):
+the design of starts, lineage bookkeeping, restarts, cross-seeding, dominance."""
+
+import dataclasses
+import types
+
+import numpy as np
+import pytest
+
+from jaxgait.study.run import Problem, dominance_violations
+from jaxgait.study.search import (
+    BOX_HALF,
+    Lineages,
+    cross_seed,
+    design_starts,
+    latin_hypercube,
+    relative_gain,
+    restart_rounds,
+)
+
+
+def test_latin_hypercube_has_one_point_per_stratum():
+    rng = np.random.default_rng(0)
+    u = latin_hypercube(rng, 20, 16)
+    assert u.shape == (20, 16) and np.all(np.abs(u) <= 1)
+    strata = np.floor((u + 1) / 2 * 20).astype(int)
+    for d in range(16):
+        assert sorted(strata[:, d]) == list(range(20))
+
+
+def test_design_starts_begin_at_the_stored_start_and_stay_in_the_box():
+    p0 = np.linspace(-1.0, 1.0, 16)
+    p0[15] = 0.8
+    x = design_starts(p0, 9, 0.5, np.random.default_rng(1))
+    np.testing.assert_array_equal(x[0], p0)
+    d = np.abs(x[1:, :15] - p0[:15])
+    assert np.all(d <= 0.5 * BOX_HALF[:15] + 1e-12)
+    assert np.all(np.abs(x[1:, 15] / p0[15] - 1) <= 0.5 * BOX_HALF[15] + 1e-12)
+    # a different seed gives a different design, the same seed the same one
+    y = design_starts(p0, 9, 0.5, np.random.default_rng(1))
+    z = design_starts(p0, 9, 0.5, np.random.default_rng(2))
+    np.testing.assert_array_equal(x, y)
+    assert not np.allclose(x, z)
+
+
+def test_relative_gain_cases():
+    old = np.array([100.0, 100.0, np.inf, np.inf, 50.0])
+    new = np.array([99.0, 100.0, 10.0, np.inf, 50.05])
+    np.testing.assert_allclose(relative_gain(old, new), [0.01, 0.0, 1.0, 0.0, -0.001])
+
+
+class FakeSolver:
+    """minimize(): every search lowers its start's value by `step` x its distance to the
+    bowl's floor; values(): the quadratic bowl f(x) = floor_i + |x|^2 per problem."""
+
+    def __init__(self, problems, floors, step=0.5):
+        self.problems = problems
+        self.floors = np.asarray(floors, float)
+        self.step = step
+        self.cfg = types.SimpleNamespace(restart_rounds=20, restart_tol=1e-3, restart_evals=10,
+                                         agree_tol=0.01)  # fmt: skip
+        self.calls = []
+
+    def values(self, idx, x):
+        return self.floors[idx] + np.sum(x**2, axis=1)
+
+    def minimize(self, tag, idx, x0, max_evals):
+        self.calls.append((tag, len(idx)))
+        x = x0 * self.step
+        return x, self.values(idx, x), np.full(len(idx), max_evals)
+
+
+def _lineages(P, K, scale=1.0):
+    x = np.arange(P * K * 16, dtype=float).reshape(P, K, 16) / (P * K * 16) * scale + 0.1
+    return Lineages(x, np.sum(x**2, axis=2), np.ones((P, K), int), -np.ones((P, K), int))
+
+
+def test_restart_rounds_run_each_lineage_until_it_stops_improving():
+    problems = [Problem("ck", 0, 0, False, "paper", 1.0)] * 2
+    solver = FakeSolver(problems, [0.0, 0.0], step=0.5)
+    lin = _lineages(2, 3)
+    f0 = lin.f.copy()
+    last = restart_rounds(solver, lin, np.array([True, False]), "t")
+    # problem 1 was not active: untouched; problem 0's lineages shrank x by 0.5 a round
+    np.testing.assert_array_equal(lin.f[1], f0[1])
+    assert np.all(lin.f[0] < f0[0] * 1e-3)
+    assert last[1] == 0 and 0 <= last[0] < 1
+    # f = |x|^2 falls by 4x a round: relative gain 0.75 >= tol until f hits 0 exactly
+    assert len(solver.calls) == 20 and all(n == 3 for _, n in solver.calls)
+
+
+def test_cross_seeding_replaces_the_worst_lineages_with_better_gaits():
+    # problem 0's bowl floor is far above problem 1's: problem 1's gait (moved to
+    # problem 0's speed, same speed here) is better for 0 only when its |x| is smaller
+    problems = [Problem("ck", 0, 0, False, "paper", 1.0), Problem("ck", 0, 0, True, "paper", 1.0)]
+    solver = FakeSolver(problems, [0.0, 0.0])
+    lin = _lineages(2, 4)
+    lin.x[1] *= 0.01  # problem 1 found much smaller |x|
+    lin.f[1] = np.sum(lin.x[1] ** 2, axis=1)
+    before = dataclasses.replace(lin, x=lin.x.copy(), f=lin.f.copy())
+    changed = cross_seed(solver, lin, tol=1e-3)
+    assert changed.tolist() == [True, False]
+    worst = np.argsort(before.f[0])[::-1][:1]
+    assert lin.origin[0, worst[0]] == 2 and lin.source[0, worst[0]] == 1
+    np.testing.assert_allclose(lin.best_f[0], before.best_f[1])
+    np.testing.assert_array_equal(lin.f[1], before.f[1])  # nothing better for problem 1
+
+
+def _rec(knee, coulomb, cs, v, c, feasible=True):
+    return dict(knee=knee, r1=0.0, r2=0.0, coulomb=coulomb, constraints=cs, speed=v,
+                criterion=c, feasible=feasible)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "records, n",
+    [
+        ([_rec("ck", False, "paper", 1.0, 10), _rec("ck", True, "paper", 1.0, 12)], 0),
+        ([_rec("ck", False, "paper", 1.0, 13), _rec("ck", True, "paper", 1.0, 12)], 1),
+        ([_rec("ck", True, "paper", 1.0, 12), _rec("ck", True, "physical", 1.0, 11)], 1),
+        ([_rec("ck", True, "paper", 1.0, 12, False), _rec("ck", True, "physical", 1.0, 11)], 1),
+        ([_rec("ck", True, "paper", 1.0, 12), _rec("ck", True, "physical", 1.0, 1, False)], 0),
+        ([_rec("ck", False, "paper", 1.0, 13), _rec("ck", True, "paper", 0.9, 12)], 0),
+    ],
+)
+def test_dominance_violations_are_counted(records, n):
+    assert len(dominance_violations(records)) == n
