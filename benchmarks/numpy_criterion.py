@@ -1,7 +1,7 @@
 """jaxgait's gait criterion in plain NumPy, one gait at a time, Python loops over samples.
 
-This is what a user would write without JAX, written from ../shared/MODEL.md (sections
-1-7b) and not from jaxgait's source: its own forward kinematics, leg inverse geometry
+This is what a user would write without JAX, written from docs/model.md (§1-7b) and
+not from jaxgait's source: its own forward kinematics, leg inverse geometry
 (closed form for CK, `scipy.optimize.brentq` for the rolling knee), free-robot mass
 matrix, impact (dense 12 x 12 KKT solve), cyclic splines, Gauss-Lobatto nodes and exact
 total variation. Only the SSP inverse dynamics comes from `numpy_reference`.
@@ -48,9 +48,10 @@ C_CAP = 1e300  # C_E never exceeds this
 CLEARANCE = 0.02  # mid-step clearance of the "physical" envelope [m]
 MU = 0.8  # friction coefficient of the "physical" set
 # margin (the study's `[search] margin`): the constraints tightened inside the penalty only,
-# by margin x these units (SSP_NAMES order; IMPACT_NAMES order). Not in MODEL.md: taken from
-# jaxgait's `Constraints` docstring and its rule that the foot heights and clearances
-# (identically 0 at both ends of the step) are not tightened at the first and last node.
+# by margin x these units (SSP_NAMES order; IMPACT_NAMES order). The study does not define it
+# (docs/model.md §7 marks it a choice): taken from jaxgait's `Constraints` docstring and its
+# rule that the foot heights and clearances (identically 0 at both ends of the step) are not
+# tightened at the first and last node.
 SSP_SCALE = np.array([100.0, 0.01, 0.01, 0.1, 0.1, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0])
 IMPACT_SCALE = np.array([1.0, 1.0, 1.0, 0.05, 0.05])
 END_ZERO = np.array([False] * 5 + [True] * 4 + [False] * 2)
@@ -279,7 +280,7 @@ def _close(a0, a1, a2, b0, b1):
 
 
 def build_step(m, p, speed):
-    """The step defined by p (16,) at `speed` [m/s] (MODEL.md 6).
+    """The step defined by p (16,) at `speed` [m/s] (docs/model.md §6).
 
     Returns a dict: A, B (7, 4) spline coefficients of q on the two halves (q0 row zero),
     T [s] (clamped at T_MIN), L [m], out_of_reach [m], t_short (how far T was below

@@ -2,10 +2,10 @@
 
 NOTE: every point of the robot is written as
     P = H + sum_k cu[k] u(psi_k) + cv[k] v(psi_k),
-with u(a) = (-sin a, cos a) (the link direction of MODEL.md 1), v(a) = (cos a, sin a)
+with u(a) = (-sin a, cos a) (the link direction of docs/model.md §1), v(a) = (cos a, sin a)
 (the sole direction of a foot), and the angle basis psi = [q0..q6, g1, g2], where the
 rolling-knee bar angles g1 = w1 q1 + w2 q2 and g2 = w1 q4 + w2 q3, w_i = r_i / (r1 + r2)
-(MODEL.md 2). The coefficients depend only on the robot; which (point, angle) pairs
+(docs/model.md §2). The coefficients depend only on the robot; which (point, angle) pairs
 are non-zero is fixed, so a point's table is a short static list of terms and every
 position, velocity, acceleration and Jacobian is unrolled into scalar arithmetic.
 Under vmap that is elementwise work XLA fuses into a few loops (docs/dynamics.md and
@@ -272,7 +272,7 @@ def _cos_sqrt(y):
 
 
 def _leg_terms(l1p, l2p, R, w1, w2, u):
-    """The leg vector (MODEL.md 2) for a knee angle phi = sqrt(u): (x / phi, z), the
+    """The leg vector (docs/model.md §2) for a knee angle phi = sqrt(u): (x / phi, z), the
     squared length |(x, z)|^2 and its derivative d/du (< 0 for 0 <= u < pi^2).
 
     x = -(R sin(w2 phi) + l2' sin(phi)),  z = l1' + R cos(w2 phi) + l2' cos(phi),

@@ -1,6 +1,6 @@
 """A second, deliberately slow implementation of the dynamics, for tests only.
 
-Positions are written straight from MODEL.md section 2 (no coefficient tables), the
+Positions are written straight from docs/model.md §2 (no coefficient tables), the
 Lagrangian L = T - V is differentiated by JAX autodiff, and every system is solved with
 a dense linear solve. Nothing here is shared with jaxgait's production code except the
 Robot parameters.

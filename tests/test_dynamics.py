@@ -91,7 +91,7 @@ def test_mass_matrix_symmetric_positive():
 
 
 def ck_points_by_hand(r, X):
-    """CK positions straight from MODEL.md 2: H = A1 + l1 u(q1) + l2 u(q2), etc."""
+    """CK positions straight from docs/model.md §2: H = A1 + l1 u(q1) + l2 u(q2), etc."""
     u = lambda a: np.array([-np.sin(a), np.cos(a)])
     q, H = np.asarray(X[:7]), np.asarray(X[7:])
     l1, l2 = float(r.tibia_length), float(r.thigh_length)

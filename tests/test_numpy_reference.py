@@ -1,6 +1,6 @@
 """jaxgait.evaluate against an independent plain-NumPy criterion (benchmarks/numpy_criterion.py).
 
-The NumPy version is written from MODEL.md, not from jaxgait's source: its own forward
+The NumPy version is written from docs/model.md, not from jaxgait's source: its own forward
 kinematics, leg inverse geometry (closed form for CK, brentq for RK), free mass matrix,
 12 x 12 KKT impact, splines, Lobatto nodes and exact total variation. Both must agree
 to ~1e-9 (relative, normwise per quantity) on gaits near the starting gaits, feasible
