@@ -14,7 +14,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL = ROOT / "docs" / "model.md"
-SEARCHED = ("jaxgait", "tests", "benchmarks", "docs", "sweeps")
+SEARCHED = ("jaxgait", "jaxgait_cli", "tests", "benchmarks", "docs", "sweeps", "README.md")
 SUFFIXES = {".py", ".md", ".toml", ".txt", ".ipynb"}
 
 _ID = r"\d+[a-z]?"
@@ -22,14 +22,16 @@ _ID = r"\d+[a-z]?"
 # "docs/model.md §7, 7b", "docs/model.md section 3", "docs/model.md sections 6 and 7"
 CITATION = re.compile(
     r"docs/model\.md`?(?:\]\([^)]*\))?,?\s+(?:§§?\s*|sections?\s+)"
-    rf"({_ID}(?:\s*(?:,|and|or|to|–|-)\s*{_ID}(?![\w.]))*)"
+    rf"({_ID}(?:\s*(?:,|and|or|to|–|-)\s*{_ID}(?!\w|\.\d))*)"
 )
 HEADING = re.compile(rf"^#{{2,3}}\s+({_ID})\.\s", re.MULTILINE)
 
 
-def _files(folders):
-    for folder in folders:
-        for path in sorted((ROOT / folder).rglob("*")):
+def _files(names):
+    """The text files under the folders `names` (and the files among them), if they exist."""
+    for name in names:
+        top = ROOT / name
+        for path in [top] if top.is_file() else sorted(top.rglob("*")):
             if path.suffix in SUFFIXES and path.is_file() and "__pycache__" not in path.parts:
                 yield path
 
@@ -57,9 +59,10 @@ def test_model_reference_has_numbered_sections():
 
 def test_citation_pattern():
     text = ("see docs/model.md §7b; `docs/model.md` §6–7b; [docs/model.md](model.md) §1-5; "
-            "docs/model.md §7, 7b and docs/model.md section 3, docs/model.md §2.")  # fmt: skip
+            "docs/model.md §7, 7b and docs/model.md section 3, docs/model.md §2. "
+            "docs/model.md sections 3 and 4. docs/model.md §5, 2.5 m")  # fmt: skip
     got = [re.findall(_ID, m.group(1)) for m in CITATION.finditer(text)]
-    assert got == [["7b"], ["6", "7b"], ["1", "5"], ["7", "7b"], ["3"], ["2"]]
+    assert got == [["7b"], ["6", "7b"], ["1", "5"], ["7", "7b"], ["3"], ["2"], ["3", "4"], ["5"]]
 
 
 def test_every_cited_section_exists():
@@ -70,7 +73,7 @@ def test_every_cited_section_exists():
 
 def test_package_does_not_cite_shared_folder():
     bad = []
-    for path in _files(("jaxgait",)):
+    for path in _files(("jaxgait", "jaxgait_cli")):
         for i, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
             if "../shared" in line:
                 bad.append(f"{path.relative_to(ROOT)}:{i}: {line.strip()}")
