@@ -12,12 +12,15 @@ tests as an oracle; docs/dynamics.md gives the measured throughput of both.
 
 from __future__ import annotations
 
+import functools
+import inspect
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._checks import check_finite
 from ._fusion import materialize
 from ._kinematics import (
     BODY_ANGLE,
@@ -49,6 +52,23 @@ _S = jnp.array(
 _RELABEL = (5, 4, 3, 2, 1, 0, 6)
 
 
+def _checked(fn):
+    """`jax.jit(fn)` behind a plain-Python check of its concrete inputs: the robot is one
+    `Robot` and every state array is finite, else a ValueError naming the argument (as
+    `evaluate` does). Traced inputs (under jit, vmap, grad) pass unchecked."""
+    jitted = jax.jit(fn)
+    sig = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def public(*args, **kwargs):
+        bound = sig.bind(*args, **kwargs).arguments
+        check_single(bound.pop("robot"))
+        check_finite(**bound)
+        return jitted(*args, **kwargs)
+
+    return public
+
+
 def joint_matrix() -> Float[Array, "6 9"]:
     """S with theta = S X; the input matrix of the free robot is B = S^T."""
     return _S
@@ -56,6 +76,7 @@ def joint_matrix() -> Float[Array, "6 9"]:
 
 def joint_angles(q: Float[Array, "... 7"]) -> Float[Array, "... 6"]:
     """Relative joint angles theta (MODEL.md 1) from the absolute angles q."""
+    check_finite(q=q)
     return q @ _S[:, :7].T
 
 
@@ -65,8 +86,9 @@ def relabel(x: Float[Array, "... n"]) -> Float[Array, "... n"]:
     Accepts 7 angles or the 9 coordinates [q0..q6, xH, zH] (the hip is kept).
     NOTE: the map is its own inverse, and it reverses theta.
     """
+    check_finite(x=x)
     x = jnp.asarray(x)
-    n = x.shape[-1]
+    n = x.shape[-1] if x.ndim else 0
     if n not in (7, 9):
         raise ValueError(f"relabel expects 7 angles or 9 coordinates, got shape {x.shape}")
     idx = _RELABEL + tuple(range(7, n))
@@ -134,7 +156,7 @@ def _kin(G, q, dq, ddq):
     return trig, _psi(G, dq), _psi(G, ddq)
 
 
-@jax.jit
+@_checked
 def generalized_forces(robot: Robot, X, dX, ddX) -> Float[Array, "9"]:
     """D(X) ddX + H(X, dX) + Q(X) of the free robot [N m for angles, N for xH, zH]."""
     check_single(robot)
@@ -171,7 +193,7 @@ def _mass_entries(robot, table, G, trig):
     return D
 
 
-@jax.jit
+@_checked
 def mass_matrix(robot: Robot, X) -> Float[Array, "9 9"]:
     """D(X) = sum_b m_b J_b^T J_b + I_b e_b e_b^T of the free robot (symmetric, > 0)."""
     check_single(robot)
@@ -183,7 +205,7 @@ def mass_matrix(robot: Robot, X) -> Float[Array, "9 9"]:
     return jnp.stack([jnp.stack([z + e for e in row]) for row in rows])
 
 
-@jax.jit
+@_checked
 def gravity_forces(robot: Robot, X) -> Float[Array, "9"]:
     """Q(X) = dV/dX."""
     check_single(robot)
@@ -191,7 +213,7 @@ def gravity_forces(robot: Robot, X) -> Float[Array, "9"]:
     return generalized_forces(robot, X, X * 0, X * 0)
 
 
-@jax.jit
+@_checked
 def coriolis_forces(robot: Robot, X, dX) -> Float[Array, "9"]:
     """H(X, dX): the velocity-dependent part of the generalised forces."""
     check_single(robot)
@@ -199,7 +221,7 @@ def coriolis_forces(robot: Robot, X, dX) -> Float[Array, "9"]:
     return generalized_forces(robot, X, dX, X * 0) - gravity_forces(robot, X)
 
 
-@jax.jit
+@_checked
 def energy(robot: Robot, X, dX) -> tuple[Array, Array]:
     """(kinetic, potential) energy [J] of the 7 bodies; potential is zero at z = 0."""
     check_single(robot)
@@ -249,7 +271,7 @@ def _safe_div(a, b, tiny=1e-12):
     return a / jnp.where(jnp.abs(b) > tiny, b, jnp.where(b < 0, -tiny, tiny))
 
 
-@jax.jit
+@_checked
 def ssp_inverse_dynamics(robot: Robot, q, dq, ddq) -> SSPWrench:
     """Joint torques and ground wrench in the single-support phase (MODEL.md 5).
 
@@ -298,7 +320,7 @@ class Impact(NamedTuple):
     kinetic_energy_loss: Float[Array, ""]
 
 
-@jax.jit
+@_checked
 def impact(robot: Robot, q, dq) -> Impact:
     """Impact of the swing foot landing flat at the end of the SSP.
 

@@ -68,6 +68,11 @@ class Robot(eqx.Module):
     Tibia: CoM `tibia_com` from its knee end. Thigh: CoM `thigh_com` from the hip.
     Trunk: CoM `trunk_com` above the hip. Knee radii `r1` (tibia), `r2` (thigh):
     r1 = r2 = 0 is the conventional revolute knee (CK), otherwise a rolling knee (RK).
+
+    Change fields with `robot.replace(tibia_length=0.4)`, which validates the result like
+    the constructor. NOTE: `eqx.tree_at` (and any other pytree surgery) bypasses that
+    validation, so a negative mass or a knee radius longer than the tibia set that way
+    goes unnoticed; use it only for traced values (e.g. to differentiate w.r.t. a field).
     """
 
     foot_length: Float[Array, "*batch"]
@@ -158,6 +163,11 @@ class Actuators(eqx.Module):
 
     `joule` kJ [W/(N m)^2], `coulomb` Cs [N m], `viscous` Fv [N m s]; each (*batch, 6)
     for [support ankle, support knee, support hip, swing hip, swing knee, swing ankle].
+
+    Every coefficient must be finite and >= 0. Change fields with
+    `act.replace(joule=...)`, which validates the result like the constructor. NOTE:
+    `eqx.tree_at` bypasses that validation (a negative Joule factor set that way yields a
+    negative, "feasible" criterion); use it only for traced values.
     """
 
     joule: Float[Array, "*batch 6"]
@@ -184,6 +194,19 @@ class Actuators(eqx.Module):
         shapes = {np.shape(getattr(self, n)) for n in ("joule", "coulomb", "viscous")}
         if len(shapes) > 1:
             raise ValueError(f"Actuators fields must have the same shape, got {shapes}")
+
+    def replace(self, **changes) -> Actuators:
+        """A copy with some of `joule`, `coulomb`, `viscous` changed, validated like new
+        Actuators (finite, >= 0, shape (..., 6))."""
+        names = ("joule", "coulomb", "viscous")
+        unknown = [n for n in changes if n not in names]
+        if unknown:
+            raise ValueError(
+                f"unknown Actuators field(s) {unknown}; valid fields are {list(names)}"
+            )
+        fields = {n: getattr(self, n) for n in names}
+        fields.update(changes)
+        return Actuators(**fields)
 
 
 def hydroid(knee: str = "ck", r1: float = 0.05, r2: float = 0.05) -> Robot:

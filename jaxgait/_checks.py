@@ -1,0 +1,47 @@
+"""Input checks shared by the public functions.
+
+A concrete input (a number, a NumPy or JAX array) is checked in plain Python and a bad
+one raises a ValueError naming the argument and its value. A traced one (under `jit`,
+`vmap`, `grad`) carries no numbers yet and passes through unchecked, as in `evaluate`:
+inside traced code the numerics are made safe instead (NaN in, NaN out, never a crash).
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+
+def is_traced(x) -> bool:
+    """True for a JAX tracer (a value under jit, vmap or grad)."""
+    return isinstance(x, jax.core.Tracer)
+
+
+def fmt(value) -> str:
+    """A short rendering of a number or an array for an error message."""
+    arr = np.asarray(value)
+    if arr.ndim == 0:
+        return f"{arr.item():g}" if np.issubdtype(arr.dtype, np.number) else repr(arr.item())
+    return np.array2string(arr, precision=6, threshold=20)
+
+
+def as_real(name: str, x) -> np.ndarray:
+    """`x` as a float NumPy array, or a ValueError naming `name`."""
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name} must be a real number or array, got {x!r}") from e
+    return arr
+
+
+def check_finite(**inputs) -> None:
+    """Raise a ValueError for the first concrete input that is not all finite.
+
+    `check_finite(q=q, dq=dq)` -> "dq must be finite, got [0 nan ...]". Tracers are skipped.
+    """
+    for name, x in inputs.items():
+        if is_traced(x):
+            continue
+        arr = as_real(name, x)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite, got {fmt(arr)}")
