@@ -11,8 +11,8 @@ criterion in J/m (energy lost per metre walked, MODEL.md 7).
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -144,9 +144,20 @@ def frame_indices(t, n_frames: int) -> np.ndarray:
     return np.unique(np.abs(t[None, :] - want[:, None]).argmin(axis=1))
 
 
-def _check_records(records, keys) -> list[dict]:
+def _as_mapping(r) -> Mapping:
+    """A record as a Mapping: dicts as they are, objects with `to_dict` (the study's
+    GaitRecord) through it."""
+    if isinstance(r, Mapping):
+        return r
+    if hasattr(r, "to_dict"):
+        return r.to_dict()
+    raise ValueError(f"a record must be a dict or have to_dict(), got {type(r).__name__}")
+
+
+def _check_records(records, keys) -> list[Mapping]:
     out = []
     for i, r in enumerate(records):
+        r = _as_mapping(r)
         missing = [k for k in keys if k not in r]
         if missing:
             raise ValueError(f"record {i} lacks key(s) {missing}; needs {list(keys)}")
@@ -156,14 +167,22 @@ def _check_records(records, keys) -> list[dict]:
     return out
 
 
+def _converged(r) -> bool:
+    """Whether a record is a converged optimum: converged is True (a record without the
+    key counts as not converged) and its gait is not the stored start."""
+    return r.get("converged") is True and r.get("source") != "start"
+
+
 def _series(records, **match):
-    """Sorted (speed, criterion, feasible) arrays of the records matching `match`."""
+    """Sorted (speed, criterion, feasible, converged) arrays of the records matching
+    `match`."""
     rows = [r for r in records if all(_same(r[k], v) for k, v in match.items())]
     rows.sort(key=lambda r: float(r["speed"]))
     v = np.array([float(r["speed"]) for r in rows])
     c = np.array([float(r["criterion"]) for r in rows])
     f = np.array([bool(r["feasible"]) for r in rows], dtype=bool)
-    return v, c, f
+    ok = np.array([_converged(r) for r in rows], dtype=bool)
+    return v, c, f, ok
 
 
 def _same(a, b) -> bool:
@@ -176,18 +195,26 @@ def _same(a, b) -> bool:
 
 def _paired(records, key, a, b, **match):
     """Speeds where both records (key = a) and (key = b) exist under `match`, with their
-    criteria and joint feasibility."""
-    va, ca, fa = _series(records, **{key: a}, **match)
-    vb, cb, fb = _series(records, **{key: b}, **match)
+    criteria, joint feasibility and joint convergence."""
+    va, ca, fa, oka = _series(records, **{key: a}, **match)
+    vb, cb, fb, okb = _series(records, **{key: b}, **match)
     common = np.intersect1d(va, vb)
     ia, ib = np.searchsorted(va, common), np.searchsorted(vb, common)
-    return common, ca[ia], cb[ib], fa[ia] & fb[ib]
+    return common, ca[ia], cb[ib], fa[ia] & fb[ib], oka[ia] & okb[ib]
 
 
-def _plot_feasible_and_not(ax, x, y, feas, color, ls, marker, label):
-    """A series: line + filled markers through its feasible points, crosses at the
-    infeasible ones (gid "infeasible"), never hidden."""
-    ax.plot(x[feas], y[feas], ls=ls, marker=marker, color=color, label=label, ms=5)
+def _plot_series(ax, x, y, feas, conv, color, ls, marker, label):
+    """A series: a line through its feasible points, filled markers at the converged
+    ones, hollow markers at the feasible ones that did not converge (gid
+    "not_converged"), crosses at the infeasible ones (gid "infeasible"), never hidden."""
+    ax.plot(x[feas], y[feas], ls=ls, marker=marker, color=color, label=label, ms=5,
+            markevery=[bool(m) for m in conv[feas]])  # fmt: skip
+    weak = feas & ~conv
+    if np.any(weak):
+        ax.plot(
+            x[weak], y[weak], ls="none", marker=marker, ms=6, mfc="white", mec=color,
+            mew=1.4, gid="not_converged", label="_nolegend_",
+        )  # fmt: skip
     if np.any(~feas):
         ax.plot(
             x[~feas], y[~feas], ls="none", marker="x", color=color, ms=7, mew=1.6,
@@ -195,8 +222,13 @@ def _plot_feasible_and_not(ax, x, y, feas, color, ls, marker, label):
         )  # fmt: skip
 
 
-def _infeasible_proxy(ax):
-    ax.plot([], [], ls="none", marker="x", color="0.3", mew=1.6, label="infeasible")
+def _status_proxies(ax, any_bad: bool, any_weak: bool):
+    """Legend entries for the infeasible and the not-converged markers."""
+    if any_weak:
+        ax.plot([], [], ls="none", marker="o", mfc="white", mec="0.4", mew=1.4,
+                label="not converged")  # fmt: skip
+    if any_bad:
+        ax.plot([], [], ls="none", marker="x", color="0.3", mew=1.6, label="infeasible")
 
 
 # --------------------------------------------------------------------------------------
@@ -218,8 +250,6 @@ def stick_diagram(robot, ev, n_frames: int = 8, ax=None, com: bool = True, title
     Artists carry gids for inspection: f"frame{k}_support_foot", f"frame{k}_swing_foot"
     (polygons), f"frame{k}_support_leg", f"frame{k}_swing_leg", f"frame{k}_trunk".
     """
-    from matplotlib.patches import Circle, Polygon
-
     ax = _axes(ax, figsize=(8.0, 4.6))
     t = _np(ev.t)
     pts = _trajectory_points(robot, ev.q)
@@ -227,62 +257,63 @@ def stick_diagram(robot, ev, n_frames: int = 8, ax=None, com: bool = True, title
     T = t[-1] if t[-1] > 0 else 1.0
     cmap = _colormap("viridis")
     n = len(idx)
-    r1, r2 = float(robot.r1), float(robot.r2)
-    rolling = r1 + r2 > 0
-    com_xy = whole_body_com(robot, pts)
-
-    def xy(name, i):
-        return pts[name][i]
-
     for k, i in enumerate(idx):
         s = k / max(n - 1, 1)
         color = cmap(0.85 * (1 - s))  # light yellow-green early, dark blue-purple late
-        alpha = 0.3 + 0.7 * s
-        z = 2 + k
-        kw = dict(color=color, alpha=alpha, zorder=z, solid_capstyle="round")
-        for side, (heel, ankle, toe) in (
-            ("support", ("heel0", "ankle0", "toe0")),
-            ("swing", ("heel5", "ankle5", "toe5")),
-        ):
-            poly = np.array([xy(heel, i), xy(ankle, i), xy(toe, i)])
-            ax.add_patch(
-                Polygon(
-                    poly, closed=True, facecolor=color, edgecolor=color, alpha=alpha,
-                    lw=1.2, zorder=z, gid=f"frame{k}_{side}_foot",
-                )
-            )  # fmt: skip
-        sup = np.array([xy(nm, i) for nm in ("ankle0", "knee_c1", "knee_c2", "hip")])
-        swg = np.array([xy(nm, i) for nm in ("hip", "knee_c2_swing", "knee_c1_swing", "ankle5")])
-        trunk = np.array([xy("hip", i), xy("trunk_top", i)])
-        ax.plot(sup[:, 0], sup[:, 1], lw=2.0, gid=f"frame{k}_support_leg", **kw)
-        ax.plot(swg[:, 0], swg[:, 1], lw=1.6, ls="--", gid=f"frame{k}_swing_leg", **kw)
-        ax.plot(trunk[:, 0], trunk[:, 1], lw=3.0, gid=f"frame{k}_trunk", **kw)
-        ax.plot(*sup[-1], "o", ms=4, color=color, alpha=alpha, zorder=z)  # hip joint
-        if rolling:
-            for c1, c2 in (("knee_c1", "knee_c2"), ("knee_c1_swing", "knee_c2_swing")):
-                for name, r in ((c1, r1), (c2, r2)):
-                    if r > 0:
-                        ax.add_patch(
-                            Circle(
-                                xy(name, i), r, fill=False, edgecolor=color, alpha=alpha,
-                                lw=0.9, zorder=z,
-                            )
-                        )  # fmt: skip
-        else:
-            for name in ("knee_c1", "knee_c1_swing"):
-                ax.plot(*xy(name, i), "o", ms=3, color=color, alpha=alpha, zorder=z)
+        _draw_frame(ax, robot, {nm: v[i] for nm, v in pts.items()}, k, color, 0.3 + 0.7 * s)
         if k in (0, n - 1):  # legend entries for the time colours
             ax.plot([], [], color=color, lw=2, label=f"t = {t[i]:.3f} s ({t[i] / T:.2f} T)")
-
     if com:
+        com_xy = whole_body_com(robot, pts)
         ax.plot(com_xy[:, 0], com_xy[:, 1], color="tab:red", lw=0.8, alpha=0.6, zorder=1)
         ax.scatter(
             com_xy[idx, 0], com_xy[idx, 1], s=36, marker="o", facecolor="white",
             edgecolor="tab:red", linewidth=1.5, zorder=3 + n, gid="com",
             label="centre of mass",
         )  # fmt: skip
+    _draw_ground(ax, pts, idx)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    ax.legend(loc="upper right", fontsize="small", framealpha=0.85)
+    ax.set_title(_gait_summary(robot, ev) if title is None else title, fontsize="medium")
+    return ax
 
-    # ground: a line at z = 0 and light hatching below it
+
+def _draw_frame(ax, robot, xy: Mapping[str, np.ndarray], k: int, color, alpha: float):
+    """One posture of the stick diagram: feet, legs (swing dashed), trunk, knees (the
+    rolling cylinders for RK), from the points `xy` (name -> (2,)) of frame k."""
+    from matplotlib.patches import Circle, Polygon
+
+    z = 2 + k
+    kw = dict(color=color, alpha=alpha, zorder=z, solid_capstyle="round")
+    for side, names in (("support", ("heel0", "ankle0", "toe0")),
+                        ("swing", ("heel5", "ankle5", "toe5"))):  # fmt: skip
+        ax.add_patch(Polygon(
+            np.array([xy[nm] for nm in names]), closed=True, facecolor=color, edgecolor=color,
+            alpha=alpha, lw=1.2, zorder=z, gid=f"frame{k}_{side}_foot",
+        ))  # fmt: skip
+    sup = np.array([xy[nm] for nm in ("ankle0", "knee_c1", "knee_c2", "hip")])
+    swg = np.array([xy[nm] for nm in ("hip", "knee_c2_swing", "knee_c1_swing", "ankle5")])
+    trunk = np.array([xy["hip"], xy["trunk_top"]])
+    ax.plot(sup[:, 0], sup[:, 1], lw=2.0, gid=f"frame{k}_support_leg", **kw)
+    ax.plot(swg[:, 0], swg[:, 1], lw=1.6, ls="--", gid=f"frame{k}_swing_leg", **kw)
+    ax.plot(trunk[:, 0], trunk[:, 1], lw=3.0, gid=f"frame{k}_trunk", **kw)
+    ax.plot(*sup[-1], "o", ms=4, color=color, alpha=alpha, zorder=z)  # hip joint
+    r1, r2 = float(robot.r1), float(robot.r2)
+    if r1 + r2 > 0:
+        for c1, c2 in (("knee_c1", "knee_c2"), ("knee_c1_swing", "knee_c2_swing")):
+            for name, r in ((c1, r1), (c2, r2)):
+                if r > 0:
+                    ax.add_patch(Circle(xy[name], r, fill=False, edgecolor=color, alpha=alpha,
+                                        lw=0.9, zorder=z))  # fmt: skip
+    else:
+        for name in ("knee_c1", "knee_c1_swing"):
+            ax.plot(*xy[name], "o", ms=3, color=color, alpha=alpha, zorder=z)
+
+
+def _draw_ground(ax, pts, idx):
+    """The ground (a line at z = 0, gid "ground", light grey below it) and equal-aspect
+    limits around the drawn frames."""
     allx = np.concatenate([pts[nm][idx, 0] for nm in pts])
     allz = np.concatenate([pts[nm][idx, 1] for nm in pts])
     pad = 0.08
@@ -293,11 +324,6 @@ def stick_diagram(robot, ev, n_frames: int = 8, ax=None, com: bool = True, title
     ax.margins(0.0)
     ax.autoscale_view()
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
-    ax.legend(loc="upper right", fontsize="small", framealpha=0.85)
-    ax.set_title(_gait_summary(robot, ev) if title is None else title, fontsize="medium")
-    return ax
 
 
 def _joint_indices(joints) -> list[int]:
@@ -426,47 +452,63 @@ def gait_figure(robot, ev, path=None):
 
 
 _RECORD_KEYS = ("knee", "coulomb", "constraints", "speed", "criterion", "feasible")
+_PUBLISHED_MARKER = {"ck": ("*", 300), "rk": ("D", 55)}  # CK and RK nearly coincide
+
+
+def _published_markers(ax):
+    """The study's four optima at 1 m/s (cost of transport x M g): CK a large star, RK a
+    small diamond (knee: shape and colour), filled with Coulomb on and hollow with it
+    off; each its own legend entry (gid "published")."""
+    for (knee, coulomb), cot in PUBLISHED_COST_OF_TRANSPORT.items():
+        marker, size = _PUBLISHED_MARKER[knee]
+        color = _KNEE_COLOR[knee]
+        ax.scatter(
+            [PUBLISHED_SPEED], [published_criterion(knee, coulomb)], marker=marker, s=size,
+            facecolors=color if coulomb else "white", edgecolors="k" if coulomb else color,
+            linewidths=0.9 if coulomb else 1.6, zorder=6 if knee == "rk" else 5,
+            gid="published",
+            label=f"study: {knee.upper()}, Coulomb {'on' if coulomb else 'off'} ({cot:g})",
+        )  # fmt: skip
 
 
 def criterion_vs_speed(records, constraints: str = "physical", ax=None, published=True):
     """Optimal criterion C [J/m] against speed [m/s] for CK/RK x Coulomb off/on (the
-    study's Fig. 3), from records (dicts with keys knee "ck"/"rk", coulomb (bool),
-    constraints "paper"/"physical", speed, criterion, feasible) of constraint set
-    `constraints`. Feasible optima: filled markers joined by lines; infeasible ones:
-    crosses of the series colour (gid "infeasible"). With `published`, the study's
-    optima at 1 m/s (cost of transport x M g, M = 45.052 kg, g = 9.81) as stars in the
-    knee's colour, CK larger than RK as the two nearly coincide (gid "published", one
-    legend entry "published (1 m/s)"). Returns the Axes.
+    study's Fig. 3), from records of constraint set `constraints`: dicts (or the study's
+    GaitRecords) with keys knee "ck"/"rk", coulomb (bool), constraints
+    "paper"/"physical", speed, criterion, feasible, and optionally converged and source.
+
+    Colour: knee; line style and marker shape: Coulomb (solid circles off, dashed
+    squares on). A line joins each series' feasible points; converged optima get filled
+    markers, feasible ones that did not converge (converged not True — a record without
+    the key counts as not converged — or source "start", the unoptimised starting
+    gait) hollow ones (gid "not_converged", legend entry "not converged"), infeasible
+    ones crosses (gid "infeasible"). With `published`, the study's four optima at 1 m/s
+    (cost of transport x M g, M = 45.052 kg, g = 9.81): a star for CK, a diamond for
+    RK, filled with Coulomb on, hollow with it off, each its own legend entry (gid
+    "published"). Returns the Axes.
     """
     records = _check_records(records, _RECORD_KEYS)
     constraints = str(constraints).lower()
     ax = _axes(ax)
-    any_bad = False
+    any_bad = any_weak = False
     for knee in ("ck", "rk"):
         for coulomb in (False, True):
-            v, c, f = _series(records, knee=knee, coulomb=coulomb, constraints=constraints)
+            v, c, f, ok = _series(records, knee=knee, coulomb=coulomb, constraints=constraints)
             if len(v) == 0:
                 continue
             ls, marker = _COULOMB_STYLE[coulomb]
             label = f"{knee.upper()}, Coulomb {'on' if coulomb else 'off'}"
-            _plot_feasible_and_not(ax, v, c, f, _KNEE_COLOR[knee], ls, marker, label)
+            _plot_series(ax, v, c, f, ok, _KNEE_COLOR[knee], ls, marker, label)
             any_bad |= bool(np.any(~f))
+            any_weak |= bool(np.any(f & ~ok))
     if published:
-        keys = list(PUBLISHED_COST_OF_TRANSPORT)
-        ys = [published_criterion(k, c) for k, c in keys]
-        cols = [_KNEE_COLOR[k] for k, _ in keys]
-        sizes = [300 if k == "ck" else 120 for k, _ in keys]  # CK and RK nearly coincide
-        ax.scatter(
-            [PUBLISHED_SPEED] * len(ys), ys, marker="*", s=sizes, c=cols, edgecolors="k",
-            linewidths=0.8, zorder=5, gid="published", label="published (1 m/s)",
-        )  # fmt: skip
-    if any_bad:
-        _infeasible_proxy(ax)
+        _published_markers(ax)
+    _status_proxies(ax, any_bad, any_weak)
     ax.set_xlabel("speed [m/s]")
     ax.set_ylabel("optimal criterion C [J/m]")
     ax.set_title(f'optimal criterion ("{constraints}" constraints)', fontsize="medium")
     ax.set_ylim(bottom=0)
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="x-small", ncol=2)
     ax.grid(alpha=0.3)
     return ax
 
@@ -480,7 +522,8 @@ def coulomb_ratio_vs_speed(records, ax=None):
     """C(Coulomb on) / C(Coulomb off) against speed [m/s], one line per knee (colour)
     and constraint set (solid "physical", dotted "paper"), from the same records as
     `criterion_vs_speed`, paired at equal speed. Points where either optimum is
-    infeasible are crosses (gid "infeasible"). Grey dashed reference lines at the
+    infeasible are crosses (gid "infeasible"), where either did not converge hollow
+    markers (gid "not_converged"). Grey dashed reference lines at the
     study's ratios, ~6 at low speed and ~2 at high speed (gid "reference"), with a light
     band between them. Returns the Axes.
     """
@@ -495,18 +538,19 @@ def coulomb_ratio_vs_speed(records, ax=None):
             xytext=(-4, 3), textcoords="offset points", ha="right", fontsize="small",
             color="0.3",
         )  # fmt: skip
-    any_bad = False
+    any_bad = any_weak = False
     for cset in _sets(records):
         for knee in ("ck", "rk"):
-            v, off, on, f = _paired(records, "coulomb", False, True, knee=knee, constraints=cset)
+            v, off, on, f, ok = _paired(records, "coulomb", False, True, knee=knee,
+                                        constraints=cset)  # fmt: skip
             if len(v) == 0:
                 continue
             label = f'{knee.upper()}, "{cset}"'
             ls = _SET_STYLE.get(cset, "-.")
-            _plot_feasible_and_not(ax, v, on / off, f, _KNEE_COLOR[knee], ls, "o", label)
+            _plot_series(ax, v, on / off, f, ok, _KNEE_COLOR[knee], ls, "o", label)
             any_bad |= bool(np.any(~f))
-    if any_bad:
-        _infeasible_proxy(ax)
+            any_weak |= bool(np.any(f & ~ok))
+    _status_proxies(ax, any_bad, any_weak)
     ax.set_xlabel("speed [m/s]")
     ax.set_ylabel("C(Coulomb on) / C(Coulomb off)")
     ax.set_title("effect of Coulomb friction", fontsize="medium")
@@ -519,7 +563,8 @@ def coulomb_ratio_vs_speed(records, ax=None):
 def rk_saving_vs_speed(records, ax=None):
     """RK saving 100 (C_CK - C_RK) / C_CK [%] against speed [m/s], one line per Coulomb
     setting (colour) and constraint set (solid "physical", dotted "paper"), paired at
-    equal speed. Crosses where either optimum is infeasible (gid "infeasible").
+    equal speed. Crosses where either optimum is infeasible (gid "infeasible"), hollow
+    markers where either did not converge (gid "not_converged").
     Horizontal reference lines at the study's average savings, 4.6 % (Coulomb off) and
     4.4 % (on), in the setting's colour (gid "reference"). Returns the Axes.
     """
@@ -531,19 +576,20 @@ def rk_saving_vs_speed(records, ax=None):
             y, color=_COULOMB_COLOR[coulomb], ls="--", lw=1.0, alpha=0.8, gid="reference",
             label=f"study, Coulomb {'on' if coulomb else 'off'}: {y:g} %",
         )  # fmt: skip
-    any_bad = False
+    any_bad = any_weak = False
     for cset in _sets(records):
         for coulomb in (False, True):
-            v, ck, rk, f = _paired(records, "knee", "ck", "rk", coulomb=coulomb, constraints=cset)
+            v, ck, rk, f, ok = _paired(records, "knee", "ck", "rk", coulomb=coulomb,
+                                       constraints=cset)  # fmt: skip
             if len(v) == 0:
                 continue
             label = f'Coulomb {"on" if coulomb else "off"}, "{cset}"'
             ls = _SET_STYLE.get(cset, "-.")
             saving = 100.0 * (ck - rk) / ck
-            _plot_feasible_and_not(ax, v, saving, f, _COULOMB_COLOR[coulomb], ls, "o", label)
+            _plot_series(ax, v, saving, f, ok, _COULOMB_COLOR[coulomb], ls, "o", label)
             any_bad |= bool(np.any(~f))
-    if any_bad:
-        _infeasible_proxy(ax)
+            any_weak |= bool(np.any(f & ~ok))
+    _status_proxies(ax, any_bad, any_weak)
     ax.set_xlabel("speed [m/s]")
     ax.set_ylabel("RK saving 100 (C_CK - C_RK) / C_CK [%]")
     ax.set_title("rolling knees vs revolute knees", fontsize="medium")
@@ -588,44 +634,41 @@ def radius_map(records, ax=None):
             raise ValueError(f"radius_map needs {len(speeds)} Axes (one per speed), got {len(axs)}")
         fig = axs[0].figure
     for a, v in zip(axs, speeds, strict=True):
-        rows = [r for r in records if float(r["speed"]) == v]
-        r1s = np.unique([float(r["r1"]) for r in rows])
-        r2s = np.unique([float(r["r2"]) for r in rows])
-        C = np.full((len(r2s), len(r1s)), np.nan)
-        F = np.zeros_like(C, dtype=bool)
-        for r in rows:
-            i = np.searchsorted(r2s, float(r["r2"]))
-            j = np.searchsorted(r1s, float(r["r1"]))
-            C[i, j] = float(r["criterion"])
-            F[i, j] = bool(r["feasible"])
-        Cm = np.ma.masked_invalid(C)
-        mesh = a.pcolormesh(_edges(r1s), _edges(r2s), Cm, cmap="viridis", shading="flat")
-        fig.colorbar(mesh, ax=a, label="C [J/m]")
-        has = np.isfinite(C)
-        bi, bj = np.nonzero(has & ~F)
-        if len(bi):
-            a.plot(
-                r1s[bj], r2s[bi], ls="none", marker="x", color="red", ms=8, mew=1.8,
-                gid="infeasible", label="infeasible",
-            )  # fmt: skip
-        good = np.where(has & F, C, np.inf)
-        if np.isfinite(good).any():
-            i, j = np.unravel_index(np.argmin(good), good.shape)
-            a.plot(
-                r1s[j], r2s[i], ls="none", marker="*", color="white", mec="k", ms=14,
-                gid="best", label=f"best feasible: {C[i, j]:.1f} J/m",
-            )  # fmt: skip
-        if np.isfinite(C[0, 0]) and r1s[0] == 0 and r2s[0] == 0:
-            a.annotate("CK", (0.0, 0.0), ha="center", va="center", fontsize="small", color="w")
-        a.set_xlabel("r1 (tibia) [m]")
-        a.set_ylabel("r2 (thigh) [m]")
-        a.set_title(f"v = {v:g} m/s", fontsize="medium")
-        if len(bi) or np.isfinite(good).any():
-            a.legend(
-                fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2,
-                frameon=False,
-            )  # fmt: skip
+        _radius_panel(fig, a, [r for r in records if float(r["speed"]) == v], v)
     return fig
+
+
+def _radius_panel(fig, a, rows, v):
+    """One speed's panel of `radius_map`: the colour map, its colour bar, crosses at the
+    infeasible cells, a star at the best feasible one."""
+    r1s = np.unique([float(r["r1"]) for r in rows])
+    r2s = np.unique([float(r["r2"]) for r in rows])
+    C = np.full((len(r2s), len(r1s)), np.nan)
+    F = np.zeros_like(C, dtype=bool)
+    for r in rows:
+        i, j = np.searchsorted(r2s, float(r["r2"])), np.searchsorted(r1s, float(r["r1"]))
+        C[i, j], F[i, j] = float(r["criterion"]), bool(r["feasible"])
+    mesh = a.pcolormesh(_edges(r1s), _edges(r2s), np.ma.masked_invalid(C), cmap="viridis",
+                        shading="flat")  # fmt: skip
+    fig.colorbar(mesh, ax=a, label="C [J/m]")
+    has = np.isfinite(C)
+    bi, bj = np.nonzero(has & ~F)
+    if len(bi):
+        a.plot(r1s[bj], r2s[bi], ls="none", marker="x", color="red", ms=8, mew=1.8,
+               gid="infeasible", label="infeasible")  # fmt: skip
+    good = np.where(has & F, C, np.inf)
+    if np.isfinite(good).any():
+        i, j = np.unravel_index(np.argmin(good), good.shape)
+        a.plot(r1s[j], r2s[i], ls="none", marker="*", color="white", mec="k", ms=14,
+               gid="best", label=f"best feasible: {C[i, j]:.1f} J/m")  # fmt: skip
+    if np.isfinite(C[0, 0]) and r1s[0] == 0 and r2s[0] == 0:
+        a.annotate("CK", (0.0, 0.0), ha="center", va="center", fontsize="small", color="w")
+    a.set_xlabel("r1 (tibia) [m]")
+    a.set_ylabel("r2 (thigh) [m]")
+    a.set_title(f"v = {v:g} m/s", fontsize="medium")
+    if len(bi) or np.isfinite(good).any():
+        a.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2,
+                 frameon=False)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------
@@ -633,24 +676,18 @@ def radius_map(records, ax=None):
 
 
 def save(fig, path, dpi: int = 120):
-    """Write `fig` as a PNG at `path` atomically (a temporary file in the same folder,
-    then `os.replace`), creating parent folders; then close the figure (pyplot). Accepts
-    a Figure or an Axes (its figure). Returns the path."""
+    """Write `fig` as a PNG at `path` atomically (`jaxgait.study.io.atomic_write`: a
+    temporary file in the same folder, then `os.replace`), creating parent folders; then
+    close the figure (pyplot). Accepts a Figure or an Axes (its figure). Returns the
+    path."""
+    from .study.io import atomic_write
+
     if not hasattr(fig, "savefig"):
         fig = fig.figure
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
+        atomic_write(path, buf.getvalue())
     finally:
         _pyplot().close(fig)
-    return path
+    return os.fspath(path)

@@ -1,5 +1,5 @@
-"""jaxgait.plots: every figure on real gaits or synthetic study records, with content
-checks against independent computations, and a PNG written for each."""
+"""jaxgait.plots: every figure on real gaits or synthetic study records (tests/helpers.py),
+with content checks against independent computations; PNGs written by a few of them."""
 
 import os
 import subprocess
@@ -18,10 +18,18 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 
 import jaxgait as jg  # noqa: E402
 from jaxgait import plots  # noqa: E402
+from jaxgait.study import report  # noqa: E402
+from jaxgait.study.records import GaitRecord  # noqa: E402
 
-M_G = 45.052 * 9.81
-SPEEDS = np.round(np.linspace(0.2, 1.4, 13), 3)
+from helpers import (  # noqa: E402  # isort: skip
+    M_G, SPEEDS, assert_png, by_gid, find, labelled_lines, make_records,
+)  # fmt: skip
+
 ACT = jg.hydroid_actuators(coulomb=True)
+FINE = report.FIGURE_SAMPLES
+PHYS_BAD = tuple(("rk", c, "physical", v) for c in (False, True) for v in (1.3, 1.4))
+PHYS_WEAK = (("ck", False, "physical", 0.5), ("rk", True, "physical", 0.9))
+START = ("ck", True, "physical", 0.2)  # its best gait is the stored start: not optimised
 
 
 @pytest.fixture(autouse=True)
@@ -35,42 +43,24 @@ def gaits():
     out = {}
     for knee in ("ck", "rk"):
         robot = jg.hydroid(knee)
-        ev = jg.evaluate(robot, ACT, jg.initial_params(robot, 1.0), 1.0)
+        # the report's grid: one compilation for this module and the report's figures
+        ev = jg.evaluate(robot, ACT, jg.initial_params(robot, 1.0), 1.0, n_samples=FINE)
         out[knee] = (robot, ev)
     return out
 
 
-def assert_png(path):
-    assert os.path.getsize(path) > 1000
-    with open(path, "rb") as fh:
-        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
-
-
-def synthetic_records():
-    """13 speeds x (CK, RK) x (Coulomb off, on) x (paper, physical), study-like numbers;
-    a few optima marked infeasible."""
-    recs = []
-    for cset, scale in (("physical", 1.0), ("paper", 0.8)):
-        for v in SPEEDS:
-            ck_off = scale * 130.0 * (0.7 + 0.3 * (v - 1.0) ** 2 + 0.1 * v)
-            ratio = 6.0 - 4.0 * (v - 0.2) / 1.2
-            for knee, saving in (("ck", 0.0), ("rk", 0.046)):
-                for coulomb in (False, True):
-                    c = ck_off * (ratio if coulomb else 1.0) * (1.0 - saving)
-                    feasible = not (cset == "physical" and knee == "rk" and v > 1.25)
-                    recs.append(
-                        dict(knee=knee, coulomb=coulomb, constraints=cset, speed=float(v),
-                             criterion=float(c), feasible=feasible)
-                    )  # fmt: skip
+def synthetic_records(**kw):
+    """13 speeds x (CK, RK) x (Coulomb off, on) x (paper, physical), study-like numbers
+    (helpers.model_criterion); 4 physical optima infeasible, 2 not converged, one the
+    stored start."""
+    recs = make_records(infeasible=PHYS_BAD, unconverged=PHYS_WEAK, with_p=False, **kw)
+    find(recs, *START)["source"] = "start"
     return recs
 
 
-def labelled_lines(ax):
-    return [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
-
-
-def by_gid(ax, gid):
-    return [a for a in ax.get_children() if a.get_gid() == gid]
+def weak(r):
+    """Feasible but not a converged optimum (the figures' hollow markers)."""
+    return r["feasible"] and (r.get("converged") is not True or r["source"] == "start")
 
 
 def test_importing_jaxgait_does_not_import_matplotlib():
@@ -82,7 +72,7 @@ def test_importing_jaxgait_does_not_import_matplotlib():
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])
-def test_stick_diagram(gaits, knee, tmp_path):
+def test_stick_diagram(gaits, knee):
     robot, ev = gaits[knee]
     ax = plots.stick_diagram(robot, ev, n_frames=8)
     assert isinstance(ax, Axes)
@@ -131,9 +121,6 @@ def test_stick_diagram(gaits, knee, tmp_path):
     assert len(circles) == (4 * 8 if knee == "rk" else 0)
     if knee == "rk":
         assert {round(c.get_radius(), 12) for c in circles} == {0.05}
-    path = tmp_path / f"stick_{knee}.png"
-    plots.save(ax.figure, path)
-    assert_png(path)
 
 
 def test_stick_diagram_options(gaits):
@@ -145,7 +132,7 @@ def test_stick_diagram_options(gaits):
     assert by_gid(ax, "frame3_trunk") == []
 
 
-def test_torque_profiles(gaits, tmp_path):
+def test_torque_profiles(gaits):
     _, ev = gaits["ck"]
     ax = plots.torque_profiles(ev)
     lines = labelled_lines(ax)
@@ -162,12 +149,9 @@ def test_torque_profiles(gaits, tmp_path):
     assert ax2.get_xlabel() == "t [s]"
     with pytest.raises(ValueError, match="unknown joint"):
         plots.torque_profiles(ev, joints=["elbow"])
-    path = tmp_path / "torques.png"
-    plots.save(ax.figure, path)
-    assert_png(path)
 
 
-def test_constraint_traces_feasible_and_paper(gaits, tmp_path):
+def test_constraint_traces_feasible_and_paper(gaits):
     robot, ev = gaits["rk"]
     ax = plots.constraint_traces(ev)
     lines = labelled_lines(ax)
@@ -181,12 +165,10 @@ def test_constraint_traces_feasible_and_paper(gaits, tmp_path):
     assert ("all >= 0" in ax.get_title()) == (n_bad == 0)
     (zero,) = by_gid(ax, "zero")
     assert list(zero.get_ydata()) == [0, 0]
-    ev_paper = jg.evaluate(robot, ACT, jg.initial_params(robot, 1.0), 1.0, constraints="paper")
+    ev_paper = jg.evaluate(robot, ACT, jg.initial_params(robot, 1.0), 1.0, n_samples=FINE,
+                          constraints="paper")  # fmt: skip
     ax_p = plots.constraint_traces(ev_paper)
     assert [ln.get_label() for ln in labelled_lines(ax_p)] == list(jg.SSP_CONSTRAINTS[:7])
-    path = tmp_path / "traces.png"
-    plots.save(ax.figure, path)
-    assert_png(path)
 
 
 def test_constraint_traces_marks_violations(gaits):
@@ -206,27 +188,41 @@ def test_constraint_traces_marks_violations(gaits):
 
 def test_criterion_vs_speed(tmp_path):
     recs = synthetic_records()
+    phys = [r for r in recs if r["constraints"] == "physical"]
     ax = plots.criterion_vs_speed(recs, constraints="physical")
     lines = labelled_lines(ax)
     labels = [ln.get_label() for ln in lines]
     assert labels[:4] == ["CK, Coulomb off", "CK, Coulomb on", "RK, Coulomb off", "RK, Coulomb on"]
-    ck_on = [
-        r for r in recs if r["knee"] == "ck" and r["coulomb"] and r["constraints"] == "physical"
-    ]
+    ck_on = [r for r in phys if r["knee"] == "ck" and r["coulomb"]]
     np.testing.assert_allclose(lines[1].get_xdata(), [r["speed"] for r in ck_on])
     np.testing.assert_allclose(lines[1].get_ydata(), [r["criterion"] for r in ck_on])
+    # filled markers at the converged optima only; the start (0.2 m/s) is not one
+    assert lines[1].get_markevery() == [not weak(r) for r in ck_on]
+    assert lines[1].get_markevery()[0] is False
+    # not converged or not optimised: hollow markers, drawn, with a legend entry
+    hollow = by_gid(ax, "not_converged")
+    assert sum(len(h.get_xdata()) for h in hollow) == sum(map(weak, phys)) == 3
+    assert all(h.get_markerfacecolor() == "white" for h in hollow)
+    xs = sorted(float(x) for h in hollow for x in h.get_xdata())
+    assert xs == [0.2, 0.5, 0.9]
     # infeasible optima are drawn (crosses), not dropped
-    bad = [r for r in recs if r["constraints"] == "physical" and not r["feasible"]]
     crosses = by_gid(ax, "infeasible")
-    assert sum(len(c.get_xdata()) for c in crosses) == len(bad) == 4
+    assert sum(len(c.get_xdata()) for c in crosses) == len(PHYS_BAD) == 4
     assert all(c.get_marker() == "x" for c in crosses)
-    assert "infeasible" in labels
-    # the study's numbers at 1 m/s, in J/m
-    (pub,) = by_gid(ax, "published")
-    want = [0.295 * M_G, 0.60 * M_G, 0.292 * M_G, 0.58 * M_G]
-    np.testing.assert_allclose(pub.get_offsets(), np.c_[np.ones(4), want])
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert "published (1 m/s)" in legend
+    assert "not converged" in legend and "infeasible" in legend
+    # the study's four numbers at 1 m/s, in J/m, each its own marker and legend entry
+    pub = by_gid(ax, "published")
+    assert len(pub) == 4
+    want = {("ck", False): 0.295, ("ck", True): 0.60, ("rk", False): 0.292, ("rk", True): 0.58}
+    for pc, ((knee, coulomb), cot) in zip(pub, want.items(), strict=True):
+        np.testing.assert_allclose(pc.get_offsets(), [[1.0, cot * M_G]])
+        label = f"study: {knee.upper()}, Coulomb {'on' if coulomb else 'off'} ({cot:g})"
+        assert pc.get_label() == label and label in legend
+        white = np.allclose(pc.get_facecolor()[0], [1, 1, 1, 1])
+        assert white == (not coulomb)  # filled with Coulomb on, hollow with it off
+    shape = [tuple(map(tuple, pc.get_paths()[0].vertices.round(6))) for pc in pub]
+    assert shape[0] == shape[1] and shape[2] == shape[3] and shape[0] != shape[2]  # CK / RK
     assert "[J/m]" in ax.get_ylabel() and "[m/s]" in ax.get_xlabel()
     assert by_gid(plots.criterion_vs_speed(recs, "paper", published=False), "published") == []
     with pytest.raises(ValueError, match="lacks key"):
@@ -236,29 +232,49 @@ def test_criterion_vs_speed(tmp_path):
     assert_png(path)
 
 
-def test_coulomb_ratio_vs_speed(tmp_path):
+def test_criterion_vs_speed_records_and_old_records():
+    recs = synthetic_records()
+    ax = plots.criterion_vs_speed([GaitRecord.from_dict(r) for r in recs], "paper")
+    ax_d = plots.criterion_vs_speed(recs, "paper")
+    for a, b in zip(labelled_lines(ax), labelled_lines(ax_d), strict=True):
+        np.testing.assert_array_equal(a.get_ydata(), b.get_ydata())
+    assert by_gid(ax, "not_converged") == []  # the paper set: all converged
+    # records without the convergence keys: every point hollow (unknown = not converged)
+    old = synthetic_records(old=True)
+    ax = plots.criterion_vs_speed(old, "paper")
+    n = sum(len(h.get_xdata()) for h in by_gid(ax, "not_converged"))
+    assert n == sum(r["constraints"] == "paper" for r in old) == 52
+
+
+def test_coulomb_ratio_vs_speed():
     recs = synthetic_records()
     ax = plots.coulomb_ratio_vs_speed(recs)
     lines = {ln.get_label(): ln for ln in labelled_lines(ax)}
     assert set(lines) >= {'CK, "physical"', 'RK, "physical"', 'CK, "paper"', 'RK, "paper"'}
-    ratio = 6.0 - 4.0 * (SPEEDS - 0.2) / 1.2  # the synthetic data's ratio
-    np.testing.assert_allclose(lines['CK, "paper"'].get_ydata(), ratio)
-    np.testing.assert_allclose(lines['CK, "paper"'].get_xdata(), SPEEDS)
-    np.testing.assert_allclose(lines['RK, "physical"'].get_ydata(), ratio[SPEEDS <= 1.25])
+    for (knee, cset), name in ((("ck", "paper"), 'CK, "paper"'),
+                               (("rk", "physical"), 'RK, "physical"')):  # fmt: skip
+        pairs = [(find(recs, knee, False, cset, v), find(recs, knee, True, cset, v))
+                 for v in SPEEDS]  # fmt: skip
+        pairs = [(a, b) for a, b in pairs if a["feasible"] and b["feasible"]]
+        np.testing.assert_allclose(lines[name].get_xdata(), [a["speed"] for a, _ in pairs])
+        np.testing.assert_allclose(lines[name].get_ydata(),
+                                   [b["criterion"] / a["criterion"] for a, b in pairs])  # fmt: skip
     assert sum(len(c.get_xdata()) for c in by_gid(ax, "infeasible")) == 2
+    # a pair is hollow when either problem is not a converged optimum
+    assert sum(len(h.get_xdata()) for h in by_gid(ax, "not_converged")) == 3
     refs = sorted(ln.get_ydata()[0] for ln in by_gid(ax, "reference"))
     assert refs == [2.0, 6.0]
-    path = tmp_path / "ratio.png"
-    plots.save(ax.figure, path)
-    assert_png(path)
 
 
 def test_rk_saving_vs_speed(tmp_path):
     recs = synthetic_records()
     ax = plots.rk_saving_vs_speed(recs)
     lines = {ln.get_label(): ln for ln in labelled_lines(ax)}
-    np.testing.assert_allclose(lines['Coulomb on, "paper"'].get_ydata(), 4.6)
-    np.testing.assert_allclose(lines['Coulomb off, "physical"'].get_xdata(), SPEEDS[SPEEDS <= 1.25])
+    want = [100 * (1 - find(recs, "rk", True, "paper", v)["criterion"]
+                   / find(recs, "ck", True, "paper", v)["criterion"]) for v in SPEEDS]  # fmt: skip
+    np.testing.assert_allclose(lines['Coulomb on, "paper"'].get_ydata(), want)
+    np.testing.assert_allclose(lines['Coulomb off, "physical"'].get_xdata(),
+                               [v for v in SPEEDS if v < 1.25])  # fmt: skip
     refs = sorted(ln.get_ydata()[0] for ln in by_gid(ax, "reference"))
     assert refs == [4.4, 4.6]
     assert "%" in ax.get_ylabel()

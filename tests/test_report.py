@@ -1,5 +1,8 @@
-"""jaxgait.study.report: results files, Table I / savings / ratios against independent
-computations on synthetic records, infeasible problems listed, partial configs, errors."""
+"""jaxgait.study's results layer (records, summary, io, figures, report.md): Table I,
+savings and ratios with bands, convergence and dominance against independent
+computations on synthetic records, old records without the convergence keys, partial
+configs, errors. Figures are drawn in the module's one full results folder (and a few
+single figures); every other test writes its folder with figures=False."""
 
 import csv
 import json
@@ -12,12 +15,23 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from helpers import (  # noqa: E402
+    AGREE_WIDTH,
+    M_G,
+    NEW_KEYS,
+    RUN_INFO,
+    SPEEDS,
+    find,
+    make_record,
+    make_records,
+)
 
 import jaxgait as jg  # noqa: E402
-from jaxgait.study import report  # noqa: E402
+from jaxgait.study import discussion, report  # noqa: E402
+from jaxgait.study import io as study_io  # noqa: E402
+from jaxgait.study import records as records_module  # noqa: E402
+from jaxgait.study.records import GaitRecord  # noqa: E402
 
-M_G = 45.052 * 9.81
-SPEEDS = [round(0.2 + 0.1 * i, 10) for i in range(13)]
 PNGS = [
     "fig3_criterion_vs_speed_paper.png",
     "fig3_criterion_vs_speed_physical.png",
@@ -27,195 +41,242 @@ PNGS = [
     "coulomb_ratio.png",
     "rk_saving.png",
 ]
-RUN_INFO = {
-    "settings": {
-        "name": "synthetic", "knees": ["ck", "rk"], "coulomb": [False, True],
-        "constraints": ["paper", "physical"], "speeds": SPEEDS, "starts": 4,
-        "n_samples": jg.DEFAULT_SAMPLES, "continuation": True, "refine": True,
-    },
-    "seed": 7,
-    "jaxgait_version": jg.__version__,
-    "wall_time_s": 1234.5,
-    "started": "2025-01-01T10:00:00",
-    "finished": "2025-01-01T10:20:34",
-    "machine": "test-box",
-    "total_mass": 45.052,
-}  # fmt: skip
-
-_P_CACHE = {}
+UNCONVERGED = (("ck", True, "physical", 0.3), ("rk", False, "paper", 1.0))
+VIOLATION = ("ck", True, "paper", 0.6)  # made 5 % cheaper than the same problem without Coulomb
+FULL_RUN_INFO = {**RUN_INFO, "dominance_violations": 1, "n_converged": 102,
+                 "stages": {"multistart": 48, "restart": 32, "cross": 24}}  # fmt: skip
 
 
-def _p(speed):
-    """A valid gait at `speed` (the stored starting table serves both knees)."""
-    if speed not in _P_CACHE:
-        _P_CACHE[speed] = [float(x) for x in jg.initial_params(jg.hydroid("ck"), speed)]
-    return _P_CACHE[speed]
-
-
-def make_record(knee, coulomb, cset, v, r1=None, r2=None, criterion=None, feasible=True):
-    """One study-like record; the criterion follows a smooth model of speed unless given."""
-    if criterion is None:
-        base = 130.0 * (0.7 + 0.3 * (v - 1.0) ** 2 + 0.1 * v)
-        ratio = 6.0 - 4.0 * (v - 0.2) / 1.2 if coulomb else 1.0
-        saving = (0.03 + 0.02 * v) if knee == "rk" else 0.0
-        scale = 1.0 if cset == "physical" else 0.15
-        criterion = scale * base * ratio * (1.0 - saving)
-    p = _p(v)
-    T = p[-1]
-    if r1 is None:
-        r1 = r2 = 0.05 if knee == "rk" else 0.0
-    return {
-        "knee": knee, "r1": r1, "r2": r2, "coulomb": coulomb, "constraints": cset,
-        "speed": v, "p": p, "criterion": criterion, "penalized": criterion,
-        "cost_of_transport": criterion / M_G, "feasible": feasible,
-        "impact_loss_per_m": 20.0 + 10 * v, "step_length": v * T, "period": T,
-        "source": "nelder-mead" if v < 0.8 else "refine", "n_evals": 1500 + int(100 * v),
-        "spread": {"min": criterion, "median": criterion * 1.02, "max": criterion * 1.2,
-                   "n_feasible": 4},
-    }  # fmt: skip
-
-
-def make_records(knees=("ck", "rk"), coulombs=(False, True), sets=("paper", "physical"),
-                 speeds=SPEEDS, infeasible=(("rk", True, "physical", 1.4),)):  # fmt: skip
-    """knees x Coulomb x sets x speeds records; those named in `infeasible` marked so."""
-    bad = set(infeasible)
-    return [
-        make_record(k, c, s, v, feasible=(k, c, s, v) not in bad)
-        for s in sets for k in knees for c in coulombs for v in speeds
-    ]  # fmt: skip
-
-
-def crit(records, knee, coulomb, cset, v):
-    (r,) = [
-        r for r in records
-        if r["knee"] == knee and r["coulomb"] == coulomb and r["constraints"] == cset
-        and r["speed"] == v
-    ]  # fmt: skip
-    return r
+def full_records():
+    records = make_records(unconverged=UNCONVERGED)
+    k, c, s, v = VIOLATION
+    r = find(records, k, c, s, v)
+    r["criterion"] = c = 0.95 * find(records, k, False, s, v)["criterion"]
+    r.update(penalized=c, cost_of_transport=c / M_G, agree_range=[c, c * (1 + AGREE_WIDTH)])
+    return records
 
 
 @pytest.fixture(scope="module")
 def full(tmp_path_factory):
+    """The one results folder of this module with every figure drawn."""
     out = tmp_path_factory.mktemp("full")
-    records = make_records()
-    res = report.write_results(out, records, RUN_INFO)
+    records = full_records()
+    calls = []  # (n_samples, constraints, dense, samples of the evaluation)
+    evaluate = records_module.evaluate_record
+
+    def spy(rec, n_samples=None, constraints=None, dense=True):
+        robot, ev = evaluate(rec, n_samples, constraints, dense)
+        calls.append((n_samples, constraints, dense, len(ev.t)))
+        return robot, ev
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(records_module, "evaluate_record", spy)
+        res = report.write_results(out, records, FULL_RUN_INFO)
+    res["calls"] = calls
     return out, records, res, (out / "report.md").read_text()
 
 
+def write(tmp_path, records, run_info=RUN_INFO, **kw):
+    res = report.write_results(tmp_path, records, run_info, figures=kw.pop("figures", False))
+    return res, (tmp_path / "report.md").read_text()
+
+
+# --------------------------------------------------------------------------------------
+# the full folder
+
+
 def test_every_file_written(full):
-    out, records, res, _ = full
+    out, records, res, md = full
     for name in ["gaits.json", "summary.csv", "report.md", *PNGS]:
         assert (out / name).is_file(), name
     for name in PNGS:
         assert os.path.getsize(out / name) > 1000
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"]({name})" in md
     assert set(res["files"]) == {"gaits.json", "summary.csv", "report.md", *PNGS}
     assert res["skipped"] == {}
+    # Figs. 4 and 5 and the discussion's cheapest paper-set gait re-evaluated on the fine
+    # grid (dense feasibility), each gait once
+    fine = report.FIGURE_SAMPLES
+    assert sorted(res["calls"], key=str) == sorted(
+        [(fine, None, True, fine)] * 2 + [(fine, "paper", True, fine)], key=str
+    )
     assert not (out / "radius_map.png").exists()  # one RK radius pair: no radius study
     assert not [f for f in os.listdir(out) if f.startswith(".tmp-")]  # atomic writes
+    assert "Figures not drawn" not in md and f"{report.FIGURE_SAMPLES} samples" in md
 
 
 def test_gaits_json_round_trip(full):
     out, records, _, _ = full
     got, run = report.load_results(out)
-    assert run == RUN_INFO
-    assert len(got) == len(records)
+    assert run == FULL_RUN_INFO
+    assert all(isinstance(r, GaitRecord) for r in got) and len(got) == len(records)
     for a, b in zip(got, records, strict=True):
-        assert a["seed"] == 7 and a["jaxgait_version"] == jg.__version__
-        assert {k: v for k, v in a.items() if k not in ("seed", "jaxgait_version")} == b
+        assert a.extra == {"seed": 7, "jaxgait_version": jg.__version__}
+        d = a.to_dict()
+        assert {k: v for k, v in d.items() if k not in ("seed", "jaxgait_version")} == b
     raw = json.loads((out / "gaits.json").read_text())
-    assert set(raw) == {"run", "records"}
+    assert set(raw) == {"run", "records"} and raw["records"][0]["seed"] == 7
 
 
 def test_summary_csv(full):
     out, records, _, _ = full
     with open(out / "summary.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert list(rows[0]) == list(report.CSV_COLUMNS)
-    assert list(report.CSV_COLUMNS) == [
-        "knee", "r1", "r2", "coulomb", "constraints", "speed", "criterion",
-        "cost_of_transport", "feasible", "source", "n_evals", "spread_min", "spread_median",
-        "spread_max", "n_feasible_starts", "step_length", "period", "impact_loss_per_m",
-    ]  # fmt: skip
+    assert tuple(rows[0]) == report.CSV_COLUMNS
     assert len(rows) == len(records) == 13 * 4 * 2
     for row, r in zip(rows, records, strict=True):
         assert row["knee"] == r["knee"] and row["constraints"] == r["constraints"]
         assert float(row["speed"]) == r["speed"]
         assert float(row["criterion"]) == r["criterion"]
         assert row["feasible"] == str(r["feasible"])
+        assert row["converged"] == str(r["converged"])
+        assert int(row["n_agree"]) == r["n_agree"]
+        assert float(row["agree_hi"]) == r["agree_range"][1]
         assert float(row["spread_max"]) == r["spread"]["max"]
         assert int(row["n_feasible_starts"]) == 4
 
 
-def test_table1_numbers(full):
+def test_table1_numbers_with_impact_loss(full):
     _, records, res, md = full
     assert "Table I" in md
     for knee, coulomb in report.SERIES:
         pub = {("ck", False): 0.295, ("ck", True): 0.60, ("rk", False): 0.292,
                ("rk", True): 0.58}[(knee, coulomb)]  # fmt: skip
-        assert f"{pub:.3f}" in md
-        assert f"{pub * M_G:.1f}" in md  # published criterion [J/m]
-        for cset in ("paper", "physical"):
-            r = crit(records, knee, coulomb, cset, 1.0)
-            cot = r["criterion"] / M_G
-            assert f"{cot:.3f}" in md
-            assert f"{r['criterion']:.1f}" in md
-    r = crit(records, "ck", False, "physical", 1.0)
+        head = f"| {knee.upper()}, Coulomb {'on' if coulomb else 'off'} |"
+        line = next(ln for ln in md.splitlines() if ln.startswith(head))
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert cells[1] == f"{pub:.3f}" and cells[4] == f"{pub * M_G:.1f}"
+        for cset, (i_cot, i_c, i_imp) in (("paper", (2, 5, 6)), ("physical", (3, 7, 8))):
+            r = find(records, knee, coulomb, cset, 1.0)
+            assert cells[i_cot].startswith(f"{r['criterion'] / M_G:.3f}")
+            assert cells[i_c].startswith(f"{r['criterion']:.1f}")
+            assert cells[i_imp] == f"{r['impact_loss_per_m']:.1f}"  # beside C
+    # the unconverged RK, Coulomb off, paper problem at 1 m/s is marked in Table I
+    line = next(ln for ln in md.splitlines() if ln.startswith("| RK, Coulomb off |"))
+    assert line.split("|")[3].strip().endswith("(not converged)")
     row = next(x for x in res["summary"]["table1"] if x["knee"] == "ck" and not x["coulomb"])
+    r = find(records, "ck", False, "physical", 1.0)
     assert row["physical"]["cost_of_transport"] == pytest.approx(r["criterion"] / M_G)
-    assert row["physical"]["speed"] == 1.0
-    line = next(ln for ln in md.splitlines() if ln.startswith("| CK, Coulomb off |"))
-    assert f"{r['criterion'] / M_G:.3f}" in line
+    assert row["physical"]["impact_loss_per_m"] == r["impact_loss_per_m"]
     assert "45.052" in md and "45.36" in md
 
 
-def test_rk_saving_and_coulomb_ratio(full):
+def _saving(ck, rk):
+    return 100 * (ck - rk) / ck
+
+
+def test_rk_saving_with_bands(full):
     _, records, res, md = full
-    summary = res["summary"]
     for cset in ("paper", "physical"):
         for coulomb in (False, True):
-            s = [crit(records, "ck", coulomb, cset, v)["criterion"] for v in SPEEDS]
-            r = [crit(records, "rk", coulomb, cset, v)["criterion"] for v in SPEEDS]
-            want = float(np.mean([100 * (a - b) / a for a, b in zip(s, r, strict=True)]))
-            (got,) = [
-                x for x in summary["rk_saving"]
-                if x["constraints"] == cset and x["coulomb"] == coulomb
-            ]  # fmt: skip
-            assert got["mean"] == pytest.approx(want, rel=1e-12)
-            assert got["n"] == 13
-            assert got["published"] == (4.4 if coulomb else 4.6)
-            assert f"{want:.2f} %" in md
+            pairs = [(find(records, "ck", coulomb, cset, v), find(records, "rk", coulomb, cset, v))
+                     for v in SPEEDS]  # fmt: skip
+            want = [_saving(a["criterion"], b["criterion"]) for a, b in pairs]
+            (got,) = [x for x in res["summary"]["rk_saving"]
+                      if x["constraints"] == cset and x["coulomb"] == coulomb]  # fmt: skip
+            assert got["mean"] == pytest.approx(float(np.mean(want)), rel=1e-12)
+            assert got["n"] == 13 and got["published"] == (4.4 if coulomb else 4.6)
+            assert f"{np.mean(want):.2f} %" in md
+            for (ck, rk), x, w in zip(pairs, got["per_speed"], want, strict=True):
+                assert x["saving"] == pytest.approx(w)
+                # band: every combination of the two agree ranges
+                corners = [_saving(a, b) for a in ck["agree_range"] for b in rk["agree_range"]]
+                assert x["band"] == pytest.approx([min(corners), max(corners)])
+                assert x["band"][0] <= w <= x["band"][1]
+    # a hand-computed band: CK's range [c, c (1 + w)] against RK's
+    (s,) = [x for x in res["summary"]["rk_saving"] if x["constraints"] == "physical"
+            and not x["coulomb"]]  # fmt: skip
+    x = s["per_speed"][SPEEDS.index(0.5)]
+    ck = find(records, "ck", False, "physical", 0.5)["criterion"]
+    rk = find(records, "rk", False, "physical", 0.5)["criterion"]
+    lo, hi = 100 * (1 - rk * (1 + AGREE_WIDTH) / ck), 100 * (1 - rk / (ck * (1 + AGREE_WIDTH)))
+    assert x["band"] == pytest.approx([lo, hi])
+    assert f"{_saving(ck, rk):.2f} [{lo:.2f}, {hi:.2f}]" in md
+    # the one infeasible pair is left out of the feasible-only mean, the unconverged too
+    (s,) = [x for x in res["summary"]["rk_saving"] if x["constraints"] == "physical"
+            and x["coulomb"]]  # fmt: skip
+    assert s["n_feasible"] == 12 and s["n_converged"] == 11
+
+
+def test_coulomb_ratio_with_bands(full):
+    _, records, res, md = full
+    for cset in ("paper", "physical"):
         for knee in ("ck", "rk"):
-            lo = (
-                crit(records, knee, True, cset, 0.2)["criterion"]
-                / crit(records, knee, False, cset, 0.2)["criterion"]
-            )
-            hi = (
-                crit(records, knee, True, cset, 1.4)["criterion"]
-                / crit(records, knee, False, cset, 1.4)["criterion"]
-            )
-            (got,) = [
-                x for x in summary["coulomb_ratio"]
-                if x["constraints"] == cset and x["knee"] == knee
-            ]  # fmt: skip
-            assert got["low"] == pytest.approx(lo) and got["high"] == pytest.approx(hi)
+            (got,) = [x for x in res["summary"]["coulomb_ratio"]
+                      if x["constraints"] == cset and x["knee"] == knee]  # fmt: skip
+            for x, v in zip(got["per_speed"], SPEEDS, strict=True):
+                off, on = find(records, knee, False, cset, v), find(records, knee, True, cset, v)
+                assert x["ratio"] == pytest.approx(on["criterion"] / off["criterion"])
+                corners = [b / a for a in off["agree_range"] for b in on["agree_range"]]
+                assert x["band"] == pytest.approx([min(corners), max(corners)])
+            lo, hi = got["per_speed"][0]["ratio"], got["per_speed"][-1]["ratio"]
+            assert got["low"] == lo and got["high"] == hi
             assert got["low_speed"] == 0.2 and got["high_speed"] == 1.4
             assert f"{lo:.2f} at 0.2 m/s" in md and f"{hi:.2f} at 1.4 m/s" in md
-    # the one infeasible pair is left out of the feasible-only mean
-    (s,) = [x for x in summary["rk_saving"] if x["constraints"] == "physical" and x["coulomb"]]
-    assert s["n_feasible"] == 12
+    assert "Per speed, C(on) / C(off):" in md
+
+
+def test_not_converged_list_and_title(full):
+    _, records, res, md = full
+    assert md.splitlines()[0] == "# Friction study — not converged: 2 of 104 problems"
+    s = res["summary"]
+    assert s["n_converged"] == 102 and s["n_unknown"] == 0
+    got = [(b["knee"], b["coulomb"], b["constraints"], b["speed"]) for b in s["not_converged"]]
+    assert sorted(got) == sorted(UNCONVERGED)
+    sec = md.split("## Convergence", 1)[1].split("## Dominance", 1)[0]
+    assert "102 of 104 problems converged" in sec
+    assert "**2 problems did not converge**" in sec
+    assert "| CK | 0, 0 | physical | on | 0.3 |" in sec
+    line = next(
+        ln for ln in sec.splitlines() if ln.startswith("| RK | 0.05, 0.05 | paper | off | 1 |")
+    )
+    assert "| 1 of 6 |" in line and "| 3.000 % |" in line
+    # the stages that found the best gaits, counted from the records
+    assert s["stages"] == {"cross": 24, "multistart": 48, "restart": 32}
+    assert "cross 24, multistart 48, restart 32" in sec
+    assert "(The run itself counted 102 converged.)" not in sec  # it agrees
+
+
+def test_dominance_count(full):
+    _, records, res, md = full
+    dom = res["summary"]["dominance"]
+
+    # independent count over the dicts: on >= off and physical >= paper, within 0.1 %
+    def opt(r):
+        return r["criterion"] if r["feasible"] else math.inf
+
+    n, pairs = 0, 0
+    for r in records:
+        for kind, other in (("coulomb", dict(coulomb=False)), ("set", dict(constraints="paper"))):
+            if (kind == "coulomb" and not r["coulomb"]) or (
+                    kind == "set" and r["constraints"] != "physical"):  # fmt: skip
+                continue
+            o = find(records, r["knee"], other.get("coulomb", r["coulomb"]),
+                     other.get("constraints", r["constraints"]), r["speed"])  # fmt: skip
+            pairs += 1
+            n += opt(r) < 0.999 * opt(o)
+    assert (dom["n"], dom["n_pairs"]) == (n, pairs) == (1, 104)
+    (v,) = dom["violations"]
+    assert (v["kind"], v["knee"], v["coulomb"], v["constraints"], v["speed"]) == (
+        "coulomb", *VIOLATION)  # fmt: skip
+    assert v["deficit"] == pytest.approx(5.0)
+    assert dom["run"] == 1
+    assert "**Dominance violations: 1** (of 104 pairs checked)" in md
+    assert "The run reported 1." in md
+    assert "| CK | 0, 0 | paper | on | 0.6 | Coulomb on < off |" in md
+    assert "dominance violations: 1 of 104 pairs (the run reported 1)" in (
+        report.format_summary(res["summary"]))  # fmt: skip
 
 
 def test_infeasible_listed_and_differences(full):
     _, records, res, md = full
     bad = res["summary"]["infeasible"]
-    assert len(bad) == 1
-    assert (bad[0]["knee"], bad[0]["coulomb"], bad[0]["constraints"], bad[0]["speed"]) == (
-        "rk", True, "physical", 1.4,
-    )  # fmt: skip
+    assert [(b["knee"], b["coulomb"], b["constraints"], b["speed"]) for b in bad] == [
+        ("rk", True, "physical", 1.4)]  # fmt: skip
+    assert bad[0]["max_violation"] == 0.02
     assert "1 of 104 optima are **infeasible**" in md
-    assert "| RK | 0.05, 0.05 | on | physical | 1.4 |" in md
-    # "where and why": generated from the numbers, with the cheapest paper gait
+    assert "| RK | 0.05, 0.05 | physical | on | 1.4 |" in md
     sec = md.split("## Where and why jaxgait differs from the study", 1)[1]
     cheapest = min((r for r in records if r["constraints"] == "paper"),
                    key=lambda r: r["criterion"])  # fmt: skip
@@ -223,21 +284,61 @@ def test_infeasible_listed_and_differences(full):
     assert f"walks at {cheapest['speed']:g} m/s" in sec
     assert f"L = {cheapest['step_length']:.3f} m" in sec
     assert "clearance" in sec and "no slip" in sec and "impact" in sec
-    assert "local searches" in sec
-    assert "![Fig. 3" in md and "(fig4_stick_rk_1.0.png)" in md
-    assert "Figures not drawn" not in md
+    assert "102 of 104 problems converged" in sec and "dominance violations: 1" in sec
+    assert "4.6 %" in sec and "~6" in sec  # the published numbers, compared
 
 
-def test_all_feasible_sentence(tmp_path):
+# --------------------------------------------------------------------------------------
+# other folders, without figures
+
+
+def test_all_converged_and_feasible(tmp_path):
     records = make_records(speeds=[0.6, 1.0], infeasible=())
-    report.write_results(tmp_path, records, RUN_INFO)
-    md = (tmp_path / "report.md").read_text()
+    res, md = write(tmp_path, records)
+    assert md.splitlines()[0] == "# Friction study"
     assert "All 16 gaits feasible on the dense resampling." in md
+    assert "16 of 16 problems converged" in md and "problems did not converge" not in md
+    assert "**Dominance violations: 0** (of 16 pairs checked)" in md
+    table1 = md.split("## Table I", 1)[1].split("## RK", 1)[0]
+    assert not [ln for ln in table1.splitlines() if ln.startswith("|") and "not converged" in ln]
+    assert set(res["skipped"]) == set(report.FIGURES) - {"radius_map"}  # figures=False
+    assert not list(tmp_path.glob("*.png"))
 
 
-def test_summarize_is_json_friendly():
-    records = make_records(speeds=[0.5, 1.0])
-    s = report.summarize(records)
+def test_old_records_without_new_keys(tmp_path):
+    records = make_records(speeds=[0.6, 1.0], old=True)
+    assert not any(k in r for r in records for k in NEW_KEYS)
+    assert GaitRecord.from_dict(records[0]).to_dict() == records[0]
+    res, md = write(tmp_path, records, {k: v for k, v in RUN_INFO.items()})
+    s = res["summary"]
+    assert (s["n_converged"], s["n_unknown"], len(s["not_converged"])) == (0, 16, 16)
+    assert md.splitlines()[0] == "# Friction study — not converged: 16 of 16 problems"
+    assert "16 of them carry no convergence evidence" in md
+    assert all(x["band"] is None for sv in s["rk_saving"] for x in sv["per_speed"])
+    assert all(x["band"] is None for c in s["coulomb_ratio"] for x in c["per_speed"])
+    assert s["dominance"]["run"] is None and "The run reported" not in md
+    assert "| unknown |" in md  # converged column of the detail table
+    got, _ = report.load_results(tmp_path)
+    assert all(r.converged is None and not r.is_converged for r in got)
+    assert "NOT CONVERGED: 16 of 16" in report.format_summary(report.summarize(got))
+
+
+def test_gait_record_model():
+    d = make_record("rk", True, "physical", 1.0)
+    r = GaitRecord.from_dict({**d, "seed": 3})
+    assert r.extra == {"seed": 3} and r.to_dict() == {**d, "seed": 3}
+    assert r.p == tuple(d["p"]) and r.agree_range == tuple(d["agree_range"])
+    assert r.is_converged and r.optimised and r.optimum == d["criterion"]
+    assert r.spread.relative_width == pytest.approx(0.2)
+    start = GaitRecord.from_dict({**d, "source": "start", "feasible": False})
+    assert not start.optimised and start.optimum == math.inf
+    assert start.better_than(r) is False and r.better_than(start)
+    with pytest.raises(ValueError, match="lacks key"):
+        GaitRecord.from_dict({"knee": "ck"})
+    # summarize takes GaitRecords and dicts alike, and is JSON-friendly
+    recs = make_records(speeds=[0.5, 1.0])
+    s = report.summarize([GaitRecord.from_dict(x) for x in recs])
+    assert s == report.summarize(recs)
     back = json.loads(json.dumps(s))
     assert back["n_records"] == 16 and back["rk_radii"] == [0.05, 0.05]
     assert "RK saving" in report.format_summary(s)
@@ -246,17 +347,19 @@ def test_summarize_is_json_friendly():
 def test_partial_config_one_knee(tmp_path):
     records = make_records(knees=("ck",), coulombs=(True,), sets=("physical",),
                            speeds=[0.8, 1.2], infeasible=())  # fmt: skip
-    res = report.write_results(tmp_path, records, {**RUN_INFO, "settings": {"knees": ["ck"]}})
+    res = report.write_results(tmp_path, records, {**RUN_INFO, "settings": {"knees": ["ck"]}},
+                               figures={"fig4_ck", "fig4_rk", "rk_saving", "coulomb_ratio",
+                                        "fig3_paper"})  # fmt: skip
     md = (tmp_path / "report.md").read_text()
     assert (tmp_path / "fig4_stick_ck_1.0.png").is_file()
-    assert (tmp_path / "fig5_torques_1.0.png").is_file()
     for missing in ("fig4_rk", "rk_saving", "coulomb_ratio", "fig3_paper"):
-        assert missing in res["skipped"]
+        assert "not drawn in this call" not in res["skipped"][missing]
         assert f"`{report.FIGURES[missing]}`" in md
         assert not (tmp_path / report.FIGURES[missing]).exists()
     # 1 m/s absent: the nearest speed (tie: the lower one) stands in for Table I
     assert "nearest speed, 0.8 m/s" in md
     assert "(no speed with both knees)" in md
+    assert md.splitlines()[0] == "# Study"  # no name in the settings
     got, _ = report.load_results(tmp_path)
     assert len(got) == 2
 
@@ -267,14 +370,15 @@ def test_radius_study_section(tmp_path):
         for v in (0.6, 1.0):
             c = 100.0 * (1 + r1 - r2) * (1 + v)
             records.append(make_record("rk", True, "physical", v, r1=r1, r2=r2, criterion=c))
-    res = report.write_results(tmp_path, records, RUN_INFO)
+    res, md = write(tmp_path, records, figures={"radius_map"})
     assert (tmp_path / "radius_map.png").is_file()
-    md = (tmp_path / "report.md").read_text()
     assert "## Radius study" in md and "(radius_map.png)" in md
     # the reference RK radii (0.05, 0.05) stand for "RK" in Table I
     assert res["summary"]["rk_radii"] == [0.05, 0.05]
     # best feasible radii at 0.6 m/s: r1 = 0.02, r2 = 0.05, C = 100 * 0.97 * 1.6
     assert f"| 0.6 | 0.02 | 0.05 | {100 * 0.97 * 1.6:.1f} |" in md
+    # the dominance check pairs problems of the same radii only: none here
+    assert res["summary"]["dominance"]["n_pairs"] == 0
 
 
 def test_empty_records(tmp_path):
@@ -294,8 +398,41 @@ def test_load_results_errors(tmp_path):
     with pytest.raises(ValueError, match="gaits.json"):
         report.load_results(tmp_path)
     (tmp_path / "gaits.json").write_text(json.dumps({"run": {}, "records": [{"knee": "ck"}]}))
-    with pytest.raises(ValueError, match="lacks key"):
+    with pytest.raises(ValueError, match="record 0 lacks key"):
         report.load_results(tmp_path)
+
+
+def test_find_results(tmp_path, monkeypatch):
+    monkeypatch.delenv("JAXGAIT_RESULTS", raising=False)
+    with pytest.raises(FileNotFoundError, match="make friction-study"):
+        report.find_results(bases=[tmp_path])
+    for name in ("quick", "friction_study"):
+        (tmp_path / "results" / name).mkdir(parents=True)
+    (tmp_path / "results" / "quick" / "gaits.json").write_text("{}")
+    assert report.find_results(bases=[tmp_path]) == tmp_path / "results" / "quick"
+    (tmp_path / "results" / "friction_study" / "gaits.json").write_text("{}")
+    assert report.find_results(bases=[tmp_path]) == tmp_path / "results" / "friction_study"
+    monkeypatch.setenv("JAXGAIT_RESULTS", str(tmp_path / "results" / "quick"))
+    assert report.find_results(bases=[tmp_path]) == tmp_path / "results" / "quick"
+    monkeypatch.setenv("JAXGAIT_RESULTS", str(tmp_path / "nowhere"))
+    with pytest.raises(FileNotFoundError, match="JAXGAIT_RESULTS"):
+        report.find_results(bases=[tmp_path])
+
+
+def test_atomic_write(tmp_path, monkeypatch):
+    path = tmp_path / "sub" / "a.txt"
+    assert study_io.atomic_write(path, "héllo") == path and path.read_text() == "héllo"
+    study_io.atomic_write(path, b"\x00\x01")
+    assert path.read_bytes() == b"\x00\x01" and oct(path.stat().st_mode & 0o777) == "0o644"
+
+    def boom(*a):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(study_io.os, "replace", boom)
+    with pytest.raises(OSError, match="disk full"):
+        study_io.atomic_write(path, b"new")
+    assert path.read_bytes() == b"\x00\x01"  # the old file intact
+    assert os.listdir(path.parent) == ["a.txt"]  # the temporary file removed
 
 
 def test_non_finite_values_round_trip(tmp_path):
@@ -304,9 +441,9 @@ def test_non_finite_values_round_trip(tmp_path):
     records[0].update(criterion=math.inf, penalized=math.inf, feasible=False,
                       cost_of_transport=math.inf)  # fmt: skip
     records[0]["p"] = np.asarray(records[0]["p"])  # numpy arrays are stored as lists
-    report.write_results(tmp_path, records, RUN_INFO)
+    write(tmp_path, records)
     got, _ = report.load_results(tmp_path)
-    assert got[0]["criterion"] == math.inf and isinstance(got[0]["p"], list)
+    assert got[0].criterion == math.inf and isinstance(got[0].to_dict()["p"], list)
     assert "n/a" in (tmp_path / "report.md").read_text()
 
 
@@ -327,9 +464,8 @@ def test_swing_foot_heights():
 def test_shuffling_gait_is_named(tmp_path, monkeypatch):
     records = make_records(speeds=[0.5, 1.0], infeasible=())
     fake = {"min": 0.0, "min_mid": 2e-6, "peak": 4e-5, "mid": 3e-5}
-    monkeypatch.setattr(report, "swing_foot_heights", lambda ev: fake)
-    report.write_results(tmp_path, records, RUN_INFO)
-    md = (tmp_path / "report.md").read_text()
+    monkeypatch.setattr(discussion, "swing_foot_heights", lambda ev: fake)
+    _, md = write(tmp_path, records)
     assert "This is a shuffling gait" in md and "rises at most 0.04 mm" in md
 
 
@@ -338,7 +474,7 @@ def test_failed_figure_is_reported_not_fatal(tmp_path):
                            infeasible=())  # fmt: skip
     records[0]["p"] = records[0]["p"][:5]  # not a gait: re-evaluation fails
     with pytest.warns(RuntimeWarning, match="fig4_stick_ck_1.0.png"):
-        res = report.write_results(tmp_path, records, RUN_INFO)
+        res = report.write_results(tmp_path, records, RUN_INFO, figures={"fig4_ck", "fig5"})
     assert res["skipped"]["fig4_ck"].startswith("failed:")
     md = (tmp_path / "report.md").read_text()
     assert "`fig4_stick_ck_1.0.png`: failed:" in md

@@ -1,0 +1,412 @@
+"""report.md: a study's results as a Markdown report, generated from `summarize`'s numbers.
+
+The title says "not converged: k of n problems" whenever a problem's search did not
+converge (or carries no evidence that it did), and every table marks such entries, so a
+stalled search is never read as an optimum. Sections: convergence (the list of problems
+that did not converge, the stages that found the best gaits), the dominance check,
+Table I (with the impact loss per metre beside the criterion) and its gaits, the RK saving
+and the Coulomb ratio per speed with bands from the agreeing lineages, feasibility, the
+radius study (when several RK radii were run), the figures, and where and why jaxgait
+differs from the published study (`discussion`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from .discussion import differences
+from .figures import CAPTIONS, FIGURE_SAMPLES, FIGURES, radius_subset
+from .records import SETS, TABLE_SPEED, dedup
+from .summary import DOMINANCE_TOL
+from .text import band, fmt, md_table, num, onoff
+
+__all__ = ["report_text", "title"]
+
+TOTAL_MASS = 45.052  # kg: the sum of HYDROID's bodies (MODEL.md 3), used for C / (M g)
+STUDY_QUOTED_MASS = 45.36  # kg: the total mass the study quotes
+GRAVITY = 9.81  # m/s^2
+NOT_CONVERGED = "(not converged)"
+
+
+def title(name: str, summary: Mapping[str, Any] | None) -> str:
+    """The report's first line: "# Friction study", with " — not converged: k of n
+    problems" when any problem did not converge."""
+    words = str(name).replace("_", " ").strip() or "study"
+    head = f"# {words[0].upper()}{words[1:]}"
+    if summary is None:
+        return head
+    n = summary["n_records"]
+    k = n - summary["n_converged"]
+    return f"{head} — not converged: {k} of {n} problems" if k else head
+
+
+def _settings_line(settings: Mapping[str, Any]) -> str:
+    parts = []
+    if "knees" in settings:
+        parts.append("knees " + "/".join(str(k).upper() for k in settings["knees"]))
+    if settings.get("radii"):
+        parts.append(f"{len(settings['radii'])} radius pairs")
+    elif "r1" in settings:
+        parts.append(f"RK radii r1 = {settings['r1']:g} m, r2 = {settings.get('r2', 0):g} m")
+    if "coulomb" in settings:
+        parts.append("Coulomb " + "/".join(onoff(c) for c in settings["coulomb"]))
+    if "constraints" in settings:
+        parts.append("constraints " + "/".join(str(c) for c in settings["constraints"]))
+    sp = settings.get("speeds")
+    if isinstance(sp, list | tuple) and sp:
+        parts.append(f"{len(sp)} speeds {min(sp):g}-{max(sp):g} m/s")
+    for k, label in (("starts", "starts"), ("start_spread", "start spread"),
+                     ("n_samples", "samples"), ("max_evals", "max evals")):  # fmt: skip
+        if k in settings:
+            parts.append(f"{label} {settings[k]}")
+    flags = [k for k in ("adaptive", "continuation", "refine") if settings.get(k)]
+    if flags:
+        parts.append("with " + ", ".join(flags))
+    return "; ".join(parts) if parts else "(no settings recorded)"
+
+
+def _problem_cells(b) -> list[str]:
+    return [b["knee"].upper(), f"{num(b['r1']):g}, {num(b['r2']):g}", b["constraints"],
+            onoff(b["coulomb"]), f"{num(b['speed']):g}"]  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------
+# convergence and dominance
+
+
+def _convergence_section(summary) -> list[str]:
+    n, k = summary["n_records"], summary["n_converged"]
+    stages = ", ".join(f"{s} {c}" for s, c in summary["stages"].items())
+    lines = [
+        f"{k} of {n} problems converged: at least 3 independent lineages ended within 1 % "
+        "of the best criterion, and the last restart round improved the best by less than "
+        f"0.1 %. The stage that found each best gait: {stages}.",
+    ]
+    if summary.get("run_n_converged") is not None and summary["run_n_converged"] != k:
+        lines[0] += f" (The run itself counted {summary['run_n_converged']} converged.)"
+    bad = summary["not_converged"]
+    if not bad:
+        return lines
+    unknown = summary["n_unknown"]
+    lines += ["", f"**{len(bad)} problems did not converge**: their entries below are the "
+              f"best gaits found, not optima, and are marked {NOT_CONVERGED}."]  # fmt: skip
+    if unknown:
+        lines[-1] += (f" {unknown} of them carry no convergence evidence (records written "
+                      "before the search recorded it) and count as not converged.")  # fmt: skip
+    rows = [
+        [*_problem_cells(b), fmt(b["criterion"], 2) + ("" if b["feasible"] else " (infeasible)"),
+         "?" if b["n_agree"] is None else f"{b['n_agree']}"
+         + ("" if b["n_starts"] is None else f" of {b['n_starts']}"),
+         fmt(100 * num(b["last_improvement"]), 3, " %"), b["source"] or "-"]
+        for b in bad
+    ]  # fmt: skip
+    return lines + ["", *md_table(
+        ["knee", "r1, r2 [m]", "set", "Coulomb", "v [m/s]", "C [J/m]", "lineages agreeing",
+         "last improvement", "source"], rows)]  # fmt: skip
+
+
+def _dominance_section(summary) -> list[str]:
+    dom = summary["dominance"]
+    lines = [
+        f"**Dominance violations: {dom['n']}** (of {dom['n_pairs']} pairs checked). Coulomb "
+        'friction only adds cost and the "physical" set only adds constraints, so for every '
+        "knee, set and speed C*(Coulomb on) >= C*(off), and for every knee, friction and "
+        f"speed C*(physical) >= C*(paper), within {100 * DOMINANCE_TOL:g} % (an infeasible "
+        "optimum counts as infinite). A violation means the search missed a cheaper gait of "
+        "the cheaper problem.",
+    ]
+    if dom.get("run") is not None:
+        lines[0] += f" The run reported {dom['run']}."
+    if not dom["violations"]:
+        return lines
+    rows = []
+    for v in dom["violations"]:
+        what = "Coulomb on < off" if v["kind"] == "coulomb" else "physical < paper"
+        hi, lo = v["expected_higher"], v["lower"]
+        rows.append([*_problem_cells(v), what,
+                     fmt(hi["criterion"], 2) + ("" if hi["feasible"] else " (infeasible)"),
+                     fmt(lo["criterion"], 2) + ("" if lo["feasible"] else " (infeasible)"),
+                     fmt(v["deficit"], 2, " %")])  # fmt: skip
+    return lines + ["", *md_table(
+        ["knee", "r1, r2 [m]", "set", "Coulomb", "v [m/s]", "violation",
+         "C* expected higher [J/m]", "C* of the other [J/m]", "below it by"], rows)]  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------
+# Table I and its gaits
+
+
+def _cell(pt, key, digits) -> str:
+    if pt is None:
+        return "-"
+    s = fmt(pt[key], digits)
+    if not pt["feasible"]:
+        s += " (infeasible)"
+    if pt["converged"] is not True:
+        s += " " + NOT_CONVERGED
+    return s
+
+
+def _table1(summary) -> list[str]:
+    rows = []
+    for row in summary["table1"]:
+        p, x = row["paper"], row["physical"]
+        rows.append([
+            f"{row['knee'].upper()}, Coulomb {onoff(row['coulomb'])}",
+            f"{row['published_cost_of_transport']:.3f}", _cell(p, "cost_of_transport", 3),
+            _cell(x, "cost_of_transport", 3), f"{row['published_criterion']:.1f}",
+            _cell(p, "criterion", 1), "-" if p is None else fmt(p["impact_loss_per_m"], 1),
+            _cell(x, "criterion", 1), "-" if x is None else fmt(x["impact_loss_per_m"], 1),
+        ])  # fmt: skip
+    lines = md_table(
+        ["series", "published CoT", 'jaxgait "paper" CoT', 'jaxgait "physical" CoT',
+         "published C [J/m]", '"paper" C [J/m]', '"paper" impact loss [J/m]',
+         '"physical" C [J/m]', '"physical" impact loss [J/m]'],
+        rows,
+    )  # fmt: skip
+    off = sorted({
+        pt["speed"] for row in summary["table1"] for pt in (row["paper"], row["physical"])
+        if pt is not None and abs(pt["speed"] - TABLE_SPEED) > 1e-9
+    })  # fmt: skip
+    if off:
+        lines += ["", f"(1 m/s is not among the run's speeds: the nearest speed, "
+                      f"{', '.join(f'{v:g}' for v in off)} m/s, is shown.)"]  # fmt: skip
+    return lines
+
+
+def _detail_table(summary) -> list[str]:
+    rows = []
+    for row in summary["table1"]:
+        for cset in SETS:
+            pt = row[cset]
+            if pt is None:
+                continue
+            conv = {True: "yes", False: "**no**", None: "unknown"}[pt["converged"]]
+            rows.append([
+                f"{row['knee'].upper()}, Coulomb {onoff(row['coulomb'])}", cset,
+                f"{pt['speed']:g}", fmt(pt["criterion"], 1), fmt(pt["impact_loss_per_m"], 1),
+                fmt(pt["step_length"], 3), fmt(pt["period"], 3),
+                "yes" if pt["feasible"] else "**no**", conv,
+                "?" if pt["n_agree"] is None else pt["n_agree"], band(pt["agree_range"], 1),
+                pt["source"] or "-", "-" if pt["n_evals"] is None else pt["n_evals"],
+            ])  # fmt: skip
+    return md_table(
+        ["series", "set", "v [m/s]", "C [J/m]", "impact loss [J/m]", "L [m]", "T [s]",
+         "feasible", "converged", "lineages agreeing", "their C [J/m]", "source", "evals"],
+        rows,
+    )  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------
+# RK saving and Coulomb ratio
+
+
+def _savings_table(summary) -> list[str]:
+    rows = []
+    for s in summary["rk_saving"]:
+        rows.append([
+            f"Coulomb {onoff(s['coulomb'])}", s["constraints"], fmt(s["mean"], 2, " %"),
+            s["n"], fmt(s["mean_feasible"], 2, " %"), s["n_feasible"],
+            fmt(s["mean_converged"], 2, " %"), s["n_converged"],
+            f"{fmt(s['min'], 2)} to {fmt(s['max'], 2)} %", f"{s['published']:g} %",
+        ])  # fmt: skip
+    return md_table(
+        ["friction", "set", "mean saving (all speeds)", "speeds", "mean (both feasible)",
+         "speeds", "mean (both feasible and converged)", "speeds", "range", "published"],
+        rows,
+    )  # fmt: skip
+
+
+def _ratio_table(summary) -> list[str]:
+    rows = []
+    for c in summary["coulomb_ratio"]:
+        rows.append([
+            c["knee"].upper(), c["constraints"],
+            f"{fmt(c['low'], 2)} at {c['low_speed']:g} m/s"
+            + ("" if c["low_feasible"] else " (infeasible)"),
+            f"{fmt(c['high'], 2)} at {c['high_speed']:g} m/s"
+            + ("" if c["high_feasible"] else " (infeasible)"),
+            f"~{c['published_low']:g} / ~{c['published_high']:g}",
+        ])  # fmt: skip
+    return md_table(
+        ["knee", "set", "C_on / C_off, lowest speed", "C_on / C_off, highest speed",
+         "published (low / high)"],
+        rows,
+    )  # fmt: skip
+
+
+def _per_speed_table(series, value_key, names) -> list[str]:
+    """One row per speed, one column per series: value [band] with marks."""
+    speeds = sorted({x["speed"] for s in series for x in s["per_speed"]})
+    rows = []
+    for v in speeds:
+        row = [f"{v:g}"]
+        for s in series:
+            x = next((x for x in s["per_speed"] if x["speed"] == v), None)
+            if x is None:
+                row.append("-")
+                continue
+            cell = f"{fmt(x[value_key], 2)} {band(x['band'], 2)}".strip()
+            cell += ("" if x["feasible"] else " ×") + ("" if x["converged"] else " ?")
+            row.append(cell)
+        rows.append(row)
+    return md_table(["v [m/s]", *names], rows) + [
+        "",
+        "[lo, hi]: the band spanned by the lineages that agree within 1 % of each best (all "
+        "combinations of the two problems' ranges; none where a record carries no range); "
+        "×: an optimum infeasible; ?: a problem not converged.",
+    ]
+
+
+def _saving_section(summary) -> list[str]:
+    if not summary["rk_saving"]:
+        return ["(no speed with both knees)"]
+    names = [f"Coulomb {onoff(s['coulomb'])}, {s['constraints']} [%]"
+             for s in summary["rk_saving"]]  # fmt: skip
+    return [*_savings_table(summary), "", "Per speed, 100 (C_CK - C_RK) / C_CK [%]:", "",
+            *_per_speed_table(summary["rk_saving"], "saving", names)]  # fmt: skip
+
+
+def _ratio_section(summary) -> list[str]:
+    if not summary["coulomb_ratio"]:
+        return ["(no speed with both Coulomb settings)"]
+    names = [f"{c['knee'].upper()}, {c['constraints']}" for c in summary["coulomb_ratio"]]
+    return [*_ratio_table(summary), "", "Per speed, C(on) / C(off):", "",
+            *_per_speed_table(summary["coulomb_ratio"], "ratio", names)]  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------
+# feasibility, radii, figures
+
+
+def _infeasible_section(summary, n) -> list[str]:
+    bad = summary["infeasible"]
+    if not bad:
+        if n == 1:
+            return ["The one gait is feasible on the dense resampling."]
+        return [f"All {n} gaits feasible on the dense resampling."]
+    lines = [f"{len(bad)} of {n} optima are **infeasible** on the dense resampling "
+             "(kept in every table and figure, marked with crosses):", ""]  # fmt: skip
+    rows = [[*_problem_cells(b), fmt(b["criterion"], 2), fmt(b["penalized"], 2),
+             fmt(b["max_violation"], 3), b["source"] or "-"] for b in bad]  # fmt: skip
+    return lines + md_table(
+        ["knee", "r1, r2 [m]", "set", "Coulomb", "v [m/s]", "C [J/m]", "C_E [J/m]",
+         "max violation", "source"],
+        rows,
+    )  # fmt: skip
+
+
+def _radius_section(records) -> list[str]:
+    rows_all, label = radius_subset(dedup(records))
+    lines = [f"Best feasible radii per speed ({label}); CK is r1 = r2 = 0.", ""]
+    rows = []
+    for v in sorted({r.speed for r in rows_all}):
+        at = [r for r in rows_all if r.speed == v]
+        good = [r for r in at if r.feasible]
+        ck = [r for r in at if r.knee == "ck"]
+        ck_c = ck[0].criterion if ck else float("nan")
+        if good:
+            b = min(good, key=lambda r: r.criterion)
+            saving = 100 * (ck_c - b.criterion) / ck_c if ck else float("nan")
+            c = fmt(b.criterion, 1) + ("" if b.is_converged else f" {NOT_CONVERGED}")
+            rows.append([f"{v:g}", f"{b.r1:g}", f"{b.r2:g}", c, fmt(ck_c, 1),
+                         fmt(saving, 2, " %"), f"{len(good)} / {len(at)}"])  # fmt: skip
+        else:
+            rows.append([f"{v:g}", "-", "-", "-", fmt(ck_c, 1), "-", f"0 / {len(at)}"])
+    return lines + md_table(
+        ["v [m/s]", "best r1 [m]", "best r2 [m]", "C [J/m]", "CK C [J/m]", "saving vs CK",
+         "feasible"],
+        rows,
+    )  # fmt: skip
+
+
+def _figures_section(summary, written, skipped) -> list[str]:
+    lines = ["## Figures", "",
+             "Fig. 3: filled markers are converged optima, hollow ones problems that did not "
+             "converge (or the starting gait), crosses infeasible ones; the study's optima "
+             "at 1 m/s are a star (CK) and a diamond (RK), filled with Coulomb on. Figs. 4 "
+             f"and 5 re-evaluate the gaits on {FIGURE_SAMPLES} samples.", ""]  # fmt: skip
+    for key, file in written.items():
+        lines += [f"![{CAPTIONS[key]}]({file})", ""]
+    relevant = {k: v for k, v in skipped.items()
+                if k != "radius_map" or len(summary["radius_pairs"]) >= 2}  # fmt: skip
+    if relevant:
+        lines += ["Figures not drawn:", ""]
+        lines += [f"- `{FIGURES[k]}`: {why}" for k, why in relevant.items()]
+        lines.append("")
+    return lines
+
+
+# --------------------------------------------------------------------------------------
+# the whole report
+
+
+def _header(run_info, summary) -> list[str]:
+    import jaxgait as jg
+
+    settings = run_info.get("settings") or {}
+    return [
+        title(settings.get("name", "study"), summary),
+        "",
+        f"Run {run_info.get('started', '?')} to {run_info.get('finished', '?')}, wall time "
+        f"{fmt(run_info.get('wall_time_s'), 0, ' s')}, jaxgait "
+        f"{run_info.get('jaxgait_version', jg.__version__)}, seed {run_info.get('seed', '?')}, "
+        f"machine {run_info.get('machine', '?')}.",
+        "",
+        f"Settings: {_settings_line(settings)}.",
+        "",
+    ]
+
+
+def _table1_section(summary, mass) -> list[str]:
+    rk = summary["rk_radii"]
+    return [
+        "## Table I: cost of transport at 1 m/s",
+        "",
+        f"Cost of transport C / (M g) with M = {mass:.3f} kg (the sum of HYDROID's bodies), "
+        f"g = {GRAVITY} m/s^2; the study quotes M = {STUDY_QUOTED_MASS} kg (with it, "
+        f"jaxgait's costs of transport would be {100 * (1 - mass / STUDY_QUOTED_MASS):.1f} % "
+        f"lower). The published criterion is the published cost of transport x {mass:.3f} kg "
+        "x g. RK: r1 = " + (f"{rk[0]:g} m, r2 = {rk[1]:g} m." if rk else "(no RK records).")
+        + " (infeasible) marks an optimum that violates a constraint, "
+        f"{NOT_CONVERGED} a search that did not converge. The impact loss is the kinetic "
+        "energy lost at landing per metre, not part of C.",
+        "",
+        *_table1(summary),
+        "",
+        "The gaits of Table I:",
+        "",
+        *_detail_table(summary),
+    ]  # fmt: skip
+
+
+def report_text(records, run_info, summary, written, skipped, gaits) -> str:
+    """report.md's text. `records`: GaitRecords; `summary`: summarize(records, run_info)
+    (None without records); `written` / `skipped`: the figures drawn ({name: file}) and
+    not drawn ({name: reason}); `gaits`: a GaitCache for re-evaluating gaits."""
+    lines = _header(run_info, summary)
+    if not records:
+        return "\n".join([*lines, "No records: nothing was optimised.", ""])
+    records = dedup(records)
+    lines += [
+        "## Convergence", "", *_convergence_section(summary), "",
+        "## Dominance check", "", *_dominance_section(summary), "",
+        *_table1_section(summary, num(run_info.get("total_mass", TOTAL_MASS))), "",
+        "## RK saving over speeds", "",
+        "Mean over the speeds of 100 (C_CK - C_RK) / C_CK, against the study's 4.6 % "
+        "(Coulomb off) and 4.4 % (Coulomb on).", "",
+        *_saving_section(summary), "",
+        "## Coulomb ratio", "",
+        "C(Coulomb on) / C(Coulomb off) at the lowest and the highest speed, against the "
+        "study's ~6 (low speed) and ~2 (high speed).", "",
+        *_ratio_section(summary), "",
+        "## Feasibility", "", *_infeasible_section(summary, len(records)), "",
+    ]  # fmt: skip
+    if len(summary["radius_pairs"]) >= 2:
+        lines += ["## Radius study", "", *_radius_section(records), ""]
+    lines += _figures_section(summary, written, skipped)
+    lines += ["## Where and why jaxgait differs from the study", ""]
+    for para in differences(records, summary, run_info, gaits):
+        lines += [para, ""]
+    return "\n".join(lines)

@@ -1,0 +1,45 @@
+"""Small text helpers shared by the summary and the report: numbers, ranges, tables."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+__all__ = ["num", "fmt", "onoff", "span", "band", "md_table"]
+
+
+def num(x) -> float:
+    """x as a float; NaN for None or anything that is not a number."""
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def fmt(x, digits: int, suffix: str = "") -> str:
+    """x with `digits` decimals and a suffix, "n/a" when not a finite number."""
+    x = num(x)
+    return "n/a" if not math.isfinite(x) else f"{x:.{digits}f}{suffix}"
+
+
+def onoff(coulomb) -> str:
+    return "on" if coulomb else "off"
+
+
+def span(values, digits: int, unit: str = "") -> str:
+    """'a to b' (or 'a' when they agree to the digits shown), with a unit."""
+    a, b = fmt(min(values), digits), fmt(max(values), digits)
+    return f"{a}{unit}" if a == b else f"{a} to {b}{unit}"
+
+
+def band(b, digits: int) -> str:
+    """'[lo, hi]' of a band, '' when it is unknown (None)."""
+    return "" if b is None else f"[{fmt(b[0], digits)}, {fmt(b[1], digits)}]"
+
+
+def md_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
+    """A Markdown table's lines."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return lines

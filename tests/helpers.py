@@ -1,0 +1,117 @@
+"""Shared test helpers: synthetic study records (the records the study's runner writes,
+with convergence evidence, or "old" ones without it), a run_info, PNG and Axes checks.
+
+Import with ``from helpers import ...`` (pytest puts tests/ on sys.path: it has no
+__init__.py). Others may append helpers here.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import jaxgait as jg
+
+M_G = 45.052 * 9.81  # N: HYDROID's weight, C / (M g) is the cost of transport
+SPEEDS = [round(0.2 + 0.1 * i, 10) for i in range(13)]  # the friction study's speeds
+NEW_KEYS = ("max_violation", "n_starts", "n_agree", "converged", "last_improvement",
+            "agree_range")  # fmt: skip
+AGREE_WIDTH = 0.004  # relative width of a synthetic converged record's agree_range
+
+RUN_INFO = {
+    "settings": {
+        "name": "friction_study", "knees": ["ck", "rk"], "coulomb": [False, True],
+        "constraints": ["paper", "physical"], "speeds": SPEEDS, "starts": 4,
+        "n_samples": jg.DEFAULT_SAMPLES, "continuation": True, "refine": False,
+    },
+    "seed": 7,
+    "jaxgait_version": jg.__version__,
+    "wall_time_s": 1234.5,
+    "started": "2025-01-01T10:00:00",
+    "finished": "2025-01-01T10:20:34",
+    "machine": "test-box",
+    "total_mass": 45.052,
+}  # fmt: skip
+
+
+@functools.cache
+def initial_p(speed: float) -> tuple[float, ...]:
+    """A valid gait at `speed` (the stored starting table serves both knees)."""
+    return tuple(float(x) for x in jg.initial_params(jg.hydroid("ck"), speed))
+
+
+def model_criterion(knee, coulomb, cset, v) -> float:
+    """A smooth study-like optimum [J/m]: Coulomb ratio 6 at 0.2 m/s falling to 2 at
+    1.4 m/s, RK 3-6 % below CK, the paper set at 15 % of the physical one (so no
+    dominance violation)."""
+    base = 130.0 * (0.7 + 0.3 * (v - 1.0) ** 2 + 0.1 * v)
+    ratio = 6.0 - 4.0 * (v - 0.2) / 1.2 if coulomb else 1.0
+    saving = (0.03 + 0.02 * v) if knee == "rk" else 0.0
+    scale = 1.0 if cset == "physical" else 0.15
+    return scale * base * ratio * (1.0 - saving)
+
+
+def make_record(knee, coulomb, cset, v, *, r1=None, r2=None, criterion=None, feasible=True,
+                converged=True, old=False, with_p=True) -> dict:  # fmt: skip
+    """One record as the study's runner writes it. `converged=False`: 1 lineage of 6
+    agrees and the last round still gained 3 %; `old=True`: without the convergence keys
+    (a record of an older run)."""
+    c = model_criterion(knee, coulomb, cset, v) if criterion is None else criterion
+    p = list(initial_p(v)) if with_p else None
+    T = initial_p(v)[-1] if with_p else 0.5
+    if r1 is None:
+        r1 = r2 = 0.05 if knee == "rk" else 0.0
+    rec = {
+        "knee": knee, "r1": r1, "r2": r2, "coulomb": coulomb, "constraints": cset,
+        "speed": v, "p": p, "criterion": c, "penalized": c, "cost_of_transport": c / M_G,
+        "feasible": feasible, "max_violation": 0.0 if feasible else 0.02,
+        "impact_loss_per_m": 20.0 + 10 * v, "step_length": v * T, "period": T,
+        "source": "multistart" if v < 0.8 else "restart" if v < 1.2 else "cross",
+        "n_evals": 1500 + int(100 * v), "n_starts": 6, "n_agree": 5 if converged else 1,
+        "converged": converged, "last_improvement": 2e-4 if converged else 0.03,
+        "agree_range": [c, c * (1 + AGREE_WIDTH)] if converged else [c, c],
+        "spread": {"min": c, "median": c * 1.02, "max": c * 1.2, "n_feasible": 4},
+    }  # fmt: skip
+    if p is None:
+        del rec["p"]
+    if old:
+        for k in NEW_KEYS:
+            del rec[k]
+    return rec
+
+
+def make_records(knees=("ck", "rk"), coulombs=(False, True), sets=("paper", "physical"),
+                 speeds=SPEEDS, infeasible=(("rk", True, "physical", 1.4),), unconverged=(),
+                 **kw) -> list[dict]:  # fmt: skip
+    """knees x Coulomb x sets x speeds records; the problems (knee, coulomb, set, speed)
+    in `infeasible` / `unconverged` marked so; `kw` goes to every `make_record`."""
+    bad, weak = set(infeasible), set(unconverged)
+    return [
+        make_record(k, c, s, v, feasible=(k, c, s, v) not in bad,
+                    converged=(k, c, s, v) not in weak, **kw)
+        for s in sets for k in knees for c in coulombs for v in speeds
+    ]  # fmt: skip
+
+
+def find(records, knee, coulomb, cset, v) -> dict:
+    """The one record of a problem."""
+    (r,) = [
+        r for r in records
+        if r["knee"] == knee and r["coulomb"] == coulomb and r["constraints"] == cset
+        and r["speed"] == v
+    ]  # fmt: skip
+    return r
+
+
+def assert_png(path):
+    assert os.path.getsize(path) > 1000
+    with open(path, "rb") as fh:
+        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def labelled_lines(ax):
+    return [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+
+
+def by_gid(ax, gid):
+    return [a for a in ax.get_children() if a.get_gid() == gid]
