@@ -44,6 +44,7 @@ class StudyConfig:
     lineages: int = 6
     restart_rounds: int = 8
     restart_tol: float = 1e-3
+    restart_scale: float = 0.2
     agree_tol: float = 0.01
     cross_rounds: int = 4
     lanes: int = 512
@@ -64,8 +65,8 @@ _SECTIONS = {
     "study": ("name", "output", "seed", "knees", "r1", "r2", "radii", "coulomb", "constraints",
               "speeds", "starts", "start_spread"),
     "search": ("n_samples", "max_evals", "restart_evals", "lineages", "restart_rounds",
-               "restart_tol", "agree_tol", "cross_rounds", "lanes", "batch", "xatol", "fatol",
-               "adaptive", "margin", "refine", "refine_maxiter"),
+               "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
+               "xatol", "fatol", "adaptive", "margin", "refine", "refine_maxiter"),
 }  # fmt: skip
 
 
@@ -170,7 +171,7 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
                      "restart_rounds", "cross_rounds", "refine_maxiter"):  # fmt: skip
             lo = 0 if key in ("refine_maxiter", "restart_rounds", "cross_rounds") else 1
             out[key] = _num(full, value, lo, 10**7, integer=True)
-        elif key in ("restart_tol", "agree_tol"):
+        elif key in ("restart_tol", "restart_scale", "agree_tol"):
             out[key] = float(_num(full, value, 0.0, 1.0))
         elif key == "n_samples":
             _num(full, value, 5, 10**4, integer=True)

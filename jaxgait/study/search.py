@@ -70,6 +70,21 @@ def move_to_speed(x: np.ndarray, v_from, v_to) -> np.ndarray:
     return out
 
 
+def simplex_at(x0: np.ndarray, scale: float) -> np.ndarray:
+    """(N, 17, 16) initial simplices: x0 and, per coordinate k, x0 with x_k scaled by
+    1 + scale (set to 0.005 scale where x_k = 0). scale = 0.05 is scipy's simplex
+    (`jg.initial_simplex`); the restarts use a larger one (`restart_scale`): on the study's
+    problems it escapes the kinks of the penalty where a restart at 0.05 stalls."""
+    if scale == 0.05:
+        return np.asarray(jg.initial_simplex(jnp.asarray(x0)))
+    x0 = np.asarray(x0, dtype=float)
+    bumped = np.where(x0 != 0, (1 + scale) * x0, 0.005 * scale)
+    sim = np.repeat(x0[:, None], 17, axis=1)
+    k = np.arange(16)
+    sim[:, k + 1, k] = bumped
+    return sim
+
+
 @dataclasses.dataclass
 class Lineages:
     """K lineages per problem: end points x (P, K, 16), their objective values f
@@ -131,12 +146,14 @@ class Solver:
     def _take(self, idx):
         return jax.tree.map(lambda a: a[jnp.asarray(idx)], self.args)
 
-    def minimize(self, tag: str, idx: np.ndarray, x0: np.ndarray, max_evals: int):
-        """End points (N, 16), values (N,) and evaluations (N,) of N searches."""
+    def minimize(self, tag: str, idx: np.ndarray, x0: np.ndarray, max_evals: int,
+                 scale: float = 0.05):  # fmt: skip
+        """End points (N, 16), values (N,) and evaluations (N,) of N searches, each from
+        the simplex of relative size `scale` at its start (`simplex_at`)."""
         n, Q = len(idx), self.cfg.batch
         n_calls = max(1, -(-n // Q))
         pad = n_calls * Q - n
-        sim = np.asarray(jg.initial_simplex(jnp.asarray(x0)))
+        sim = simplex_at(x0, scale)
         # padding: degenerate simplices (all vertices equal) stop after their first
         # n + 1 evaluations (both tolerances hold at once)
         sim = np.concatenate([sim, np.repeat(sim[:1, :1], pad, axis=0).repeat(17, axis=1)])
@@ -248,7 +265,8 @@ def restart_rounds(solver: Solver, lin: Lineages, active: np.ndarray, tag: str):
         if not run.any():
             break
         pi, ki = np.nonzero(run)
-        x, f, _ = solver.minimize(f"{tag}.r{r}", pi, lin.x[pi, ki], cfg.restart_evals)
+        x, f, _ = solver.minimize(f"{tag}.r{r}", pi, lin.x[pi, ki], cfg.restart_evals,
+                                  cfg.restart_scale)  # fmt: skip
         old_best = lin.best_f.copy()
         old = lin.f[pi, ki]
         better = f < old
