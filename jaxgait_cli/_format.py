@@ -1,0 +1,74 @@
+"""One gait's result as text (`optimize` prints it, `show` reads it back): no JAX."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+
+def load_gait(path: Path) -> dict:
+    """The record in an optimize run's gait.json (an object with the record's keys)."""
+    from . import UsageError
+
+    try:
+        rec = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise UsageError(f"{path}: not a readable gait file ({e})") from None
+    need = ("knee", "speed", "coulomb", "constraints", "criterion", "feasible")
+    if not isinstance(rec, dict) or any(k not in rec for k in need):
+        raise UsageError(f"{path}: not a gait record (it needs the keys {list(need)})")
+    return rec
+
+
+def _num(x, digits: int) -> str:
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return "-"
+    return f"{x:.{digits}f}" if math.isfinite(x) else str(x)
+
+
+def problem_name(rec: dict) -> str:
+    knee = str(rec["knee"]).upper()
+    if knee == "RK":
+        knee += f" (r1 {float(rec['r1']):g} m, r2 {float(rec['r2']):g} m)"
+    return (f"{knee} at {float(rec['speed']):g} m/s, Coulomb "
+            f"{'on' if rec['coulomb'] else 'off'}, {rec['constraints']} constraints")  # fmt: skip
+
+
+def _agreement(rec: dict) -> str:
+    n, of = rec.get("n_agree"), rec.get("n_lineages", rec.get("n_starts"))
+    return f" ({n} of {of} searches agree)" if n is not None and of is not None else ""
+
+
+def gait_lines(rec: dict, saved: str) -> list[str]:
+    """The result block: problem, criterion, cost of transport, feasible, converged, files."""
+    conv = rec.get("converged")
+    feasible = "yes" if rec["feasible"] else "NO"
+    if not rec["feasible"] and rec.get("max_violation") is not None:
+        feasible += f" (worst constraint violated by {float(rec['max_violation']):.3g})"
+    return [
+        problem_name(rec),
+        f"  criterion          {_num(rec['criterion'], 2)} J/m",
+        f"  cost of transport  {_num(rec.get('cost_of_transport'), 3)}",
+        f"  feasible           {feasible}",
+        f"  converged          {'unknown' if conv is None else 'yes' if conv else 'NO'}"
+        f"{_agreement(rec)}",
+        f"  saved              {saved}",
+    ]
+
+
+def verdict(rec: dict) -> list[str]:
+    """Plain lines for a result that must not be taken as an optimum (exit code 3)."""
+    lines = []
+    if rec.get("converged") is False:
+        lines.append(
+            f"NOT CONVERGED: the searches do not confirm this optimum{_agreement(rec)}; it is "
+            "the best gait found. Try more --starts, or a --search file with larger budgets."
+        )
+    if not rec["feasible"]:
+        lines.append(
+            "INFEASIBLE: the best gait found violates a constraint; it is no walking gait."
+        )
+    return lines
