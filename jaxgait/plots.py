@@ -347,8 +347,10 @@ def torque_profiles(ev, ax=None, joints=None, normalized: bool = True):
 
     One line per joint, labelled with its name in `jg.JOINTS` (support joints solid,
     swing joints dashed; colour by ankle / knee / hip). `joints`: None for all 6, or
-    names / indices of `jg.JOINTS`. `normalized`: x is t/T (default) or t [s]. Returns
-    the Axes.
+    names / indices of `jg.JOINTS`. `normalized`: x is t/T (default) or t [s]. The
+    curves join ev's samples: evaluate the gait on a fine grid for smooth curves (e.g.
+    `jg.evaluate(..., n_samples=201)`, as the study's figures do; a search's 33 nodes
+    give a polygon). Returns the Axes.
     """
     import jaxgait as jg
 
@@ -428,8 +430,9 @@ def constraint_traces(ev, ax=None):
 def gait_figure(robot, ev, path=None):
     """One figure of a gait: stick diagram (left), torque profiles and constraint traces
     (right); the summary (knee, speed, L, T, C, feasibility) as its title. With `path`,
-    saved there as a PNG via `save` (which also closes it from pyplot). Returns the
-    Figure."""
+    saved there as a PNG via `save` (which also closes it from pyplot). Evaluate the gait
+    on a fine grid (e.g. `n_samples=201`, `jaxgait.study.report.FIGURE_SAMPLES`) for smooth
+    torque curves. Returns the Figure."""
     plt = _pyplot()
     fig = plt.figure(figsize=(14.0, 6.4), layout="constrained")
     gs = fig.add_gridspec(2, 2, width_ratios=[1.25, 1.0])

@@ -335,6 +335,17 @@ def test_gait_record_model():
     assert start.better_than(r) is False and r.better_than(start)
     with pytest.raises(ValueError, match="lacks key"):
         GaitRecord.from_dict({"knee": "ck"})
+    # what the runner adds beyond the model is kept; unknown spreads and ranges are None
+    runner = {**d, "n_lineages": 8, "lineages": [1.0, 2.0], "stage_best": {"restart": 1.0},
+              "cross_pending": False, "agree_range": None, "source": "final-check",
+              "converged": False,
+              "spread": {"min": None, "median": None, "max": None, "n_feasible": 0}}  # fmt: skip
+    r = GaitRecord.from_dict(runner)
+    assert r.to_dict() == {k: v for k, v in runner.items() if k != "agree_range"}
+    assert r.n_lineages == 8 and r.extra["stage_best"] == {"restart": 1.0}
+    assert not r.optimised and math.isnan(r.spread.relative_width)
+    s = report.summarize([r])
+    assert s["not_converged"][0]["n_lineages"] == 8 and s["n_converged"] == 0
     # summarize takes GaitRecords and dicts alike, and is JSON-friendly
     recs = make_records(speeds=[0.5, 1.0])
     s = report.summarize([GaitRecord.from_dict(x) for x in recs])

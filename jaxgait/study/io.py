@@ -38,7 +38,7 @@ CSV_COLUMNS = (
     "knee", "r1", "r2", "coulomb", "constraints", "speed", "criterion", "cost_of_transport",
     "feasible", "source", "n_evals", "spread_min", "spread_median", "spread_max",
     "n_feasible_starts", "step_length", "period", "impact_loss_per_m", "max_violation",
-    "n_starts", "n_agree", "converged", "last_improvement", "agree_lo", "agree_hi",
+    "n_starts", "n_lineages", "n_agree", "converged", "last_improvement", "agree_lo", "agree_hi",
 )  # fmt: skip
 
 

@@ -97,7 +97,7 @@ def _convergence_section(summary) -> list[str]:
     rows = [
         [*_problem_cells(b), fmt(b["criterion"], 2) + ("" if b["feasible"] else " (infeasible)"),
          "?" if b["n_agree"] is None else f"{b['n_agree']}"
-         + ("" if b["n_starts"] is None else f" of {b['n_starts']}"),
+         + ("" if b["n_lineages"] is None else f" of {b['n_lineages']}"),
          fmt(100 * num(b["last_improvement"]), 3, " %"), b["source"] or "-"]
         for b in bad
     ]  # fmt: skip

@@ -120,6 +120,10 @@ class GaitRecord:
 
     Units: r1, r2, step_length [m]; speed [m/s]; criterion, penalized,
     impact_loss_per_m [J/m]; period [s]. `p` holds the 16 gait parameters (MODEL.md 6).
+    Convergence evidence: n_agree of the n_lineages independent lineages (n_starts
+    starting points) ended within 1 % of the best, their criteria span agree_range, the
+    last restart round improved the best by last_improvement (relative); converged says
+    whether the search judged that enough.
     Optional fields are None when the record does not carry them; `extra` keeps every
     key this model does not know (seed, jaxgait_version, ...) so `to_dict` gives back
     what `from_dict` read.
@@ -143,6 +147,7 @@ class GaitRecord:
     source: str | None = None
     n_evals: int | None = None
     n_starts: int | None = None
+    n_lineages: int | None = None
     n_agree: int | None = None
     converged: bool | None = None
     last_improvement: float | None = None
@@ -173,7 +178,7 @@ class GaitRecord:
             step_length=_opt_num(d.get("step_length")), period=_opt_num(d.get("period")),
             source=None if d.get("source") is None else str(d["source"]),
             n_evals=_opt_int(d.get("n_evals")), n_starts=_opt_int(d.get("n_starts")),
-            n_agree=_opt_int(d.get("n_agree")),
+            n_lineages=_opt_int(d.get("n_lineages")), n_agree=_opt_int(d.get("n_agree")),
             converged=None if conv is None else bool(conv),
             last_improvement=_opt_num(d.get("last_improvement")),
             agree_range=None if ar is None else (_num(ar[0]), _num(ar[1])),

@@ -44,7 +44,7 @@ from .text import onoff as _onoff
 
 __all__ = ["summarize", "format_summary", "dominance", "DOMINANCE_TOL"]
 
-DOMINANCE_TOL = 1e-3  # relative: C*(on) >= (1 - tol) C*(off), C*(physical) >= (1 - tol) C*(paper)
+DOMINANCE_TOL = 1e-3  # relative: a violation is C*(off) > (1 + tol) C*(on), or paper over physical
 
 
 def _mean(xs) -> float:
@@ -174,7 +174,7 @@ def dominance(records, tol: float = DOMINANCE_TOL) -> dict[str, Any]:
             if lo is None:
                 continue
             n_pairs += 1
-            if hi.optimum < lo.optimum * (1.0 - tol):
+            if lo.optimum > hi.optimum * (1.0 + tol):  # as the runner counts them
                 deficit = (100.0 * (lo.optimum - hi.optimum) / lo.optimum
                            if math.isfinite(lo.optimum) else math.inf)  # fmt: skip
                 violations.append({
@@ -190,7 +190,8 @@ def dominance(records, tol: float = DOMINANCE_TOL) -> dict[str, Any]:
 def _convergence(records: list[GaitRecord], run_info: Mapping[str, Any]) -> dict[str, Any]:
     not_conv = [{
         **_problem(r), "criterion": r.criterion, "feasible": r.feasible,
-        "n_agree": r.n_agree, "n_starts": r.n_starts, "converged": r.converged,
+        "n_agree": r.n_agree, "n_lineages": r.n_lineages or r.n_starts,
+        "converged": r.converged,
         "last_improvement": _num(r.last_improvement), "source": r.source or "",
     } for r in sorted(records, key=lambda r: r.key) if not r.is_converged]  # fmt: skip
     return {
