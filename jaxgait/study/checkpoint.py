@@ -5,29 +5,18 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .io import atomic_write
+
 
 class StudyError(Exception):
     """A study cannot run as asked (unreadable checkpoint, folder locked by another run):
     the command line prints the message in one line and exits with code 2."""
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to a temporary file beside `path`, then rename it over `path`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 class Checkpoint:
@@ -64,4 +53,4 @@ class Checkpoint:
     def save(self) -> None:
         buf = io.BytesIO()
         np.savez(buf, __meta__=np.array(json.dumps(self.meta)), **self.arrays)
-        atomic_write_bytes(self.path, buf.getvalue())
+        atomic_write(self.path, buf.getvalue())

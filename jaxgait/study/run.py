@@ -26,14 +26,13 @@ import numpy as np
 
 import jaxgait as jg
 
-from .checkpoint import Checkpoint, StudyError, atomic_write_bytes
+from .checkpoint import Checkpoint, StudyError
 from .config import StudyConfig
 from .search import ORIGINS, SearchOutcome, Solver, design_starts, global_search, move_to_speed
 
 __all__ = [
     "StudyError",
     "Checkpoint",
-    "atomic_write_bytes",
     "run_study",
     "build_problems",
     "Problem",
