@@ -224,7 +224,7 @@ def _step(eval_lanes, c: _Coeffs, state: _NMState, starts: Array, lim: _Limits) 
     cands = jnp.stack([vk, xr, xe, xc, xcc, xs, vk])  # indexed by phase
     point = jnp.take_along_axis(cands, phase[None, :, None], axis=0)[0]
     # NOTE: the only evaluation of the pass: one vmapped call of f on L points.
-    fx = _finite(eval_lanes(point, jnp.minimum(state.start, B - 1)))
+    fx = _finite(eval_lanes(_opaque(point, z), jnp.minimum(state.start, B - 1)))
 
     is_ = lambda p: phase == p
     init, refl, expd, c_out, c_in, shr = (is_(p) for p in range(_IDLE))
@@ -322,7 +322,7 @@ def initial_simplex(x0: Float[Array, "B n"]) -> Float[Array, "B n+1 n"]:
 
 @eqx.filter_jit
 def _solve(f, x0, args, lim: _Limits, in_axes: tuple, adaptive: bool, history: int):
-    B, n = x0.shape[0], x0.shape[-1]
+    n = x0.shape[-1]
     lanes = lim.zero_bits.shape[0]
     starts = initial_simplex(x0) if x0.ndim == 2 else x0
     dtype = starts.dtype

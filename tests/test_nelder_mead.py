@@ -292,3 +292,167 @@ def test_composes_with_jit_and_vmap():
     r = jax.vmap(lambda c: nelder_mead(sphere_c, x0, c))(jnp.stack([c, c + 1.0]))
     np.testing.assert_array_equal(np.asarray(r.x[0]), np.asarray(ref.x))
     np.testing.assert_array_equal(np.asarray(r.n_evals[0]), np.asarray(ref.n_evals))
+
+
+# --- lanes and the queue of starts: one evaluation per lane per pass -----------------------
+
+
+def noisy(x):
+    # a bowl with a fine ripple: contractions often fail, so searches shrink (adaptive, from
+    # _STARTS: 0 to 15 shrinks per search)
+    k = jnp.arange(x.shape[0])  # no symmetry between coordinates: no tied values
+    return jnp.sum((1.0 + 0.1 * k) * x**2) + 0.3 * jnp.sum(jnp.sin(997.0 * x + k))
+
+
+def quad_ew(x):
+    # quad without a matrix product: a vmapped dot's last bit can depend on the batch size
+    # (XLA picks its kernel by shape), which would make lanes = L and lanes = B differ
+    d = x - jnp.arange(1.0, 5.0)
+    return jnp.sum(jnp.asarray(_A) * d[:, None] * d[None, :])
+
+
+def noisy_or_quad(x, w):
+    """w = 1: the rippled bowl (shrinks); w = 0: the quadratic (no shrink from _STARTS)."""
+    return jnp.where(w > 0.5, noisy(x), quad_ew(x))
+
+
+_STARTS = np.array(
+    [[3.0, -1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0], [1.0, 2.0, -1.0, 0.5], [-2.0, 0.3, 0.7, 1.5],
+     [0.5, 0.5, 0.5, 0.5], [2.0, -1.0, 1.0, -2.0], [-1.0, 1.0, 3.0, 0.2]]
+)  # fmt: skip
+_W = jnp.array([1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0])
+
+
+def _scipy_calls(f, x0, **options):
+    """The points scipy evaluates, in order, and the number of shrinks it makes."""
+    fj = jax.jit(f)
+    xs, shrinks, last = [], [0], [len(x0) + 1]  # the initial simplex is not a shrink
+
+    def fun(x):
+        xs.append(np.array(x))
+        return float(fj(x))
+
+    def callback(intermediate_result):
+        shrinks[0] += len(xs) - last[0] > 2
+        last[0] = len(xs)
+
+    res = minimize(fun, x0, method="Nelder-Mead", callback=callback, options=options)
+    return res, np.array(xs), shrinks[0]
+
+
+def _recording(f):
+    """f that appends every point it is evaluated at (one host call per vmapped row)."""
+    seen = []
+
+    def g(x, *args):
+        jax.debug.callback(lambda v: seen.append(np.asarray(v).copy()), x)
+        return f(x, *args)
+
+    return g, seen
+
+
+def test_one_lane_evaluates_exactly_scipys_points():
+    """lanes = 1: every evaluation is one that scipy makes, start after start (none idle).
+    max_evals = 67 cuts start 0 after 2 of the 4 evaluations of its third shrink."""
+    g, seen = _recording(noisy_or_quad)
+    starts = _STARTS[[0, 1, 4]]
+    w = jnp.array([1.0, 0.0, 1.0])
+    r = nelder_mead(g, starts, w, adaptive=True, max_evals=67, lanes=1)
+    expected = []
+    for i in range(3):
+        res, xs, shrinks = _scipy_calls(
+            lambda x, i=i: noisy_or_quad(x, w[i]), starts[i], adaptive=True, maxfev=67
+        )
+        assert (int(r.n_evals[i]), int(r.n_iters[i])) == (res.nfev, res.nit)
+        assert int(r.result[i]) == _SCIPY_CODE[res.status]
+        np.testing.assert_array_equal(np.asarray(r.x[i]), res.x)
+        expected.append(xs)
+        if i == 0:
+            assert shrinks == 3 and int(r.result[0]) == 2  # 2 shrinks, then the cut one
+    assert len(seen) == int(np.sum(np.asarray(r.n_evals)))  # = lanes x passes, all useful
+    np.testing.assert_array_equal(np.stack(seen), np.concatenate(expected))
+
+
+def _schedule(n_evals, lanes):
+    """Passes of a queue served by `lanes` lanes (lowest lane first), each start taking
+    n_evals passes: (passes, idle lane-passes). A lane is idle only once the queue is empty."""
+    free = np.zeros(lanes, int)  # pass at which each lane is next free
+    for e in n_evals:
+        lane = int(np.argmin(free))  # earliest free, lowest index on ties
+        free[lane] += e
+    passes = int(free.max())
+    return passes, int(np.sum(passes - free))
+
+
+@pytest.mark.parametrize("lanes", [1, 2, 3, 7])
+def test_evaluations_per_pass_are_exact(lanes):
+    g, seen = _recording(noisy_or_quad)
+    r = nelder_mead(g, _STARTS, _W, adaptive=True, max_evals=400, lanes=lanes)
+    n_evals = np.asarray(r.n_evals)
+    passes, idle = _schedule(n_evals, lanes)
+    assert len(seen) == lanes * passes  # one evaluation per lane per pass
+    assert len(seen) == int(n_evals.sum()) + idle  # idle only at the end, queue empty
+    if lanes == 1:
+        assert idle == 0
+
+
+def test_results_identical_whatever_lanes():
+    """Each start's result, counters and history are the same bit for bit with any lanes
+    (batched args gathered per lane from the start index), and the same as scipy's.
+
+    NOTE: lanes = 1 is left out: with a batch of one XLA drops the batch axis and may
+    compile f's reductions differently (last bit); test_one_lane_* checks it against scipy,
+    which calls the unbatched jitted f."""
+    ref = nelder_mead(noisy_or_quad, _STARTS, _W, adaptive=True, history=400, max_evals=600)
+    for lanes in (2, 3, 5, 100):
+        r = nelder_mead(
+            noisy_or_quad, _STARTS, _W, adaptive=True, history=400, max_evals=600, lanes=lanes
+        )
+        for name in ("x", "f", "n_iters", "n_evals", "result", "simplex", "simplex_f"):
+            np.testing.assert_array_equal(
+                np.asarray(getattr(r, name)), np.asarray(getattr(ref, name))
+            )
+        np.testing.assert_array_equal(np.asarray(r.history_f), np.asarray(ref.history_f))
+    shrinks = []
+    for i, x0 in enumerate(_STARTS):
+        fi = lambda x, i=i: noisy_or_quad(x, _W[i])
+        res, hist, _ = _scipy(fi, x0, adaptive=True, maxfev=600)
+        assert (int(ref.n_evals[i]), int(ref.n_iters[i])) == (res.nfev, res.nit)
+        np.testing.assert_allclose(np.asarray(ref.history_f[i, : len(hist)]), hist, rtol=1e-10)
+        shrinks.append(_scipy_calls(fi, x0, adaptive=True, maxfev=600)[2])
+    assert min(shrinks) == 0 < max(shrinks)  # a mix of searches that shrink and that do not
+
+
+def test_queue_longer_than_lanes_with_batched_args():
+    """9 problems (a batched pytree arg and a shared one) through 2 lanes: every start gives
+    what it gives alone, in x0's order."""
+    rng = np.random.default_rng(3)
+    c = jnp.asarray(rng.normal(size=(9, 3)))
+    scale = jnp.asarray(rng.uniform(0.5, 2.0, size=9))
+    x0 = rng.normal(size=(9, 3))
+    g = lambda x, p, s: p["scale"] * s * rosen(x - p["c"])
+    args = ({"c": c, "scale": scale}, 2.0)
+    r = nelder_mead(g, x0, *args, args_in_axes=(0, None), lanes=2, max_evals=500)
+    for i in range(9):
+        one = nelder_mead(g, x0[i : i + 1], {"c": c[i : i + 1], "scale": scale[i : i + 1]},
+                          2.0, args_in_axes=(0, None), max_evals=500)  # fmt: skip
+        np.testing.assert_array_equal(np.asarray(r.simplex[i]), np.asarray(one.simplex[0]))
+        assert int(r.n_evals[i]) == int(one.n_evals[0])
+        assert int(r.n_iters[i]) == int(one.n_iters[0])
+    assert len(set(np.asarray(r.n_evals).tolist())) > 1  # searches of different lengths
+
+
+def test_lanes_under_jit_and_vmap():
+    x0, c = jnp.zeros((5, 2)), jnp.arange(10.0).reshape(5, 2)
+    ref = nelder_mead(sphere_c, x0, c)
+    r = jax.jit(lambda x0, c: nelder_mead(sphere_c, x0, c, lanes=2))(x0, c)
+    np.testing.assert_array_equal(np.asarray(r.simplex), np.asarray(ref.simplex))
+    r = jax.vmap(lambda c: nelder_mead(sphere_c, x0, c, lanes=3))(jnp.stack([c, c + 1.0]))
+    np.testing.assert_array_equal(np.asarray(r.simplex[0]), np.asarray(ref.simplex))
+    np.testing.assert_array_equal(np.asarray(r.n_evals[0]), np.asarray(ref.n_evals))
+
+
+@pytest.mark.parametrize("lanes", [0, -2, 2.5, True, "4"])
+def test_bad_lanes(lanes):
+    with pytest.raises(ValueError, match="lanes"):
+        nelder_mead(rosen, np.zeros((3, 2)), lanes=lanes)
