@@ -37,7 +37,7 @@ class StudyConfig:
     constraints: tuple[str, ...] = ("paper", "physical")
     speeds: tuple[float, ...] = tuple(round(0.2 + 0.1 * i, 10) for i in range(13))
     starts: int = 4
-    start_spread: float = 0.05
+    start_spread: float = 1.0
     n_samples: int = 33
     max_evals: int = 3000
     restart_evals: int = 2000
@@ -183,7 +183,7 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
         elif key == "margin":
             out[key] = float(_num(full, value, 0.0, 10.0))
         elif key == "start_spread":
-            out[key] = float(_num(full, value, 0.0, 1.0))
+            out[key] = float(_num(full, value, 0.0, 5.0))
         elif key in ("adaptive", "refine"):
             if not isinstance(value, bool):
                 _fail(full, value, "must be true or false")

@@ -44,6 +44,11 @@ import jaxgait as jg
 #: (xH0, zH0 [m], a60 [rad], b_i1 [rad], a_i2 [rad], T relative), scaled by start_spread.
 BOX_HALF = np.array([0.08, 0.04, 0.15] + [0.6] * 6 + [1.5] * 6 + [0.25])
 ORIGINS = ("table", "design", "cross")  # where a lineage's start came from
+# A solver call of at most SMALL_BATCH searches runs on SMALL_LANES lanes: every lane is
+# evaluated at every pass, so a round of a few restarts on the large shape's lanes would
+# cost as much as a full one.
+SMALL_BATCH = 64
+SMALL_LANES = 32
 
 
 def latin_hypercube(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
@@ -150,7 +155,9 @@ class Solver:
                  scale: float = 0.05):  # fmt: skip
         """End points (N, 16), values (N,) and evaluations (N,) of N searches, each from
         the simplex of relative size `scale` at its start (`simplex_at`)."""
-        n, Q = len(idx), self.cfg.batch
+        n, Q, L = len(idx), self.cfg.batch, min(self.cfg.lanes, self.cfg.batch)
+        if n <= SMALL_BATCH < Q:  # few searches: a second, small compiled shape
+            Q, L = SMALL_BATCH, min(L, SMALL_LANES)
         n_calls = max(1, -(-n // Q))
         pad = n_calls * Q - n
         sim = simplex_at(x0, scale)
@@ -164,9 +171,8 @@ class Solver:
             sl = slice(k * Q, (k + 1) * Q)
             if key + "/x" not in self.ckpt.arrays:
                 t0 = time.perf_counter()
-                lanes = {"lanes": min(self.cfg.lanes, Q)} if _HAS_LANES else {}
                 res = jg.nelder_mead(
-                    self.f, jnp.asarray(sim[sl]), *self._take(idx_p[sl]), **lanes,
+                    self.f, jnp.asarray(sim[sl]), *self._take(idx_p[sl]), lanes=L,
                     adaptive=self.cfg.adaptive,
                     xatol=self.cfg.xatol, fatol=self.cfg.fatol, max_evals=max_evals,
                 )  # fmt: skip
@@ -203,10 +209,6 @@ class Solver:
             out.append(np.asarray(fn(jnp.asarray(xx), *self._take(i)))[:m])
         return _finite(np.concatenate(out))
 
-
-import inspect  # noqa: E402  TEMPORARY until the queued solver lands
-
-_HAS_LANES = "lanes" in inspect.signature(jg.nelder_mead).parameters
 
 _OBJECTIVES: dict = {}
 
