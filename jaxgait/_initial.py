@@ -1,15 +1,14 @@
-"""Starting gaits for searches: `initial_params(robot, speed)`.
+"""Starting gaits for searches: `initial_params(robot, speed, coulomb, constraints)`.
 
-A small stored table (`_initial_table.INITIAL_TABLE`, one p every 0.05 m/s from 0.2 to
-1.4 m/s), interpolated linearly in speed. Each entry was found by
-`sweeps/make_initial_table.py`: a feasibility search (L-BFGS-B on JAX gradients of the
-squared constraint shortfalls, with a margin inside every constraint, for CK and RK
-together, in a box of normal walking starts: hip high, trunk near upright), then an
-SLSQP descent of the criterion keeping the margin. Every speed in [0.2, 1.4] m/s
-(tested on a 0.025 m/s grid) gives a gait feasible under both constraint sets for the
-HYDROID with CK and RK (r1 = r2 = 0.05) knees; outside that range the nearest entry
-is returned, with an `ExtrapolationWarning`, and feasibility is not promised, nor for
-other robots.
+The stored table (`_initial_table.OPTIMA`) holds the friction study's optima, one per
+configuration (CK or RK (0.05, 0.05) knees, Coulomb friction on or off, "paper" or
+"physical" constraints) and speed (0.2 to 1.4 m/s every 0.1 m/s), written by
+`sweeps/make_initial_table.py` from the study's gaits.json (`SOURCE` says which entries
+are converged optima). Between the stored speeds the gait is interpolated linearly in
+speed; a stored entry is feasible for its configuration (tested), an interpolated one
+is a good start but is not promised feasible (docs/study.md). Outside 0.2-1.4 m/s the
+nearest entry is returned with an `ExtrapolationWarning`. Robots other than the HYDROID
+get the entry of the nearer knee type (CK when r1 + r2 = 0, else RK).
 """
 
 from __future__ import annotations
@@ -21,12 +20,17 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._checks import as_real, fmt, is_traced
-from ._initial_table import INITIAL_TABLE
+from ._initial_table import OPTIMA
 from ._robot import Robot
 
-_SPEEDS = np.array(sorted(INITIAL_TABLE))
-_PARAMS = np.array([INITIAL_TABLE[v] for v in _SPEEDS])
-SPEED_RANGE = (float(_SPEEDS[0]), float(_SPEEDS[-1]))  # m/s, the stored table's range
+#: The stored configurations: (knee, coulomb, constraints).
+CONFIGS = tuple(sorted(OPTIMA))
+_SPEEDS = {k: np.array(sorted(OPTIMA[k])) for k in CONFIGS}
+_PARAMS = {k: np.array([OPTIMA[k][v] for v in _SPEEDS[k]]) for k in CONFIGS}
+SPEED_RANGE = (
+    float(max(s[0] for s in _SPEEDS.values())),
+    float(min(s[-1] for s in _SPEEDS.values())),
+)  # m/s, the range every stored configuration covers
 
 
 class ExtrapolationWarning(UserWarning):
@@ -56,15 +60,35 @@ def _check_speed(speed) -> None:
         )
 
 
-def initial_params(robot: Robot | None, speed) -> Float[Array, "16"]:
-    """A feasible starting p (16,) for `robot` at `speed` [m/s] (jit- and vmap-able).
-
-    speed: a number or an array (then p has its shape + (16,)). A concrete speed <= 0 or
-    not finite raises a ValueError; one outside 0.2-1.4 m/s warns (ExtrapolationWarning)
-    and gets the nearest table entry. `robot` is unused (one table serves CK and RK).
-    """
-    del robot  # one table serves CK and RK (see the module doc)
-    _check_speed(speed)
-    v = jnp.clip(jnp.asarray(speed, dtype=float), _SPEEDS[0], _SPEEDS[-1])
-    cols = [jnp.interp(v, jnp.asarray(_SPEEDS), jnp.asarray(_PARAMS[:, j])) for j in range(16)]
+def _interp(config, v):
+    speeds, params = _SPEEDS[config], _PARAMS[config]
+    v = jnp.clip(v, speeds[0], speeds[-1])
+    cols = [jnp.interp(v, jnp.asarray(speeds), jnp.asarray(params[:, j])) for j in range(16)]
     return jnp.stack(cols, axis=-1)
+
+
+def initial_params(
+    robot: Robot | None, speed, coulomb: bool = True, constraints: str = "physical"
+) -> Float[Array, "16"]:
+    """The stored starting gait p (16,) for `robot` at `speed` [m/s]: the friction
+    study's optimum of the same configuration, interpolated in speed (jit- and vmap-able
+    in speed and robot).
+
+    robot: a Robot (CK when r1 + r2 = 0, else RK; traced robots choose per element) or
+    None (CK). coulomb, constraints: which stored optimum (Python values). speed: a number
+    or an array (then p has its shape + (16,)). A concrete speed <= 0 or not finite raises
+    a ValueError; one outside the table warns (ExtrapolationWarning) and gets the nearest
+    entry.
+    """
+    if constraints not in ("paper", "physical"):
+        raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
+    if not isinstance(coulomb, bool | np.bool_):
+        raise ValueError(f"coulomb must be True or False, got {coulomb!r}")
+    _check_speed(speed)
+    v = jnp.asarray(speed, dtype=float)
+    ck = _interp(("ck", bool(coulomb), constraints), v)
+    if robot is None:
+        return ck
+    rk = _interp(("rk", bool(coulomb), constraints), v)
+    rolling = (jnp.asarray(robot.r1) + jnp.asarray(robot.r2)) > 0
+    return jnp.where(jnp.expand_dims(rolling, -1), rk, ck)

@@ -58,13 +58,14 @@ class FakeSolver:
         self.floors = np.asarray(floors, float)
         self.step = step
         self.cfg = types.SimpleNamespace(restart_rounds=20, restart_tol=1e-3, restart_evals=10,
+                                         restart_scale=0.2,
                                          agree_tol=0.01)  # fmt: skip
         self.calls = []
 
     def values(self, idx, x):
         return self.floors[idx] + np.sum(x**2, axis=1)
 
-    def minimize(self, tag, idx, x0, max_evals):
+    def minimize(self, tag, idx, x0, max_evals, scale=0.05):
         self.calls.append((tag, len(idx)))
         x = x0 * self.step
         return x, self.values(idx, x), np.full(len(idx), max_evals)

@@ -101,15 +101,27 @@ def fingerprint(cfg: StudyConfig) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def start_design(problems: list[Problem], cfg: StudyConfig) -> np.ndarray:
-    """(P, S, 16): per problem the stored starting gait, then a Latin hypercube around
-    it (seeded by cfg.seed and the problem's position: reproducible)."""
+def start_design(problems: list[Problem], cfg: StudyConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(P, S, 16) starts per problem: the stored starting gait of its own configuration
+    (`jg.initial_params`), the stored gaits of the other configurations at its speed,
+    then a Latin hypercube around its own (seeded by cfg.seed and the problem's
+    position: reproducible); and each start's kind (S,), an index into search.ORIGINS."""
+    from jaxgait._initial import CONFIGS
+
     out = []
     for i, p in enumerate(problems):
         rng = np.random.default_rng([cfg.seed, i])
-        p0 = np.asarray(jg.initial_params(_robot(p), p.speed), dtype=float)
-        out.append(design_starts(p0, cfg.starts, cfg.start_spread, rng))
-    return np.stack(out)
+        robot = _robot(p)
+        own = (p.knee, p.coulomb, p.constraints)
+        p0 = np.asarray(jg.initial_params(robot, p.speed, p.coulomb, p.constraints), float)
+        others = [np.asarray(jg.initial_params(jg.hydroid(k), p.speed, c, s), float)
+                  for k, c, s in CONFIGS if (k, c, s) != own]  # fmt: skip
+        n_other = min(len(others), max(cfg.starts - 1, 0) // 2)
+        lhs = design_starts(p0, cfg.starts - n_other, cfg.start_spread, rng)
+        out.append(np.concatenate([lhs[:1], np.asarray(others[:n_other]).reshape(-1, 16),
+                                   lhs[1:]]))  # fmt: skip
+    kinds = np.array([0] + [3] * n_other + [1] * (cfg.starts - 1 - n_other))
+    return np.stack(out), kinds
 
 
 # ----------------------------------------------------------------------------------
@@ -248,7 +260,8 @@ def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> li
             pick = {k: ev[k][i * K + own[i]] for k in FIELDS}
             x = best_x[i]
             source = ORIGINS[lin.origin[i, own[i]]]
-            source = {"table": "multistart", "design": "multistart"}.get(source, source)
+            source = {"table": "multistart", "design": "multistart",
+                      "stored": "multistart"}.get(source, source)  # fmt: skip
         best = float(pick["criterion"]) if bool(pick["feasible"]) else np.inf
         agree = np.isfinite(crit[i]) & (crit[i] <= best * (1 + cfg.agree_tol))
         agree_vals = crit[i][agree]
@@ -381,8 +394,8 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
 
     solver = Solver(problems, problem_batch(problems, cfg.margin), cfg, ckpt, report=on_call)
     bar.set("multistart: solver call 1 running (compiling first)")
-    starts = start_design(problems, cfg)
-    outcome = global_search(solver, starts)
+    starts, kinds = start_design(problems, cfg)
+    outcome = global_search(solver, starts, kinds)
     bar.set("final check of every lineage on the refined grid (compiling first)")
     bar.say("final check of every lineage on the refined grid")
     records = final_check(problems, outcome, starts, cfg)

@@ -43,7 +43,7 @@ import jaxgait as jg
 #: Half-widths of the box of the space-filling design around the stored start
 #: (xH0, zH0 [m], a60 [rad], b_i1 [rad], a_i2 [rad], T relative), scaled by start_spread.
 BOX_HALF = np.array([0.08, 0.04, 0.15] + [0.6] * 6 + [1.5] * 6 + [0.25])
-ORIGINS = ("table", "design", "cross")  # where a lineage's start came from
+ORIGINS = ("table", "design", "cross", "stored")  # where a lineage's start came from
 # A solver call of at most SMALL_BATCH searches runs on SMALL_LANES lanes: every lane is
 # evaluated at every pass, so a round of a few restarts on the large shape's lanes would
 # cost as much as a full one.
@@ -239,9 +239,11 @@ def _batched_objective(n_samples: int):
 # The stages.
 
 
-def multistart(solver: Solver, starts: np.ndarray, K: int) -> tuple[Lineages, np.ndarray]:
+def multistart(solver: Solver, starts: np.ndarray, K: int,
+               kinds: np.ndarray | None = None) -> tuple[Lineages, np.ndarray]:  # fmt: skip
     """Stage 1: every start of every problem; the best K of each become its lineages.
-    Returns the lineages and every search's final value (P, S)."""
+    `kinds` (S,): each start's origin (index into ORIGINS; default: start 0 "table",
+    the rest "design"). Returns the lineages and every search's final value (P, S)."""
     P, S, _ = starts.shape
     idx = np.repeat(np.arange(P), S)
     x, f, _ = solver.minimize("multistart", idx, starts.reshape(P * S, 16),
@@ -249,7 +251,9 @@ def multistart(solver: Solver, starts: np.ndarray, K: int) -> tuple[Lineages, np
     x, f = x.reshape(P, S, 16), f.reshape(P, S)
     order = np.argsort(f, axis=1, kind="stable")[:, :K]
     rows = np.arange(P)[:, None]
-    origin = np.where(order == 0, 0, 1)  # start 0 is the stored table's gait
+    if kinds is None:
+        kinds = np.where(np.arange(S) == 0, 0, 1)
+    origin = np.asarray(kinds)[order]
     lin = Lineages(x[rows, order], f[rows, order], origin, np.full((P, K), -1))
     return lin, f
 
@@ -329,13 +333,12 @@ class SearchOutcome:
     pending: np.ndarray  # (P,) a cross-seeding round would still change it (out of rounds)
 
 
-def global_search(solver: Solver, starts: np.ndarray) -> SearchOutcome:
-    """Stages 1-3 (module doc)."""
+def global_search(solver: Solver, starts: np.ndarray, kinds=None) -> SearchOutcome:
+    """Stages 1-3 (module doc). starts (P, S, 16); kinds (S,) as for `multistart`."""
     cfg = solver.cfg
     P = starts.shape[0]
-    K = min(cfg.lineages, starts.shape[1] + 3 * cfg.cross_rounds)
-    K = min(K, starts.shape[1])
-    lin, f_multi = multistart(solver, starts, K)
+    K = min(cfg.lineages, starts.shape[1])
+    lin, f_multi = multistart(solver, starts, K, kinds)
     stage_best = {"multistart": lin.best_f.copy()}
     last = restart_rounds(solver, lin, np.ones(P, bool), "restart0")
     stage_best["restarts"] = lin.best_f.copy()
