@@ -384,16 +384,19 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
             "afterwards)")  # fmt: skip
     t_calls = {"t": time.perf_counter()}
 
-    def on_call(tag, k, n):
+    def on_call(tag, k, n, done):
+        if not done:
+            first = "" if solver.seconds or ckpt.meta.get("calls", 0) else " (compiling first)"
+            bar.set(f"{tag}: solver call {k}/{n} running{first}")
+            return
         now = time.perf_counter()
         rate = solver.evals_timed / solver.seconds if solver.seconds else 0.0
         speed = f", {rate / 1e3:.0f} k evaluations/s" if rate else ""
         bar.say(f"{tag}: solver call {k}/{n} done ({now - t_calls['t']:.0f} s{speed})")
         t_calls["t"] = now
-        bar.set(f"{tag}: solver call {min(k + 1, n)}/{n} running")
+        bar.set(f"after {tag}: scoring candidates")
 
     solver = Solver(problems, problem_batch(problems, cfg.margin), cfg, ckpt, report=on_call)
-    bar.set("multistart: solver call 1 running (compiling first)")
     starts, kinds = start_design(problems, cfg)
     outcome = global_search(solver, starts, kinds)
     bar.set("final check of every lineage on the refined grid (compiling first)")

@@ -170,6 +170,7 @@ class Solver:
             key = f"{tag}#{k}"
             sl = slice(k * Q, (k + 1) * Q)
             if key + "/x" not in self.ckpt.arrays:
+                self.report(tag, k + 1, n_calls, False)
                 t0 = time.perf_counter()
                 res = jg.nelder_mead(
                     self.f, jnp.asarray(sim[sl]), *self._take(idx_p[sl]), lanes=L,
@@ -189,7 +190,7 @@ class Solver:
             xs.append(self.ckpt.arrays[key + "/x"])
             fs.append(self.ckpt.arrays[key + "/f"])
             ns.append(self.ckpt.arrays[key + "/n"])
-            self.report(tag, k + 1, n_calls)
+            self.report(tag, k + 1, n_calls, True)
         x, f, ne = (np.concatenate(a)[:n] for a in (xs, fs, ns))
         np.add.at(self.n_evals, idx, ne)
         return x, f, ne
