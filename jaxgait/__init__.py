@@ -46,15 +46,16 @@ from ._robot import hydroid_actuators as hydroid_actuators
 from ._robot import stack as stack
 
 __version__ = "0.1.0"
-from ._criterion import DEFAULT_SAMPLES as DEFAULT_SAMPLES
-from ._criterion import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS
-from ._criterion import SSP_CONSTRAINTS as SSP_CONSTRAINTS
-from ._criterion import Constraints as Constraints
+from ._constraints import END_CONSTRAINTS as END_CONSTRAINTS
+from ._constraints import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS
+from ._constraints import SSP_CONSTRAINTS as SSP_CONSTRAINTS
+from ._constraints import Constraints as Constraints
+from ._constraints import constraint_set as constraint_set
+from ._criterion import END_POINTS as END_POINTS
 from ._criterion import Evaluation as Evaluation
-from ._criterion import constraint_set as constraint_set
+from ._criterion import check_feasible as check_feasible
 from ._criterion import evaluate as evaluate
 from ._criterion import evaluate_many as evaluate_many
-from ._criterion import penalized as penalized
 from ._gait import N_PARAMS as N_PARAMS
 from ._gait import PARAM_NAMES as PARAM_NAMES
 from ._gait import build_step as build_step
@@ -64,7 +65,13 @@ from ._nelder_mead import RESULT_MESSAGES as RESULT_MESSAGES
 from ._nelder_mead import NelderMeadResult as NelderMeadResult
 from ._nelder_mead import initial_simplex as initial_simplex
 from ._nelder_mead import nelder_mead as nelder_mead
+from ._objective import Objective as Objective
+from ._objective import objective as objective
+from ._objective import penalized as penalized
+from ._refine import PARAM_LOWER as PARAM_LOWER
+from ._refine import PARAM_UPPER as PARAM_UPPER
 from ._refine import RefineResult as RefineResult
 from ._refine import refine as refine
 from ._sharding import batch_mesh as batch_mesh
 from ._sharding import shard_batch as shard_batch
+from ._terms import DEFAULT_SAMPLES as DEFAULT_SAMPLES

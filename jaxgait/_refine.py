@@ -17,18 +17,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._criterion import (
-    DEFAULT_SAMPLES,
-    IMPACT_SCALE,
-    SSP_SCALE,
-    _evaluate_jit,
-    constraint_set,
-)
-from ._criterion import END_ZERO as _END_ZERO
+from ._constraints import END_SCALE, END_ZERO, IMPACT_SCALE, SSP_SCALE, constraint_set
+from ._criterion import _evaluate_jit
+from ._terms import DEFAULT_SAMPLES
 
 # Parameter bounds that keep a search among walking gaits [m, m, rad, rad, rad/s^2.., s].
 LOWER = np.array([-0.6, 0.45, -0.5] + [-4.0] * 6 + [-8.0] * 6 + [0.15])
 UPPER = np.array([0.3, 0.848, 0.5] + [4.0] * 6 + [8.0] * 6 + [1.5])
+PARAM_LOWER, PARAM_UPPER = LOWER, UPPER  # public names (jg.PARAM_LOWER, jg.PARAM_UPPER)
 
 
 class RefineResult(NamedTuple):
@@ -45,25 +41,29 @@ class RefineResult(NamedTuple):
     wall_time: float
 
 
-# foot heights and clearances also on the dense uniform grid (they can dip between nodes)
-_DENSE_ROWS = np.array([5, 6, 7, 8])
+# the rows identically zero at the step's ends (foot heights, clearances) are also imposed
+# on the dense uniform grid, where they can dip between nodes, and at the end points
+_DENSE_ROWS = np.flatnonzero(END_ZERO)
 
 
 def _parts(robot, act, cons, p, speed, n_samples, margin):
     ev = _evaluate_jit(robot, act, cons, p, speed, n_samples, True, False, False)
     g = ev.psi / SSP_SCALE - margin  # (n, 11)
-    n = g.shape[0]
-    keep = np.ones((n, 11), bool)
-    keep[0, _END_ZERO] = keep[-1, _END_ZERO] = False
+    keep = np.ones(g.shape, bool)
+    keep[0, END_ZERO] = keep[-1, END_ZERO] = False
     g = jnp.where(jnp.asarray(keep), g, 1.0)
-    # inactive SSP constraints become a constant +1 (always satisfied)
+    # SSP constraints the set does not enforce become a constant +1 (always satisfied)
     g = jnp.where(ev.active[None, :], g, 1.0)
     gd = ev.psi_dense[1:-1, _DENSE_ROWS] / SSP_SCALE[_DENSE_ROWS] - margin
     gd = jnp.where(ev.active[None, _DENSE_ROWS], gd, 1.0)
-    gi = ev.impact_psi / IMPACT_SCALE - margin
-    gi = jnp.where(cons.physical > 0.5, gi, 1.0)
+    gi = jnp.where(cons.mask("impact"), ev.impact_psi / IMPACT_SCALE - margin, 1.0)
+    ge = jnp.where(cons.mask("end"), ev.end_psi / END_SCALE - margin, 1.0)
+    # the minima at the end points (t/T = 10^-k, 1 - 10^-k), without a margin: heights
+    # there are ~10^-k T of the foot's speed
+    gm = ev.psi_min_ends[_DENSE_ROWS] / SSP_SCALE[_DENSE_ROWS]
+    gm = jnp.where(ev.active[_DENSE_ROWS], gm, 1.0)
     reach = ev.reach_slack / 0.002 - margin  # both legs inside their reach, smoothly
-    cons_vec = jnp.concatenate([g.ravel(), gd.ravel(), gi, reach])
+    cons_vec = jnp.concatenate([g.ravel(), gd.ravel(), gi, ge, gm, reach])
     return ev.criterion, cons_vec
 
 
@@ -97,13 +97,15 @@ def refine(
 ) -> RefineResult:
     """Minimise C subject to the constraint set, from p0, with SLSQP (scipy).
 
-    Each scaled constraint (SSP_SCALE units: 1 = 100 N, 1 cm of ZMP, 0.02 rad, 2 mm of
-    foot height, 20 N of friction margin) is asked to be >= margin on the quadrature
-    nodes; the result must then pass the dense feasibility check of `evaluate`, which a
-    solution pressed against a constraint between nodes can fail — so the margins are
-    tried in turn (each from the best point so far) until one passes. `bounds` keeps p
-    within LOWER/UPPER (walking gaits). Returns the best feasible point met (p0 itself
-    when nothing improves on it and p0 is feasible).
+    Each scaled constraint (in the units of its row of `jaxgait._constraints.ROWS`:
+    1 = 100 N, 1 cm of ZMP, 0.1 rad, 2 mm of foot height, 20 N of friction margin, 1 cm/s
+    of foot velocity at lift-off and touch-down, ...) is asked to be >= margin on the
+    quadrature nodes, the foot heights also on the dense grid; the result must then pass
+    the feasibility check of `evaluate`, which a solution pressed against a constraint
+    between nodes can fail — so the margins are tried in turn (each from the best point
+    so far) until one passes. `bounds` keeps p within LOWER/UPPER (walking gaits).
+    Returns the best feasible point met (p0 itself when nothing improves on it and p0 is
+    feasible).
     """
     from scipy.optimize import minimize  # edge dependency, imported on use
 

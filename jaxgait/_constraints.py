@@ -1,0 +1,231 @@
+"""The constraints of a gait as one table of rows (MODEL.md 7, 7b), and the sets of them.
+
+Each row says what a constraint is — its name, where it is evaluated (at every SSP
+sample, once at the impact, or once at an end of the step), the unit in which its margin
+and its violation are counted, whether it is identically zero at both ends of the step,
+and whether only the "physical" set enforces it — and holds its value function (>= 0
+when satisfied). Everything else is derived from the table: the public name lists, the
+masks of a set (`Constraints.mask`), the scales, the penalty's margin shift, the counts.
+Adding a constraint is one row here (plus a variable in `SSPVars`, `ImpactVars` or
+`EndVars` if it needs one the others do not provide).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+EXP_CLIP = 600.0  # float64; float32 (JAXGAIT_X64=0) clips at EXP_CLIP_32
+EXP_CLIP_32 = 50.0
+FEAS_TOL = -1e-9  # a constraint holds when its value is >= FEAS_TOL (in its SI unit)
+
+
+class SSPVars(NamedTuple):
+    """What the SSP constraints read at one sample: the ground wrench [Fx, Fz, My] at O0
+    (fz_safe: Fz kept away from 0 for the ZMP quotients), the 7 angles, the swing heel's
+    and toe's heights [m], the clearance envelope e(s) [m], the foot's lp, Lp [m], mu."""
+
+    fx: Array
+    fz: Array
+    my: Array
+    fz_safe: Array
+    q: list
+    heel: Array
+    toe: Array
+    env: Array
+    lp: Array
+    Lp: Array
+    mu: Array
+
+
+class ImpactVars(NamedTuple):
+    """The landing impulse [Ix, Iz N s, My N m s about the landing sole point], lp, Lp, mu."""
+
+    ix: Array
+    iz: Array
+    my: Array
+    lp: Array
+    Lp: Array
+    mu: Array
+
+
+class EndVars(NamedTuple):
+    """The swing heel's and toe's vertical velocities [m/s] at lift-off (t = 0+) and at
+    touch-down (t = T-)."""
+
+    heel_0: Array
+    toe_0: Array
+    heel_T: Array
+    toe_T: Array
+
+
+class Row(NamedTuple):
+    """One constraint: value(vars) >= 0 when satisfied.
+
+    where: "ssp" (every sample of the single support), "impact" or "end" (once per step);
+    scale: the unit [SI] of its margin and of `Evaluation.max_violation`; zero_at_ends:
+    identically 0 at s = 0 and s = 1 (no margin there, the samples at the ends excluded
+    from the refinement's dense rows); physical: enforced by the "physical" set only."""
+
+    name: str
+    where: str
+    scale: float
+    zero_at_ends: bool
+    physical: bool
+    value: Callable
+
+
+# NOTE: the two ZMP rows divide by Fz each, not one x_zmp used twice: XLA does not
+# duplicate a division into two consumers, and a shared one splits the search's sample
+# loop into several kernels that each recompute the dynamics.
+# Units (scale): 1 = 100 N, 1 cm of ZMP, 0.1 rad of knee, 2 mm of foot height, 20 N of
+# friction margin; 1 N s, 5 cm N s of impulse; 1 cm/s of foot velocity.
+ROWS = (
+    Row("Fz", "ssp", 100.0, False, False, lambda v: v.fz),  # Psi1
+    Row("zmp_heel", "ssp", 0.01, False, False,
+        lambda v: (v.my + v.lp * v.fz_safe) / v.fz_safe),  # Psi2 = x_zmp + lp
+    Row("zmp_toe", "ssp", 0.01, False, False,
+        lambda v: ((v.Lp - v.lp) * v.fz_safe - v.my) / v.fz_safe),  # Psi3 = Lp - lp - x_zmp
+    Row("support_knee", "ssp", 0.1, False, False, lambda v: v.q[2] - v.q[1]),  # Psi4
+    Row("swing_knee", "ssp", 0.1, False, False, lambda v: v.q[3] - v.q[4]),  # Psi5
+    Row("swing_heel_z", "ssp", 0.002, True, False, lambda v: v.heel),  # Psi6
+    Row("swing_toe_z", "ssp", 0.002, True, False, lambda v: v.toe),  # Psi7
+    Row("heel_clearance", "ssp", 0.002, True, True, lambda v: v.heel - v.env),  # Psi8
+    Row("toe_clearance", "ssp", 0.002, True, True, lambda v: v.toe - v.env),  # Psi8'
+    Row("no_slip_forward", "ssp", 20.0, False, True, lambda v: v.mu * v.fz - v.fx),  # Psi9
+    Row("no_slip_backward", "ssp", 20.0, False, True, lambda v: v.mu * v.fz + v.fx),  # Psi9'
+    Row("impact_Iz", "impact", 1.0, False, True, lambda v: v.iz),
+    Row("impact_no_slip_forward", "impact", 1.0, False, True, lambda v: v.mu * v.iz - v.ix),
+    Row("impact_no_slip_backward", "impact", 1.0, False, True, lambda v: v.mu * v.iz + v.ix),
+    Row("impact_cop_heel", "impact", 0.05, False, True, lambda v: v.my + v.lp * v.iz),
+    Row("impact_cop_toe", "impact", 0.05, False, True, lambda v: (v.Lp - v.lp) * v.iz - v.my),
+    # end conditions of Psi6/Psi7 (MODEL.md 7): the foot leaves and lands without
+    # passing through the ground in an interval that shrinks to the end point
+    Row("liftoff_heel_vz", "end", 0.01, False, False, lambda v: v.heel_0),  # dz/dt(0+) >= 0
+    Row("liftoff_toe_vz", "end", 0.01, False, False, lambda v: v.toe_0),
+    Row("touchdown_heel_vz", "end", 0.01, False, False, lambda v: -v.heel_T),  # dz/dt(T-) <= 0
+    Row("touchdown_toe_vz", "end", 0.01, False, False, lambda v: -v.toe_T),
+)  # fmt: skip
+WHERE = ("ssp", "impact", "end")
+_by_where = {w: tuple(r for r in ROWS if r.where == w) for w in WHERE}
+SSP_ROWS, IMPACT_ROWS, END_ROWS = (_by_where[w] for w in WHERE)
+SSP_CONSTRAINTS, IMPACT_CONSTRAINTS, END_CONSTRAINTS = (
+    tuple(r.name for r in _by_where[w]) for w in WHERE
+)
+N_SSP = len(SSP_ROWS)
+SCALE = {w: np.array([r.scale for r in _by_where[w]]) for w in WHERE}
+PHYSICAL_ONLY = {w: np.array([r.physical for r in _by_where[w]]) for w in WHERE}
+SSP_SCALE, IMPACT_SCALE, END_SCALE = (SCALE[w] for w in WHERE)
+END_ZERO = np.array([r.zero_at_ends for r in SSP_ROWS])  # identically 0 at s = 0, 1
+if any(r.zero_at_ends for r in ROWS if r.where != "ssp"):
+    raise AssertionError("only SSP traces can be identically zero at the step's ends")
+
+
+class Constraints(eqx.Module):
+    """A constraint set as data, so one batch can mix sets (MODEL.md 7 and 7b).
+
+    `physical` = 1 adds swing-foot clearance (envelope `clearance` (4 s (1-s))^2, m), no
+    slip with friction coefficient `mu`, and a possible impact; 0 is the study's "paper"
+    set (the rows of `ROWS` marked physical are then off). The traces are always
+    computed; `physical` switches their penalties and their part in `feasible`. `margin`
+    (default 0) tightens the constraints *inside the penalty only* by margin x each row's
+    scale: an exterior penalty's minimiser sits slightly outside its constraints, and a
+    search on C_E with a small margin ends inside them, where the feasibility check
+    (always at margin 0) passes.
+    """
+
+    physical: Float[Array, "*batch"]
+    clearance: Float[Array, "*batch"]
+    mu: Float[Array, "*batch"]
+    margin: Float[Array, "*batch"]
+
+    def __init__(self, physical, clearance=0.02, mu=0.8, margin=0.0):
+        self.physical = jnp.asarray(physical, dtype=float)
+        self.clearance = jnp.asarray(clearance, dtype=float)
+        self.mu = jnp.asarray(mu, dtype=float)
+        self.margin = jnp.asarray(margin, dtype=float)
+
+    def __check_init__(self):
+        for n in ("physical", "clearance", "mu", "margin"):
+            v = getattr(self, n)
+            if isinstance(v, jax.core.Tracer):
+                continue
+            v = np.asarray(v)
+            if not np.all(np.isfinite(v)) or not np.all(v >= 0):
+                raise ValueError(f"Constraints.{n} must be finite and >= 0, got {v}")
+        if not isinstance(self.physical, jax.core.Tracer):
+            if not np.all(np.isin(np.asarray(self.physical), (0.0, 1.0))):
+                raise ValueError(f"Constraints.physical must be 0 or 1, got {self.physical}")
+
+    def mask(self, where: str) -> Bool[Array, "*batch k"]:
+        """Which rows of `where` ("ssp", "impact" or "end", in table order) this set
+        enforces."""
+        on = (self.physical > 0.5)[..., None]
+        return jnp.where(jnp.asarray(PHYSICAL_ONLY[where]), on, True)
+
+    @property
+    def active(self) -> Bool[Array, "*batch 11"]:
+        """Mask of the SSP constraints (SSP_CONSTRAINTS order) that this set enforces."""
+        return self.mask("ssp")
+
+    def shift(self, where: str):
+        """The penalty's margin shift of the rows of `where` [SI]: margin x scale."""
+        return self.margin[..., None] * jnp.asarray(SCALE[where])
+
+
+def constraint_set(
+    name="physical", clearance: float = 0.02, mu: float = 0.8, margin: float = 0.0
+) -> Constraints:
+    """ "paper" (the study's Psi1..Psi7 and the end conditions) or "physical" (the
+    default: + 7b's conditions); a `Constraints` is returned as it is."""
+    if isinstance(name, Constraints):
+        return name
+    if name not in ("paper", "physical"):
+        raise ValueError(f"constraints must be 'paper' or 'physical', got {name!r}")
+    return Constraints(physical=float(name == "physical"), clearance=clearance, mu=mu,
+                       margin=margin)  # fmt: skip
+
+
+def values(rows, v) -> list:
+    """The values of `rows` (a list of scalars) from their variables `v`."""
+    return [r.value(v) for r in rows]
+
+
+def penalty(psi):
+    """exp(|psi| - psi) - 1 with the exponent clipped (never overflows)."""
+    clip = EXP_CLIP if jnp.result_type(psi) == jnp.float64 else EXP_CLIP_32
+    return jnp.exp(jnp.minimum(jnp.abs(psi) - psi, clip)) - 1.0
+
+
+def sample_penalty(cons: Constraints, psi: list, at_end) -> Array:
+    """sum_k of the SSP rows' penalties exp(|c| - c) - 1 at one sample, c = psi_k minus the
+    margin shift (none at the step's ends, `at_end`, for rows identically zero there);
+    rows the set does not enforce add 0. Unrolled over the rows (fuses with the sample's
+    arithmetic)."""
+    shift = cons.margin * jnp.asarray(SSP_SCALE)
+    phys = cons.physical > 0.5
+    pen = 0.0
+    for k, row in enumerate(SSP_ROWS):
+        sh = jnp.where(at_end, 0.0, shift[k]) if row.zero_at_ends else shift[k]
+        term = penalty(psi[k] - sh)
+        pen = pen + (jnp.where(phys, term, 0.0) if row.physical else term)
+    return pen
+
+
+def once_penalty(cons: Constraints, where: str, c) -> Array:
+    """sum of the penalties of the once-per-step rows of `where` (values c (k,))."""
+    term = penalty(c - cons.shift(where))
+    return jnp.sum(jnp.where(cons.mask(where), term, 0.0), axis=-1)
+
+
+def violation(where: str, c, active) -> Array:
+    """How far each value c (..., k) [SI] falls below FEAS_TOL, in its row's scale (0 where
+    it holds or the set does not enforce the row)."""
+    v = jnp.where(c >= FEAS_TOL, 0.0, -c / jnp.asarray(SCALE[where]))
+    return jnp.where(active, v, 0.0)

@@ -1,0 +1,180 @@
+"""The pieces of one step's criterion that the reference path (`_criterion.py`) and the
+search objective's sample loop (`_objective.py`) share: checked inputs and the step, the
+constraint variables at a sample, the power integrands, the once-per-step constraints
+(impact, end conditions) and penalties, and the final clamping of C_E (MODEL.md 7, 7b).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._constraints import (
+    END_ROWS,
+    END_ZERO,
+    IMPACT_ROWS,
+    N_SSP,
+    SSP_ROWS,
+    EndVars,
+    ImpactVars,
+    SSPVars,
+    once_penalty,
+    penalty,
+    values,
+)
+from ._dynamics import SSPWrench, _safe_div, ssp_point
+from ._gait import N_PARAMS, build_step, lobatto_nodes, sample_coefficients
+from ._kinematics import point_table, psi_matrix, relative_kinematics
+from ._robot import Actuators, Robot, check_single
+from ._trig import ANGLE_MAX
+
+K_PENALTY = 1e6
+T_MIN = 1e-2  # s: shorter periods are penalised (and clamped) to keep C_E finite
+BIG = 1e300  # C_E's cap in float64; float32 (JAXGAIT_X64=0) caps at BIG_32
+BIG_32 = 1e37
+DEFAULT_SAMPLES = 33
+
+
+def point_terms(robot, cons, table, G, q, dq, ddq, s):
+    """The SSP constraint values (a list in SSP_CONSTRAINTS order), torques (6) and
+    [Fx, Fz, My] at one sample (q, dq, ddq: 7 angles each; s = t/T)."""
+    torque, (fx, fz, my), ((_, heel), (_, toe)) = ssp_point(robot, table, G, q, dq, ddq)
+    fz_safe = jnp.where(jnp.abs(fz) > 1e-12, fz, jnp.where(fz < 0, -1e-12, 1e-12))
+    env = cons.clearance * (4 * s * (1 - s)) ** 2
+    v = SSPVars(fx, fz, my, fz_safe, q, heel, toe, env, robot.heel_to_ankle,
+                robot.foot_length, cons.mu)  # fmt: skip
+    return values(SSP_ROWS, v), torque, [fx, fz, my]
+
+
+def traces(robot, cons, table, G, q, dq, ddq, s):
+    """SSP constraint traces (n, 11) and the wrench at the samples (q, dq, ddq: (n, 7))."""
+    psi, torque, force = jax.vmap(
+        lambda a, b, c, t: point_terms(robot, cons, table, G, a, b, c, t)
+    )(q, dq, ddq, s)
+    force = jnp.stack(force, axis=-1)
+    wrench = SSPWrench(jnp.stack(torque, axis=-1), force, _safe_div(force[:, 2], force[:, 1]))
+    return jnp.stack(psi, axis=-1), wrench
+
+
+def _joint_rates(dq):
+    """dtheta (6 entries of dq's shape minus its last axis): theta = S q (MODEL.md 1)."""
+    d = list(dq) if isinstance(dq, list | tuple) else [dq[..., i] for i in range(7)]
+    return [d[1] - d[0], d[2] - d[1], d[6] - d[2], d[6] - d[3], d[3] - d[4], d[4] - d[5]]
+
+
+def power_terms(act, torque, dq, joule_on_motor):
+    """Joule and viscous integrands sum_j kJ Gamma_j^2, sum_j Fv dtheta_j^2 (unrolled over
+    the joints, so that they fuse with the sample's arithmetic); torque: 6 entries."""
+    dtheta = _joint_rates(dq)
+    joule = viscous = 0.0
+    for j in range(6):
+        gamma = torque[j]
+        if joule_on_motor:  # Joule losses on the motor torque Gamma_m (MODEL.md 4)
+            gamma = gamma + act.viscous[j] * dtheta[j] + act.coulomb[j] * jnp.sign(dtheta[j])
+        joule = joule + act.joule[j] * gamma**2
+        viscous = viscous + act.viscous[j] * dtheta[j] ** 2
+    return joule, viscous
+
+
+def prepare(robot, p, speed):
+    """Checked inputs, the step (period clamped at T_MIN), the raw period and whether p
+    and speed are finite (shared by both criterion paths)."""
+    check_single(robot)
+    p = jnp.asarray(p, dtype=float)
+    if p.shape != (N_PARAMS,):
+        raise ValueError(f"p must have shape ({N_PARAMS},) (vmap for batches), got {p.shape}")
+    speed = jnp.asarray(speed, dtype=float)
+    if speed.shape != ():
+        raise ValueError(f"speed must be a scalar (vmap for batches), got shape {speed.shape}")
+    p_finite = jnp.all(jnp.isfinite(p)) & jnp.isfinite(speed)
+    p = jnp.where(jnp.isfinite(p), p, 0.0)
+    T_raw = p[15]
+    p = p.at[15].set(jnp.maximum(T_raw, T_MIN))
+    v = jnp.where(speed > 1e-6, speed, 1e-6)
+    return build_step(robot, p, v), T_raw, p_finite
+
+
+def angle_excess(step):
+    """How far a bound on |q(s)| over the step exceeds ANGLE_MAX [rad] (0 when inside)."""
+    half = jnp.asarray([1.0, 0.5, 0.25, 0.125])
+    bound = jnp.maximum(jnp.abs(step.a) @ half, jnp.abs(step.b) @ half)
+    return jnp.maximum(jnp.max(bound) - ANGLE_MAX, 0.0)
+
+
+def end_velocities(robot, step) -> EndVars:
+    """The swing heel's and toe's vertical velocities [m/s] at t = 0+ and t = T- (from the
+    splines' values and slopes at s = 0 and s = 1; the support sole point is fixed)."""
+    table, G = point_table(robot), psi_matrix(robot)
+    inv_T = 1.0 / step.period
+    out = []
+    for q, dq in ((step.a[:, 0], step.a[:, 1] * inv_T), (step.b[:, 0], -step.b[:, 1] * inv_T)):
+        vel = relative_kinematics(table, G, q, dq, 0.0 * dq, ("sole0", "heel5", "toe5")).vel
+        out += [vel[1, 1] - vel[0, 1], vel[2, 1] - vel[0, 1]]
+    return EndVars(*out)
+
+
+def step_constraints(robot, cons, step):
+    """The once-per-step constraint values: impact (5,) and end conditions (4,) [SI]."""
+    ix, iz, my = step.impulse
+    imp = ImpactVars(ix, iz, my, robot.heel_to_ankle, robot.foot_length, cons.mu)
+    return (jnp.stack(values(IMPACT_ROWS, imp)),
+            jnp.stack(values(END_ROWS, end_velocities(robot, step))))  # fmt: skip
+
+
+def gait_penalties(robot, cons, step, T_raw):
+    """The once-per-step constraints (impact (5,), end conditions (4,)) and the penalty
+    terms that do not depend on the samples: K (exp(|c| - c) - 1) T / L of each enforced
+    once-per-step condition c (margin-shifted), and the out-of-reach, too-short-period
+    and angle-range terms. Returns (imp_psi, end_psi, penalty, angle excess)."""
+    T, L = step.period, step.step_length
+    imp_psi, end_psi = step_constraints(robot, cons, step)
+    once = (once_penalty(cons, "impact", imp_psi) + once_penalty(cons, "end", end_psi)) * T / L
+    err = jnp.minimum(step.out_of_reach, 1e6)
+    err_pen = jnp.where(err > 0, K_PENALTY * (1.0 + err), 0.0)
+    t_pen = jnp.where(T_raw < T_MIN, K_PENALTY * (1.0 + jnp.minimum(T_MIN - T_raw, 1e6)), 0.0)
+    ang = jnp.minimum(angle_excess(step), 1e6)
+    ang_pen = jnp.where(ang > 0, K_PENALTY * (1.0 + ang), 0.0)
+    return imp_psi, end_psi, K_PENALTY * once + err_pen + t_pen + ang_pen, ang
+
+
+def finish(C, pen, p_finite):
+    """C_E = C + penalties, never NaN (BIG when it would be), +inf for non-finite input."""
+    CE = C + pen
+    big = BIG if jnp.result_type(CE) == jnp.float64 else BIG_32
+    CE = jnp.where(jnp.isnan(CE), big, jnp.minimum(CE, big))
+    return jnp.where(p_finite, CE, jnp.inf)
+
+
+def sample_terms(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
+    """Every sample at once (vectorised): q, dq, ddq, the traces psi (n, 11), the wrench,
+    and the Joule, viscous and (enforced, margin-shifted) penalty integrands (n,)."""
+    table, G = point_table(robot), psi_matrix(robot)
+    s = jnp.asarray(lobatto_nodes(n_samples)[0])
+    q, dq, ddq = sample_coefficients(a, b, inv_T, s)
+    psi, wrench = traces(robot, cons, table, G, q, dq, ddq, s)
+    joule_i, viscous_i = power_terms(act, list(wrench.torque.T), dq, joule_on_motor)
+    ends = np.zeros((n_samples, N_SSP), bool)
+    ends[0], ends[-1] = END_ZERO, END_ZERO
+    shift = jnp.where(jnp.asarray(ends), 0.0, cons.shift("ssp"))
+    pen = jnp.sum(jnp.where(cons.active, penalty(psi - shift), 0.0), axis=-1)
+    return (q, dq, ddq, psi, wrench), (joule_i, viscous_i, pen)
+
+
+def check_inputs(robot, act, p, speed, n_samples):
+    """ValueErrors naming the argument and its value, for concrete inputs."""
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a jaxgait.Robot, got {type(robot).__name__}")
+    if not isinstance(act, Actuators):
+        raise ValueError(f"actuators must be a jaxgait.Actuators, got {type(act).__name__}")
+    if not isinstance(n_samples, int | np.integer) or n_samples < 5 or n_samples % 2 == 0:
+        raise ValueError(f"n_samples must be an odd integer >= 5, got {n_samples!r}")
+    lobatto_nodes(int(n_samples))
+    for name, x in (("p", p), ("speed", speed)):
+        if isinstance(x, jax.core.Tracer):
+            continue
+        arr = np.asarray(x, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite, got {arr}")
+        if name == "speed" and not np.all(arr > 0):
+            raise ValueError(f"speed must be > 0 m/s, got {arr}")
