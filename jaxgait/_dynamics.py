@@ -66,6 +66,10 @@ def _checked(fn):
         check_finite(**bound)
         return jitted(*args, **kwargs)
 
+    # the jitted function's tools (lower, trace, eval_shape, _cache_size, ...) stay at hand
+    for name in ("lower", "trace", "eval_shape", "clear_cache", "_cache_size"):
+        if hasattr(jitted, name):
+            setattr(public, name, getattr(jitted, name))
     return public
 
 

@@ -197,7 +197,11 @@ def config_module():
         cspec = importlib.util.spec_from_file_location(name, path)
         module = importlib.util.module_from_spec(cspec)
         sys.modules[name] = module  # dataclasses look the module up while it executes
-        cspec.loader.exec_module(module)
+        try:
+            cspec.loader.exec_module(module)
+        except ImportError:  # it grew a jaxgait import: the slow way (tests/test_cli.py)
+            del sys.modules[name]
+            return importlib.import_module("jaxgait.study.config")
     return sys.modules[name]
 
 
@@ -332,6 +336,10 @@ def _optimize(args) -> int:
         raise UsageError(option_message(str(e), args)) from None
     out = args.output if args.output is not None else default_output(args)
     check_output(out)
+    study_files = [n for n in ("gaits.json", "report.md") if (Path(out) / n).exists()]
+    if study_files:  # optimize starts afresh: it would delete the study's checkpoint
+        raise UsageError(f"--output {out!r} holds a study's results ({', '.join(study_files)}); "
+                         "choose another folder")  # fmt: skip
     r = "" if args.knee == "ck" else f" (r1 {doc['study']['r1']:g} m, r2 {doc['study']['r2']:g} m)"
     say(args, f"{args.knee.upper()}{r} at {args.speed:g} m/s, Coulomb "
         f"{'on' if args.coulomb else 'off'}, {args.constraints} constraints -> {out}; "
@@ -353,6 +361,9 @@ def _show(args) -> int:
         rec = load_gait(folder / "gait.json")
         print("\n".join(gait_lines(rec, str(folder / "gait.json"))))
         return EXIT_OK
+    if not (folder / "gaits.json").is_file() and (folder / "checkpoint.npz").is_file():
+        raise UsageError(f"{args.results!r} holds only a checkpoint: a run in progress or "
+                         "interrupted (run its study command again to finish it)")  # fmt: skip
     if not (folder / "gaits.json").is_file():
         raise UsageError(f"{args.results!r} holds no results (no gaits.json or gait.json); "
                          "run jaxgait study or optimize into it first")  # fmt: skip
@@ -389,7 +400,7 @@ class _Interrupt:
         self.grace = grace
         self.cmd = None
         self.hint = ""
-        self._said = threading.Lock()
+        self._said = threading.RLock()  # re-entrant: a second signal while printing
         self._done = False
 
     def message(self, signum=None) -> None:

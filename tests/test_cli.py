@@ -150,6 +150,9 @@ def test_output_that_is_a_file_or_cannot_be_made(tmp_path, capsys):
     _one_line_error(capsys, ["optimize", "--output", ""], "--output is empty")
     (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
     _one_line_error(capsys, ["optimize", "--output", str(tmp_path / "dangling")], "broken")
+    (tmp_path / "study").mkdir()
+    (tmp_path / "study" / "gaits.json").write_text("{}")
+    _one_line_error(capsys, ["optimize", "--output", str(tmp_path / "study")], "holds a study's")
     cfg.write_text(ONE.replace('name = "one"', f'output = "{f / "sub"}"'))
     _one_line_error(capsys, ["study", str(cfg)], "study.output of", "cannot be created")
 
@@ -221,6 +224,9 @@ def test_argparse_errors_exit_2(capsys):
 def test_show_missing_or_empty_folder(tmp_path, capsys):
     _one_line_error(capsys, ["show", str(tmp_path / "nothing")], "does not exist")
     _one_line_error(capsys, ["show", str(tmp_path)], "holds no results")
+    (tmp_path / "checkpoint.npz").write_bytes(b"")
+    _one_line_error(capsys, ["show", str(tmp_path)], "holds only a checkpoint")
+    (tmp_path / "checkpoint.npz").unlink()
     (tmp_path / "f").write_text("")
     _one_line_error(capsys, ["show", str(tmp_path / "f")], "is a file")
     (tmp_path / "gaits.json").write_text("{not json")
