@@ -1,6 +1,8 @@
 """Benchmark: B independent 5-D Rosenbrock searches with jaxgait.nelder_mead, scipy, optimistix.
 
 Run: ``.venv/bin/python benchmarks/bench_nelder_mead.py`` (about 45 s on 2 CPU cores).
+The efficiency on the study's objective (useful evaluations per second against C_E's raw
+throughput) is benchmarks/bench_nm_efficiency.py.
 Starts are uniform in [-2, 2]^5 (seed 0); every method stops on its own tolerance or at
 ``MAX_EVALS`` / ``MAX_STEPS``. Times are wall-clock seconds, best of ``REPEATS``.
 Writes the table to benchmarks/results/bench_nelder_mead.json.
@@ -18,7 +20,7 @@ from scipy.optimize import minimize, rosen
 
 jax.config.update("jax_enable_x64", True)
 
-from jaxgait._nelder_mead import _coeffs, _init, _Limits, _step, nelder_mead  # noqa: E402
+from jaxgait._nelder_mead import nelder_mead  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 import _common as cm  # noqa: E402
@@ -56,29 +58,6 @@ def run_scipy(x0):
     return [minimize(rosen, x, method="Nelder-Mead", options=opts) for x in x0]
 
 
-def shrink_iterations(x0):
-    """Iteration indices at which scipy shrinks, per start (numpy f, so only ~exact)."""
-    return [_shrinks_one(x) for x in x0]
-
-
-def _shrinks_one(x0):
-    calls, shrinks, n_iter, last = [0], set(), [0], [0]
-
-    def f(x):
-        calls[0] += 1
-        return rosen(x)
-
-    def cb(intermediate_result):
-        if calls[0] - last[0] > 2:  # more than reflection + one more point: a shrink
-            shrinks.add(n_iter[0])
-        n_iter[0] += 1
-        last[0] = calls[0]
-
-    opts = dict(maxiter=MAX_EVALS, maxfev=MAX_EVALS)
-    minimize(f, x0, method="Nelder-Mead", callback=cb, options=opts)
-    return shrinks, n_iter[0]
-
-
 solver = optx.NelderMead(rtol=0.0, atol=1e-4)  # absolute tolerances like scipy's defaults
 
 
@@ -99,43 +78,6 @@ def run_optx(x0):
         )
 
     return jax.vmap(one)(x0)
-
-
-def pass_cost(B, k=50):
-    """Wall time of one loop pass (private ``_step``) without and with the shrink branch.
-
-    Runs ``k`` passes inside one jitted ``fori_loop`` (no dispatch overhead). Before each pass
-    the simplex values are overwritten so that every search expands (no shrink), or every
-    search contracts and then shrinks; both evaluate the same two batched points first.
-    """
-    import equinox as eqx
-
-    x0 = jnp.asarray(np.random.default_rng(1).uniform(-2, 2, (B, N + 1, N)))
-    lim = _Limits(
-        xatol=jnp.array(1e-4), fatol=jnp.array(1e-4), max_iters=jnp.array(10**6),
-        max_evals=jnp.array(10**6), zero_bits=jnp.zeros((B, N), jnp.uint64),
-    )  # fmt: skip
-    eval_1 = jax.vmap(rosen_j)
-    eval_b = jax.vmap(jax.vmap(rosen_j))
-    state = _init(eval_b, x0, lim, 0)
-
-    @jax.jit
-    def k_passes(state, fill):
-        # fill = +1e300: the reflection beats the best vertex; -1e300: nothing beats the worst
-        vals = jnp.full_like(state.simplex_f, fill).at[:, 0].set(fill / 2)
-
-        def body(_, s):
-            s = eqx.tree_at(lambda s: s.simplex_f, s, vals)
-            return _step(eval_1, eval_b, _coeffs(N, False), s, lim)
-
-        return jax.lax.fori_loop(0, k, body, state)
-
-    out = {}
-    for name, fill in (("no shrink", 1e300), ("shrink", -1e300)):
-        jax.block_until_ready(k_passes(state, fill))
-        t, _ = best_of(k_passes, state, fill, repeats=5)
-        out[name] = t / k
-    return out
 
 
 def main():
@@ -169,7 +111,7 @@ def main():
         rows.append(
             dict(
                 B=B, t_ours=t_ours, compile=t_first - t_ours, ours_evals=ours_evals,
-                ours_conv=ours_conv, passes=int(np.max(np.asarray(r.n_iters))),
+                ours_conv=ours_conv, passes=int(np.max(np.asarray(r.n_evals))),
                 t_sc=t_sc, sc_m=m, sc_evals=sc_evals, sc_conv=sc_conv,
                 t_ox=t_ox, ox_compile=t_ox_first - t_ox, ox_steps=float(np.mean(steps)),
                 ox_evals=float(np.mean(ev)), ox_conv=float(np.mean(np.asarray(ok))),
@@ -203,26 +145,12 @@ def main():
     out = {"meta": {**cm.meta(), "problem": f"{N}-D Rosenbrock", "max_evals": MAX_EVALS,
                     "repeats": REPEATS}, "rows": rows}  # fmt: skip
 
-    # Shrink branch: it runs in a loop pass when ANY live search shrinks; all searches run in
-    # lockstep, so the passes with a shrink are the union of each search's shrink iterations.
-    stats = shrink_iterations(x_all)
-    for B in SIZES:
-        sub = stats[:B]
-        passes = max(k for _, k in sub)
-        union = set().union(*(s for s, _ in sub))
-        own = np.mean([len(s) / k for s, k in sub])
-        print(
-            f"B={B}: {passes} loop passes; shrink branch runs in {len(union)} "
-            f"({100 * len(union) / passes:.0f} %); a search shrinks in {100 * own:.1f} % of "
-            f"its own iterations"
-        )
-        c = pass_cost(B)
-        out.setdefault("pass_cost_s", {})[B] = c
-        print(
-            f"B={B}: one loop pass {1e6 * c['no shrink']:.0f} us without the shrink branch, "
-            f"{1e6 * c['shrink']:.0f} us with it (+{1e6 * (c['shrink'] - c['no shrink']):.0f} us,"
-            f" n = {N} extra batched evaluations)"
-        )
+    # One loop pass evaluates one point per search (lanes = B), so the loop runs for as many
+    # passes as the longest search has evaluations; the others idle once they are done.
+    for w in rows:
+        print(f"B={w['B']}: {w['passes']} loop passes, {w['ours_evals'] * w['B']:.0f} useful "
+              f"evaluations of {w['passes'] * w['B']} made "
+              f"({100 * w['ours_evals'] / w['passes']:.0f} %)")  # fmt: skip
     out["meta"]["wall_s"] = time.perf_counter() - t_start
     out["meta"]["peak_rss_mib"] = cm.peak_rss_mib()
     print(f"wrote {os.path.relpath(cm.write_json('bench_nelder_mead.json', out))}")

@@ -7,8 +7,8 @@
 Each benchmark runs in its own process, in turn (never two at once: they share the two
 cores), prints its own table and writes its JSON under benchmarks/results/:
 bench_dynamics.py, bench_criterion.py (float64), bench_criterion.py --float32 (with
-JAXGAIT_X64=0 set before jaxgait is imported), bench_nelder_mead.py, bench_study.py,
-bench_kernels.py.
+JAXGAIT_X64=0 set before jaxgait is imported), bench_nelder_mead.py,
+bench_nm_efficiency.py, bench_study.py, bench_kernels.py, bench_versions.py.
 This script then prints one table of the figures side by side and writes it, with the
 per-script results, to benchmarks/results/bench.json. How each figure is measured:
 docs/benchmarks.md. The benchmarks import a copy of jaxgait/ taken when this script
@@ -41,6 +41,7 @@ RUNS = (  # (name, script, arguments, extra environment, JSON it writes)
         "bench_criterion_f32.json",
     ),
     ("nelder_mead", "bench_nelder_mead.py", [], {}, "bench_nelder_mead.json"),
+    ("nm_efficiency", "bench_nm_efficiency.py", [], {}, "bench_nm_efficiency.json"),
     ("study", "bench_study.py", [], {}, "bench_study.json"),
     ("kernels", "bench_kernels.py", [], {}, "bench_kernels.json"),
     ("versions", "bench_versions.py", [], {}, "bench_versions.json"),
@@ -287,6 +288,16 @@ def table(res):
                 f"grad/value {g[f'{knee} grad/value']:.2f} (was "
                 f"{grad[0][f'{knee} grad/value']:.2f})",
             )
+    eff = res.get("nm_efficiency")
+    for w in (eff or {}).get("rows", []):
+        add(
+            f"NM on C_E useful evals/s, {w['B']} searches, {w['solver']}",
+            w["useful_per_s"],
+            w["raw_per_s"],
+            w["eff"],
+            f"baseline: raw jit(vmap(C_E)) in a loop at batch {w['lanes']}; ratio = share "
+            f"of raw ({w['eff_cpu']:.2f} by CPU time); max_evals {w['max_evals']}",
+        )
     nm = res.get("nelder_mead")
     if nm:
         for w in nm["rows"]:
