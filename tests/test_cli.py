@@ -289,9 +289,6 @@ def test_show_reads_an_optimize_gait(tmp_path, capsys):
 # the study cannot run as asked: one line, exit 2
 
 
-# NOTE: np.load leaves the file open when the zip is unreadable (numpy's NpzFile does not
-# close the file it opened): checkpoint.py could open the file itself, in a `with`
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_truncated_checkpoint_exits_2_naming_it(tmp_path, capsys):
     cfg = tmp_path / "one.toml"
     cfg.write_text(ONE)

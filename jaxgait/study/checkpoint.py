@@ -33,8 +33,8 @@ class Checkpoint:
         read, or that belongs to another configuration, raises StudyError."""
         if not self.path.exists():
             return False
-        try:
-            with np.load(self.path, allow_pickle=False) as z:
+        try:  # the file is opened here so that it is closed whatever np.load raises
+            with open(self.path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
                 meta = json.loads(str(z["__meta__"]))
                 arrays = {k: z[k] for k in z.files if k != "__meta__"}
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
