@@ -99,12 +99,32 @@ def test_cross_seeding_replaces_the_worst_lineages_with_better_gaits():
     lin.x[1] *= 0.01  # problem 1 found much smaller |x|
     lin.f[1] = np.sum(lin.x[1] ** 2, axis=1)
     before = dataclasses.replace(lin, x=lin.x.copy(), f=lin.f.copy())
-    changed = cross_seed(solver, lin, tol=1e-3)
-    assert changed.tolist() == [True, False]
+    improved, seeded = cross_seed(solver, lin, tol=1e-3)
+    assert improved.tolist() == seeded.tolist() == [True, False]
     worst = np.argsort(before.f[0])[::-1][:1]
     assert lin.origin[0, worst[0]] == 2 and lin.source[0, worst[0]] == 1
     np.testing.assert_allclose(lin.best_f[0], before.best_f[1])
     np.testing.assert_array_equal(lin.f[1], before.f[1])  # nothing better for problem 1
+    # a candidate equal to a lineage already there is not seeded twice
+    again = dataclasses.replace(lin, x=lin.x.copy(), f=lin.f.copy())
+    improved, seeded = cross_seed(solver, again, tol=1e-3, near=0.05)
+    assert not improved.any() and not seeded.any()
+
+
+def test_cross_seeding_near_the_best_adds_independent_starts():
+    # problem 1's best is 2 % worse than problem 0's: with near = 5 % it still becomes a
+    # lineage of problem 0 (replacing a worse one), without near it does not
+    problems = [Problem("ck", 0, 0, False, "paper", 1.0), Problem("ck", 0, 0, True, "paper", 1.0)]
+    solver = FakeSolver(problems, [0.0, 0.0])
+    lin = _lineages(2, 4)
+    lin.x[1] = lin.x[0, 0] * np.sqrt(1.02) + np.arange(16)[None] * 0  # |x|^2 2 % above
+    lin.f[1] = np.sum(lin.x[1] ** 2, axis=1)
+    base = dataclasses.replace(lin, x=lin.x.copy(), f=lin.f.copy())
+    improved, seeded = cross_seed(solver, lin, tol=1e-3)
+    assert not improved[0] and not seeded[0]
+    improved, seeded = cross_seed(solver, base, tol=1e-3, near=0.05)
+    assert not improved[0] and seeded[0]
+    assert (base.origin[0] == 2).sum() == 1 and base.best_f[0] == lin.best_f[0]
 
 
 def _rec(knee, coulomb, cs, v, c, feasible=True):

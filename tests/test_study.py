@@ -21,10 +21,10 @@ TINY = """
 name = "tiny"
 seed = 3
 knees = ["ck"]
-coulomb = [true]
-constraints = ["physical"]
-speeds = [0.6, 1.0]
-starts = 2
+coulomb = [false, true]
+constraints = ["paper", "physical"]
+speeds = [1.0]
+starts = 3
 
 [search]
 n_samples = 5
@@ -135,7 +135,7 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
     assert not (killed / "gaits.json").exists()
     _run(config, killed, env)  # resumes from the checkpoint
     a, b = _records(full), _records(killed)
-    assert len(a) == len(b) == 2
+    assert len(a) == len(b) == 4
     for ra, rb in zip(a, b, strict=True):
         for k in (
             "knee",
@@ -151,6 +151,20 @@ def test_killed_run_resumes_to_the_same_results(tmp_path):
         ):
             assert ra[k] == rb[k], k
     assert all(r["feasible"] for r in a)
+    # properties of any optima: dominance by construction, feasible on a grid the
+    # search never saw, evidence consistent with itself
+    import numpy as np
+
+    import jaxgait as jg
+    from jaxgait.study.run import dominance_violations
+
+    assert dominance_violations(a, rel=1e-9) == []
+    for r in a:
+        ok, viol = jg.check_feasible(jg.hydroid("ck"), jg.hydroid_actuators(r["coulomb"]),
+                                     np.asarray(r["p"]), r["speed"], r["constraints"])  # fmt: skip
+        assert bool(ok) and float(viol) == 0.0 and r["max_violation"] == 0.0
+        assert r["n_agree"] <= r["n_lineages"] <= r["n_starts"] == 3
+        assert not r["converged"] or r["n_agree"] >= 3
     # no temporary files are left behind (the resumed run removes the killed one's)
     assert not [p for p in killed.iterdir() if ".tmp" in p.name]
 

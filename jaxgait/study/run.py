@@ -108,20 +108,21 @@ def start_design(problems: list[Problem], cfg: StudyConfig) -> tuple[np.ndarray,
     position: reproducible); and each start's kind (S,), an index into search.ORIGINS."""
     from jaxgait._initial import CONFIGS
 
-    out = []
+    out, kinds = [], []
     for i, p in enumerate(problems):
         rng = np.random.default_rng([cfg.seed, i])
-        robot = _robot(p)
         own = (p.knee, p.coulomb, p.constraints)
-        p0 = np.asarray(jg.initial_params(robot, p.speed, p.coulomb, p.constraints), float)
-        others = [np.asarray(jg.initial_params(jg.hydroid(k), p.speed, c, s), float)
-                  for k, c, s in CONFIGS if (k, c, s) != own]  # fmt: skip
-        n_other = min(len(others), max(cfg.starts - 1, 0) // 2)
-        lhs = design_starts(p0, cfg.starts - n_other, cfg.start_spread, rng)
-        out.append(np.concatenate([lhs[:1], np.asarray(others[:n_other]).reshape(-1, 16),
-                                   lhs[1:]]))  # fmt: skip
-    kinds = np.array([0] + [3] * n_other + [1] * (cfg.starts - 1 - n_other))
-    return np.stack(out), kinds
+        p0 = np.asarray(jg.initial_params(_robot(p), p.speed, p.coulomb, p.constraints), float)
+        stored = [p0]  # distinct stored gaits only: equal starts are not independent
+        for k, c, s in CONFIGS:
+            q = np.asarray(jg.initial_params(jg.hydroid(k), p.speed, c, s), float)
+            if (k, c, s) != own and min(np.max(np.abs(q - x)) for x in stored) > 1e-9:
+                stored.append(q)
+        stored = stored[: max(1, (cfg.starts + 1) // 2)]
+        lhs = design_starts(p0, cfg.starts - len(stored) + 1, cfg.start_spread, rng)[1:]
+        out.append(np.concatenate([np.asarray(stored), lhs.reshape(-1, 16)]))
+        kinds.append([0] + [3] * (len(stored) - 1) + [1] * len(lhs))
+    return np.stack(out), np.asarray(kinds)
 
 
 # ----------------------------------------------------------------------------------

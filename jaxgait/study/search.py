@@ -254,7 +254,8 @@ def multistart(solver: Solver, starts: np.ndarray, K: int,
     rows = np.arange(P)[:, None]
     if kinds is None:
         kinds = np.where(np.arange(S) == 0, 0, 1)
-    origin = np.asarray(kinds)[order]
+    kinds = np.broadcast_to(np.asarray(kinds), (P, S))
+    origin = kinds[rows, order]
     lin = Lineages(x[rows, order], f[rows, order], origin, np.full((P, K), -1))
     return lin, f
 
@@ -295,30 +296,40 @@ def cross_candidates(problems, lin: Lineages) -> tuple[np.ndarray, np.ndarray]:
     return cand, np.arange(len(problems))
 
 
-def cross_seed(solver: Solver, lin: Lineages, tol: float, n_new: int = 3) -> np.ndarray:
-    """Stage 3: put other problems' best gaits into each problem's lineages where they
-    beat its best by more than `tol`. Returns the mask of problems that changed."""
+def cross_seed(solver: Solver, lin: Lineages, tol: float, n_new: int = 3,
+               near: float = 0.0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Stage 3: put other problems' best gaits (moved to each problem's speed) into its
+    lineages: the `n_new` best distinct candidates, each replacing a worse lineage, when
+    the best of them beats the problem's best by more than `tol` — or, with `near` > 0,
+    when they come within `near` of it (independent starts near the best: evidence of
+    agreement, not only of improvement). Returns the masks (improved, seeded)."""
     problems = solver.problems
     P, K = lin.f.shape
     cand, _ = cross_candidates(problems, lin)
     idx = np.repeat(np.arange(P), P)
     vals = solver.values(idx, cand.reshape(P * P, 16)).reshape(P, P)
     vals[np.arange(P), np.arange(P)] = np.inf  # a problem's own best is already there
-    changed = np.zeros(P, bool)
+    improved, seeded = np.zeros(P, bool), np.zeros(P, bool)
     for i in range(P):
         order = np.argsort(vals[i], kind="stable")
-        if not vals[i, order[0]] < lin.best_f[i] * (1 - tol):
+        best = lin.best_f[i]
+        improved[i] = vals[i, order[0]] < best * (1 - tol)
+        if not (improved[i] or vals[i, order[0]] < best * (1 + near)):
             continue
-        changed[i] = True
-        worst = np.argsort(lin.f[i], kind="stable")[::-1]
-        for slot, j in zip(worst[: min(n_new, K - 1)], order[:n_new], strict=False):
-            if not np.isfinite(vals[i, j]):
+        picked = []
+        for j in order:
+            if len(picked) == n_new or not vals[i, j] < max(best * (1 + near), best):
                 break
-            lin.x[i, slot] = cand[i, j]
-            lin.f[i, slot] = vals[i, j]
-            lin.origin[i, slot] = 2
-            lin.source[i, slot] = j
-    return changed
+            x = cand[i, j]
+            if min(np.max(np.abs(x - y)) for y in list(lin.x[i]) + picked) > 1e-9:
+                picked.append(x)
+                worst = int(np.argmax(lin.f[i]))
+                if lin.f[i, worst] <= vals[i, j] or worst == int(np.argmin(lin.f[i])):
+                    break
+                lin.x[i, worst], lin.f[i, worst] = x, vals[i, j]
+                lin.origin[i, worst], lin.source[i, worst] = 2, j
+                seeded[i] = True
+    return improved, seeded
 
 
 @dataclasses.dataclass
@@ -348,16 +359,18 @@ def global_search(solver: Solver, starts: np.ndarray, kinds=None) -> SearchOutco
     for c in range(1, cfg.cross_rounds + 2):
         trial = dataclasses.replace(lin, **{k: v.copy() for k, v in
                                             dataclasses.asdict(lin).items()})  # fmt: skip
-        changed = cross_seed(solver, trial, cfg.restart_tol)
+        # the first round also seeds candidates within 5 % of a problem's best
+        improved, seeded = cross_seed(solver, trial, cfg.restart_tol,
+                                      near=0.05 if c == 1 else 0.0)  # fmt: skip
         if c > cfg.cross_rounds:  # out of rounds: what would still change is not settled
-            pending = changed
+            pending = improved
             break
-        changes.append(int(changed.sum()))
-        if not changed.any():
+        changes.append(int(improved.sum()))
+        if not seeded.any():
             break
         lin = trial
-        gain = restart_rounds(solver, lin, changed, f"restart{c}")
-        last = np.where(changed, gain, last)
+        gain = restart_rounds(solver, lin, seeded, f"restart{c}")
+        last = np.where(seeded, gain, last)
     stage_best["cross"] = lin.best_f.copy()
     return SearchOutcome(lin, last, stage_best, f_multi, solver.n_evals.copy(), changes,
                          pending)  # fmt: skip

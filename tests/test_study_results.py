@@ -1,0 +1,79 @@
+"""Properties that any set of optima must have, checked on the committed results of
+`make friction-study` (docs/results/friction_study/gaits.json, the numbers the README
+quotes): dominance, feasibility on a grid the search never saw, reproducible criteria,
+and convergence evidence that is consistent with itself."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jaxgait as jg
+from jaxgait.study.run import dominance_violations
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results" / "friction_study" / "gaits.json"
+
+
+@pytest.fixture(scope="module")
+def study():
+    data = json.loads(RESULTS.read_text())
+    return data["records"], data["run"]
+
+
+def _robot(r):
+    return jg.hydroid(r["knee"], r1=r["r1"], r2=r["r2"]) if r["knee"] == "rk" else jg.hydroid("ck")
+
+
+def test_the_104_problems_are_there_with_their_evidence(study):
+    records, run = study
+    keys = {(r["knee"], r["coulomb"], r["constraints"], round(r["speed"], 6)) for r in records}
+    assert len(records) == len(keys) == 104
+    for r in records:
+        assert r["n_starts"] >= 3 and 1 <= r["n_lineages"] <= r["n_starts"]
+        assert 0 <= r["n_agree"] <= r["n_lineages"]
+        if r["converged"]:
+            assert r["n_agree"] >= 3 and r["last_improvement"] < 1e-3
+            assert not r["cross_pending"] and r["source"] not in ("start", "final-check")
+        if r["n_agree"]:
+            lo, hi = r["agree_range"]
+            assert r["criterion"] <= lo * (1 + 1e-12) and hi <= r["criterion"] * 1.01 + 1e-12
+    assert run["n_converged"] == sum(r["converged"] for r in records)
+
+
+def test_dominance_holds(study):
+    records, run = study
+    assert dominance_violations(records, rel=1e-9) == []
+    assert run["dominance_violations"] == 0
+    # and by an independent loop over the pairs
+    C = {(r["knee"], r["coulomb"], r["constraints"], round(r["speed"], 6)): r["criterion"]
+         for r in records}  # fmt: skip
+    for (k, c, s, v), x in C.items():
+        if c:
+            assert x >= C[(k, False, s, v)] * (1 - 1e-9)
+        if s == "physical":
+            assert x >= C[(k, c, "paper", v)] * (1 - 1e-9)
+
+
+def test_every_gait_is_feasible_on_a_grid_the_search_never_saw(study):
+    records, _ = study
+    bad = []
+    for r in records:
+        ok, viol = jg.check_feasible(_robot(r), jg.hydroid_actuators(r["coulomb"]),
+                                     np.asarray(r["p"]), r["speed"], r["constraints"],
+                                     n_uniform=2001)  # fmt: skip
+        if not (bool(ok) and r["feasible"] and float(viol) == 0 and r["max_violation"] == 0):
+            bad.append((r["knee"], r["coulomb"], r["constraints"], r["speed"], float(viol)))
+    assert bad == []
+
+
+def test_criteria_are_reproduced_by_evaluate(study):
+    records, run = study
+    n = run["settings"]["n_samples"]
+    rows = records[::13]  # one per (knee, friction, set), speeds spread out
+    for r in rows:
+        ev = jg.evaluate(_robot(r), jg.hydroid_actuators(r["coulomb"]), np.asarray(r["p"]),
+                         r["speed"], n, r["constraints"])  # fmt: skip
+        assert float(ev.criterion) == pytest.approx(r["criterion"], rel=1e-9)
+        assert bool(ev.feasible)
