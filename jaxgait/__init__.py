@@ -60,6 +60,8 @@ from ._gait import N_PARAMS as N_PARAMS
 from ._gait import PARAM_NAMES as PARAM_NAMES
 from ._gait import build_step as build_step
 from ._gait import lobatto_nodes as lobatto_nodes
+from ._initial import INITIAL_CONFIGS as INITIAL_CONFIGS
+from ._initial import ExtrapolationWarning as ExtrapolationWarning
 from ._initial import initial_params as initial_params
 from ._nelder_mead import RESULT_MESSAGES as RESULT_MESSAGES
 from ._nelder_mead import NelderMeadResult as NelderMeadResult

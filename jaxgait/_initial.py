@@ -24,9 +24,9 @@ from ._initial_table import OPTIMA
 from ._robot import Robot
 
 #: The stored configurations: (knee, coulomb, constraints).
-CONFIGS = tuple(sorted(OPTIMA))
-_SPEEDS = {k: np.array(sorted(OPTIMA[k])) for k in CONFIGS}
-_PARAMS = {k: np.array([OPTIMA[k][v] for v in _SPEEDS[k]]) for k in CONFIGS}
+INITIAL_CONFIGS = tuple(sorted(OPTIMA))
+_SPEEDS = {k: np.array(sorted(OPTIMA[k])) for k in INITIAL_CONFIGS}
+_PARAMS = {k: np.array([OPTIMA[k][v] for v in _SPEEDS[k]]) for k in INITIAL_CONFIGS}
 SPEED_RANGE = (
     float(max(s[0] for s in _SPEEDS.values())),
     float(min(s[-1] for s in _SPEEDS.values())),

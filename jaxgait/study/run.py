@@ -106,15 +106,13 @@ def start_design(problems: list[Problem], cfg: StudyConfig) -> tuple[np.ndarray,
     (`jg.initial_params`), the stored gaits of the other configurations at its speed,
     then a Latin hypercube around its own (seeded by cfg.seed and the problem's
     position: reproducible); and each start's kind (S,), an index into search.ORIGINS."""
-    from jaxgait._initial import CONFIGS
-
     out, kinds = [], []
     for i, p in enumerate(problems):
         rng = np.random.default_rng([cfg.seed, i])
         own = (p.knee, p.coulomb, p.constraints)
         p0 = np.asarray(jg.initial_params(_robot(p), p.speed, p.coulomb, p.constraints), float)
         stored = [p0]  # distinct stored gaits only: equal starts are not independent
-        for k, c, s in CONFIGS:
+        for k, c, s in jg.INITIAL_CONFIGS:
             q = np.asarray(jg.initial_params(jg.hydroid(k), p.speed, c, s), float)
             if (k, c, s) != own and min(np.max(np.abs(q - x)) for x in stored) > 1e-9:
                 stored.append(q)
@@ -172,45 +170,26 @@ class Progress:
 # The final check: every lineage, and the same-speed problems' best gaits, on the
 # refined grid with each problem's own settings.
 
-_DENSE: dict = {}
-
 FIELDS = ("criterion", "penalized", "cost_of_transport", "feasible", "impact_loss_per_m",
           "step_length", "period", "max_violation")  # fmt: skip
 
 
-def _dense_fn(n_samples: int):
-    if n_samples not in _DENSE:
-        from jaxgait._criterion import _evaluate
-
-        def one(r, a, c, p, v):
-            ev = _evaluate(r, a, c, p, v, n_samples, True, False, False)
-            active = ev.active
-            ssp = jnp.max(jnp.where(active, -ev.psi_min_dense, -jnp.inf))
-            imp = jnp.where(c.physical > 0.5, jnp.max(-ev.impact_psi), -jnp.inf)
-            viol = jnp.maximum(jnp.maximum(ssp, imp), 0.0)
-            out = {k: getattr(ev, k) for k in FIELDS if k != "max_violation"}
-            out["max_violation"] = jnp.where(ev.feasible, 0.0, jnp.maximum(viol, 1e-300))
-            return out
-
-        _DENSE[n_samples] = jax.jit(jax.vmap(one))
-    return _DENSE[n_samples]
-
-
 def dense_eval(problems, idx, xs, n_samples: int, size: int) -> dict[str, np.ndarray]:
     """Every field of FIELDS for gaits xs (N, 16) judged as problems[idx] (N,), with the
-    margin-free constraints, in calls of `size` (one compiled shape)."""
-    fn = _dense_fn(n_samples)
+    margin-free constraints and `jg.evaluate`'s refined feasibility grid, in calls of
+    `size` (one compiled shape)."""
     robots, acts, cons, speeds = problem_batch(problems)
     out: dict[str, list] = {k: [] for k in FIELDS}
     for k in range(0, len(idx), size):
         i, x = idx[k : k + size], xs[k : k + size]
         m = len(i)
-        i = np.concatenate([i, np.full(size - m, i[0])])
+        i = jnp.asarray(np.concatenate([i, np.full(size - m, i[0])]))
         x = np.concatenate([x, np.repeat(x[:1], size - m, axis=0)])
-        take = lambda t: jax.tree.map(lambda a: a[jnp.asarray(i)], t)  # noqa: B023
-        res = fn(take(robots), take(acts), take(cons), jnp.asarray(x), speeds[jnp.asarray(i)])
+        take = lambda t: jax.tree.map(lambda a: a[i], t)  # noqa: B023
+        ev = jg.evaluate_many(take(robots), take(acts), jnp.asarray(x), speeds[i], n_samples,
+                              take(cons))  # fmt: skip
         for name in FIELDS:
-            out[name].append(np.asarray(res[name])[:m])
+            out[name].append(np.asarray(getattr(ev, name))[:m])
     return {k: np.concatenate(v) for k, v in out.items()}
 
 

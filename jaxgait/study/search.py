@@ -211,20 +211,10 @@ class Solver:
         return _finite(np.concatenate(out))
 
 
-_OBJECTIVES: dict = {}
-
-
 def search_objective(n_samples: int):
-    """C_E with the search's margin, one function object per n_samples (jg.nelder_mead
-    hashes f: the same object means no recompilation)."""
-    if n_samples not in _OBJECTIVES:
-        from jaxgait._criterion import _penalized
-
-        def f(x, robot, act, cons, speed):
-            return _penalized(robot, act, cons, x, speed, n_samples)
-
-        _OBJECTIVES[n_samples] = f
-    return _OBJECTIVES[n_samples]
+    """C_E with the search's margin (`jg.objective`: one function object per
+    configuration, so jg.nelder_mead, which hashes f, does not recompile)."""
+    return jg.objective(n_samples)
 
 
 _BATCHED: dict = {}
