@@ -46,6 +46,7 @@ from ._robot import hydroid_actuators as hydroid_actuators
 from ._robot import stack as stack
 
 __version__ = "0.1.0"
+from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._constraints import END_CONSTRAINTS as END_CONSTRAINTS
 from ._constraints import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS
 from ._constraints import SSP_CONSTRAINTS as SSP_CONSTRAINTS
