@@ -62,6 +62,7 @@ from ._gait import PARAM_NAMES as PARAM_NAMES
 from ._gait import build_step as build_step
 from ._gait import lobatto_nodes as lobatto_nodes
 from ._initial import INITIAL_CONFIGS as INITIAL_CONFIGS
+from ._initial import INITIAL_SPEED_RANGE as INITIAL_SPEED_RANGE
 from ._initial import ExtrapolationWarning as ExtrapolationWarning
 from ._initial import initial_params as initial_params
 from ._nelder_mead import RESULT_MESSAGES as RESULT_MESSAGES

@@ -27,7 +27,7 @@ from ._robot import Robot
 INITIAL_CONFIGS = tuple(sorted(OPTIMA))
 _SPEEDS = {k: np.array(sorted(OPTIMA[k])) for k in INITIAL_CONFIGS}
 _PARAMS = {k: np.array([OPTIMA[k][v] for v in _SPEEDS[k]]) for k in INITIAL_CONFIGS}
-SPEED_RANGE = (
+INITIAL_SPEED_RANGE = (
     float(max(s[0] for s in _SPEEDS.values())),
     float(min(s[-1] for s in _SPEEDS.values())),
 )  # m/s, the range every stored configuration covers
@@ -46,7 +46,7 @@ def _check_speed(speed) -> None:
     v = as_real("speed", speed)
     if not np.all(np.isfinite(v)) or not np.all(v > 0):
         raise ValueError(f"speed must be a finite number > 0 m/s, got {fmt(v)}")
-    lo, hi = SPEED_RANGE
+    lo, hi = INITIAL_SPEED_RANGE
     outside = (v < lo - 1e-9) | (v > hi + 1e-9)
     if np.any(outside):
         out = v if v.ndim == 0 else v[outside]

@@ -112,9 +112,14 @@ def start_design(problems: list[Problem], cfg: StudyConfig) -> tuple[np.ndarray,
         own = (p.knee, p.coulomb, p.constraints)
         p0 = np.asarray(jg.initial_params(_robot(p), p.speed, p.coulomb, p.constraints), float)
         stored = [p0]  # distinct stored gaits only: equal starts are not independent
-        for k, c, s in jg.INITIAL_CONFIGS:
-            q = np.asarray(jg.initial_params(jg.hydroid(k), p.speed, c, s), float)
-            if (k, c, s) != own and min(np.max(np.abs(q - x)) for x in stored) > 1e-9:
+        cands = [(jg.hydroid(k), p.speed, c, s) for k, c, s in jg.INITIAL_CONFIGS
+                 if (k, c, s) != own]  # fmt: skip
+        lo, hi = jg.INITIAL_SPEED_RANGE
+        cands += [(_robot(p), w, p.coulomb, p.constraints) for w in (p.speed - 0.1,
+                  p.speed + 0.1) if lo <= w <= hi]  # fmt: skip
+        for robot, w, c, s in cands:  # neighbouring speeds' gaits moved to this speed
+            q = move_to_speed(np.asarray(jg.initial_params(robot, w, c, s), float), w, p.speed)
+            if min(np.max(np.abs(q - x)) for x in stored) > 1e-9:
                 stored.append(q)
         stored = stored[: max(1, (cfg.starts + 1) // 2)]
         lhs = design_starts(p0, cfg.starts - len(stored) + 1, cfg.start_spread, rng)[1:]
