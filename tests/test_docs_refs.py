@@ -14,7 +14,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL = ROOT / "docs" / "model.md"
-SEARCHED = ("jaxgait", "jaxgait_cli", "tests", "benchmarks", "docs", "sweeps", "README.md")
+SEARCHED = ("jaxgait", "jaxgait_cli", "tests", "benchmarks", "dev", "docs", "sweeps", "README.md")
 SUFFIXES = {".py", ".md", ".toml", ".txt", ".ipynb"}
 
 _ID = r"\d+[a-z]?"
