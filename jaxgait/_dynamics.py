@@ -1,6 +1,6 @@
 """Dynamics of the free 7-body robot, SSP inverse dynamics and the flat-foot impact.
 
-Formulation (MODEL.md 5): the generalised force of the free robot
+Formulation (docs/model.md §5): the generalised force of the free robot
     tau(X, dX, ddX) = D(X) ddX + H(X, dX) + Q(X)
 is computed as  sum_b J_b^T m_b (a_b + g e_z) + I_b ddq_b  from the closed-form
 accelerations of the bodies' centres of mass (`_kinematics`), never forming D. The SSP
@@ -37,7 +37,7 @@ from ._kinematics import (
 )
 from ._robot import Robot, check_single
 
-# theta = S X (MODEL.md 1): [q1-q0, q2-q1, q6-q2, q6-q3, q3-q4, q4-q5]
+# theta = S X (docs/model.md §1): [q1-q0, q2-q1, q6-q2, q6-q3, q3-q4, q4-q5]
 _S = jnp.array(
     [
         [-1, 1, 0, 0, 0, 0, 0, 0, 0],
@@ -79,13 +79,13 @@ def joint_matrix() -> Float[Array, "6 9"]:
 
 
 def joint_angles(q: Float[Array, "... 7"]) -> Float[Array, "... 6"]:
-    """Relative joint angles theta (MODEL.md 1) from the absolute angles q."""
+    """Relative joint angles theta (docs/model.md §1) from the absolute angles q."""
     check_finite(q=q)
     return q @ _S[:, :7].T
 
 
 def relabel(x: Float[Array, "... n"]) -> Float[Array, "... n"]:
-    """Swap the legs' roles (MODEL.md 1): [q0..q6] -> [q5, q4, q3, q2, q1, q0, q6].
+    """Swap the legs' roles (docs/model.md §1): [q0..q6] -> [q5, q4, q3, q2, q1, q0, q6].
 
     Accepts 7 angles or the 9 coordinates [q0..q6, xH, zH] (the hip is kept).
     NOTE: the map is its own inverse, and it reverses theta.
@@ -277,7 +277,7 @@ def _safe_div(a, b, tiny=1e-12):
 
 @_checked
 def ssp_inverse_dynamics(robot: Robot, q, dq, ddq) -> SSPWrench:
-    """Joint torques and ground wrench in the single-support phase (MODEL.md 5).
+    """Joint torques and ground wrench in the single-support phase (docs/model.md §5).
 
     q, dq, ddq (7,): absolute angles [rad] and their time derivatives, with the support
     foot flat and at rest (q[0] = dq[0] = ddq[0] = 0) and its sole point O0 at the origin.
@@ -313,7 +313,7 @@ def ssp_sample(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
 
 
 class Impact(NamedTuple):
-    """Rigid flat-foot impact of the swing foot (MODEL.md 5).
+    """Rigid flat-foot impact of the swing foot (docs/model.md §5).
 
     dX (9,): post-impact velocities [q0..q6, xH, zH]; impulse (3,) = [Ix, Iz, My]
     [N s, N s, N m s], My about the landing sole point O5; kinetic_energy_loss [J] >= 0.

@@ -2,7 +2,7 @@
 
 A batch of robots is a stacked pytree (`jaxgait.stack`), so CK and RK robots of any
 radii go through `jax.vmap` together: the knee type is data (CK is RK with r1 = r2 = 0),
-never a Python branch. Values follow ../shared/MODEL.md sections 3 and 4.
+never a Python branch. Values follow docs/model.md sections 3 and 4.
 """
 
 from __future__ import annotations
@@ -159,7 +159,7 @@ JOINTS = ("support ankle", "support knee", "support hip", "swing hip", "swing kn
 
 
 class Actuators(eqx.Module):
-    """Per-joint actuator and friction coefficients, in the theta order of MODEL.md 1.
+    """Per-joint actuator and friction coefficients, in the theta order of docs/model.md §1.
 
     `joule` kJ [W/(N m)^2], `coulomb` Cs [N m], `viscous` Fv [N m s]; each (*batch, 6)
     for [support ankle, support knee, support hip, swing hip, swing knee, swing ankle].
@@ -210,7 +210,7 @@ class Actuators(eqx.Module):
 
 
 def hydroid(knee: str = "ck", r1: float = 0.05, r2: float = 0.05) -> Robot:
-    """The HYDROID biped of MODEL.md section 3, with revolute ("ck") or rolling ("rk") knees.
+    """The HYDROID biped of docs/model.md section 3, with revolute ("ck") or rolling ("rk") knees.
 
     `r1`, `r2` (m) are the rolling-knee radii on the tibia and on the thigh; they are
     ignored (set to 0) for knee="ck".
@@ -249,7 +249,7 @@ def hydroid(knee: str = "ck", r1: float = 0.05, r2: float = 0.05) -> Robot:
 
 
 def hydroid_actuators(coulomb: bool = True) -> Actuators:
-    """HYDROID's actuators (MODEL.md section 4); `coulomb=False` sets Cs = 0."""
+    """HYDROID's actuators (docs/model.md section 4); `coulomb=False` sets Cs = 0."""
     if not isinstance(coulomb, bool | np.bool_):
         raise ValueError(f"coulomb must be True or False, got {coulomb!r}")
     # ankle, knee, hip, hip, knee, ankle

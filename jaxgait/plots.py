@@ -6,7 +6,7 @@ Axes it is given (``ax=None`` creates a new figure) and returns that Axes, or th
 for multi-panel plots. Nothing is shown (no ``plt.show()``); `save` writes a PNG.
 
 Units: lengths in m, time in s (or t/T, the normalised time), torques in N m,
-criterion in J/m (energy lost per metre walked, MODEL.md 7).
+criterion in J/m (energy lost per metre walked, docs/model.md §7).
 """
 
 from __future__ import annotations
@@ -35,19 +35,19 @@ __all__ = [
     "whole_body_com",
 ]
 
-# The study's cost of transport at 1 m/s (MODEL.md 8), keyed by (knee, coulomb).
+# The study's cost of transport at 1 m/s (docs/model.md §8), keyed by (knee, coulomb).
 PUBLISHED_COST_OF_TRANSPORT = {
     ("ck", False): 0.295,
     ("ck", True): 0.60,
     ("rk", False): 0.292,
     ("rk", True): 0.58,
 }
-PUBLISHED_MASS = 45.052  # kg: the sum of HYDROID's bodies (MODEL.md 3)
+PUBLISHED_MASS = 45.052  # kg: the sum of HYDROID's bodies (docs/model.md §3)
 PUBLISHED_GRAVITY = 9.81  # m/s^2
 PUBLISHED_SPEED = 1.0  # m/s
 PUBLISHED_COULOMB_RATIO = {"low speed": 6.0, "high speed": 2.0}
 PUBLISHED_RK_SAVING = {False: 4.6, True: 4.4}  # % (Coulomb off, on)
-FEAS_TOL = -1e-9  # a constraint trace below this is violated (MODEL.md 7)
+FEAS_TOL = -1e-9  # a constraint trace below this is violated (docs/model.md §7)
 
 _KNEE_COLOR = {"ck": "tab:blue", "rk": "tab:orange"}
 _COULOMB_STYLE = {False: ("-", "o"), True: ("--", "s")}

@@ -1,5 +1,5 @@
 """The report's "where and why jaxgait differs from the study" paragraphs, written from
-the numbers of `summarize` (MODEL.md 7b and 8): the paper set's shuffling optima, what the
+the numbers of `summarize` (docs/model.md §7b and §8): the paper set's shuffling optima, what the
 "physical" set adds, the RK saving, the Coulomb ratio, and how far to trust the optima.
 """
 
@@ -103,7 +103,7 @@ def _cheapest_paper(records, summary, gaits) -> str | None:
             "and toe not below the ground) let the foot skim the floor, and short, quick, "
             "nearly straight-legged steps cost far less than a normal walk. The study's "
             "numbers are those of a local search started from a normal walking gait, not "
-            "optima of the problem as written (MODEL.md 7b)."
+            "optima of the problem as written (docs/model.md §7b)."
         )
     return text + (f"It lifts the foot by more than {1e3 * SHUFFLE_HEIGHT:g} mm, so it is not "
                    "a shuffling gait.")  # fmt: skip

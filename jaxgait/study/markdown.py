@@ -23,7 +23,7 @@ from .text import band, fmt, md_table, num, onoff
 
 __all__ = ["report_text", "title"]
 
-TOTAL_MASS = 45.052  # kg: the sum of HYDROID's bodies (MODEL.md 3), used for C / (M g)
+TOTAL_MASS = 45.052  # kg: the sum of HYDROID's bodies (docs/model.md §3), used for C / (M g)
 STUDY_QUOTED_MASS = 45.36  # kg: the total mass the study quotes
 GRAVITY = 9.81  # m/s^2
 NOT_CONVERGED = "(not converged)"

@@ -119,7 +119,7 @@ class GaitRecord:
     """One optimised problem of a study (one record of gaits.json).
 
     Units: r1, r2, step_length [m]; speed [m/s]; criterion, penalized,
-    impact_loss_per_m [J/m]; period [s]. `p` holds the 16 gait parameters (MODEL.md 6).
+    impact_loss_per_m [J/m]; period [s]. `p` holds the 16 gait parameters (docs/model.md §6).
     Convergence evidence: n_agree of the n_lineages independent lineages (n_starts
     starting points) ended within 1 % of the best, their criteria span agree_range, the
     last restart round improved the best by last_improvement (relative); converged says

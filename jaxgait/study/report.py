@@ -6,7 +6,7 @@ The layer is split by what it does; this module re-exports its public names, so
 * `records`    — `GaitRecord`, the typed record of one optimised problem (from / to the
   dicts of gaits.json), the selections (`main_records`, `find_record`), re-evaluation
   (`evaluate_record`, `swing_foot_heights`);
-* `summary`    — `summarize` (the key numbers beside the published ones, MODEL.md 8, with
+* `summary`    — `summarize` (the key numbers beside the published ones, docs/model.md §8, with
   convergence, bands and the dominance check) and `format_summary`;
 * `io`         — `atomic_write` (every file of the package goes through it), `load_results`,
   `write_results` (gaits.json, summary.csv, figures, report.md);

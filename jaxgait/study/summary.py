@@ -1,4 +1,4 @@
-"""The key numbers of a study, beside the published ones (MODEL.md 8), as one JSON-friendly
+"""The key numbers of a study, beside the published ones (docs/model.md §8), as one JSON-friendly
 dict: Table I, the RK saving and the Coulomb ratio per speed with bands from the agreeing
 lineages, convergence, and the dominance check.
 
