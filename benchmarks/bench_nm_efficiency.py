@@ -1,7 +1,7 @@
 """Benchmark: how much of C_E's raw throughput the batched Nelder-Mead turns into search.
 
-Run: ``.venv/bin/python benchmarks/bench_nm_efficiency.py`` (a few minutes on 2 CPU cores;
-``--quick`` for a short check). On the study's objective (``_penalized`` with 33 samples, the
+Run: ``.venv/bin/python benchmarks/bench_nm_efficiency.py`` (about 22 minutes on 2 loaded
+CPU cores, half of it compiling and running the old solver; ``--quick``: about 3 minutes). On the study's objective (``_penalized`` with 33 samples, the
 104 problems of the friction study: CK/RK x Coulomb off/on x "paper"/"physical" with
 margin 0.05 x 13 speeds 0.2..1.4, starts ``jg.initial_params`` perturbed by 5 %), B searches
 with ``adaptive=True, xatol=fatol=1e-6, max_evals=3000`` run with
@@ -15,7 +15,7 @@ with ``adaptive=True, xatol=fatol=1e-6, max_evals=3000`` run with
 
 Useful evaluations/s = sum(n_evals) / wall (the evaluations scipy would make). Compile time
 is excluded: each solver is first called with max_evals = 40 (same program: the limits are
-traced), then timed on one full call. Writes benchmarks/results/bench_nm_efficiency.json.
+traced), then timed on one full call. Writes bench_nm_efficiency.json (to _common.RESULTS).
 """
 
 import argparse
@@ -107,6 +107,21 @@ def run(solver, x0, args, max_evals, **kw):
     t_c, _, _ = timed(lambda: solver(objective, x0, *args, max_evals=40, **OPTS, **kw))
     t, c, r = timed(lambda: solver(objective, x0, *args, max_evals=max_evals, **OPTS, **kw))
     return t_c, t, c, r
+
+
+def summary_rows(result):
+    """Rows of `make bench`'s summary table (benchmarks/run_all.py) from this script's JSON."""
+    return [
+        cm.row(
+            f"NM on C_E useful evals/s, {w['B']} searches, {w['solver']}",
+            w["useful_per_s"],
+            w["raw_per_s"],
+            w["eff"],
+            f"baseline: raw jit(vmap(C_E)) in a loop at batch {w['lanes']}; ratio = share "
+            f"of raw ({w['eff_cpu']:.2f} by CPU time); max_evals {w['max_evals']}",
+        )
+        for w in result.get("rows", [])
+    ]
 
 
 def main():
