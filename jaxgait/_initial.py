@@ -1,14 +1,18 @@
 """Starting gaits for searches: `initial_params(robot, speed, coulomb, constraints)`.
 
-The stored table (`_initial_table.OPTIMA`) holds the friction study's optima, one per
-configuration (CK or RK (0.05, 0.05) knees, Coulomb friction on or off, "paper" or
+The stored table (`_initial_table.OPTIMA`) holds the friction study's best gaits, one
+per configuration (CK or RK (0.05, 0.05) knees, Coulomb friction on or off, "paper" or
 "physical" constraints) and speed (0.2 to 1.4 m/s every 0.1 m/s), written by
 `sweeps/make_initial_table.py` from the study's gaits.json (`SOURCE` says which entries
-are converged optima). Between the stored speeds the gait is interpolated linearly in
-speed; a stored entry is feasible for its configuration (tested), an interpolated one
-is a good start but is not promised feasible (docs/study.md). Outside 0.2-1.4 m/s the
-nearest entry is returned with an `ExtrapolationWarning`. Robots other than the HYDROID
-get the entry of the nearer knee type (CK when r1 + r2 = 0, else RK).
+are converged optima and which only the best feasible gaits found). At a stored speed
+the entry is returned as it is, feasible for its configuration (tested on the
+2,001-sample check). Between the stored speeds the nearest entry is moved to the speed
+at constant step length (period T v_s / v): optima of neighbouring speeds lie in
+different basins, so a linear blend of two is mostly infeasible, while a moved gait was
+feasible at about 70 % of the speeds of a 0.025 m/s grid — a start for a search, not a
+promise. Outside 0.2-1.4 m/s the nearest entry is moved likewise, with an
+`ExtrapolationWarning`. Robots other than the HYDROID get the entry of the nearer knee
+type (CK when r1 + r2 = 0, else RK).
 """
 
 from __future__ import annotations
@@ -61,18 +65,24 @@ def _check_speed(speed) -> None:
 
 
 def _interp(config, v):
+    """The entry at the stored speed nearest v, moved to v at constant step length
+    (period T v_s / v): optima of neighbouring speeds lie in different basins, so a
+    linear blend of two of them is mostly infeasible, while one moved gait stays close
+    to its own basin."""
     speeds, params = _SPEEDS[config], _PARAMS[config]
-    v = jnp.clip(v, speeds[0], speeds[-1])
-    cols = [jnp.interp(v, jnp.asarray(speeds), jnp.asarray(params[:, j])) for j in range(16)]
-    return jnp.stack(cols, axis=-1)
+    sp = jnp.asarray(speeds)
+    i = jnp.argmin(jnp.abs(jnp.expand_dims(v, -1) - sp), axis=-1)
+    p = jnp.asarray(params)[i]
+    vs = sp[i]
+    return p.at[..., 15].multiply(vs / jnp.clip(v, speeds[0] * 0.5, None))
 
 
 def initial_params(
     robot: Robot | None, speed, coulomb: bool = True, constraints: str = "physical"
 ) -> Float[Array, "16"]:
     """The stored starting gait p (16,) for `robot` at `speed` [m/s]: the friction
-    study's optimum of the same configuration, interpolated in speed (jit- and vmap-able
-    in speed and robot).
+    study's best gait of the same configuration at the nearest stored speed, moved to
+    `speed` (module doc; jit- and vmap-able in speed and robot).
 
     robot: a Robot (CK when r1 + r2 = 0, else RK; traced robots choose per element) or
     None (CK). coulomb, constraints: which stored optimum (Python values). speed: a number

@@ -1,11 +1,12 @@
 """Regenerate jaxgait/_initial_table.py, the stored starting gaits behind
 `jaxgait.initial_params`, from a friction study's optima.
 
-    .venv/bin/python sweeps/make_initial_table.py [results/friction_study]
+    .venv/bin/python sweeps/make_initial_table.py [results/friction_study ...]
 
 Per configuration (knee, Coulomb on/off, constraint set) and speed it stores the
 study's optimum: the converged record where there is one, else the best feasible one
-(marked in the module's SOURCE table). Writes the module itself (atomically) and prints
+(marked in the module's SOURCE table); given several results folders (runs of the same
+study), the best of them. Writes the module itself (atomically) and prints
 one line per configuration. Then `make test` checks the table (tests/test_gait.py).
 """
 
@@ -74,18 +75,20 @@ def module_text(table: dict, source: dict, origin: str) -> str:
 
 def main(argv=None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    folder = Path(args[0] if args else "results/friction_study")
-    path = folder / "gaits.json"
-    if not path.is_file():
-        print(f"make_initial_table: {path} not found; run `make friction-study` first",
-              file=sys.stderr)  # fmt: skip
-        return 2
-    records = json.loads(path.read_text())["records"]
+    folders = [Path(a) for a in args] or [Path("results/friction_study")]
+    records = []
+    for folder in folders:
+        path = folder / "gaits.json"
+        if not path.is_file():
+            print(f"make_initial_table: {path} not found; run `make friction-study` first",
+                  file=sys.stderr)  # fmt: skip
+            return 2
+        records += json.loads(path.read_text())["records"]
     table, source = table_from_records(records)
     if not table:
-        print(f"make_initial_table: no feasible CK/RK(0.05, 0.05) record in {path}",
-              file=sys.stderr)  # fmt: skip
+        print("make_initial_table: no feasible CK/RK(0.05, 0.05) record", file=sys.stderr)
         return 2
+    path = ", ".join(str(f / "gaits.json") for f in folders)
     text = module_text(table, source, str(path))
     fd, tmp = tempfile.mkstemp(dir=TARGET.parent, prefix=".tmp-", suffix=".py")
     with os.fdopen(fd, "w") as fh:

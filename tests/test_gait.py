@@ -187,19 +187,26 @@ def test_paper_set_ignores_clearance():
     np.testing.assert_allclose(ev_paper.criterion, ev.criterion, rtol=0)
 
 
-@pytest.mark.parametrize("speed", np.round(np.arange(0.2, 1.4001, 0.025), 3))
-def test_initial_params_feasible(speed):
-    for robot in KNEES.values():
-        p = jg.initial_params(robot, speed)
-        for cons in ("paper", "physical"):
-            ev = jg.evaluate(robot, ON, p, speed, constraints=cons)
-            assert bool(ev.feasible), (
-                speed,
-                cons,
-                float(ev.max_violation),
-                dict(zip(jg.END_CONSTRAINTS, ev.end_psi.tolist())),
-                dict(zip(jg.SSP_CONSTRAINTS, ev.psi_min_dense.tolist())),
-            )
+@pytest.mark.parametrize("config", jg.INITIAL_CONFIGS, ids=lambda c: "-".join(map(str, c)))
+def test_stored_starts_are_feasible_for_their_configuration(config):
+    """Every stored entry (the friction study's optimum of its configuration) is feasible
+    for that configuration on the 2,001-sample check, a "physical" one for "paper" too;
+    between the stored speeds initial_params moves the nearest entry to the speed at
+    constant step length (tested exactly), which is a start, not a feasible promise."""
+    knee, coulomb, cons = config
+    robot, act = jg.hydroid(knee), jg.hydroid_actuators(coulomb)
+    sets = ("paper", "physical") if cons == "physical" else ("paper",)
+    for v in np.round(np.arange(0.2, 1.4001, 0.1), 3):
+        p = jg.initial_params(robot, v, coulomb, cons)
+        for cset in sets:
+            ok, viol = jg.check_feasible(robot, act, p, float(v), cset)
+            assert bool(ok), (config, v, cset, float(viol))
+    p1, p2 = (
+        jg.initial_params(robot, 1.0, coulomb, cons),
+        jg.initial_params(robot, 1.04, coulomb, cons),
+    )
+    np.testing.assert_allclose(p2[:15], p1[:15], rtol=0)
+    np.testing.assert_allclose(p2[15] * 1.04, p1[15] * 1.0, rtol=1e-14)
 
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
