@@ -37,6 +37,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds to run")
     ap.add_argument("--tol", type=float, default=0.01, help="relative agreement tolerance")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    ap.add_argument(
+        "--with",
+        dest="existing",
+        metavar="DIR",
+        nargs="*",
+        default=[],
+        help="finished runs of the same config (results folders) to compare too",
+    )
     args = ap.parse_args(argv)
 
     from jaxgait.study.config import ConfigError, load_config
@@ -48,7 +56,14 @@ def main(argv=None) -> int:
         print(f"seed_agreement: bad configuration: {e}", file=sys.stderr)
         return 2
     enable_compilation_cache()
+    from jaxgait.study.io import load_results
+
     runs, walls = [], []
+    for d in args.existing:
+        recs, info = load_results(d)
+        runs.append([r.to_dict() if hasattr(r, "to_dict") else r for r in recs])
+        walls.append(info.get("wall_time_s"))
+        print(f"{d}: seed {info.get('seed')}, {info.get('n_converged')} converged (given)")
     for s in args.seeds:
         cfg = load_config(args.config, {"study": {"seed": s}})
         out = Path(base.output).parent / f"{base.name}_seed{s}"
@@ -58,7 +73,7 @@ def main(argv=None) -> int:
         print(f"seed {s}: {res['run_info']['n_converged']} of {len(res['records'])} converged, "
               f"{walls[-1]:.0f} s -> {out}")  # fmt: skip
     agr = agreement(runs, args.tol)
-    agr.update(seeds=args.seeds, wall_time_s=walls)
+    agr.update(seeds=args.seeds, existing=args.existing, wall_time_s=walls)
     path = Path(base.output).parent / f"{base.name}_seeds.json"
     path.write_text(json.dumps(agr, indent=1))
     print(f"{agr['n_agree']} of {agr['n_problems']} problems agree within "
