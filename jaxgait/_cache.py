@@ -21,9 +21,10 @@ from jax.experimental.compilation_cache import compilation_cache as _jax_cache
 
 DEFAULT_DIR = "~/.cache/jaxgait/xla"
 ENV_VAR = "JAXGAIT_CACHE"
-# Programs that compile faster than this are not written (the many small helper jits
-# take 0.02-0.2 s each; reading an entry back costs milliseconds).
-MIN_COMPILE_TIME_S = 0.1
+# Store every program, however quick its compilation: the first evaluation of a gait
+# also compiles ~30 small helper programs (0.02-0.2 s each), and reading one back costs
+# milliseconds (docs/benchmarks.md, "Time to first result").
+MIN_COMPILE_TIME_S = 0.0
 
 
 def default_cache_dir() -> Path:
