@@ -19,15 +19,15 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
 
 lint: $(STAMP)
-	$(BIN)/ruff check jaxgait tests benchmarks sweeps
-	$(BIN)/ruff format --check jaxgait tests benchmarks sweeps
+	$(BIN)/ruff check jaxgait jaxgait_cli tests benchmarks dev sweeps
+	$(BIN)/ruff format --check jaxgait jaxgait_cli tests benchmarks dev sweeps
 
 format: $(STAMP)
-	$(BIN)/ruff format jaxgait tests benchmarks
-	$(BIN)/ruff check --fix jaxgait tests benchmarks
+	$(BIN)/ruff format jaxgait jaxgait_cli tests benchmarks dev sweeps
+	$(BIN)/ruff check --fix jaxgait jaxgait_cli tests benchmarks dev sweeps
 
 # the benchmarks' own tools (the bench extra) on top of the dev install, once
 BENCH_STAMP := $(VENV)/.stamp-bench

@@ -12,7 +12,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
+ROOT = Path(__file__).resolve().parent.parent
+# Where the benchmarks write their JSON: results/bench/ (git-ignored, like every run's
+# output), or $JAXGAIT_BENCH_RESULTS. benchmarks/results/ holds the committed snapshot
+# that docs/benchmarks.md cites; `make bench` never rewrites it.
+RESULTS = os.environ.get("JAXGAIT_BENCH_RESULTS") or str(ROOT / "results" / "bench")
+SNAPSHOT = str(ROOT / "benchmarks" / "results")
 
 # Assumption behind the peak FLOP/s (see docs/benchmarks.md): two 512-bit FMA units per
 # core, as Intel's Xeon Scalable parts with AVX-512 have (Skylake-SP Gold/Platinum and
@@ -123,12 +128,28 @@ def meta() -> dict:
     }
 
 
-def write_json(name: str, obj) -> str:
-    os.makedirs(RESULTS, exist_ok=True)
-    path = os.path.join(RESULTS, name)
+def write_json(name: str, obj, folder: str | None = None) -> str:
+    """Write `obj` to `name` in `folder` (default RESULTS); returns the path."""
+    folder = folder or RESULTS
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, name)
     with open(path, "w") as f:
         json.dump(obj, f, indent=1, default=float)
     return path
+
+
+def as_json(obj):
+    """`obj` as it reads back from its JSON file (string keys, floats)."""
+    return json.loads(json.dumps(obj, default=float))
+
+
+ROW_KEYS = ("figure", "jaxgait", "baseline", "ratio", "note")
+
+
+def row(figure, jaxgait, baseline=None, ratio=None, note="") -> dict:
+    """One row of `make bench`'s summary table (each benchmark's `summary_rows` returns
+    its own; benchmarks/run_all.py prints them side by side)."""
+    return dict(zip(ROW_KEYS, (figure, jaxgait, baseline, ratio, note), strict=True))
 
 
 def cost(compiled, batch: int) -> dict:

@@ -1,5 +1,5 @@
 """Criterion throughput: jaxgait's penalised criterion C_E (jit + vmap) beside the
-plain-NumPy per-gait loop of numpy_criterion.py, in one run.
+plain-NumPy per-gait loop of tests/oracles/numpy_criterion.py, in one run.
 
     .venv/bin/python benchmarks/bench_criterion.py             (float64)
     .venv/bin/python benchmarks/bench_criterion.py --float32   (sets JAXGAIT_X64=0)
@@ -38,9 +38,10 @@ import numpy as np  # noqa: E402
 
 import jaxgait as jg  # noqa: E402
 
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the oracles
 sys.path.insert(0, os.path.dirname(__file__))
 import _common as cm  # noqa: E402
-import numpy_criterion as nc  # noqa: E402
+from oracles import numpy_criterion as nc  # noqa: E402
 
 BATCHES = (1, 64, 1024, 8192)
 GRAD_BATCH = 1024
@@ -197,6 +198,54 @@ def bench_all(knees=("ck", "rk"), with_grad=True, entry_points=True):
     return rows, peak
 
 
+def summary_rows(res: dict) -> list[dict]:
+    """This benchmark's rows of `make bench`'s summary table, from its JSON `res`."""
+    rows, row = [], lambda *r: rows.append(cm.row(*r))
+    dt, f64 = res["meta"]["dtype"], res["meta"]["dtype"] == "float64"
+    for r in res["rows"]:
+        for b, rate in r["value"].items():
+            note = "baseline: NumPy per-gait loop (float64), same process"
+            row(f"C_E evals/s {dt} {r['knee'].upper()} batch {b}", rate, r["numpy"],
+                rate / r["numpy"], note)  # fmt: skip
+    for r in res["rows"]:
+        if "grad" in r:
+            row(f"gradients/s {dt} {r['knee'].upper()} batch 1024", r["grad"],
+                r["value"]["1024"], r["grad_value_cost"],
+                "baseline: C_E evals/s at 1024; ratio = cost of a gradient in values "
+                "(forward differences: 17)")  # fmt: skip
+    if f64:
+        ck = res["rows"][0]["compile_s"]
+        rk = res["rows"][1]["compile_s"] if len(res["rows"]) > 1 else {}
+        row("compile s jg.evaluate (CK, one gait, dense)", ck.get("evaluate"), None, None,
+            "first call less second")  # fmt: skip
+        for r in res["rows"]:
+            cs = [r["compile_s"][b] for b in r["value"]]
+            row(f"compile s jit(vmap(jg.penalized)) {r['knee'].upper()}",
+                f"{min(cs):.1f}–{max(cs):.1f}", None, None,
+                "batches 1–8192; trace + lower + compile")  # fmt: skip
+        row("compile s jg.evaluate_many (CK, batch 1024, dense)", ck.get("evaluate_many_1024"),
+            None, None, "first call less second")  # fmt: skip
+        row("compile s jit(vmap(jax.grad(C_E))) batch 1024",
+            f"{ck.get('grad', float('nan')):.1f} / {rk.get('grad', float('nan')):.1f}",
+            None, None, "CK / RK")  # fmt: skip
+    for r in res["rows"]:
+        mem = r["memory"]["1024"]
+        row(f"XLA buffers MiB, C_E {dt} {r['knee'].upper()} batch 1024",
+            mem["total"] / 2**20, None, None,
+            f"temp {mem['temp'] / 2**20:.2f} + arguments {mem['argument'] / 2**20:.2f} + "
+            f"output {mem['output'] / 2**20:.3f} (memory_analysis)")  # fmt: skip
+    for r in res["rows"]:
+        f = r["flops"]
+        row(f"XLA flops per C_E eval {dt} {r['knee'].upper()}", f["per_eval"], None, None,
+            f"+ {f['transcendentals_per_eval']:.0f} transcendentals (cost_analysis / "
+            "batch 1024)")  # fmt: skip
+        how = res["meta"]["peak"]["how"]
+        row(f"achieved GFLOP/s C_E {dt} {r['knee'].upper()}", f["achieved_best"] / 1e9,
+            f["peak"] / 1e9, f["fraction_of_peak_best"],
+            f"best batch; baseline: peak ({how}); ratio = fraction")  # fmt: skip
+    return rows
+
+
 def main():
     dt = "float32" if FLOAT32 else "float64"
     print(f"jax {jax.__version__}, devices {jax.devices()}, x64 {jax.config.jax_enable_x64}")
@@ -247,6 +296,7 @@ def main():
         },
         "rows": rows,
     }
+    out["summary"] = summary_rows(cm.as_json(out))
     print(f"wrote {os.path.relpath(cm.write_json(OUT, out))}")
 
 

@@ -18,11 +18,11 @@ import numpy as np
 
 import jaxgait as jg
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the oracles
 sys.path.insert(0, os.path.dirname(__file__))
 import _common as cm  # noqa: E402
-import numpy_reference as npref  # noqa: E402
-import oracle  # noqa: E402
+from oracles import lagrangian as oracle  # noqa: E402
+from oracles import numpy_reference as npref  # noqa: E402
 
 
 def best_of(fn, repeats=5):
@@ -43,6 +43,20 @@ def states(n, seed=0):
     for a in (q, dq, ddq):
         a[:, 0] = 0.0
     return q, dq, ddq
+
+
+def summary_rows(res: dict) -> list[dict]:
+    """This benchmark's rows of `make bench`'s summary table, from its JSON `res`."""
+    cd = res["compile_s"]
+    rows = [cm.row("compile s jit(vmap(jg.ssp_inverse_dynamics)) batch 1000",
+                   f"{cd.get('ck_1000', float('nan')):.1f} / {cd.get('rk_1000', float('nan')):.1f}",
+                   None, None, "CK / RK")]  # fmt: skip
+    for r in res["rows"]:
+        if r["batch"] == 100000:
+            rows.append(cm.row(f"SSP inverse dynamics states/s {r['knee'].upper()} batch 100000",
+                               r["jaxgait"], r["numpy_loop"], r["jaxgait"] / r["numpy_loop"],
+                               "baseline: NumPy per-state loop"))  # fmt: skip
+    return rows
 
 
 def main():
@@ -98,6 +112,7 @@ def main():
         "rows": [dict(zip(keys, r, strict=True)) for r in rows],
         "compile_s": compile_s,
     }  # fmt: skip
+    out["summary"] = summary_rows(cm.as_json(out))
     print(f"wrote {os.path.relpath(cm.write_json('bench_dynamics.json', out))}")
 
 

@@ -39,9 +39,10 @@ from jaxgait.study import run as sr
 from jaxgait.study.config import load_config
 
 HERE = os.path.dirname(__file__)
+sys.path.insert(0, os.path.join(HERE, "..", "tests"))  # the oracles
 sys.path.insert(0, HERE)
 import _common as cm  # noqa: E402
-import numpy_criterion as nc  # noqa: E402
+from oracles import numpy_criterion as nc  # noqa: E402
 
 CONFIG = os.path.join(HERE, "..", "sweeps", "friction_study.toml")
 MAX_EVALS = 800
@@ -113,6 +114,31 @@ def run_scipy(cfg, problems, simplex, picks, max_evals):
         r = minimize(fun, sim[0], method="Nelder-Mead", options=opts)
         out.append((r, time.perf_counter() - t0, fun))
     return out
+
+
+def summary_rows(st: dict) -> list[dict]:
+    """This benchmark's rows of `make bench`'s summary table, from its JSON `st`."""
+    j, s = st["jaxgait"], st["scipy"]
+    n, m, me = j["searches"], s["searches_timed"], st["meta"]["max_evals"]
+    return [
+        cm.row("study batch NM iterations/s", j["iterations_per_s"], s["iterations_per_s"],
+               j["iterations_per_s"] / s["iterations_per_s"],
+               f"baseline: scipy NM on the NumPy C_E, {m} searches; sum of completed "
+               "iterations / wall"),
+        cm.row(f"study batch NM time s ({n} searches, budget {me})", j["wall_s"],
+               s["extrapolated_s"], st["ratio"],
+               f"baseline: scipy's mean over {m} searches x {n} (extrapolated); jaxgait "
+               f"compile apart; converged jaxgait {j['converged']}/{n}, scipy "
+               f"{s['converged']}/{m}"),
+        cm.row("study batch NM evaluations/s", j["evaluations_per_s"], s["evaluations_per_s"],
+               j["evaluations_per_s"] / s["evaluations_per_s"],
+               "evaluations counted per search (what each search asked for)"),
+        cm.row(f"study subset: jaxgait C_E <= scipy's ({m} searches)",
+               f"{st['jaxgait_better_or_equal']}/{m}", None, None,
+               "both at their best vertex, each on its own implementation; see bench_study.json"),
+        cm.row("compile s jg.nelder_mead on C_E (312 searches)", j["compile_s"], None, None,
+               "first call (max_evals=1) less second"),
+    ]  # fmt: skip
 
 
 def main():
@@ -252,6 +278,7 @@ def main():
         "jaxgait_better_or_equal": int(better),
         "rows": rows,
     }
+    out["summary"] = summary_rows(cm.as_json(out))
     print(f"wrote {os.path.relpath(cm.write_json('bench_study.json', out))}")
 
 

@@ -1,5 +1,62 @@
-"""Test configuration: float64 everywhere (jaxgait also enables it on import)."""
+"""Test configuration: float64 everywhere (jaxgait also enables it on import), and one
+persistent XLA compilation cache for the whole test session.
+
+The cache folder (`.pytest_cache/jax-xla` in the repository, git-ignored; or
+$JAXGAIT_TEST_CACHE) is shared by the xdist workers and by every subprocess a test
+starts: `JAX_COMPILATION_CACHE_DIR` is inherited by any Python that imports jax, and
+`JAXGAIT_CACHE` by the command line (`enable_compilation_cache`), unless a test sets its
+own. On a fresh clone it starts empty, so a program is compiled once per session instead
+of once per process that needs it; later sessions reuse it (its entries are keyed by the
+program, the jax version and the machine, so an edit never reads a stale entry).
+"""
+
+import os
+from pathlib import Path
 
 import jax
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+CACHE = Path(os.environ.get("JAXGAIT_TEST_CACHE") or ROOT / ".pytest_cache" / "jax-xla")
+MIN_COMPILE_S = 0.5  # cache programs that took longer than this to compile
+
+CACHE.mkdir(parents=True, exist_ok=True)
+os.environ["JAXGAIT_CACHE"] = str(CACHE)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = str(CACHE)
+os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(MIN_COMPILE_S)
 
 jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_compilation_cache_dir", str(CACHE))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
+
+
+def pytest_configure(config):
+    # Two processes may write and read one entry at once (the cache writes its files in
+    # place): a torn read is reported as a warning and the program compiled again.
+    for what in ("reading", "writing"):
+        config.addinivalue_line(
+            "filterwarnings", f"ignore:Error {what} persistent compilation cache entry"
+        )
+
+
+# Scheduling (`make test`: pytest -n 2 --dist loadgroup --no-loadscope-reorder): every
+# file is one xdist group (as --dist loadfile: a module's fixtures and compiled programs
+# stay in one process), except the files in SPLIT, whose tests are dealt round-robin
+# into that many groups (their tests share nothing costly); the groups are then queued
+# longest first (SECONDS: their serial time on 2 busy cores, measured with
+# --durations), so that the two workers finish together.
+SPLIT = {}
+SECONDS = {}
+
+
+def pytest_collection_modifyitems(config, items):
+    index, groups = {}, {}
+    for item in items:
+        path = item.nodeid.split("::")[0]
+        i = index[path] = index.get(path, -1) + 1
+        name = path if SPLIT.get(path, 1) == 1 else f"{path}[{i % SPLIT[path]}]"
+        groups.setdefault(name, []).append(item)
+        if not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(name))
+    order = sorted(groups, key=lambda g: -SECONDS.get(g, SECONDS.get(g.split("[")[0], 1.0)))
+    items[:] = [it for g in order for it in groups[g]]

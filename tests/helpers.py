@@ -10,6 +10,8 @@ from __future__ import annotations
 import functools
 import os
 
+import numpy as np
+
 import jaxgait as jg
 
 M_G = 45.052 * 9.81  # N: HYDROID's weight, C / (M g) is the cost of transport
@@ -115,3 +117,20 @@ def labelled_lines(ax):
 
 def by_gid(ax, gid):
     return [a for a in ax.get_children() if a.get_gid() == gid]
+
+
+# --- robots, actuators and finite differences shared by the numerical tests ---------------
+
+CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
+RK_ASYM = jg.hydroid("rk", r1=0.03, r2=0.07)  # unequal radii: the bar weights matter
+ROBOTS = {"ck": CK, "rk": RK, "rk-asym": RK_ASYM}
+ON, OFF = jg.hydroid_actuators(True), jg.hydroid_actuators(False)  # Coulomb on, off
+
+
+def central_fd(f, x, h):
+    """Central differences of f at x, one row per coordinate: (f(x + h_i e_i) -
+    f(x - h_i e_i)) / (2 h_i); `h` holds one step per coordinate."""
+    x = np.asarray(x, dtype=float)
+    h = np.broadcast_to(np.asarray(h, dtype=float), x.shape)
+    e = np.eye(x.size)
+    return np.stack([(f(x + h[i] * e[i]) - f(x - h[i] * e[i])) / (2 * h[i]) for i in range(x.size)])

@@ -3,16 +3,11 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-import oracle
 import pytest
+from helpers import ROBOTS
+from oracles import lagrangian as oracle
 
 import jaxgait as jg
-
-ROBOTS = {
-    "ck": jg.hydroid("ck"),
-    "rk": jg.hydroid("rk"),
-    "rk-asym": jg.hydroid("rk", r1=0.03, r2=0.08),
-}
 
 
 def random_state(key, scale=1.0):
@@ -24,61 +19,84 @@ def random_state(key, scale=1.0):
     return q * zero0, dq * zero0, ddq * zero0
 
 
+@jax.jit
+def _power_balance(robot, amp, om, ph, t):
+    """Along q(t) = amp sin(om t + ph): (joint power, dE/dt by a 4th-order central
+    difference of the energy, the power's scale) at time t."""
+    q_of_t = lambda t: amp * jnp.sin(om * t + ph)
+
+    def total_energy(t):
+        q = q_of_t(t)
+        dq = jax.jacfwd(q_of_t)(t)
+        X, dX = jg.ssp_coordinates(robot, q, dq)
+        kin, pot = jg.energy(robot, X, dX)
+        return kin + pot
+
+    q = q_of_t(t)
+    dq = jax.jacfwd(q_of_t)(t)
+    ddq = jax.jacfwd(jax.jacfwd(q_of_t))(t)
+    w = jg.ssp_inverse_dynamics(robot, q, dq, ddq)
+    power = w.torque @ jg.joint_angles(dq)
+    h = 1e-3  # 4th-order central difference: error ~ h^4 * E^(5) ~ 1e-11
+    e = [total_energy(t + k * h) for k in (-2, -1, 1, 2)]
+    dEdt = (e[0] - 8 * e[1] + 8 * e[2] - e[3]) / (12 * h)
+    return power, dEdt, jnp.sum(jnp.abs(w.torque * jg.joint_angles(dq)))
+
+
 @pytest.mark.parametrize("name", list(ROBOTS))
 def test_power_balance(name):
-    """Gamma . dtheta/dt = dE/dt along random smooth SSP motions (foot fixed, no ground work)."""
+    """Gamma . dtheta/dt = dE/dt along random smooth SSP motions (foot fixed, no ground work):
+    5 motions x 3 instants, one compiled batch for every robot."""
     robot = ROBOTS[name]
     key = jax.random.PRNGKey(0)
-    for trial in range(5):
+    motions = []
+    for _ in range(5):
         key, ka, kw, kp = jax.random.split(key, 4)
         amp = jax.random.uniform(ka, (7,), minval=0.1, maxval=0.5).at[0].set(0.0)
         om = jax.random.uniform(kw, (7,), minval=1.0, maxval=6.0)
         ph = jax.random.uniform(kp, (7,), minval=0, maxval=6.28)
-        q_of_t = lambda t: amp * jnp.sin(om * t + ph)
+        motions += [(amp, om, ph, t) for t in (0.1, 0.37, 0.8)]
+    amp, om, ph, t = (jnp.stack(x) for x in zip(*motions, strict=True))
+    power, dEdt, scale = jax.vmap(_power_balance, (None, 0, 0, 0, 0))(robot, amp, om, ph, t)
+    err = np.abs(np.asarray(power - dEdt))
+    assert np.all(err < 1e-6 * np.asarray(scale)), (err, scale)
 
-        def total_energy(t):
-            q = q_of_t(t)
-            dq = jax.jacfwd(q_of_t)(t)
-            X, dX = jg.ssp_coordinates(robot, q, dq)
-            kin, pot = jg.energy(robot, X, dX)
-            return kin + pot
 
-        for t in (0.1, 0.37, 0.8):
-            q = q_of_t(t)
-            dq = jax.jacfwd(q_of_t)(t)
-            ddq = jax.jacfwd(jax.jacfwd(q_of_t))(t)
-            w = jg.ssp_inverse_dynamics(robot, q, dq, ddq)
-            power = w.torque @ jg.joint_angles(dq)
-            h = 1e-3  # 4th-order central difference: error ~ h^4 * E^(5) ~ 1e-11
-            e = [total_energy(t + k * h) for k in (-2, -1, 1, 2)]
-            dEdt = (e[0] - 8 * e[1] + 8 * e[2] - e[3]) / (12 * h)
-            scale = float(jnp.sum(jnp.abs(w.torque * jg.joint_angles(dq))))
-            assert abs(power - dEdt) < 1e-6 * scale, (trial, t, power, dEdt)
+@jax.jit
+def _against_oracle(robot, q, dq, ddq):
+    """jaxgait's D, Q, H, torques, wrench and impact, and the oracle's, for a batch of
+    states (the free robot's hip moved away from the support foot)."""
+
+    def one(q, dq, ddq):
+        X, dX = jg.ssp_coordinates(robot, q, dq)
+        X = X.at[7:].add(jnp.array([0.3, -0.2]))  # the free robot: any hip position
+        w = jg.ssp_inverse_dynamics(robot, q, dq, ddq)
+        imp = jg.impact(robot, q, dq)
+        D, Q = jg.mass_matrix(robot, X), jg.gravity_forces(robot, X)
+        H = jg.coriolis_forces(robot, X, dX)
+        ours = (D, Q, H, w.torque, w.force, imp.dX, imp.impulse)
+        refs = (oracle.D(robot, X), oracle.Q(robot, X), oracle.H(robot, X, dX))
+        ref = (*refs, *oracle.inverse_dynamics(robot, q, dq, ddq), *oracle.impact(robot, q, dq))
+        return ours, ref
+
+    return jax.vmap(one)(q, dq, ddq)
 
 
 @pytest.mark.parametrize("name", list(ROBOTS))
 def test_matches_autodiff_lagrangian(name):
-    """D, H, Q, torques, wrench and impact equal a dense autodiff-of-the-Lagrangian oracle."""
+    """D, H, Q, torques, wrench and impact equal a dense autodiff-of-the-Lagrangian oracle
+    (8 random states, one compiled batch for every robot)."""
     robot = ROBOTS[name]
-    key = jax.random.PRNGKey(1)
+    key, keys = jax.random.PRNGKey(1), []
     for _ in range(8):
         key, k = jax.random.split(key)
-        q, dq, ddq = random_state(k)
-        X, dX = jg.ssp_coordinates(robot, q, dq)
-        X = X.at[7:].add(jnp.array([0.3, -0.2]))  # the free robot: any hip position
-        np.testing.assert_allclose(jg.mass_matrix(robot, X), oracle.D(robot, X), atol=1e-10)
-        np.testing.assert_allclose(jg.gravity_forces(robot, X), oracle.Q(robot, X), atol=1e-10)
-        np.testing.assert_allclose(
-            jg.coriolis_forces(robot, X, dX), oracle.H(robot, X, dX), atol=1e-10
-        )
-        w = jg.ssp_inverse_dynamics(robot, q, dq, ddq)
-        g_ref, f_ref = oracle.inverse_dynamics(robot, q, dq, ddq)
-        np.testing.assert_allclose(w.torque, g_ref, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(w.force, f_ref, rtol=1e-10, atol=1e-10)
-        imp = jg.impact(robot, q, dq)
-        dx_ref, i_ref = oracle.impact(robot, q, dq)
-        np.testing.assert_allclose(imp.dX, dx_ref, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(imp.impulse, i_ref, rtol=1e-10, atol=1e-10)
+        keys.append(k)
+    q, dq, ddq = jax.vmap(random_state)(jnp.stack(keys))
+    ours, ref = _against_oracle(robot, q, dq, ddq)
+    names = ("D", "Q", "H", "torque", "force", "impact dX", "impulse")
+    for what, a, b in zip(names, ours, ref, strict=True):
+        rtol = 1e-7 if what in ("D", "Q", "H") else 1e-10  # as assert_allclose's default
+        np.testing.assert_allclose(a, b, rtol=rtol, atol=1e-10, err_msg=what)
 
 
 def test_mass_matrix_symmetric_positive():

@@ -1,4 +1,4 @@
-"""jaxgait.evaluate against an independent plain-NumPy criterion (benchmarks/numpy_criterion.py).
+"""jaxgait.evaluate against an independent plain-NumPy criterion (tests/oracles/numpy_criterion.py).
 
 The NumPy version is written from docs/model.md, not from jaxgait's source: its own forward
 kinematics, leg inverse geometry (closed form for CK, brentq for RK), free mass matrix,
@@ -8,24 +8,16 @@ or not, for CK and two RK robots, Coulomb on/off, both constraint sets.
 """
 
 import functools
-import os
-import sys
 
 import numpy as np
 import pytest
+from helpers import ROBOTS
+from oracles import numpy_criterion as nc
 
 import jaxgait as jg
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
-import numpy_criterion as nc  # noqa: E402
-
 RTOL = 1e-9
 N = 33
-ROBOTS = {
-    "ck": lambda: jg.hydroid("ck"),
-    "rk": lambda: jg.hydroid("rk"),
-    "rk-0.03-0.07": lambda: jg.hydroid("rk", r1=0.03, r2=0.07),
-}
 SCALARS = (
     "criterion",
     "penalized",
@@ -54,7 +46,7 @@ def _start(robot, speed):
 def gaits(knee):
     """10 (p, speed): starting gaits at 3 speeds and perturbations of them (hip kept in
     reach: zH only lowered), plus the brief's hand-made 1 m/s gait."""
-    robot = ROBOTS[knee]()
+    robot = ROBOTS[knee]
     rng = np.random.default_rng(7)
     out = []
     for v in (0.3, 0.6, 0.9):
@@ -93,7 +85,7 @@ def _compare(ev, mine, rtol, dense):
 @pytest.mark.parametrize("coulomb", [True, False])
 @pytest.mark.parametrize("knee", list(ROBOTS))
 def test_evaluate_matches_numpy(knee, coulomb, cons):
-    robot, act = ROBOTS[knee](), jg.hydroid_actuators(coulomb)
+    robot, act = ROBOTS[knee], jg.hydroid_actuators(coulomb)
     m = nc.Model(robot, act)
     n_feasible = 0
     for k, (p, v) in enumerate(gaits(knee)):
@@ -119,7 +111,7 @@ def test_edge_cases(knee):
     gradients finite, jaxgait/_kinematics.py), NumPy's exactly 0: C then agrees to ~1e-6,
     and C_E, whose penalties amplify that difference exponentially, only loosely when the
     gait violates its constraints badly (1e-3 at zH = 0.95 m)."""
-    robot, act = ROBOTS[knee](), jg.hydroid_actuators(True)
+    robot, act = ROBOTS[knee], jg.hydroid_actuators(True)
     m = nc.Model(robot, act)
     p0, v = gaits(knee)[3]
     for change, rtol_c, rtol_ce in (
@@ -149,7 +141,7 @@ def test_building_blocks():
     assert np.allclose(s, s2, rtol=0, atol=1e-15) and np.allclose(w, w2, rtol=0, atol=1e-15)
     rng = np.random.default_rng(0)
     for knee in ROBOTS:
-        robot = ROBOTS[knee]()
+        robot = ROBOTS[knee]
         m = nc.Model(robot, jg.hydroid_actuators(True))
         q = np.r_[0.0, rng.uniform(-0.5, 0.5, 6)]
         dq = np.r_[0.0, rng.normal(0, 2, 6)]

@@ -100,29 +100,37 @@ LEGS = [
 ]
 
 
-@pytest.mark.parametrize("robot", LEGS, ids=["ck", "rk", "rk-asym", "rk-r2=0", "rk-lengths"])
-def test_leg_inverse_geometry_roundtrip(robot):
-    """Forward kinematics of the IK answer puts the hip where asked, knee bent forward."""
-    key = jax.random.PRNGKey(0)
-    hp = float(robot.ankle_height)
-    ik = jax.jit(jg.leg_inverse_geometry)
-    for _ in range(50):
-        key, k1, k2 = jax.random.split(key, 3)
-        tibia = jax.random.uniform(k1, (), minval=-0.8, maxval=0.8)
-        knee = jax.random.uniform(k2, (), minval=0.0, maxval=2.5)
+@jax.jit
+def _roundtrip(robot, tibia, knee):
+    """For each (tibia, knee): the hip target of that support leg's forward kinematics,
+    the IK answer, the hip of the IK's leg, and the swing leg's ankle under that answer."""
+
+    def one(tibia, knee):
         q = jnp.zeros(7).at[1].set(tibia).at[2].set(tibia + knee)
         X, _ = jg.ssp_coordinates(robot, q)
-        target = X[7:9] - jnp.array([0.0, hp])
-        sol = ik(robot, target)
-        assert float(sol.out_of_reach) == 0.0
-        np.testing.assert_allclose(sol.knee, knee, atol=1e-7)
+        target = X[7:9] - jnp.array([0.0, robot.ankle_height])
+        sol = jg.leg_inverse_geometry(robot, target)
         q2 = q.at[1].set(sol.tibia).at[2].set(sol.thigh)
         X2, _ = jg.ssp_coordinates(robot, q2)
-        np.testing.assert_allclose(X2[7:9], X[7:9], atol=1e-12)
         # the swing leg uses the same routine (thigh q3, tibia q4)
         q3 = jnp.zeros(7).at[3].set(sol.thigh).at[4].set(sol.tibia)
         pts = jg.points(robot, jnp.concatenate([q3, jnp.zeros(2)]))
-        np.testing.assert_allclose(-pts["ankle5"], target, atol=1e-12)
+        return sol, X[7:9], X2[7:9], target, -pts["ankle5"]
+
+    return jax.vmap(one)(tibia, knee)
+
+
+@pytest.mark.parametrize("robot", LEGS, ids=["ck", "rk", "rk-asym", "rk-r2=0", "rk-lengths"])
+def test_leg_inverse_geometry_roundtrip(robot):
+    """Forward kinematics of the IK answer puts the hip where asked, knee bent forward
+    (50 random postures, one compiled batch for every leg)."""
+    rng = np.random.default_rng(0)
+    tibia, knee = rng.uniform(-0.8, 0.8, 50), rng.uniform(0.0, 2.5, 50)
+    sol, hip, hip2, target, ankle5 = _roundtrip(robot, tibia, knee)
+    np.testing.assert_array_equal(sol.out_of_reach, 0.0)
+    np.testing.assert_allclose(sol.knee, knee, atol=1e-7)
+    np.testing.assert_allclose(hip2, hip, atol=1e-12)
+    np.testing.assert_allclose(ankle5, target, atol=1e-12)
 
 
 def test_leg_inverse_geometry_out_of_reach():
@@ -152,6 +160,10 @@ def test_leg_inverse_geometry_gradient_matches_finite_differences():
     np.testing.assert_allclose(g, fd, rtol=1e-7)
 
 
+# the robot is an argument: one compilation per number of Newton steps serves every leg
+IK_MANY = jax.jit(jax.vmap(jg.leg_inverse_geometry, in_axes=(None, 0, None)), static_argnums=2)
+
+
 @pytest.mark.parametrize("robot", LEGS, ids=["ck", "rk", "rk-asym", "rk-r2=0", "rk-lengths"])
 def test_leg_inverse_geometry_converges_on_the_whole_knee_range(robot):
     """Newton's method in u = knee^2 reaches rounding in 4 steps up to 2.5 rad, and in 5
@@ -166,9 +178,9 @@ def test_leg_inverse_geometry_converges_on_the_whole_knee_range(robot):
 
     tg = jax.vmap(target)(knee)
     for steps, upto in ((4, 2.5), (5, 3.1)):
-        sol = jax.jit(jax.vmap(lambda t, n=steps: jg.leg_inverse_geometry(robot, t, n)))(tg)
+        sol = IK_MANY(robot, tg, steps)
         m = knee <= upto
         np.testing.assert_allclose(sol.knee[m], knee[m], atol=1e-11, rtol=0)
         np.testing.assert_allclose(sol.tibia[m], 0.2, atol=1e-11)
-    few = jax.jit(jax.vmap(lambda t: jg.leg_inverse_geometry(robot, t, 1)))(tg)
+    few = IK_MANY(robot, tg, 1)
     assert float(jnp.max(jnp.abs(few.knee - knee))) > 1e-9  # the test can tell

@@ -1,6 +1,6 @@
 """C_E throughput of this tree beside earlier commits of jaxgait, in one run.
 
-    .venv/bin/python benchmarks/bench_versions.py [--rounds 3] [--commits A B ...]
+    .venv/bin/python dev/bench_versions.py [--rounds 3] [--commits A B ...]
 
 Each version's jaxgait/ (from `git archive`; this tree's from the working copy) is put
 first on PYTHONPATH of a fresh process that times `jax.jit(jax.vmap(penalized))` at batch
@@ -13,8 +13,9 @@ for the commits that set it), so that the flag's effect is measured apart from t
 Then the gradient: `jax.jit(jax.vmap(jax.grad(penalized)))` at batch 1,024 beside the
 value, for this tree and the `--grad-commits` (default: e10a680, the end of session 3),
 with XLA_FLAGS as each leaves them, in turns; the cost ratio gradient / value is printed.
-Writes benchmarks/results/bench_versions.json; benchmarks/NOTES.md sections 10 and 18
-explain which change each commit made.
+A development tool (it names commits; not part of `make bench`). Writes
+results/dev/bench_versions.json (the committed snapshot: benchmarks/results/);
+benchmarks/NOTES.md sections 10 and 18 explain which change each commit made.
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ import tempfile
 from io import BytesIO
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
+ROOT = Path(__file__).resolve().parent.parent
+HERE = ROOT / "benchmarks"  # the children import bench_criterion from there
 sys.path.insert(0, str(HERE))
 import _common as cm  # noqa: E402
 
@@ -44,6 +45,7 @@ COMMITS = (
 # the gradient before session 4: reverse mode through the vectorised samples
 GRAD_COMMITS = (("e10a680", "end of session 3: vectorised reverse-mode gradient"),)
 WIDTH = "--xla_cpu_prefer_vector_width=512"
+DEV_RESULTS = str(ROOT / "results" / "dev")
 
 CHILD = r"""
 import json, sys, time
@@ -229,7 +231,8 @@ def main():
     # peak RSS: of the largest child process (the timing runs), in MiB
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     meta = cm.meta() | {"rounds": a.rounds, "peak_rss_mib": rss}
-    cm.write_json("bench_versions.json", {"meta": meta, "rows": rows, "gradient": grad_rows})
+    out = {"meta": meta, "rows": rows, "gradient": grad_rows}
+    print(f"wrote {os.path.relpath(cm.write_json('bench_versions.json', out, DEV_RESULTS))}")
 
 
 if __name__ == "__main__":

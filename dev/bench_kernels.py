@@ -7,8 +7,9 @@ replaced, in one run (float64, batch 1,024, best of 5 rounds of >= 0.2 s each):
 * C_E: the sample loop (`jg.penalized`) vs the vectorised reference
   (`jg.evaluate(..., dense=False).penalized`), and their gradients.
 
-    .venv/bin/python benchmarks/bench_kernels.py
-Writes benchmarks/results/bench_kernels.json.
+    .venv/bin/python dev/bench_kernels.py
+A development tool (old kernels beside new; not part of `make bench`). Writes
+results/dev/bench_kernels.json (the committed snapshot: benchmarks/results/).
 """
 
 import os
@@ -23,12 +24,12 @@ import jaxgait as jg
 from jaxgait._dynamics import _impact, _impact_kkt
 from jaxgait._trig import sincos
 
-sys.path.insert(0, os.path.dirname(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
 import _common as cm  # noqa: E402
 from bench_criterion import gaits  # noqa: E402
 
 B = 1024
-OUT = os.path.join(os.path.dirname(__file__), "results", "bench_kernels.json")
+OUT = os.path.join(os.path.dirname(__file__), "..", "results", "dev", "bench_kernels.json")
 
 
 def rate(fn, *args, rounds=5, min_s=0.2):
@@ -89,7 +90,7 @@ def main():
                      "speedup": r_new / r_base})  # fmt: skip
         print(f"{name:34} {1e3 / r_new:9.3f} {1e3 / r_base:14.3f} {r_new / r_base:8.2f}x")
     meta = cm.meta() | {"batch": B, "peak_rss_mib": cm.peak_rss_mib()}
-    path = cm.write_json(os.path.basename(OUT), {"meta": meta, "rows": rows})
+    path = cm.write_json(os.path.basename(OUT), {"meta": meta, "rows": rows}, os.path.dirname(OUT))
     print(f"wrote {os.path.relpath(path)}")
 
 

@@ -7,7 +7,8 @@ matrix, impact (dense 12 x 12 KKT solve), cyclic splines, Gauss-Lobatto nodes an
 total variation. Only the SSP inverse dynamics comes from `numpy_reference`.
 
 It serves as a second, independent implementation (tests/test_numpy_reference.py
-compares it with `jaxgait.evaluate`) and as the baseline of bench_criterion.py.
+compares it with `jaxgait.evaluate`) and as the baseline of benchmarks/bench_criterion.py
+and benchmarks/bench_study.py.
 
 Units: SI throughout (m, s, rad, kg, N, N m); criteria in J/m.
 """
@@ -15,14 +16,11 @@ Units: SI throughout (m, s, rad, kg, N, N m); criteria in J/m.
 from __future__ import annotations
 
 import math
-import os
-import sys
 
 import numpy as np
 from scipy.optimize import brentq
 
-sys.path.insert(0, os.path.dirname(__file__))
-from numpy_reference import NumpyRobot, ssp_inverse_dynamics  # noqa: E402
+from .numpy_reference import NumpyRobot, ssp_inverse_dynamics
 
 SSP_NAMES = (
     "Fz",

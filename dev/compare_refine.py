@@ -1,12 +1,14 @@
 """Nelder-Mead alone vs Nelder-Mead + SLSQP refinement vs SLSQP alone, at 1 m/s, CK and
 RK, Coulomb on and off, "physical" constraints, from the same 16 starts (issue 3).
 
-    .venv/bin/python benchmarks/compare_refine.py [--starts 16] [--max-evals 3000]
+    .venv/bin/python dev/compare_refine.py [--starts 16] [--max-evals 3000]
 
 Prints a Markdown table: best criterion reached among the feasible results, how many of
 the 16 results are feasible on the dense grid, function / gradient evaluations per
 start, wall time (compilation excluded, reported apart).
 """
+
+# ruff: noqa: B023 (the closures are called inside the loop iteration that defines them)
 
 import argparse
 import json
@@ -100,8 +102,8 @@ def main():
             f"{r['best']:.1f} | {r['feasible']}/{args.starts} | {r['f_evals']:.0f} | "
             f"{r['g_evals']:.0f} | {r['wall']:.1f} |"
         )
-    out = Path(__file__).parent / "results" / "compare_refine.json"
-    out.parent.mkdir(exist_ok=True)
+    out = Path(__file__).resolve().parent.parent / "results" / "dev" / "compare_refine.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(rows, indent=1))
 
 
