@@ -24,8 +24,8 @@ from ._constraints import (
     values,
 )
 from ._dynamics import SSPWrench, _safe_div, ssp_point
-from ._gait import N_PARAMS, build_step, lobatto_nodes, sample_coefficients
-from ._kinematics import point_table, psi_matrix, relative_kinematics
+from ._gait import N_PARAMS, build_step, coefficient_lists, lobatto_nodes, sample_coefficients
+from ._kinematics import _kin_point, _psi, _trig, point_table, psi_matrix
 from ._robot import Actuators, Robot, check_single
 from ._trig import ANGLE_MAX
 
@@ -104,13 +104,19 @@ def angle_excess(step):
 
 def end_velocities(robot, step) -> EndVars:
     """The swing heel's and toe's vertical velocities [m/s] at t = 0+ and t = T- (from the
-    splines' values and slopes at s = 0 and s = 1; the support sole point is fixed)."""
+    splines' values and slopes at s = 0 and s = 1; the support sole point is fixed).
+    Unrolled scalar kinematics (`_kin_point`), so that the search objective's few extra
+    operations fuse with the rest of its per-gait work."""
     table, G = point_table(robot), psi_matrix(robot)
     inv_T = 1.0 / step.period
+    a, b = coefficient_lists(step.a), coefficient_lists(step.b)
     out = []
-    for q, dq in ((step.a[:, 0], step.a[:, 1] * inv_T), (step.b[:, 0], -step.b[:, 1] * inv_T)):
-        vel = relative_kinematics(table, G, q, dq, 0.0 * dq, ("sole0", "heel5", "toe5")).vel
-        out += [vel[1, 1] - vel[0, 1], vel[2, 1] - vel[0, 1]]
+    for q, dq in (([r[0] for r in a], [r[1] * inv_T for r in a]),
+                  ([r[0] for r in b], [-r[1] * inv_T for r in b])):  # fmt: skip
+        trig, dpsi = _trig(_psi(G, q)), _psi(G, dq)
+        zero = [0.0] * len(dpsi)
+        vz = {n: _kin_point(table[n], trig, dpsi, zero)[1][1] for n in ("sole0", "heel5", "toe5")}
+        out += [vz["heel5"] - vz["sole0"], vz["toe5"] - vz["sole0"]]
     return EndVars(*out)
 
 
