@@ -154,10 +154,10 @@ def test_check_grid_agrees_with_2001_uniform_samples(cons):
 @pytest.mark.parametrize("knee", ["ck", "rk"])
 def test_gradient_with_the_end_conditions_active(knee):
     """jax.grad of C_E (the fast objective) where an end condition is violated: central
-    differences, forward mode and the reference path agree. CK: the dip gait; RK: its
-    starting gait at 1.4 m/s, which lifts the heel off at -8 mm/s."""
+    differences, forward mode and the reference path agree, on the dip gait's p (with RK
+    knees its toe lifts off at -1 mm/s)."""
     robot = KNEES[knee]
-    p, v = (jnp.asarray(DIP), 1.0) if knee == "ck" else (jg.initial_params(RK, 1.4), 1.4)
+    p, v = jnp.asarray(DIP), 1.0
     f = jg.objective(33)
     cons = jg.constraint_set("physical", margin=0.05)
     fn = jax.jit(lambda p: f(p, robot, ON, cons, v))
