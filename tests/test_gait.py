@@ -80,11 +80,10 @@ def test_coulomb_term_equals_total_variation(knee):
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])
 def test_quadrature_converges(knee):
-    """At the default n, doubling the intervals changes C by < 1e-4 relative (on feasible
-    starting gaits: at 1.4 m/s the stored ones lift a foot off through the ground)."""
+    """At the default n, doubling the intervals changes C by < 1e-4 relative."""
     robot = KNEES[knee]
     for act in (ON, OFF):
-        for v in (0.4, 1.0, 1.35):
+        for v in (0.4, 1.0, 1.4):
             p = p_at(robot, v)
             n = jg.DEFAULT_SAMPLES
             ev = jg.evaluate(robot, act, p, v, n)
