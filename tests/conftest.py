@@ -45,11 +45,21 @@ def pytest_configure(config):
 # into that many groups (their tests share nothing costly); the groups are then queued
 # longest first (SECONDS: their serial time on 2 busy cores, measured with
 # --durations), so that the two workers finish together.
-SPLIT = {}
-SECONDS = {}
+SPLIT: dict[str, int] = {}
+SECONDS = {
+    "tests/test_install.py": 300, "tests/test_cli.py": 200, "tests/test_study.py": 150,
+    "tests/test_gait.py": 150, "tests/test_nelder_mead.py": 150, "tests/test_report.py": 100,
+    "tests/test_dynamics.py": 100, "tests/test_numpy_reference.py": 100,
+    "tests/test_fast_gradients.py": 80, "tests/test_feasibility.py": 80,
+    "tests/test_fast_criterion.py": 60, "tests/test_notebooks.py": 60,
+    "tests/test_sharding.py": 60, "tests/test_plots.py": 40,
+    "tests/test_robot_kinematics.py": 30,
+}  # fmt: skip
 
 
 def pytest_collection_modifyitems(config, items):
+    if getattr(config.option, "dist", "no") == "no":  # not distributed (or no xdist)
+        return
     index, groups = {}, {}
     for item in items:
         path = item.nodeid.split("::")[0]
