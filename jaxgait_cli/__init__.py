@@ -147,9 +147,10 @@ def parser() -> argparse.ArgumentParser:
     op.add_argument("--constraints", choices=("paper", "physical"), default="physical",
                     help="paper: the published study's constraints; physical: also foot "
                     "clearance, no slip and a landing impact (default: physical)")  # fmt: skip
-    op.add_argument("--starts", type=_count(1), default=4, metavar="N",
-                    help="starting gaits: the stored one and N-1 seeded perturbations of "
-                    "it (default: 4)")  # fmt: skip
+    op.add_argument("--starts", type=_count(1), default=48, metavar="N",
+                    help="starting gaits: the stored ones (this configuration, the others "
+                    "at this speed, the neighbouring speeds) and a seeded Latin hypercube "
+                    "around them (default: 48)")  # fmt: skip
     op.add_argument("--seed", type=_count(0), default=0, metavar="N",
                     help="seed of the perturbed starts (default: 0)")  # fmt: skip
     op.add_argument("--search", metavar="TOML", default=None,

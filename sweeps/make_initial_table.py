@@ -4,10 +4,9 @@
     .venv/bin/python sweeps/make_initial_table.py [results/friction_study ...]
 
 Per configuration (knee, Coulomb on/off, constraint set) and speed it stores the
-study's optimum: the converged record where there is one, else the best feasible one
-(marked in the module's SOURCE table); given several results folders (runs of the same
-study), the best of them. Writes the module itself (atomically) and prints
-one line per configuration. Then `make test` checks the table (tests/test_gait.py).
+study's best feasible gait (the module's SOURCE table says whether that record
+converged); given several results folders (runs of the same study), the best of them.
+Writes the module itself (atomically) and prints one line per configuration. Then `make test` checks the table (tests/test_gait.py).
 """
 
 from __future__ import annotations
@@ -40,9 +39,7 @@ def table_from_records(records) -> tuple[dict, dict]:
         k, v = _key(r), round(float(r["speed"]), 6)
         tag = "converged" if r.get("converged") else "feasible"
         old = table.get(k, {}).get(v)
-        if old is not None and source[k][v] == "converged" and tag != "converged":
-            continue
-        if old is not None and source[k][v] == tag and float(r["criterion"]) >= old[1]:
+        if old is not None and float(r["criterion"]) >= old[1]:
             continue
         table.setdefault(k, {})[v] = ([float(x) for x in r["p"]], float(r["criterion"]))
         source.setdefault(k, {})[v] = tag
