@@ -6,7 +6,8 @@
 Per configuration (knee, Coulomb on/off, constraint set) and speed it stores the
 study's best feasible gait (the module's SOURCE table says whether that record
 converged); given several results folders (runs of the same study), the best of them.
-Writes the module itself (atomically) and prints one line per configuration. Then `make test` checks the table (tests/test_gait.py).
+Writes the module itself (atomically) and prints one line per configuration; `make test`
+checks the table (tests/test_gait.py).
 """
 
 from __future__ import annotations
