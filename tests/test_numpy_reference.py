@@ -29,7 +29,7 @@ SCALARS = (
     "step_length",
     "period",
 )
-VECTORS = ("impact_psi", "impulse", "t", "zmp")
+VECTORS = ("impact_psi", "end_psi", "impulse", "t", "zmp")
 # (N, k) arrays compared column by column: each column has its own unit
 TABLES = ("psi", "q", "dq", "ddq", "torque", "force")
 
@@ -76,6 +76,8 @@ def _compare(ev, mine, rtol, dense):
     if dense:
         d = np.asarray(ev.psi_min_dense) - mine["psi_min_dense"]
         errs["psi_min_dense"] = np.max(np.abs(d) / scale)
+        d = np.asarray(ev.psi_min_ends) - mine["psi_min_ends"]
+        errs["psi_min_ends"] = np.max(np.abs(d) / scale)
         assert bool(ev.feasible) == mine["feasible"]
     bad = {k: f"{v:.1e}" for k, v in errs.items() if not v <= rtol}
     assert not bad, bad

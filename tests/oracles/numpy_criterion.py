@@ -53,6 +53,8 @@ MU = 0.8  # friction coefficient of the "physical" set
 SSP_SCALE = np.array([100.0, 0.01, 0.01, 0.1, 0.1, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0])
 IMPACT_SCALE = np.array([1.0, 1.0, 1.0, 0.05, 0.05])
 END_ZERO = np.array([False] * 5 + [True] * 4 + [False] * 2)
+END_SCALE = np.array([0.01] * 4)  # m/s: the end conditions' margin unit
+END_POINTS = [10.0**-k for k in range(2, 7)] + [1.0 - 10.0**-k for k in range(2, 7)]
 RELABEL = np.array([5, 4, 3, 2, 1, 0, 6])  # new q_i = old q_RELABEL[i]
 # theta = S q: [support ankle, support knee, support hip, swing hip, swing knee, swing ankle]
 S_JOINT = np.array(
@@ -389,6 +391,19 @@ def _traces(m, step, s, mu, clearance):
     return psi, tau, f, q, dq, ddq
 
 
+def end_conditions(m, step):
+    """[dz/dt of the swing heel, toe at t = 0+, -dz/dt of heel, toe at t = T-] [m/s]
+    (docs/model.md §7, end conditions): >= 0 when the foot neither leaves nor lands through
+    the ground."""
+    out = []
+    for s, sign in ((0.0, 1.0), (1.0, -1.0)):
+        q, dq, _ = sample(step, s)
+        _, dhip = ssp_hip(m, q, dq)
+        for point in (m.heel5, m.toe5):
+            out.append(sign * (dhip[1] + (_rel(point, q)[1] @ dq)[1]))
+    return np.array(out)
+
+
 def evaluate(m, p, speed, n_samples=33, constraints="physical", dense=True, margin=0.0):
     """One gait's criterion, penalised criterion, traces and impact, like jaxgait.evaluate.
 
@@ -426,6 +441,8 @@ def evaluate(m, p, speed, n_samples=33, constraints="physical", dense=True, marg
     pen = T * float(w @ penalty((psi - shift)[:, active]).sum(axis=1)) / L
     if physical:
         pen += float(penalty(impact_psi - margin * IMPACT_SCALE).sum()) * T / L
+    end_psi = end_conditions(m, step)
+    pen += float(penalty(end_psi - margin * END_SCALE).sum()) * T / L
     ce = crit + K_PENALTY * pen
     oor = step["out_of_reach"]
     if oor > 0:
@@ -438,7 +455,11 @@ def evaluate(m, p, speed, n_samples=33, constraints="physical", dense=True, marg
     if dense:
         for s in np.linspace(0.0, 1.0, 8 * (n - 1) + 1):
             psi_min_dense = np.minimum(psi_min_dense, _traces(m, step, s, MU, CLEARANCE)[0])
-    feasible = bool(np.all(psi_min_dense[active] >= FEAS_TOL) and oor == 0.0)
+        psi_min_ends = np.min([_traces(m, step, s, MU, CLEARANCE)[0] for s in END_POINTS], 0)
+    else:
+        psi_min_ends = psi_min
+    feasible = bool(np.all(np.minimum(psi_min_dense, psi_min_ends)[active] >= FEAS_TOL)
+                    and np.all(end_psi >= FEAS_TOL) and oor == 0.0)
     if physical:
         feasible = feasible and bool(np.all(impact_psi >= FEAS_TOL))
     return dict(
@@ -458,6 +479,8 @@ def evaluate(m, p, speed, n_samples=33, constraints="physical", dense=True, marg
         psi_min=psi_min,
         psi_min_dense=psi_min_dense,
         impact_psi=impact_psi,
+        end_psi=end_psi,
+        psi_min_ends=psi_min_ends,
         impulse=imp,
         impact_loss_per_m=loss / L,
         out_of_reach=oor,
