@@ -10,7 +10,7 @@ the entry is returned as it is, feasible for its configuration (tested on the
 at constant step length (period T v_s / v): optima of neighbouring speeds lie in
 different basins, so a linear blend of two is mostly infeasible, while a moved gait was
 feasible at about 70 % of the speeds of a 0.025 m/s grid — a start for a search, not a
-promise. Outside 0.2-1.4 m/s the nearest entry is moved likewise, with an
+promise. Outside 0.2-1.4 m/s the nearest entry itself is returned, with an
 `ExtrapolationWarning`. Robots other than the HYDROID get the entry of the nearer knee
 type (CK when r1 + r2 = 0, else RK).
 """
@@ -74,7 +74,8 @@ def _interp(config, v):
     i = jnp.argmin(jnp.abs(jnp.expand_dims(v, -1) - sp), axis=-1)
     p = jnp.asarray(params)[i]
     vs = sp[i]
-    return p.at[..., 15].multiply(vs / jnp.clip(v, speeds[0] * 0.5, None))
+    # outside the table the nearest entry itself (ExtrapolationWarning says so)
+    return p.at[..., 15].multiply(vs / jnp.clip(v, speeds[0], speeds[-1]))
 
 
 def initial_params(

@@ -134,3 +134,27 @@ def central_fd(f, x, h):
     h = np.broadcast_to(np.asarray(h, dtype=float), x.shape)
     e = np.eye(x.size)
     return np.stack([(f(x + h[i] * e[i]) - f(x - h[i] * e[i])) / (2 * h[i]) for i in range(x.size)])
+
+
+# A generic gait for derivative tests: the feasible start of the earlier stored table at
+# 1 m/s. The stored starts are now optima, where the penalty and the Coulomb term have
+# kinks (active constraints, joint rates that vanish), so central differences around
+# them are not a fair check of a gradient.
+GENERIC_P = (
+    -0.1536851828,
+    0.7209546556,
+    0.15,
+    1.013931572,
+    0.3337990121,
+    3.103246918,
+    -1.32999509,
+    0.1406662774,
+    1.350485403,
+    3.849431909,
+    -4.163180146,
+    0.283937024,
+    -5.020734873,
+    0.821031513,
+    0.3595372698,
+    0.4916244833,
+)

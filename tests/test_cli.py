@@ -257,7 +257,7 @@ def test_errors_and_status_lines_come_before_jax(tmp_path):
     lines = r.stderr.splitlines()
     assert "is an existing file" in lines[0] and "does not exist" in lines[1]
     assert lines[2].startswith("jaxgait optimize: CK at 1 m/s, Coulomb on, physical")
-    assert "compiling the search for 1 problem x 4 starts" in lines[2]
+    assert "compiling the search for 1 problem x 48 starts" in lines[2]
     assert lines[3] == "WORK jax loaded: False"
     assert lines[4].startswith("jaxgait study: ") and "1 problem x 1 start" in lines[4]
     assert lines[5:] == ["WORK jax loaded: False"] * 2  # --quiet: no status line

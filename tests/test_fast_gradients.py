@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import GENERIC_P
 
 import jaxgait as jg
 from jaxgait._criterion import K_PENALTY
@@ -32,7 +33,7 @@ def test_penalized_gradient(knee):
     against central differences)."""
     robot = KNEES[knee]
     v = 1.0
-    p0 = np.asarray(jg.initial_params(robot, v))
+    p0 = np.asarray(GENERIC_P)  # a generic gait: the stored optima sit on kinks
     f = jax.jit(lambda p: jg.penalized(robot, ON, p, v))
     g = jax.jit(jax.grad(f))
     jf = jax.jit(jax.jacfwd(f))

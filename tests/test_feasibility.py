@@ -184,7 +184,8 @@ def test_objective_is_one_cached_function():
     cons = jg.constraint_set("physical", margin=0.05)
     p = jg.initial_params(RK, 0.7)
     ref = jg.penalized(RK, ON, p, 0.7, constraints=cons)
-    np.testing.assert_allclose(f(p, RK, ON, cons, 0.7), ref, rtol=1e-14)
+    # the same function; the two calls are compiled apart, so XLA may fuse differently
+    np.testing.assert_allclose(f(p, RK, ON, cons, 0.7), ref, rtol=1e-13)
     with pytest.raises(ValueError, match="n_samples"):
         jg.objective(32)
     with pytest.raises(ValueError, match="electrical"):

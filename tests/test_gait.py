@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import GENERIC_P
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -109,7 +110,7 @@ def central_fd(f, x, h):
 def test_gradients_match_finite_differences(knee):
     robot = KNEES[knee]
     v = 1.0
-    p0 = p_at(robot, v)
+    p0 = jnp.asarray(GENERIC_P)  # a generic gait: the stored optima sit on kinks
     C = jax.jit(lambda p: jg.evaluate(robot, ON, p, v, dense=False).criterion)
     CE = jax.jit(lambda p: jg.evaluate(robot, ON, p, v, dense=False).penalized)
     gC, gCE = jax.jit(jax.grad(C)), jax.jit(jax.grad(CE))
@@ -162,7 +163,9 @@ def test_batch_of_52_equals_single_calls():
             for k in range(13):
                 ev = jg.evaluate(r, a, ps[k], speeds[k])
                 np.testing.assert_allclose(batch.criterion[i, j, k], ev.criterion, rtol=1e-12)
-                np.testing.assert_allclose(batch.penalized[i, j, k], ev.penalized, rtol=1e-12)
+                # penalised values of 1e3-1e6 J/m are sums of 1e6 x exp terms, which the
+                # batched and the single program fuse differently (XLA): ~1e-11 relative
+                np.testing.assert_allclose(batch.penalized[i, j, k], ev.penalized, rtol=1e-10)
                 assert bool(batch.feasible[i, j, k]) == bool(ev.feasible)
 
 
