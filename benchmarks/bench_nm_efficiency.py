@@ -2,7 +2,8 @@
 
 Run: ``.venv/bin/python benchmarks/bench_nm_efficiency.py`` (about 22 minutes on 2 loaded
 CPU cores, half of it compiling and running the old solver; ``--quick``: about 3
-minutes). On the study's objective (``_penalized`` with 33 samples, the 104 problems of the friction study: CK/RK x Coulomb off/on x "paper"/"physical" with
+minutes). On the study's objective (``_penalized`` with 33 samples, the 104 problems
+of the friction study: CK/RK x Coulomb off/on x "paper"/"physical" with
 margin 0.05 x 13 speeds 0.2..1.4, starts ``jg.initial_params`` perturbed by 5 %), B searches
 with ``adaptive=True, xatol=fatol=1e-6, max_evals=3000`` run with
 
