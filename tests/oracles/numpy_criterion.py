@@ -458,8 +458,11 @@ def evaluate(m, p, speed, n_samples=33, constraints="physical", dense=True, marg
         psi_min_ends = np.min([_traces(m, step, s, MU, CLEARANCE)[0] for s in END_POINTS], 0)
     else:
         psi_min_ends = psi_min
-    feasible = bool(np.all(np.minimum(psi_min_dense, psi_min_ends)[active] >= FEAS_TOL)
-                    and np.all(end_psi >= FEAS_TOL) and oor == 0.0)
+    feasible = bool(
+        np.all(np.minimum(psi_min_dense, psi_min_ends)[active] >= FEAS_TOL)
+        and np.all(end_psi >= FEAS_TOL)
+        and oor == 0.0
+    )
     if physical:
         feasible = feasible and bool(np.all(impact_psi >= FEAS_TOL))
     return dict(
