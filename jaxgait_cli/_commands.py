@@ -78,9 +78,12 @@ def optimize(args, doc: dict, out: str) -> int:
         say(args, "drawing gait.png")
         robot = jg.hydroid(rec["knee"], r1=float(rec["r1"]), r2=float(rec["r2"]))
         act = jg.hydroid_actuators(coulomb=bool(rec["coulomb"]))
-        ev = jg.evaluate(robot, act, jnp.asarray(rec["p"], dtype=float), float(rec["speed"]),
-                         n_samples=cfg.n_samples, constraints=rec["constraints"])  # fmt: skip
         from jaxgait import plots
+        from jaxgait.study.figures import FIGURE_SAMPLES
+
+        # the figure's curves on a fine resampling, not on the search's nodes
+        ev = jg.evaluate(robot, act, jnp.asarray(rec["p"], dtype=float), float(rec["speed"]),
+                         n_samples=FIGURE_SAMPLES, constraints=rec["constraints"])  # fmt: skip
 
         plots.gait_figure(robot, ev, path=folder / "gait.png")
         _write_json(folder / "gait.json", rec)
