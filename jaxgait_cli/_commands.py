@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import jaxgait as jg
 from jaxgait.study.config import ConfigError, load_config, parse_config
 from jaxgait.study.lock import hold
-from jaxgait.study.run import StudyError, enable_compilation_cache, run_study
+from jaxgait.study.run import StudyError, run_study
 
 from . import EXIT_NOT_CONVERGED, EXIT_OK, UsageError, say
 from ._format import gait_lines, verdict
@@ -34,7 +34,7 @@ def _study_errors():
 
 
 def _run(cfg, out, fresh: bool, quiet: bool, report: bool) -> dict:
-    enable_compilation_cache()
+    jg.enable_compilation_cache()
     return run_study(cfg, output=out, fresh=fresh, progress=not quiet, report=report)
 
 

@@ -47,15 +47,16 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
 
+    import jaxgait as jg
     from jaxgait.study.config import ConfigError, load_config
-    from jaxgait.study.run import enable_compilation_cache, run_study
+    from jaxgait.study.run import run_study
 
     try:
         base = load_config(args.config)
     except ConfigError as e:
         print(f"seed_agreement: bad configuration: {e}", file=sys.stderr)
         return 2
-    enable_compilation_cache()
+    jg.enable_compilation_cache()
     from jaxgait.study.io import load_results
 
     runs, walls = [], []

@@ -37,19 +37,8 @@ __all__ = [
     "build_problems",
     "Problem",
     "problem_batch",
-    "enable_compilation_cache",
     "dominance_violations",
 ]
-
-
-def enable_compilation_cache(path: str | Path | None = None) -> None:
-    """Keep compiled XLA programs on disk (default ~/.cache/jaxgait/xla, or the
-    JAXGAIT_CACHE environment variable) so that a second run skips the compilation of
-    the batched search (tens of seconds on 2 cores)."""
-    path = path or os.environ.get("JAXGAIT_CACHE") or Path.home() / ".cache/jaxgait/xla"
-    Path(path).mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 @dataclasses.dataclass(frozen=True)
