@@ -1,5 +1,5 @@
-"""Energy criterion, constraints and the penalised criterion of one step (MODEL.md 7, 7b):
-`evaluate` (everything, samples vectorised), `evaluate_many` and `check_feasible`.
+"""`evaluate` and `evaluate_many`: one step's criterion, penalised criterion, feasibility
+and (on request) traces (docs/model.md 7, 7b).
 
 C(p) = (1/L) int_0^T sum_j [kJ_j Gamma_j^2 + Cs_j |dtheta_j| + Fv_j dtheta_j^2] dt  [J/m]
 
@@ -10,22 +10,39 @@ Gauss-Lobatto rule; the Joule term is smooth on each half-step, where the Lobatt
 converges spectrally. Constraints (the table of `_constraints.py`) are sampled on the
 same nodes, and `feasible` is judged again on a check grid: uniform and 8x denser, plus
 points refined towards both ends of the step (`END_POINTS`), with the end conditions.
-The search objective C_E alone has its own, faster code path (`_objective.py`).
+
+The scalar results come from loops over the nodes and the check grid, one fused kernel
+per point (`_sample_sums.py`, `_feasibility.py`), as the search objective's
+(`_objective.py`); the traces, when asked for, from the vectorised samples
+(`_terms.traces`). Under jit, what a caller does not use is not computed. The readable,
+all-vectorised form that these must equal to rounding is the test oracle
+tests/oracles/evaluate_reference.py.
 """
 
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._constraints import constraint_set, violation
-from ._dynamics import joint_matrix
-from ._gait import N_PARAMS, joint_total_variation, lobatto_nodes, sample
+from ._constraints import constraint_set
+from ._evaluation import Evaluation
+from ._feasibility import (  # noqa: F401  (re-exported: the modules that import them here)
+    ANGLE_SCALE,
+    END_POINTS,
+    REACH_SCALE,
+    check_feasible,
+    dense_size,
+    grid_min,
+    grid_worst,
+    judge,
+)
+from ._feasibility import grid_traces as _grid_traces
+from ._feasibility import judge as _judge  # noqa: F401
+from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
 from ._kinematics import point_table, psi_matrix
 from ._objective import (  # noqa: F401  (re-exported: the modules that import them here)
     _coefficient_rows,
@@ -37,7 +54,8 @@ from ._objective import (  # noqa: F401  (re-exported: the modules that import t
     penalized,
 )
 from ._robot import Actuators, Robot
-from ._terms import (
+from ._sample_sums import sample_sums
+from ._terms import (  # noqa: F401  (re-exported: the modules that import them here)
     DEFAULT_SAMPLES,
     K_PENALTY,
     T_MIN,
@@ -46,124 +64,50 @@ from ._terms import (
     gait_penalties,
     prepare,
     sample_terms,
-    traces,
 )
+from ._terms import traces as _sample_traces
 
 _prepare, _sample_terms = prepare, sample_terms  # the names other modules import
-# The check grid's points refined towards both ends of the step: t/T = 10^-k, 1 - 10^-k.
-END_POINTS = np.array([10.0**-k for k in range(2, 7)] + [1.0 - 10.0**-k for k in range(2, 7)])
-REACH_SCALE = 0.002  # m: the unit of an out-of-reach hip in `max_violation`
-ANGLE_SCALE = 0.1  # rad: the unit of an angle beyond the exact sin/cos range
+_check_inputs = check_inputs
 
 
-class Evaluation(NamedTuple):
-    """Everything `evaluate` computes for one gait (units: SI; see MODEL.md 7).
-
-    criterion C [J/m]; penalized C_E [J/m]; cost_of_transport C / (M g); feasible (every
-    enforced constraint >= -1e-9 on the check grid, the impact and end conditions, the
-    hip in reach); max_violation: the largest violation, in each constraint's scale
-    (`jaxgait._constraints.ROWS`: 1 = 100 N, 1 cm of ZMP, 2 mm of height, 1 cm/s, ...;
-    an out-of-reach hip in units of 2 mm, a period below 0.01 s relative to 0.01 s),
-    0 exactly when feasible; t (N,) [s] from 0 to T inclusive; q, dq, ddq (N, 7);
-    torque (N, 6) [N m]; force (N, 3) = [Fx, Fz, My] at O0; zmp (N,) [m]; psi (N, 11)
-    the SSP constraint traces (SSP_CONSTRAINTS order; `active` says which the set
-    enforces); psi_min (11,) on the search samples, psi_min_dense (11,) with the 8x
-    denser uniform grid (traces psi_dense), psi_min_ends (11,) on `END_POINTS`;
-    impact_psi (5,) (IMPACT_CONSTRAINTS); end_psi (4,) (END_CONSTRAINTS) [m/s];
-    impulse (3,) [N s, N s, N m s]; impact_loss_per_m [J/m] (the kinetic energy lost at
-    landing over L); out_of_reach [m]; reach_slack (2,) [m] of the support and swing
-    legs at t = 0 (signed, smooth); step_length [m]; period [s]; energy terms per
-    metre: joule, coulomb, viscous [J/m].
-    """
-
-    criterion: Array
-    penalized: Array
-    cost_of_transport: Array
-    feasible: Array
-    max_violation: Array
-    t: Array
-    q: Array
-    dq: Array
-    ddq: Array
-    torque: Array
-    force: Array
-    zmp: Array
-    psi: Array
-    active: Array
-    psi_min: Array
-    psi_min_dense: Array
-    psi_min_ends: Array
-    psi_dense: Array
-    impact_psi: Array
-    end_psi: Array
-    impulse: Array
-    impact_loss_per_m: Array
-    out_of_reach: Array
-    reach_slack: Array
-    step_length: Array
-    period: Array
-    joule: Array
-    coulomb: Array
-    viscous: Array
-
-
-def _judge(cons, step, T_raw, p_finite, ang, psi_min, imp_psi, end_psi):
-    """(feasible, max_violation) from the SSP traces' minima over a check grid (11,),
-    the impact (5,) and end (4,) conditions and the gait's own limits."""
-    viol = jnp.concatenate([
-        violation("ssp", psi_min, cons.active),
-        violation("impact", imp_psi, cons.mask("impact")),
-        violation("end", end_psi, cons.mask("end")),
-        jnp.stack([step.out_of_reach / REACH_SCALE, jnp.maximum(T_MIN - T_raw, 0.0) / T_MIN,
-                   ang / ANGLE_SCALE]),
-    ])  # fmt: skip
-    ok_gait = (step.out_of_reach == 0) & (T_raw >= T_MIN) & (ang == 0) & p_finite
-    feasible = jnp.all(viol == 0) & ok_gait
-    worst = jnp.max(viol)
-    worst = jnp.where(jnp.isnan(worst) | ~p_finite, jnp.inf, worst)
-    return feasible, jnp.where(feasible, 0.0, worst)
-
-
-def _grid_traces(robot, cons, step, s):
-    """The SSP traces (len(s), 11) at normalised times s."""
-    q, dq, ddq = sample(step, s)
-    psi, _ = traces(robot, cons, point_table(robot), psi_matrix(robot), q, dq, ddq, s)
-    return psi
-
-
-def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical):
+def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical,
+              traces=True):  # fmt: skip
+    """One gait's `Evaluation` (traced: the inputs are not checked; `evaluate` checks)."""
     step, T_raw, p_finite = prepare(robot, p, speed)
     T, L = step.period, step.step_length
-    S7 = joint_matrix()[:, :7]
+    inv_T = 1.0 / T
 
-    s_np, w_np = lobatto_nodes(n_samples)
-    s, w = jnp.asarray(s_np), jnp.asarray(w_np)
-    (q, dq, ddq, psi, wrench), (joule_i, viscous_i, pen) = sample_terms(
-        step.a, step.b, 1.0 / T, robot, act, cons, n_samples, joule_on_motor
-    )
-    joule = T * jnp.sum(w * joule_i) / L
-    viscous = T * jnp.sum(w * viscous_i) / L
-    coulomb = jnp.sum(act.coulomb * joint_total_variation(step, S7)) / L
+    J, V, E, psi_min = sample_sums(step.a, step.b, inv_T, robot, act, cons, n_samples,
+                                   joule_on_motor)  # fmt: skip
+    joule, viscous = T * J / L, T * V / L
+    coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
     impact_loss = step.impact_loss / L
-    C = joule + coulomb + viscous + (impact_loss if electrical else 0.0)
+    extra = impact_loss if electrical else 0.0
+    C = joule + coulomb + viscous + extra
 
-    # penalties (MODEL.md 7): SSP integral, impact and end conditions, reach, T, angles
-    ssp_pen = T * jnp.sum(w * pen) / L
+    # penalties (docs/model.md 7): SSP integral, impact and end conditions, reach, T, angles
     imp_psi, end_psi, gait_pen, ang = gait_penalties(robot, cons, step, T_raw)
-    CE = finish(C, K_PENALTY * ssp_pen + gait_pen, p_finite)
+    CE = finish(T * E / L + coulomb + extra, gait_pen, p_finite)
 
-    psi_min = jnp.min(psi, axis=0)
+    n_u = dense_size(n_samples)
+    grid = (("nodes", n_samples), ("uniform", n_u), ("ends",)) if dense else (("nodes", n_samples),)
+    ssp_worst = grid_worst(step.a, step.b, inv_T, robot, cons, grid)
+    feasible, worst = judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi)
     if dense:
-        n_u = 8 * (n_samples - 1) + 1
-        sd = jnp.concatenate([jnp.linspace(0.0, 1.0, n_u), jnp.asarray(END_POINTS)])
-        psi_all = _grid_traces(robot, cons, step, sd)
-        psi_d = psi_all[:n_u]
-        psi_min_dense = jnp.minimum(jnp.min(psi_d, axis=0), psi_min)
-        psi_min_ends = jnp.min(psi_all[n_u:], axis=0)
+        uniform, psi_min_ends = grid_min(step.a, step.b, inv_T, robot, cons, grid[1:])
+        psi_min_dense = jnp.minimum(uniform, psi_min)
     else:
-        psi_d, psi_min_dense, psi_min_ends = psi, psi_min, psi_min
-    psi_check = jnp.minimum(psi_min_dense, psi_min_ends)
-    feasible, worst = _judge(cons, step, T_raw, p_finite, ang, psi_check, imp_psi, end_psi)
+        psi_min_dense, psi_min_ends = psi_min, psi_min
+
+    t = q = dq = ddq = torque = force = zmp = psi = psi_dense = None
+    if traces:
+        s = jnp.asarray(lobatto_nodes(n_samples)[0])
+        q, dq, ddq = sample_coefficients(step.a, step.b, inv_T, s)
+        psi, wrench = _sample_traces(robot, cons, point_table(robot), psi_matrix(robot),
+                                     q, dq, ddq, s)  # fmt: skip
+        t, torque, force, zmp = s * T, wrench.torque, wrench.force, wrench.zmp
+        psi_dense = _grid_traces(robot, cons, step, jnp.linspace(0.0, 1.0, n_u)) if dense else psi
 
     return Evaluation(
         criterion=C,
@@ -171,19 +115,19 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
         cost_of_transport=C / (robot.total_mass * robot.gravity),
         feasible=feasible,
         max_violation=worst,
-        t=s * T,
+        t=t,
         q=q,
         dq=dq,
         ddq=ddq,
-        torque=wrench.torque,
-        force=wrench.force,
-        zmp=wrench.zmp,
+        torque=torque,
+        force=force,
+        zmp=zmp,
         psi=psi,
         active=cons.active,
         psi_min=psi_min,
         psi_min_dense=psi_min_dense,
         psi_min_ends=psi_min_ends,
-        psi_dense=psi_d,
+        psi_dense=psi_dense,
         impact_psi=imp_psi,
         end_psi=end_psi,
         impulse=step.impulse,
@@ -198,9 +142,14 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     )
 
 
-_STATIC = ("n_samples", "dense", "joule_on_motor", "electrical")
+_STATIC = ("n_samples", "dense", "joule_on_motor", "electrical", "traces")
 _evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
-_check_inputs = check_inputs
+
+
+def _flag(name, x):
+    if not isinstance(x, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False, got {x!r}")
+    return bool(x)
 
 
 def evaluate(
@@ -214,28 +163,31 @@ def evaluate(
     dense: bool = True,
     joule_on_motor: bool = False,
     electrical: bool = False,
+    traces: bool = True,
 ) -> Evaluation:
-    """Evaluate one gait: criterion, penalised criterion, constraints, trajectory, wrench.
+    """Evaluate one gait: criterion, penalised criterion, feasibility, constraints and, by
+    default, the trajectory and the wrench (`Evaluation` lists every field, with units).
 
     robot, actuators: one of each (vmap for batches); p: the 16 gait parameters of
-    MODEL.md 6; speed [m/s] > 0; n_samples: odd number of quadrature nodes (composite
-    Gauss-Lobatto, 0 and T included); constraints: "paper", "physical" or a
+    docs/model.md 6; speed [m/s] > 0; n_samples: odd number of quadrature nodes
+    (composite Gauss-Lobatto, 0 and T included); constraints: "paper", "physical" or a
     `Constraints`. `dense=False` skips the check grid behind `feasible` (cheaper:
     `feasible` then reads the samples, and `psi_min_dense`, `psi_min_ends` equal
     `psi_min`). `joule_on_motor` charges Joule losses on the motor torque
     Gamma + Fv dtheta + Cs sign(dtheta) instead of Gamma; `electrical` adds the impact's
-    kinetic-energy loss per metre to C (MODEL.md 7b).
+    kinetic-energy loss per metre to C (docs/model.md 7b). `traces=False` leaves the
+    traces (t, q, dq, ddq, torque, force, zmp, psi, psi_dense) as None and computes the
+    scalars only; under jit, fields the caller does not use are not computed either way.
 
     Non-finite p or speed: a ValueError when they are concrete; under jit/vmap, where
     values cannot be inspected, C_E = +inf (worst for searches).
     """
     check_inputs(robot, actuators, p, speed, n_samples)
+    named = (("dense", dense), ("joule_on_motor", joule_on_motor), ("electrical", electrical),
+             ("traces", traces))  # fmt: skip
+    flags = {k: _flag(k, v) for k, v in named}
     cons = constraint_set(constraints)
-    return _evaluate_jit(
-        robot, actuators, cons, p, speed,
-        n_samples=int(n_samples), dense=dense, joule_on_motor=joule_on_motor,
-        electrical=electrical,
-    )  # fmt: skip
+    return _evaluate_jit(robot, actuators, cons, p, speed, n_samples=int(n_samples), **flags)
 
 
 def evaluate_many(
@@ -249,6 +201,7 @@ def evaluate_many(
     dense: bool = True,
     joule_on_motor: bool = False,
     electrical: bool = False,
+    traces: bool = True,
 ):
     """`evaluate` over broadcast batches, NumPy style, in one jitted call.
 
@@ -257,6 +210,7 @@ def evaluate_many(
     together; every output field gets that batch shape in front. For example robots
     stacked as (2, 1, 1), actuators as (1, 2, 1), p as (13, 16) and speeds (13,) give
     results of shape (2, 2, 13). The same is available through nested `jax.vmap`.
+    `traces=False`: the scalars only (the trace fields None), as in `evaluate`.
     """
     cons = constraint_set(constraints) if isinstance(constraints, str) else constraints
     if not isinstance(robot, Robot) or not isinstance(actuators, Actuators):
@@ -266,6 +220,8 @@ def evaluate_many(
     if p.ndim == 0 or p.shape[-1] != N_PARAMS:
         raise ValueError(f"p must have shape (..., {N_PARAMS}), got {p.shape}")
     check_inputs(robot, actuators, p, speed, n_samples)
+    flags = [_flag(k, v) for k, v in (("dense", dense), ("joule_on_motor", joule_on_motor),
+                                      ("electrical", electrical), ("traces", traces))]  # fmt: skip
     shapes = [jnp.shape(robot.r1), jnp.shape(actuators.joule)[:-1], p.shape[:-1], speed.shape,
               jnp.shape(cons.physical)]  # fmt: skip
     try:
@@ -283,38 +239,12 @@ def evaluate_many(
     r = jax.tree.map(flat, robot)
     a = jax.tree.map(lambda x: flat(x, (6,)), actuators)
     c = jax.tree.map(flat, cons)
-    out = _evaluate_many_jit(r, a, c, flat(p, (N_PARAMS,)), flat(speed), int(n_samples), dense,
-                             joule_on_motor, electrical)  # fmt: skip
+    out = _evaluate_many_jit(r, a, c, flat(p, (N_PARAMS,)), flat(speed), int(n_samples), *flags)
     return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
 
-@functools.partial(jax.jit, static_argnums=(5, 6, 7, 8))
-def _evaluate_many_jit(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical):
+@functools.partial(jax.jit, static_argnums=(5, 6, 7, 8, 9))
+def _evaluate_many_jit(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical, traces):
     fn = lambda r, a, c, p, v: _evaluate(r, a, c, p, v, n_samples, dense, joule_on_motor,
-                                         electrical)  # fmt: skip
+                                         electrical, traces)  # fmt: skip
     return jax.vmap(fn)(r, a, c, p, v)
-
-
-def _check_feasible(robot, cons, p, speed, n_uniform):
-    step, T_raw, p_finite = prepare(robot, p, speed)
-    s = jnp.concatenate([jnp.linspace(0.0, 1.0, n_uniform), jnp.asarray(END_POINTS)])
-    psi_min = jnp.min(_grid_traces(robot, cons, step, s), axis=0)
-    imp_psi, end_psi, _, ang = gait_penalties(robot, cons, step, T_raw)
-    return _judge(cons, step, T_raw, p_finite, ang, psi_min, imp_psi, end_psi)
-
-
-_check_feasible_jit = jax.jit(_check_feasible, static_argnames=("n_uniform",))
-
-
-def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform: int = 2001):
-    """(feasible, max_violation) of one gait judged on its own grid: `n_uniform` uniform
-    samples of the step (0 and T included) plus `END_POINTS` (t/T = 10^-k, 1 - 10^-k,
-    k = 2..6), with the impact and end conditions and the reach — the same rules, and
-    the same units of max_violation, as `evaluate`'s `feasible` on its 8x grid; the two
-    must agree (tests/test_feasibility.py). `actuators` does not enter (it is taken so
-    that the call reads like `evaluate`'s). One gait; jit- and vmap-able."""
-    check_inputs(robot, actuators, p, speed, DEFAULT_SAMPLES)
-    if isinstance(n_uniform, bool) or not isinstance(n_uniform, int | np.integer) or n_uniform < 2:
-        raise ValueError(f"n_uniform must be an integer >= 2, got {n_uniform!r}")
-    return _check_feasible_jit(robot, constraint_set(constraints), p, speed,
-                               n_uniform=int(n_uniform))  # fmt: skip

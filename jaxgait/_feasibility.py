@@ -1,0 +1,167 @@
+"""Feasibility of one step (docs/model.md 7, 7b): the check grid, the running minimum of
+the SSP constraints over it (a loop over the grid's points, one fused kernel per point),
+the judging rule shared by `evaluate` and `check_feasible`, and `check_feasible`.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._constraints import FEAS_TOL, N_SSP, SSP_ROWS, SSP_SCALE, constraint_set, violation
+from ._gait import lobatto_nodes, sample, sample_coefficients
+from ._kinematics import point_table, psi_matrix
+from ._objective import _coefficient_rows, _sample_state
+from ._sample_sums import reference_derivative
+from ._terms import DEFAULT_SAMPLES, T_MIN, check_inputs, gait_penalties, point_terms, prepare
+from ._terms import traces as sample_traces
+
+# The check grid's points refined towards both ends of the step: t/T = 10^-k, 1 - 10^-k.
+END_POINTS = np.array([10.0**-k for k in range(2, 7)] + [1.0 - 10.0**-k for k in range(2, 7)])
+REACH_SCALE = 0.002  # m: the unit of an out-of-reach hip in `max_violation`
+ANGLE_SCALE = 0.1  # rad: the unit of an angle beyond the exact sin/cos range
+
+
+def dense_size(n_samples: int) -> int:
+    """Points of `evaluate`'s uniform check grid: 8x denser than the samples."""
+    return 8 * (n_samples - 1) + 1
+
+
+def grid_points(segment) -> np.ndarray:
+    """The normalised times s = t/T of one segment of a check grid: ("uniform", n) (n
+    points, 0 and 1 included), ("nodes", n) (the n quadrature nodes) or ("ends",)
+    (`END_POINTS`)."""
+    if segment[0] == "uniform":
+        return np.linspace(0.0, 1.0, segment[1])
+    if segment[0] == "nodes":
+        return lobatto_nodes(segment[1])[0]
+    return END_POINTS
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(5,))
+def grid_min(a, b, inv_T, robot, cons, grid):
+    """Each SSP constraint's minimum [SI] over each segment of `grid` (a tuple of
+    `grid_points` segments): (len(grid), 11), from the spline coefficients a, b (7, 4)
+    and 1/T. One loop over all the segments' points, nothing stored per point."""
+    first, second = _coefficient_rows(a), _coefficient_rows(b)
+    table, G = point_table(robot), psi_matrix(robot)
+    parts = [grid_points(g) for g in grid]
+    pts = jnp.asarray(np.concatenate(parts))
+    ends = np.cumsum([len(x) for x in parts])
+
+    def body(i, lows):
+        s = pts[i]
+        q, dq, ddq, _, _ = _sample_state(first, second, inv_T, s)
+        psi, _, _ = point_terms(robot, cons, table, G, q, dq, ddq, s)
+        out, lo = [], 0
+        for low, hi in zip(lows, ends, strict=True):
+            inside = (i >= lo) & (i < hi)
+            out.append([jnp.where(inside, jnp.minimum(m, x), m)
+                        for m, x in zip(low, psi, strict=True)])  # fmt: skip
+            lo = int(hi)
+        return out
+
+    start = [[jnp.full_like(inv_T, jnp.inf)] * N_SSP for _ in grid]
+    lows = jax.lax.fori_loop(0, len(pts), body, start)
+    return jnp.stack([jnp.stack(low) for low in lows])
+
+
+def reference_grid_min(a, b, inv_T, robot, cons, grid):
+    """`grid_min` with the points vectorised: its derivative."""
+    out = []
+    for g in grid:
+        s = jnp.asarray(grid_points(g))
+        q, dq, ddq = sample_coefficients(a, b, inv_T, s)
+        psi, _ = sample_traces(robot, cons, point_table(robot), psi_matrix(robot), q, dq, ddq, s)
+        out.append(jnp.min(psi, axis=0))
+    return jnp.stack(out)
+
+
+def _grid_min_jvp(grid, primals, tangents):
+    return reference_derivative(grid_min, reference_grid_min, primals, tangents, (grid,))
+
+
+grid_min.defjvp(_grid_min_jvp, symbolic_zeros=True)
+
+
+def grid_traces(robot, cons, step, s):
+    """The SSP traces (len(s), 11) [SI] at normalised times s (vectorised)."""
+    q, dq, ddq = sample(step, s)
+    psi, _ = sample_traces(robot, cons, point_table(robot), psi_matrix(robot), q, dq, ddq, s)
+    return psi
+
+
+def ssp_violation(cons, psi):
+    """The largest violation among the enforced SSP constraints at one point, in each
+    row's scale (`violation`; 0 when all hold): psi, the 11 values (a list)."""
+    phys = cons.physical > 0.5
+    worst = 0.0
+    for k, row in enumerate(SSP_ROWS):
+        v = jnp.where(psi[k] >= FEAS_TOL, 0.0, -psi[k] / SSP_SCALE[k])
+        worst = jnp.maximum(worst, jnp.where(phys, v, 0.0) if row.physical else v)
+    return worst
+
+
+def grid_worst(a, b, inv_T, robot, cons, grid):
+    """The largest SSP violation (`ssp_violation`) over all the points of `grid` (a tuple of
+    `grid_points` segments), from the spline coefficients a, b (7, 4) and 1/T: equal to
+    `violation` of each row's minimum over the grid, maximised over the rows (a violation
+    falls as the value grows). One output, so that XLA's CPU backend computes each point's
+    dynamics once (`_fusion.py`, benchmarks/NOTES.md 22)."""
+    first, second = _coefficient_rows(a), _coefficient_rows(b)
+    table, G = point_table(robot), psi_matrix(robot)
+    pts = jnp.asarray(np.concatenate([grid_points(g) for g in grid]))
+
+    def body(i, worst):
+        s = pts[i]
+        q, dq, ddq, _, _ = _sample_state(first, second, inv_T, s)
+        psi, _, _ = point_terms(robot, cons, table, G, q, dq, ddq, s)
+        return jnp.maximum(worst, ssp_violation(cons, psi))
+
+    return jax.lax.fori_loop(0, len(pts), body, jnp.zeros_like(inv_T))
+
+
+def judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi):
+    """(feasible, max_violation) from the largest SSP violation over a check grid
+    (`grid_worst`), the impact (5,) and end (4,) conditions and the gait's own limits:
+    reach, period, angle range (docs/model.md 7, 7b)."""
+    viol = jnp.concatenate([
+        jnp.reshape(ssp_worst, (1,)),
+        violation("impact", imp_psi, cons.mask("impact")),
+        violation("end", end_psi, cons.mask("end")),
+        jnp.stack([step.out_of_reach / REACH_SCALE, jnp.maximum(T_MIN - T_raw, 0.0) / T_MIN,
+                   ang / ANGLE_SCALE]),
+    ])  # fmt: skip
+    ok_gait = (step.out_of_reach == 0) & (T_raw >= T_MIN) & (ang == 0) & p_finite
+    feasible = jnp.all(viol == 0) & ok_gait
+    worst = jnp.max(viol)
+    worst = jnp.where(jnp.isnan(worst) | ~p_finite, jnp.inf, worst)
+    return feasible, jnp.where(feasible, 0.0, worst)
+
+
+def _check_feasible(robot, cons, p, speed, n_uniform):
+    step, T_raw, p_finite = prepare(robot, p, speed)
+    inv_T = 1.0 / step.period
+    ssp_worst = grid_worst(step.a, step.b, inv_T, robot, cons, (("uniform", n_uniform), ("ends",)))
+    imp_psi, end_psi, _, ang = gait_penalties(robot, cons, step, T_raw)
+    return judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi)
+
+
+_check_feasible_jit = jax.jit(_check_feasible, static_argnames=("n_uniform",))
+
+
+def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform: int = 2001):
+    """(feasible, max_violation) of one gait judged on its own grid: `n_uniform` uniform
+    samples of the step (0 and T included) plus `END_POINTS` (t/T = 10^-k, 1 - 10^-k,
+    k = 2..6), with the impact and end conditions and the reach — the same rules, and
+    the same units of max_violation, as `evaluate`'s `feasible` on its 8x grid; the two
+    must agree (tests/test_feasibility.py). `actuators` does not enter (it is taken so
+    that the call reads like `evaluate`'s). One gait; jit- and vmap-able."""
+    check_inputs(robot, actuators, p, speed, DEFAULT_SAMPLES)
+    if isinstance(n_uniform, bool) or not isinstance(n_uniform, int | np.integer) or n_uniform < 2:
+        raise ValueError(f"n_uniform must be an integer >= 2, got {n_uniform!r}")
+    return _check_feasible_jit(robot, constraint_set(constraints), p, speed,
+                               n_uniform=int(n_uniform))  # fmt: skip
