@@ -18,7 +18,11 @@ other 32 iterations of C_E's sample loop are added from the body compiled alone)
 buffer sizes (`memory_analysis()`), and
 the achieved FLOP/s against the machine's peak (benchmarks/_common.py). Gaits: perturbed
 starting gaits, all in reach.
-Writes benchmarks/results/bench_criterion.json (or bench_criterion_f32.json).
+The public API's batched evaluation (float64, CK): `jax.jit(jax.vmap(...))` of
+`jg.evaluate(robot, act, p, v)` reading `.criterion` alone, `.feasible` alone, and every
+scalar (`traces=False`), at batch 1024, beside C_E in the same rounds; then (float64)
+benchmarks/bench_pinocchio.py's comparison with a Pinocchio-based per-gait criterion.
+Writes results/bench/bench_criterion.json (or bench_criterion_f32.json).
 """
 
 import os
@@ -45,6 +49,8 @@ from oracles import numpy_criterion as nc  # noqa: E402
 
 BATCHES = (1, 64, 1024, 8192)
 GRAD_BATCH = 1024
+PUBLIC_BATCH = 1024  # batch of the public evaluation's figures (`public_evaluations`)
+PUBLIC = ("evaluate_criterion", "evaluate_feasible", "evaluate_scalars")
 MEM_BATCH = 1024  # batch of the memory and FLOP figures of the summary
 N_NUMPY = 60  # gaits timed per NumPy repeat
 REPEATS = 3
@@ -96,6 +102,18 @@ def loop_body_cost(robot, act, batch=1024):
     return cm.cost(f.lower(coef, coef, jnp.ones(batch)).compile(), batch)
 
 
+def public_evaluations(robot, act):
+    """`jg.evaluate` batched through the public API, jit of vmap, by what the caller reads:
+    the criterion alone, `feasible` alone, and every scalar (traces=False)."""
+
+    def field(name):
+        return jax.jit(jax.vmap(lambda p, v: getattr(jg.evaluate(robot, act, p, v), name)))
+
+    scalars = jax.jit(jax.vmap(lambda p, v: jg.evaluate(robot, act, p, v, traces=False)))
+    return {"evaluate_criterion": field("criterion"), "evaluate_feasible": field("feasible"),
+            "evaluate_scalars": scalars}  # fmt: skip
+
+
 def setup(knee, with_grad, entry_points):
     """The timed callables of one robot: name -> (fn, items per call), compile times [s],
     XLA costs and buffer sizes, one run [s], and the agreement of C_E with NumPy."""
@@ -121,6 +139,11 @@ def setup(knee, with_grad, entry_points):
         compile_s["grad"], c = aot(grad, p, v)
         costs["grad"], mem["grad"] = cm.cost(c, GRAD_BATCH), cm.memory(c)
         fns["grad"] = (lambda: grad(p, v), GRAD_BATCH)
+    if entry_points:  # the public evaluation, batched as a user would (jit of vmap)
+        pe, ve = jnp.asarray(pa[:PUBLIC_BATCH]), jnp.asarray(va[:PUBLIC_BATCH])
+        for name, f in public_evaluations(robot, act).items():
+            compile_s[name], c = aot(f, pe, ve)
+            fns[name] = (lambda c=c: c(pe, ve), PUBLIC_BATCH)
     for name, (fn, _) in fns.items():
         one_run[name] = first_call(fn)[1]
     if entry_points:  # the public, internally jitted functions: first call less the second
@@ -178,6 +201,7 @@ def bench_all(knees=("ck", "rk"), with_grad=True, entry_points=True):
         if with_grad:
             row["grad"] = rates[knee, "grad"]
             row["grad_value_cost"] = row["value"][GRAD_BATCH] / row["grad"]
+        row["public"] = {k: rates[knee, k] for k in PUBLIC if (knee, k) in rates}
         row["numpy"] = rates[knee, "numpy"]
         row["ratio_numpy"] = {b: row["value"][b] / row["numpy"] for b in BATCHES}
         row["compile_s"] = compile_s
@@ -208,6 +232,13 @@ def summary_rows(res: dict) -> list[dict]:
             row(f"C_E evals/s {dt} {r['knee'].upper()} batch {b}", rate, r["numpy"],
                 rate / r["numpy"], note)  # fmt: skip
     for r in res["rows"]:
+        for k, rate in r.get("public", {}).items():
+            base = r["value"][str(PUBLIC_BATCH)]
+            row(f"evals/s jg.evaluate {k[9:]} {dt} {r['knee'].upper()} batch {PUBLIC_BATCH}",
+                rate, base, rate / base,
+                "jit(vmap(...)) of the public API (scalars: traces=False); baseline: "
+                "jit(vmap(jg.penalized)) at the same batch, same rounds")  # fmt: skip
+    for r in res["rows"]:
         if "grad" in r:
             row(f"gradients/s {dt} {r['knee'].upper()} batch 1024", r["grad"],
                 r["value"]["1024"], r["grad_value_cost"],
@@ -228,6 +259,10 @@ def summary_rows(res: dict) -> list[dict]:
         row("compile s jit(vmap(jax.grad(C_E))) batch 1024",
             f"{ck.get('grad', float('nan')):.1f} / {rk.get('grad', float('nan')):.1f}",
             None, None, "CK / RK")  # fmt: skip
+    if "pinocchio" in res:
+        import bench_pinocchio
+
+        rows += bench_pinocchio.summary_rows(res["pinocchio"])
     for r in res["rows"]:
         mem = r["memory"]["1024"]
         row(f"XLA buffers MiB, C_E {dt} {r['knee'].upper()} batch 1024",
@@ -250,7 +285,16 @@ def main():
     dt = "float32" if FLOAT32 else "float64"
     print(f"jax {jax.__version__}, devices {jax.devices()}, x64 {jax.config.jax_enable_x64}")
     t_start = time.perf_counter()
+    print(cm.uptime())
     rows, peak = bench_all(with_grad=not FLOAT32, entry_points=not FLOAT32)
+    pin = None
+    if not FLOAT32:  # the public evaluation against Pinocchio per gait (float64, CK)
+        import bench_pinocchio
+
+        pin = bench_pinocchio.run()
+        for line in bench_pinocchio.report(pin):
+            print(line)
+    print(cm.uptime())
     print(f"C_E, {dt}, 33 samples, HYDROID, Coulomb on, 'physical'; NumPy per gait (float64)")
     head = f"{'knee':4} {'batch':>6} {'C_E evals/s':>12} {'x NumPy':>9} {'compile s':>9}"
     print(head + f" {'GFLOP/s':>8}")
@@ -279,6 +323,11 @@ def main():
             f"of peak; batch {MEM_BATCH} buffers {mb['total'] / 2**20:.1f} MiB "
             f"(temp {mb['temp'] / 2**20:.1f})"
         )
+    for r in rows:
+        for k, rate in r.get("public", {}).items():
+            base = r["value"][PUBLIC_BATCH]
+            print(f"{r['knee']:4} jg.evaluate(...).{k[9:]:10} batch {PUBLIC_BATCH}: {rate:.4g}/s "
+                  f"= {rate / base:.2f}x jg.penalized (time ratio {base / rate:.2f})")  # fmt: skip
     for k in ("evaluate", "evaluate_many_1024"):
         if k in rows[0]["compile_s"]:
             print(f"compile {k} (CK, dense=True): {rows[0]['compile_s'][k]:.2f} s")
@@ -296,6 +345,8 @@ def main():
         },
         "rows": rows,
     }
+    if pin is not None:
+        out["pinocchio"] = pin
     out["summary"] = summary_rows(cm.as_json(out))
     print(f"wrote {os.path.relpath(cm.write_json(OUT, out))}")
 

@@ -1,5 +1,5 @@
 """`evaluate` and `evaluate_many`: one step's criterion, penalised criterion, feasibility
-and (on request) traces (docs/model.md 7, 7b).
+and (on request) traces (docs/model.md §7, 7b).
 
 C(p) = (1/L) int_0^T sum_j [kJ_j Gamma_j^2 + Cs_j |dtheta_j| + Fv_j dtheta_j^2] dt  [J/m]
 
@@ -86,7 +86,7 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     extra = impact_loss if electrical else 0.0
     C = joule + coulomb + viscous + extra
 
-    # penalties (docs/model.md 7): SSP integral, impact and end conditions, reach, T, angles
+    # penalties (docs/model.md §7): SSP integral, impact and end conditions, reach, T, angles
     imp_psi, end_psi, gait_pen, ang = gait_penalties(robot, cons, step, T_raw)
     CE = finish(T * E / L + coulomb + extra, gait_pen, p_finite)
 
@@ -169,13 +169,13 @@ def evaluate(
     default, the trajectory and the wrench (`Evaluation` lists every field, with units).
 
     robot, actuators: one of each (vmap for batches); p: the 16 gait parameters of
-    docs/model.md 6; speed [m/s] > 0; n_samples: odd number of quadrature nodes
+    docs/model.md §6; speed [m/s] > 0; n_samples: odd number of quadrature nodes
     (composite Gauss-Lobatto, 0 and T included); constraints: "paper", "physical" or a
     `Constraints`. `dense=False` skips the check grid behind `feasible` (cheaper:
     `feasible` then reads the samples, and `psi_min_dense`, `psi_min_ends` equal
     `psi_min`). `joule_on_motor` charges Joule losses on the motor torque
     Gamma + Fv dtheta + Cs sign(dtheta) instead of Gamma; `electrical` adds the impact's
-    kinetic-energy loss per metre to C (docs/model.md 7b). `traces=False` leaves the
+    kinetic-energy loss per metre to C (docs/model.md §7b). `traces=False` leaves the
     traces (t, q, dq, ddq, torque, force, zmp, psi, psi_dense) as None and computes the
     scalars only; under jit, fields the caller does not use are not computed either way.
 

@@ -1,4 +1,4 @@
-"""`Evaluation`: what `jg.evaluate` returns for one gait (docs/model.md 7, 9)."""
+"""`Evaluation`: what `jg.evaluate` returns for one gait (docs/model.md §7, 9)."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ from jaxtyping import Array
 
 
 class Evaluation(NamedTuple):
-    """Everything `evaluate` computes for one gait (SI units; docs/model.md 7).
+    """Everything `evaluate` computes for one gait (SI units; docs/model.md §7).
 
     N = n_samples (the quadrature nodes, 0 and T included); N_d = 8 (N - 1) + 1 (the
     uniform check grid). Scalars, always computed (`evaluate`'s sample loops):
 
     - ``criterion``: C = joule + coulomb + viscous (+ impact_loss_per_m when
       ``electrical``) [J/m].
-    - ``penalized``: C_E = C + the penalties (docs/model.md 7) [J/m]; never NaN, +inf for
+    - ``penalized``: C_E = C + the penalties (docs/model.md §7) [J/m]; never NaN, +inf for
       non-finite input under jit.
     - ``cost_of_transport``: C / (M g) [dimensionless].
     - ``feasible``: every enforced constraint >= -1e-9 (in its SI unit) on the check grid

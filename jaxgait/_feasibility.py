@@ -1,4 +1,4 @@
-"""Feasibility of one step (docs/model.md 7, 7b): the check grid, the running minimum of
+"""Feasibility of one step (docs/model.md §7, 7b): the check grid, the running minimum of
 the SSP constraints over it (a loop over the grid's points, one fused kernel per point),
 the judging rule shared by `evaluate` and `check_feasible`, and `check_feasible`.
 """
@@ -127,7 +127,7 @@ def grid_worst(a, b, inv_T, robot, cons, grid):
 def judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi):
     """(feasible, max_violation) from the largest SSP violation over a check grid
     (`grid_worst`), the impact (5,) and end (4,) conditions and the gait's own limits:
-    reach, period, angle range (docs/model.md 7, 7b)."""
+    reach, period, angle range (docs/model.md §7, 7b)."""
     viol = jnp.concatenate([
         jnp.reshape(ssp_worst, (1,)),
         violation("impact", imp_psi, cons.mask("impact")),

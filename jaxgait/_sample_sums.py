@@ -1,5 +1,5 @@
 """The sums behind `evaluate`'s scalar results, as loops over the quadrature nodes
-(docs/model.md 7): the weighted sums of the Joule, viscous and SSP-penalty integrands and
+(docs/model.md §7): the weighted sums of the Joule, viscous and SSP-penalty integrands and
 each SSP constraint's minimum over the nodes.
 
 The same loop as the search objective's (`_objective.py`): under vmap each iteration is

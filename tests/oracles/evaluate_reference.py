@@ -6,7 +6,7 @@ Unlike the other oracles this one is built from jaxgait's own per-sample pieces
 that `jg.evaluate` and `jg.penalized` take their scalars from (jaxgait/_sample_sums.py,
 jaxgait/_feasibility.py, jaxgait/_objective.py) and their assembly, to rounding; the
 physics itself is pinned by `numpy_criterion` (tests/test_numpy_reference.py).
-docs/model.md 7 and 7b define what is computed; the quadrature is docs/gait.md's.
+docs/model.md §7 and 7b define what is computed; the quadrature is docs/gait.md's.
 
 `evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical)`
 returns the full `jaxgait._evaluation.Evaluation` (every trace); `_evaluate` is the same

@@ -1,0 +1,174 @@
+"""`jg.evaluate`'s loop kernels (jaxgait/_sample_sums.py, jaxgait/_feasibility.py) against
+the readable, vectorised form (tests/oracles/evaluate_reference.py): every field, to
+rounding; traces on request; derivatives; what a jitted caller computes."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from oracles import evaluate_reference as er
+
+import jaxgait as jg
+from jaxgait._constraints import violation
+from jaxgait._evaluation import TRACE_FIELDS
+from jaxgait._feasibility import END_POINTS, _check_feasible, grid_traces, judge
+from jaxgait._terms import gait_penalties, prepare
+
+CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
+ON, OFF = jg.hydroid_actuators(True), jg.hydroid_actuators(False)
+KNEES = {"ck": CK, "rk": RK}
+BOOL = ("feasible", "active")
+
+
+def gaits(robot, n=12, seed=0):
+    """Starting gaits perturbed by 1 % to 30 % (feasible and infeasible ones), plus a
+    period below T_MIN, a hip out of reach and angles beyond the exact sin/cos range."""
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(0.2, 1.4, n)
+    p0 = np.stack([np.asarray(jg.initial_params(robot, s)) for s in v])
+    scale = np.geomspace(0.01, 0.3, n)[:, None]
+    p = p0 * (1 + scale * rng.normal(size=p0.shape))
+    p[0, 15] = 1e-3
+    p[1, 1] += 0.5
+    p[2, 9:15] = 1e6
+    return jnp.asarray(p), jnp.asarray(v)
+
+
+def reference(robot, act, cons, p, v, n=33, dense=True, jom=False, el=False):
+    f = lambda p, v: er.evaluate_jit(robot, act, cons, p, v, n_samples=n, dense=dense,
+                                     joule_on_motor=jom, electrical=el)  # fmt: skip
+    return jax.vmap(f)(p, v)
+
+
+def assert_same(ev, ref, rtol=1e-11):
+    for name in ev._fields:
+        a, b = getattr(ev, name), getattr(ref, name)
+        if a is None:
+            assert name in TRACE_FIELDS
+            continue
+        if name in BOOL:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+        else:
+            np.testing.assert_allclose(a, b, rtol=rtol, atol=1e-10, err_msg=name)
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.05])
+@pytest.mark.parametrize("cons", ["paper", "physical"])
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+def test_evaluate_equals_the_reference(knee, cons, margin):
+    robot, c = KNEES[knee], jg.constraint_set(cons, margin=margin)
+    p, v = gaits(robot, seed=len(knee + cons))
+    ev = jax.vmap(lambda p, v: jg.evaluate(robot, ON, p, v, constraints=c))(p, v)
+    ref = reference(robot, ON, c, p, v)
+    assert_same(ev, ref)
+    assert not np.any(np.asarray(ev.feasible[:3]))  # the three broken gaits
+    assert np.all(np.isfinite(np.asarray(ev.penalized)))
+
+
+@pytest.mark.parametrize("dense", [False, True])
+@pytest.mark.parametrize("joule_on_motor", [False, True])
+@pytest.mark.parametrize("electrical", [False, True])
+def test_options_equal_the_reference(dense, joule_on_motor, electrical):
+    c = jg.constraint_set("physical", margin=0.05)
+    p, v = gaits(RK, n=6, seed=1)
+    ev = jax.vmap(lambda p, v: jg.evaluate(RK, ON, p, v, 17, c, dense=dense,
+                                           joule_on_motor=joule_on_motor,
+                                           electrical=electrical))(p, v)  # fmt: skip
+    assert_same(ev, reference(RK, ON, c, p, v, 17, dense, joule_on_motor, electrical))
+
+
+def test_scalars_without_traces_are_the_same():
+    p, v = gaits(CK, n=6, seed=2)
+    full = jg.evaluate_many(CK, OFF, p, v)
+    bare = jg.evaluate_many(CK, OFF, p, v, traces=False)
+    for name in full._fields:
+        if name in TRACE_FIELDS:
+            assert getattr(bare, name) is None and getattr(full, name) is not None
+        else:
+            np.testing.assert_array_equal(getattr(bare, name), getattr(full, name), name)
+    one = jg.evaluate(CK, OFF, p[3], v[3], traces=False)
+    assert one.q is None and one.criterion.shape == ()
+    np.testing.assert_allclose(one.criterion, full.criterion[3], rtol=1e-14)
+    # the contract's traces (docs/model.md 9) are there by default
+    ev = jg.evaluate(CK, OFF, p[3], v[3], n_samples=21)
+    assert ev.t.shape == (21,) and ev.q.shape == (21, 7) and ev.torque.shape == (21, 6)
+    assert ev.force.shape == (21, 3) and ev.zmp.shape == (21,)
+
+
+def test_flags_must_be_booleans():
+    p = jg.initial_params(CK, 0.8)
+    for flag in ("traces", "dense", "joule_on_motor", "electrical"):
+        with pytest.raises(ValueError, match=f"{flag} must be True or False, got 'yes'"):
+            jg.evaluate(CK, ON, p, 0.8, **{flag: "yes"})
+    with pytest.raises(ValueError, match="traces must be True or False, got 1"):
+        jg.evaluate_many(CK, ON, p[None], jnp.ones(1), traces=1)
+
+
+def test_derivatives_equal_the_reference():
+    """jax.grad of the loop kernels' results (their rules: forward mode through the
+    vectorised samples) against reverse mode through the reference."""
+    c = jg.constraint_set("physical", margin=0.05)
+    p, v = gaits(RK, n=5, seed=3)
+    p, v = p[3], v[3]
+
+    def fast(field, k=None):
+        def f(p, robot):
+            x = getattr(jg.evaluate(robot, ON, p, v, constraints=c), field)
+            return x if k is None else x[k]
+
+        return f
+
+    def ref(field, k=None):
+        def f(p, robot):
+            x = getattr(er.evaluate(robot, ON, c, p, v, 33, True, False, False), field)
+            return x if k is None else x[k]
+
+        return f
+
+    for field, k in (("criterion", None), ("penalized", None), ("joule", None),
+                     ("psi_min", 0), ("psi_min_dense", 1), ("psi_min_ends", 5)):  # fmt: skip
+        g_fast = jax.grad(fast(field, k), argnums=(0, 1))(p, RK)
+        g_ref = jax.grad(ref(field, k), argnums=(0, 1))(p, RK)
+        for a, b in zip(jax.tree.leaves(g_fast), jax.tree.leaves(g_ref), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-10, err_msg=field)
+    jf = jax.jacfwd(fast("criterion"))(p, RK)
+    np.testing.assert_allclose(jf, jax.grad(ref("criterion"))(p, RK), rtol=1e-8)
+
+
+def _while_loops(f, *args):
+    return jax.jit(f).lower(*args).compile().as_text().count(" while(")
+
+
+def test_a_jitted_caller_computes_what_it_uses():
+    """Under jit, `.criterion` alone runs the sample loop only and `.feasible` the check
+    grid's loop (not the traces, nor the other loops): counted in the compiled program."""
+    p, v = gaits(CK, n=4, seed=4)
+
+    def field(name):
+        return jax.vmap(lambda p, v: getattr(jg.evaluate(CK, ON, p, v), name))
+
+    assert _while_loops(field("criterion"), p, v) == 1
+    assert _while_loops(field("penalized"), p, v) == 1
+    assert _while_loops(field("feasible"), p, v) == 1
+    every = jax.vmap(lambda p, v: jg.evaluate(CK, ON, p, v))
+    assert _while_loops(every, p, v) == 3  # the sums, the grid's worst, the grid's minima
+
+
+def test_check_feasible_equals_the_vectorised_grid():
+    c = jg.constraint_set("physical")
+    p, v = gaits(RK, n=6, seed=5)
+
+    def vectorised(p, v, n_uniform=2001):
+        step, T_raw, p_finite = prepare(RK, p, v)
+        s = jnp.concatenate([jnp.linspace(0.0, 1.0, n_uniform), jnp.asarray(END_POINTS)])
+        psi_min = jnp.min(grid_traces(RK, c, step, s), axis=0)
+        imp, end, _, ang = gait_penalties(RK, c, step, T_raw)
+        worst = jnp.max(violation("ssp", psi_min, c.active))
+        return judge(c, step, T_raw, p_finite, ang, worst, imp, end)
+
+    fast = jax.vmap(lambda p, v: jg.check_feasible(RK, ON, p, v))(p, v)
+    ref = jax.jit(jax.vmap(vectorised))(p, v)
+    np.testing.assert_array_equal(fast[0], ref[0])
+    np.testing.assert_allclose(fast[1], ref[1], rtol=1e-11)
+    loop = jax.jit(jax.vmap(lambda p, v: _check_feasible(RK, c, p, v, 2001)))(p, v)
+    np.testing.assert_array_equal(loop[1], fast[1])
