@@ -6,9 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from oracles.evaluate_reference import _evaluate  # the readable form
 
 import jaxgait as jg
-from jaxgait._criterion import K_PENALTY, _evaluate, _penalized
+from jaxgait._criterion import K_PENALTY, _penalized
 from jaxgait._trig import ANGLE_MAX, sincos
 
 CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
