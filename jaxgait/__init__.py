@@ -65,6 +65,12 @@ from ._initial import INITIAL_CONFIGS as INITIAL_CONFIGS
 from ._initial import INITIAL_SPEED_RANGE as INITIAL_SPEED_RANGE
 from ._initial import ExtrapolationWarning as ExtrapolationWarning
 from ._initial import initial_params as initial_params
+from ._kkt import ExactResult as ExactResult
+from ._kkt import Sensitivities as Sensitivities
+from ._kkt import from_knee_coordinates as from_knee_coordinates
+from ._kkt import sensitivities as sensitivities
+from ._kkt import solve_exact as solve_exact
+from ._kkt import to_knee_coordinates as to_knee_coordinates
 from ._nelder_mead import RESULT_MESSAGES as RESULT_MESSAGES
 from ._nelder_mead import NelderMeadResult as NelderMeadResult
 from ._nelder_mead import initial_simplex as initial_simplex

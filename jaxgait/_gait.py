@@ -97,9 +97,19 @@ def build_step(robot: Robot, p: Float[Array, "16"], speed) -> Step:
     start velocities are the relabelled post-impact velocities of the end state, which
     depend only on end quantities (b_i0, b_i1, T) — so the construction is explicit.
     """
+    L = speed * p[15]
+    q0, err, slack = start_posture(robot, p[0:2], L)
+    return step_from_posture(robot, q0, p, speed, err, slack)
+
+
+def step_from_posture(robot: Robot, q0, p, speed, err=0.0, slack=None) -> Step:
+    """`build_step` from a start posture q0 (7,) already placed (both feet flat; q0[6] is
+    replaced by p[2]): p[0:2] (the hip) are not read. The exact-constraint solve
+    (`_kkt.py`) places the posture from the knee angles instead of the hip."""
     T = p[15]
     L = speed * T
-    q0, err, slack = start_posture(robot, p[0:2], L)
+    slack = jnp.zeros(2, dtype=p.dtype) if slack is None else slack
+    err = jnp.asarray(err, dtype=p.dtype)
     q0 = q0.at[6].set(p[2])
     b0 = relabel(q0)  # end posture
     z1 = jnp.zeros(1, dtype=p.dtype)

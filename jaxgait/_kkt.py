@@ -1,0 +1,532 @@
+"""The exact-constraint local solve of one gait, and its KKT certificate (docs/model.md 7).
+
+The study's simplex search sees the constraints only through exponential penalties, and
+stops on their kinks. Here the criterion C itself is minimised subject to every
+constraint of the set, imposed exactly (no margin) on a check grid — uniform samples,
+`END_POINTS` near both ends, and points added where a trace dips between samples — with
+the impact and end conditions, by SLSQP (scipy) fed with exact JAX derivatives.
+
+Coordinates. In p, the start posture comes from the hip position by the legs' inverse
+geometry, whose knee angle has an infinite derivative at full extension (d phi / d|leg|
+~ 1 / sqrt(d_max - |leg|)), and optima press the support leg straight there. The solve
+therefore works in *knee coordinates* u: p with (xH0, zH0) replaced by the two knee
+angles (phi_sup, phi_sw) >= 0 at t = 0. Each leg's hip-to-ankle length is a smooth
+function of its knee angle (`_leg_terms`), the hip is where the two circles around the
+ankles meet, and a straight knee becomes the plain bound phi = 0. The two are the same
+gait: `to_knee_coordinates` and `from_knee_coordinates` map one to the other.
+
+Certificate. At the solution u*, the active set A holds the constraints within
+`ACTIVE_TOL` (in their scaled units) and the bounds met; the multipliers lambda >= 0
+solve min || grad C - J_A^T lambda || (non-negative least squares), and the KKT residual
+is that norm over || grad C ||. Sensitivities of the optimum to a parameter theta follow
+from the envelope theorem, dC*/dtheta = d/dtheta [C - lambda^T g] at fixed u*
+(`jaxgait._sensitivity`).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._constraints import (
+    END_ROWS,
+    END_ZERO,
+    IMPACT_ROWS,
+    SCALE,
+    SSP_ROWS,
+    constraint_set,
+)
+from ._criterion import END_POINTS, _grid_traces
+from ._dynamics import joint_matrix
+from ._gait import joint_total_variation, lobatto_nodes, step_from_posture
+from ._kinematics import _leg_terms, knee_weights, leg_inverse_geometry
+from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
+
+N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
+N_EXTRA = 48  # slots for points added where a trace dips between samples
+SOLVE_MARGIN = 1e-6  # scaled: the solve asks g >= this, so dips between its points stay >= 0
+KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed to SLSQP
+ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
+PHI_MAX = 2.5  # rad: the knee angles' upper bound in the solve
+T_MAX = 3.0  # s
+
+
+def _leg_length2(robot, phi):
+    """|hip - ankle|^2 [m^2] of a leg with knee angle phi, and the leg terms (x/phi, z)."""
+    l1, l2 = robot.tibia_length, robot.thigh_length
+    l1p, l2p, R = l1 - robot.r1, l2 - robot.r2, robot.r1 + robot.r2
+    w1, w2 = knee_weights(robot)
+    x_over_phi, z, f, _ = _leg_terms(l1p, l2p, R, w1, w2, phi * phi)
+    return f, x_over_phi, z
+
+
+def posture_from_knees(robot, phi_sup, phi_sw, step_length):
+    """q(0) (7,) with both feet flat (support sole at x = 0, swing at -L) and the given
+    knee angles, and the hip's height above the ankles squared [m^2] (> 0 when the two
+    legs can meet: the circles around the ankles intersect)."""
+    hp = robot.ankle_height
+    L = step_length
+    fs, xs, zs = _leg_length2(robot, phi_sup)
+    fw, xw, zw = _leg_length2(robot, phi_sw)
+    x = (fw - fs - L * L) / (2 * L)  # the hip's x, from |H - A_sup|^2 and |H - A_sw|^2
+    h2 = fs - x * x
+    h = jnp.sqrt(jnp.maximum(h2, 1e-12))
+    zero = 0.0 * hp
+    tib_s = jnp.arctan2(-x, h) - jnp.arctan2(-xs * phi_sup, zs)
+    tib_w = jnp.arctan2(-(x + L), h) - jnp.arctan2(-xw * phi_sw, zw)
+    q = jnp.stack([zero, tib_s, tib_s + phi_sup, tib_w + phi_sw, tib_w, zero, zero])
+    return q, jnp.stack([x, hp + h]), h2
+
+
+def to_knee_coordinates(robot, p, speed):
+    """u (16,): p with (xH0, zH0) replaced by the start's (support, swing) knee angles."""
+    p = jnp.asarray(p, dtype=float)
+    hp = robot.ankle_height
+    L = speed * p[15]
+    sup = leg_inverse_geometry(robot, p[0:2] - jnp.stack([0.0 * hp, hp]))
+    sw = leg_inverse_geometry(robot, p[0:2] - jnp.stack([-L, hp]))
+    return jnp.concatenate([jnp.stack([sup.knee, sw.knee]), p[2:]])
+
+
+def from_knee_coordinates(robot, u, speed):
+    """p (16,) of the gait with knee coordinates u (the inverse of `to_knee_coordinates`
+    where both legs are within reach)."""
+    u = jnp.asarray(u, dtype=float)
+    _, hip, _ = posture_from_knees(robot, u[0], u[1], speed * u[15])
+    return jnp.concatenate([hip, u[2:]])
+
+
+def _rows(constraints: str):
+    """Static row selections of a set: SSP rows enforced, impact rows, end rows."""
+    phys = constraints == "physical"
+    ssp = tuple(k for k, r in enumerate(SSP_ROWS) if phys or not r.physical)
+    imp = tuple(k for k, r in enumerate(IMPACT_ROWS) if phys or not r.physical)
+    end = tuple(k for k, r in enumerate(END_ROWS) if phys or not r.physical)
+    return ssp, imp, end
+
+
+class _Layout(NamedTuple):
+    """Where each entry of the constraint vector comes from: kind ("ssp", "impact",
+    "end", "reach"), the row's index in its table, and the normalised time (NaN for
+    once-per-step rows)."""
+
+    kind: np.ndarray
+    row: np.ndarray
+    s: np.ndarray
+
+
+def _grid(n_grid):
+    return np.concatenate([np.linspace(0.0, 1.0, n_grid), END_POINTS])
+
+
+def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, rows, electrical):
+    """(C [J/m], g (m,) scaled constraint values, >= 0 when satisfied)."""
+    ssp, imp, end = rows
+    T = u[15]
+    L = speed * T
+    q0, _, h2 = posture_from_knees(robot, u[0], u[1], L)
+    p = jnp.concatenate([jnp.zeros(2, u.dtype), u[2:]])
+    step = step_from_posture(robot, q0, p, speed)
+    _, w_nodes = lobatto_nodes(n_samples)
+    w = jnp.asarray(w_nodes)
+    _, (joule_i, viscous_i, _) = sample_terms(step.a, step.b, 1.0 / T, robot, act, cons,
+                                              n_samples, False)  # fmt: skip
+    S7 = joint_matrix()[:, :7]
+    C = (T * jnp.sum(w * (joule_i + viscous_i))
+         + jnp.sum(act.coulomb * joint_total_variation(step, S7))) / L  # fmt: skip
+    if electrical:
+        C = C + step.impact_loss / L
+    s = jnp.concatenate([jnp.asarray(_grid(n_grid)), s_extra])
+    psi = _grid_traces(robot, cons, step, s)[:, np.asarray(ssp)]
+    psi = psi / jnp.asarray(SCALE["ssp"][list(ssp)])
+    # rows identically 0 at the ends (heights) are divided by 4 s (1 - s): the same sign,
+    # but O(1) values and gradients next to the ends (a height there ~ its speed x t)
+    zero_rows = END_ZERO[list(ssp)]
+    near = 4.0 * s * (1.0 - s)
+    psi = jnp.where(jnp.asarray(zero_rows)[None, :], psi / jnp.maximum(near, 1e-300)[:, None],
+                    psi)  # fmt: skip
+    keep = np.ones((_grid(n_grid).size + s_extra.shape[0], len(ssp)), bool)
+    keep[0, zero_rows] = keep[n_grid - 1, zero_rows] = False  # identically 0 at s = 0, 1
+    on = jnp.concatenate([jnp.ones(_grid(n_grid).size, bool), extra_on])[:, None]
+    g_ssp = jnp.where(jnp.asarray(keep) & on, psi, 1.0)
+    imp_psi, end_psi = step_constraints(robot, cons, step)
+    g_imp = imp_psi[np.asarray(imp, int)] / jnp.asarray(SCALE["impact"][list(imp)])
+    g_end = end_psi[np.asarray(end, int)] / jnp.asarray(SCALE["end"][list(end)])
+    g_geo = jnp.stack([h2 / 0.01 - 1.0])  # the hip at least 10 cm above the ankles
+    g = jnp.concatenate([g_ssp.ravel(), g_imp, g_end, g_geo])
+    return C, g - SOLVE_MARGIN
+
+
+def _layout(n_grid, n_extra, rows) -> _Layout:
+    ssp, imp, end = rows
+    s = np.concatenate([_grid(n_grid), np.full(n_extra, np.nan)])
+    kind = ["ssp"] * (s.size * len(ssp)) + ["impact"] * len(imp) + ["end"] * len(end)
+    kind += ["geometry"]
+    row = list(np.tile(np.asarray(ssp), s.size)) + list(imp) + list(end) + [0]
+    ss = list(np.repeat(s, len(ssp))) + [np.nan] * (len(imp) + len(end) + 1)
+    return _Layout(np.asarray(kind), np.asarray(row), np.asarray(ss))
+
+
+_FNS: dict = {}
+
+
+def _compiled(n_samples, n_grid, n_extra, constraints, electrical):
+    key = (n_samples, n_grid, n_extra, constraints, electrical)
+    if key not in _FNS:
+        rows = _rows(constraints)
+
+        def both(robot, act, cons, u, speed, s_extra, extra_on):
+            f = lambda x: _values(robot, act, cons, x, speed, s_extra, extra_on, n_samples,
+                                  n_grid, rows, electrical)  # fmt: skip
+            primal, tangents = jax.vmap(lambda t: jax.jvp(f, (u,), (t,)), out_axes=(None, 0))(
+                jnp.eye(u.shape[0], dtype=u.dtype)
+            )
+            return primal[0], primal[1], tangents[0], tangents[1].T
+
+        def value(robot, act, cons, u, speed, s_extra, extra_on):
+            return _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid,
+                           rows, electrical)  # fmt: skip
+
+        _FNS[key] = (jax.jit(both), jax.jit(value), _layout(n_grid, n_extra, rows), rows)
+    return _FNS[key]
+
+
+class ExactResult(NamedTuple):
+    """The exact-constraint solve of one gait.
+
+    p (16,): the gait (the same parametrisation as everywhere); u (16,): its knee
+    coordinates; criterion C [J/m]; feasible: `check_feasible` (2,001 samples and
+    END_POINTS) passes; max_violation: its largest violation (scaled units, 0 when
+    feasible); kkt_residual: || grad C - J_A^T lambda || / || grad C || (relative);
+    active: the active constraints, each (name, t/T or None, multiplier [J/m per scaled
+    unit]), the bounds as ("bound:<name>", None, multiplier); success and message: SLSQP's;
+    improved: C below the start's (the start feasible); start_criterion [J/m];
+    n_fun, n_grad (value and Jacobian calls), n_outer (solves), wall_time [s];
+    active_index: the active entries of the solve's constraint vector (with
+    `multipliers`), grid_added / grid_added_on: the points added to its grid; constraints,
+    electrical: the problem solved (what `sensitivities` needs to rebuild it).
+    """
+
+    p: np.ndarray
+    u: np.ndarray
+    criterion: float
+    feasible: bool
+    max_violation: float
+    kkt_residual: float
+    active: list
+    multipliers: np.ndarray
+    success: bool
+    message: str
+    start_criterion: float
+    start_feasible: bool
+    n_fun: int
+    n_grad: int
+    n_outer: int
+    wall_time: float
+    active_index: np.ndarray
+    grid_added: np.ndarray
+    grid_added_on: np.ndarray
+    constraints: str
+    electrical: bool
+
+
+U_NAMES = (
+    ("phi_sup", "phi_sw", "a60")
+    + tuple(f"b{i}1" for i in range(1, 7))
+    + tuple(f"a{i}2" for i in range(1, 7))
+    + ("T",)
+)
+
+
+def _bounds():
+    lo = np.full(16, -np.inf)
+    hi = np.full(16, np.inf)
+    lo[0:2], hi[0:2] = 0.0, PHI_MAX
+    lo[15], hi[15] = T_MIN, T_MAX
+    return lo, hi
+
+
+def kkt_certificate(grad, g, jac, lo, hi, u, tol=ACTIVE_TOL):
+    """(residual, active index, lambda, bound index, bound multipliers) at u: lambda >= 0
+    by non-negative least squares on the active constraints and bounds."""
+    from scipy.optimize import nnls
+
+    act = np.flatnonzero(g <= tol)
+    at_lo = np.flatnonzero(u - lo <= 1e-9)
+    at_hi = np.flatnonzero(hi - u <= 1e-9)
+    cols = [jac[act].T]
+    eye = np.eye(u.size)
+    cols += [eye[:, at_lo], -eye[:, at_hi]]
+    A = np.concatenate(cols, axis=1)
+    if A.shape[1] == 0:
+        lam, res = np.zeros(0), float(np.linalg.norm(grad))
+    else:
+        # scale the columns (the rows' units differ): lambda_i = mu_i / |A_i|
+        norm = np.maximum(np.linalg.norm(A, axis=0), 1e-300)
+        mu, res = nnls(A / norm, grad, maxiter=50 * A.shape[1])
+        lam = mu / norm
+    rel = res / max(float(np.linalg.norm(grad)), 1e-300)
+    nb = act.size
+    return rel, act, lam[:nb], np.concatenate([at_lo, at_hi]), lam[nb:]
+
+
+def solve_exact(
+    robot,
+    actuators,
+    p0,
+    speed,
+    constraints: str = "physical",
+    n_samples: int = DEFAULT_SAMPLES,
+    *,
+    maxiter: int = 300,
+    outer: int = 6,
+    electrical: bool = False,
+    clearance: float = 0.02,
+    mu: float = 0.8,
+    verbose: bool = False,
+) -> ExactResult:
+    """Minimise C subject to the exact constraints of the set, from p0, and certify it.
+
+    The constraints hold at every point of the solve's grid (`N_GRID` uniform samples,
+    `END_POINTS`, and the points added where the 2,001-sample check found a trace dipping
+    below 0 between them: up to `outer` solves). Returns the best feasible point met — p0
+    itself when the solve finds nothing better and p0 is feasible — with the KKT residual,
+    the active constraints and their multipliers at the solve's point.
+    """
+    from scipy.optimize import minimize
+
+    from ._criterion import check_feasible, evaluate
+
+    if constraints not in ("paper", "physical"):
+        raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
+    cons = constraint_set(constraints, clearance=clearance, mu=mu)
+    fn, fn_value, layout, rows = _compiled(
+        int(n_samples), N_GRID, N_EXTRA, constraints, bool(electrical)
+    )
+    speed = float(speed)
+    t0 = time.perf_counter()
+
+    def crit(p):
+        ev = evaluate(robot, actuators, jnp.asarray(p), speed, n_samples, cons, dense=False,
+                      electrical=electrical)  # fmt: skip
+        ok, viol = check_feasible(robot, actuators, jnp.asarray(p), speed, cons)
+        return float(ev.criterion), bool(ok), float(viol)
+
+    p0 = np.asarray(p0, dtype=float)
+    c0, ok0, v0 = crit(p0)
+    u = np.asarray(to_knee_coordinates(robot, jnp.asarray(p0), speed))
+    lo, hi = _bounds()
+    u = np.clip(u, lo, hi)
+    s_extra = np.full(N_EXTRA, 0.5)
+    extra_on = np.zeros(N_EXTRA, bool)
+    n_added = 0
+    counts = {"f": 0, "grad": 0}
+    cache: dict = {}
+
+    def get(x, jac=True):
+        """(C, g) at x, with their Jacobians when asked for (one compiled call each;
+        SLSQP's line search asks for values only)."""
+        k = x.tobytes()
+        if k not in cache or (jac and len(cache[k]) == 2):
+            args = (robot, actuators, cons, jnp.asarray(x), speed, jnp.asarray(s_extra),
+                    jnp.asarray(extra_on))  # fmt: skip
+            out = fn(*args) if jac else fn_value(*args)
+            cache.clear()
+            cache[k] = tuple(np.asarray(t) for t in out)
+            counts["grad" if jac else "f"] += 1
+        return cache[k]
+
+    scale = max(abs(c0), 1.0)
+    best = (p0, u, c0, ok0, v0)
+    res = None
+    n_outer = 0
+    for n_outer in range(1, outer + 1):
+        cache.clear()
+        # the working set: constraints within KEEP of their bound at the round's start
+        # (SLSQP's cost grows with their number; the check after the round sees all)
+        ws = np.flatnonzero(get(u)[1] < KEEP)
+        res = minimize(
+            lambda x: get(x, False)[0] / scale,
+            u,
+            jac=lambda x: get(x)[2] / scale,
+            method="SLSQP",
+            bounds=list(zip(lo, hi, strict=True)),
+            constraints=[{"type": "ineq", "fun": lambda x, ws=ws: get(x, False)[1][ws],
+                          "jac": lambda x, ws=ws: get(x)[3][ws]}],
+            options={"maxiter": maxiter if n_outer == 1 else maxiter // 3, "ftol": 1e-12},
+        )  # fmt: skip
+        u = np.asarray(res.x)
+        p = np.asarray(from_knee_coordinates(robot, jnp.asarray(u), speed))
+        c, ok, v = crit(p)
+        if verbose:
+            print(
+                f"  solve {n_outer}: C {c:.6g} feasible {ok} violation {v:.3g} "
+                f"success {res.success} ({res.message}, {res.nit} it) added {n_added}"
+            )
+        if ok and (not best[3] or c < best[2]):
+            best = (p, u, c, ok, v)
+        if ok:
+            break
+        added = _dips(robot, cons, p, speed, rows)
+        if not added.size or n_added >= N_EXTRA:
+            break
+        added = added[: N_EXTRA - n_added]
+        s_extra[n_added : n_added + added.size] = added
+        extra_on[n_added : n_added + added.size] = True
+        n_added += added.size
+    # the certificate at the solve's own point
+    cache.clear()
+    C, g, dC, dg = get(u)
+    rel, act, lam, bidx, blam = kkt_certificate(dC, g, dg, lo, hi, u)
+    s_all = np.concatenate([_grid(N_GRID), s_extra])
+    names = {"ssp": [r.name for r in SSP_ROWS], "impact": [r.name for r in IMPACT_ROWS],
+             "end": [r.name for r in END_ROWS], "geometry": ["hip_height"]}  # fmt: skip
+    active = []
+    n_ssp = s_all.size * len(rows[0])
+    for i, m in zip(act, lam, strict=True):
+        kind = str(layout.kind[i])
+        row = int(layout.row[i])
+        t = float(s_all[i // len(rows[0])]) if i < n_ssp else None
+        active.append((names[kind][row], t, float(m)))
+    for j, m in zip(bidx, blam, strict=True):
+        active.append((f"bound:{U_NAMES[j]}", None, float(m)))
+    p, u_b, c, ok, v = best
+    return ExactResult(
+        p=p,
+        u=u_b,
+        criterion=c,
+        feasible=ok,
+        max_violation=v,
+        kkt_residual=float(rel),
+        active=active,
+        multipliers=lam,
+        success=bool(res.success) if res is not None else False,
+        message=str(res.message) if res is not None else "",
+        start_criterion=c0,
+        start_feasible=ok0,
+        n_fun=counts["f"],
+        n_grad=counts["grad"],
+        n_outer=n_outer,
+        wall_time=time.perf_counter() - t0,
+        active_index=act,
+        grid_added=s_extra.copy(),
+        grid_added_on=extra_on.copy(),
+        constraints=constraints,
+        electrical=bool(electrical),
+    )
+
+
+def _dips(robot, cons, p, speed, rows, n_check=2001):
+    """Normalised times where an enforced SSP trace dips below 0 between the solve's
+    samples: each run of negative values on the check grid gives its lowest point, moved
+    to the vertex of the parabola through it and its neighbours."""
+    s = np.linspace(0.0, 1.0, n_check)
+    psi = np.asarray(_traces_at(robot, cons, jnp.asarray(p), speed, jnp.asarray(s)))
+    psi = psi[:, list(rows[0])]
+    zero_rows = END_ZERO[list(rows[0])]
+    psi[0, zero_rows] = psi[-1, zero_rows] = 1.0
+    h = s[1] - s[0]
+    found = []  # (row, s of the run's lowest check point)
+    for k in range(psi.shape[1]):
+        idx = np.flatnonzero(psi[:, k] < 0)
+        for r in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if idx.size else []:
+            found.append((k, s[int(r[np.argmin(psi[r, k])])]))
+    if not found:
+        return np.zeros(0)
+    found = found[:_MAX_DIPS]
+    # each lowest point located again on a fine grid over its two neighbouring intervals
+    fine = np.linspace(-h, h, 201)
+    centre = np.full(_MAX_DIPS, 0.5)
+    centre[: len(found)] = [c for _, c in found]
+    local = np.clip(centre[:, None] + fine, 1e-9, 1 - 1e-9)
+    vals = np.asarray(_traces_at(robot, cons, jnp.asarray(p), speed, jnp.asarray(local.ravel())))
+    vals = vals[:, list(rows[0])].reshape(_MAX_DIPS, fine.size, -1)
+    out = [local[j, np.argmin(vals[j, :, k])] for j, (k, _) in enumerate(found)]
+    return np.unique(np.asarray(out, float))
+
+
+_MAX_DIPS = 16
+
+
+@jax.jit
+def _traces_at(robot, cons, p, speed, s):
+    """The SSP traces (len(s), 11) of gait p at normalised times s."""
+    from ._terms import prepare
+
+    step, _, _ = prepare(robot, p, speed)
+    return _grid_traces(robot, cons, step, s)
+
+
+class Sensitivities(NamedTuple):
+    """dC*/dtheta of an optimum [J/m per unit of theta], by the envelope theorem.
+
+    Cs, Fv, kJ (6,): each joint's Coulomb [per N m], viscous [per N m s] and Joule
+    [per W/(N m)^2] coefficient (docs/model.md §1 joint order); mass (4,): the foot,
+    tibia, thigh and trunk masses [per kg] (each a pair of bodies but the trunk: the model
+    gives both legs the same segments); r1, r2 [per m]: the knee radii; mu: the friction
+    coefficient; h_clear [per m]: the swing foot's clearance height (mu and h_clear enter
+    the "physical" set only; 0 for "paper").
+    """
+
+    Cs: np.ndarray
+    Fv: np.ndarray
+    kJ: np.ndarray
+    mass: np.ndarray
+    r1: float
+    r2: float
+    mu: float
+    h_clear: float
+
+    def as_dict(self) -> dict:
+        """Plain floats and lists (gaits.json's `sensitivities`)."""
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else float(v))
+                for k, v in self._asdict().items()}  # fmt: skip
+
+
+MASS_FIELDS = ("foot_mass", "tibia_mass", "thigh_mass", "trunk_mass")
+_LAGRANGE: dict = {}
+
+
+def sensitivities(robot, actuators, result: ExactResult, speed, n_samples=DEFAULT_SAMPLES,
+                  clearance: float = 0.02, mu: float = 0.8) -> Sensitivities:  # fmt: skip
+    """dC*/dtheta = d/dtheta [C(u*) - lambda^T g(u*)] at the solve's point u*, with its
+    active constraints and multipliers (`solve_exact`'s result): the derivative of the
+    optimum itself when u* is a KKT point (small `kkt_residual`) and the active set does
+    not change under the perturbation."""
+    cons = constraint_set(result.constraints, clearance=clearance, mu=mu)
+    key = (int(n_samples), result.constraints, result.electrical)
+    if key not in _LAGRANGE:
+        rows = _rows(result.constraints)
+
+        def lagrangian(robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
+            C, g = _values(robot, act, cons, u, speed, s_extra, extra_on, int(n_samples),
+                           N_GRID, rows, result.electrical)  # fmt: skip
+            return C - jnp.sum(lam * g[idx])
+
+        _LAGRANGE[key] = jax.jit(jax.grad(lagrangian, argnums=(0, 1, 2)))
+    # pad the active set to a fixed size (one compile): padded entries carry lambda = 0
+    n = max(64, 1 << int(np.ceil(np.log2(max(result.active_index.size, 1)))))
+    idx = np.zeros(n, int)
+    lam = np.zeros(n)
+    idx[: result.active_index.size] = result.active_index
+    lam[: result.multipliers.size] = result.multipliers
+    g_r, g_a, g_c = _LAGRANGE[key](
+        robot, actuators, cons, jnp.asarray(result.u), float(speed),
+        jnp.asarray(result.grid_added), jnp.asarray(result.grid_added_on),
+        jnp.asarray(idx), jnp.asarray(lam),
+    )  # fmt: skip
+    phys = result.constraints == "physical"
+    return Sensitivities(
+        Cs=np.asarray(g_a.coulomb),
+        Fv=np.asarray(g_a.viscous),
+        kJ=np.asarray(g_a.joule),
+        mass=np.array([float(getattr(g_r, f)) for f in MASS_FIELDS]),
+        r1=float(g_r.r1),
+        r2=float(g_r.r2),
+        mu=float(g_c.mu) if phys else 0.0,
+        h_clear=float(g_c.clearance) if phys else 0.0,
+    )
