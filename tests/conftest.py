@@ -46,7 +46,25 @@ def pytest_configure(config):
 # longest first (SECONDS: their serial time on 2 busy cores, measured with
 # --durations), so that the two workers finish together.
 SPLIT: dict[str, int] = {}
+# The tests that run the study's pipeline in subprocesses (the search, the final check,
+# the report's re-evaluation) on the same settings (n_samples, batch, lanes): one xdist
+# group, in this order, so that the first compiles the programs into the session's cache
+# and the others read them back (two workers compiling them at once would each pay).
+PIPELINE = "study-pipeline"
+PIPELINE_TESTS = (
+    "tests/test_study.py::test_killed_run_resumes_to_the_same_results",
+    "tests/test_cli.py::test_optimize_writes_one_gait_and_says_not_converged",
+    "tests/test_install.py::",  # every test of the file (they share a fresh venv)
+)
+# Files that compile the same programs in-process (tests/helpers.py's derivative
+# programs): one xdist group, so that one worker compiles them once.
+JOINED = {
+    "tests/test_gait.py": "derivatives",
+    "tests/test_fast_gradients.py": "derivatives",
+    "tests/test_feasibility.py": "derivatives",
+}
 SECONDS = {
+    PIPELINE: 400, "derivatives": 300,
     "tests/test_install.py": 300, "tests/test_cli.py": 200, "tests/test_study.py": 150,
     "tests/test_gait.py": 150, "tests/test_nelder_mead.py": 150, "tests/test_report.py": 100,
     "tests/test_dynamics.py": 100, "tests/test_numpy_reference.py": 100,
@@ -61,10 +79,21 @@ def pytest_collection_modifyitems(config, items):
     if getattr(config.option, "dist", "no") == "no":  # not distributed (or no xdist)
         return
     index, groups = {}, {}
+    rank = lambda it: next(  # noqa: E731
+        (k for k, t in enumerate(PIPELINE_TESTS) if it.nodeid.startswith(t)), None
+    )
+    pipeline = sorted((it for it in items if rank(it) is not None), key=rank)  # stable
+    if pipeline:
+        groups[PIPELINE] = pipeline
+        for item in pipeline:
+            item.add_marker(pytest.mark.xdist_group(PIPELINE))
     for item in items:
+        if rank(item) is not None:
+            continue
         path = item.nodeid.split("::")[0]
         i = index[path] = index.get(path, -1) + 1
         name = path if SPLIT.get(path, 1) == 1 else f"{path}[{i % SPLIT[path]}]"
+        name = JOINED.get(path, name)
         groups.setdefault(name, []).append(item)
         if not item.get_closest_marker("xdist_group"):
             item.add_marker(pytest.mark.xdist_group(name))

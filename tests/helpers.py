@@ -10,6 +10,8 @@ from __future__ import annotations
 import functools
 import os
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 import jaxgait as jg
@@ -158,3 +160,40 @@ GENERIC_P = (
     0.3595372698,
     0.4916244833,
 )
+
+
+# --- the derivative checks' compiled programs ---------------------------------------------
+# One jitted function per quantity with the robot, the actuators, the constraint set and
+# the speed as arguments (traced): CK, RK and any radii are one pytree structure, so each
+# program compiles once for every test and knee that uses it (closing over the robot
+# would bake it in as constants: one compile per knee and per test).
+# tests/test_gait.py, test_fast_gradients.py and test_feasibility.py share them (one
+# xdist group, tests/conftest.py).
+
+PENALIZED = jg.objective(jg.DEFAULT_SAMPLES)  # C_E, the fast path: f(p, robot, act, cons, v)
+penalized_value = jax.jit(PENALIZED)
+
+
+@jax.jit
+def penalized_derivatives(p, robot, act, cons, v):
+    """(reverse-mode gradient, forward-mode jacobian) of the fast path's C_E in p."""
+    return jax.grad(PENALIZED)(p, robot, act, cons, v), jax.jacfwd(PENALIZED)(
+        p, robot, act, cons, v
+    )
+
+
+def _reference(p, robot, act, cons, v):
+    ev = jg.evaluate(robot, act, p, v, constraints=cons, dense=False)
+    return jnp.stack([ev.criterion, ev.penalized]), ev.end_psi
+
+
+@jax.jit
+def reference_values(p, robot, act, cons, v):
+    """([C, C_E], end_psi) of the reference path (`jg.evaluate`, dense=False)."""
+    return _reference(p, robot, act, cons, v)
+
+
+@jax.jit
+def reference_gradients(p, robot, act, cons, v):
+    """(2, 16): the gradients of C and C_E of the reference path in p (reverse mode)."""
+    return jax.jacrev(lambda q: _reference(q, robot, act, cons, v)[0])(p)

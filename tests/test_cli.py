@@ -34,7 +34,9 @@ starts = 1
 n_samples = 5
 """
 
-# the cheapest search that runs every stage (one lineage: never "converged")
+# the cheapest search that runs every stage (one lineage: never "converged"); n_samples,
+# batch and lanes are those of tests/test_study.py's TINY, so that the compiled programs
+# (the search, the final check) come from the session's cache
 TINY_SEARCH = """
 [search]
 n_samples = 5
@@ -43,8 +45,8 @@ restart_evals = 30
 lineages = 2
 restart_rounds = 1
 cross_rounds = 0
-lanes = 16
-batch = 16
+lanes = 2
+batch = 2
 """
 
 
@@ -439,10 +441,9 @@ def test_optimize_writes_one_gait_and_says_not_converged(tmp_path):
     search = tmp_path / "tiny.toml"
     search.write_text(TINY_SEARCH)
     out = tmp_path / "o"
-    env = dict(ENV, JAXGAIT_CACHE=str(tmp_path / "xla"))
     r = subprocess.run([sys.executable, "-m", "jaxgait_cli", "optimize", "--knee", "rk",
                         "--speed", "1.5", "--starts", "1", "--search", str(search),
-                        "--output", str(out)], env=env, cwd=ROOT, capture_output=True,
+                        "--output", str(out)], env=ENV, cwd=ROOT, capture_output=True,
                        text=True, timeout=900)  # fmt: skip
     assert r.returncode == 3, r.stderr[-3000:]
     assert "Traceback" not in r.stderr

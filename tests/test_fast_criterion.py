@@ -2,6 +2,8 @@
 reference (`jg.evaluate`), and the polynomial sin/cos against NumPy. Their derivatives:
 tests/test_fast_gradients.py."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -59,6 +61,31 @@ def gaits(robot, n=24, seed=0):
     return jnp.asarray(p), jnp.asarray(v)
 
 
+def batched(joule_on_motor=False, electrical=False):
+    """(fast, reference): C_E of a batch of gaits (p (N, 16), v (N,)) on the fast path
+    and on the reference path (with its feasibility verdict), one compiled program each
+    per option pair, with the robot and the constraint set as arguments (every knee, set
+    and margin share it)."""
+    return _batched((joule_on_motor, electrical))
+
+
+@functools.cache
+def _batched(opts):
+    if opts == (False, False):  # the public entry points
+        fast = lambda p, v, r, c: jg.penalized(r, ON, p, v, constraints=c)
+        ref = lambda p, v, r, c: jg.evaluate(r, ON, p, v, constraints=c, dense=False)
+    else:
+        fast = lambda p, v, r, c: _penalized(r, ON, c, p, v, 33, *opts)
+        ref = lambda p, v, r, c: _evaluate(r, ON, c, p, v, 33, False, *opts)
+    axes = (0, 0, None, None)
+
+    def pair(*a):
+        ev = ref(*a)
+        return ev.penalized, ev.feasible
+
+    return jax.jit(jax.vmap(fast, axes)), jax.jit(jax.vmap(pair, axes))
+
+
 @pytest.mark.parametrize("margin", [0.0, 0.05])
 @pytest.mark.parametrize("cons", ["paper", "physical"])
 @pytest.mark.parametrize("knee", ["ck", "rk"])
@@ -66,12 +93,12 @@ def test_penalized_equals_evaluate(knee, cons, margin):
     robot = KNEES[knee]
     c = jg.constraint_set(cons, margin=margin)
     p, v = gaits(robot)
-    fast = jax.vmap(lambda p, v: jg.penalized(robot, ON, p, v, constraints=c))(p, v)
-    ref = jax.vmap(lambda p, v: jg.evaluate(robot, ON, p, v, constraints=c, dense=False))(p, v)
-    np.testing.assert_allclose(fast, ref.penalized, rtol=1e-11)
-    assert float(ref.penalized[0]) > K_PENALTY and float(ref.penalized[1]) > K_PENALTY
+    fast_fn, ref_fn = batched()
+    fast, (ref, feasible) = fast_fn(p, v, robot, c), ref_fn(p, v, robot, c)
+    np.testing.assert_allclose(fast, ref, rtol=1e-11)
+    assert float(ref[0]) > K_PENALTY and float(ref[1]) > K_PENALTY
     # the gait whose angles leave the polynomial's exact range is penalised, not wrong
-    assert float(fast[2]) > K_PENALTY and not bool(ref.feasible[2])
+    assert float(fast[2]) > K_PENALTY and not bool(feasible[2])
 
 
 @pytest.mark.parametrize("joule_on_motor", [False, True])
@@ -79,13 +106,8 @@ def test_penalized_equals_evaluate(knee, cons, margin):
 def test_penalized_options_equal_evaluate(joule_on_motor, electrical):
     c = jg.constraint_set("physical", margin=0.05)
     p, v = gaits(RK, n=8, seed=1)
-    fast = jax.jit(
-        jax.vmap(lambda p, v: _penalized(RK, ON, c, p, v, 33, joule_on_motor, electrical))
-    )(p, v)
-    ref = jax.vmap(
-        lambda p, v: _evaluate(RK, ON, c, p, v, 33, False, joule_on_motor, electrical).penalized
-    )(p, v)
-    np.testing.assert_allclose(fast, ref, rtol=1e-11)
+    fast_fn, ref_fn = batched(joule_on_motor, electrical)
+    np.testing.assert_allclose(fast_fn(p, v, RK, c), ref_fn(p, v, RK, c)[0], rtol=1e-11)
 
 
 @pytest.mark.parametrize(

@@ -11,7 +11,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import GENERIC_P
+from helpers import (
+    GENERIC_P,
+    central_fd,
+    penalized_derivatives,
+    penalized_value,
+    reference_gradients,
+)
 
 import jaxgait as jg
 from jaxgait._criterion import K_PENALTY
@@ -21,33 +27,30 @@ ON, OFF = jg.hydroid_actuators(True), jg.hydroid_actuators(False)
 KNEES = {"ck": CK, "rk": RK}
 
 
-def central_fd(f, x, h):
-    e = np.eye(x.size)
-    return np.stack([(f(x + h[i] * e[i]) - f(x - h[i] * e[i])) / (2 * h[i]) for i in range(x.size)])
-
-
-@pytest.mark.parametrize("knee", ["rk"])  # CK: the same code with r1 = r2 = 0 (compile time)
+@pytest.mark.parametrize("knee", ["ck", "rk"])  # one compile for both (tests/helpers.py)
 def test_penalized_gradient(knee):
-    """grad (reverse), jacfwd (forward) and central differences agree, and equal the
-    gradient of the reference path (whose CK and RK gradients tests/test_gait.py checks
-    against central differences)."""
-    robot = KNEES[knee]
-    v = 1.0
+    """grad (reverse), jacfwd (forward) and central differences of the fast path's C_E
+    (`jg.objective`, what `jg.penalized` runs) agree, and equal the gradient of the
+    reference path (whose CK and RK gradients tests/test_gait.py checks against central
+    differences)."""
+    args = (KNEES[knee], ON, jg.constraint_set("physical"), 1.0)
     p0 = np.asarray(GENERIC_P)  # a generic gait: the stored optima sit on kinks
-    f = jax.jit(lambda p: jg.penalized(robot, ON, p, v))
-    g = jax.jit(jax.grad(f))
-    jf = jax.jit(jax.jacfwd(f))
-    ref = jax.jit(jax.grad(lambda p: jg.evaluate(robot, ON, p, v, dense=False).penalized))
     rng = np.random.default_rng(2)
     h = 1e-5 * np.maximum(np.abs(p0), 0.1)
     for i in range(3):
         p = p0 * (1 + 1e-3 * rng.normal(size=16))
-        gp = np.asarray(g(p))
+        gp, jf = (np.asarray(a) for a in penalized_derivatives(p, *args))
         scale = np.max(np.abs(gp))
         # central differences carry O(h^2) error where the penalty curves sharply
-        assert np.max(np.abs(gp - central_fd(f, p, h))) < 1e-5 * scale, i
-        assert np.max(np.abs(gp - np.asarray(jf(p)))) < 1e-12 * scale, i
-        assert np.max(np.abs(gp - np.asarray(ref(p)))) < 1e-10 * scale, i
+        fd = central_fd(lambda q: float(penalized_value(q, *args)), p, h)
+        assert np.max(np.abs(gp - fd)) < 1e-5 * scale, i
+        assert np.max(np.abs(gp - jf)) < 1e-12 * scale, i
+        assert np.max(np.abs(gp - np.asarray(reference_gradients(p, *args)[1]))) < 1e-10 * scale, i
+    # jg.penalized is that function with the physical set
+    p = jnp.asarray(p0)
+    assert float(jg.penalized(KNEES[knee], ON, p, 1.0)) == pytest.approx(
+        float(penalized_value(p, *args)), rel=1e-13
+    )
 
 
 def test_penalized_gradient_wrt_robot_and_actuators():

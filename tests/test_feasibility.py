@@ -6,6 +6,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import (
+    central_fd,
+    penalized_derivatives,
+    penalized_value,
+    reference_gradients,
+    reference_values,
+)
 
 import jaxgait as jg
 from jaxgait._constraints import END_SCALE, ROWS
@@ -155,23 +162,20 @@ def test_check_grid_agrees_with_2001_uniform_samples(cons):
 def test_gradient_with_the_end_conditions_active(knee):
     """jax.grad of C_E (the fast objective) where an end condition is violated: central
     differences, forward mode and the reference path agree, on the dip gait's p (with RK
-    knees its toe lifts off at -1 mm/s)."""
+    knees its toe lifts off at -1 mm/s). The programs (tests/helpers.py) take the robot
+    as an argument: one compile serves both knees and tests/test_fast_gradients.py."""
     robot = KNEES[knee]
     p, v = jnp.asarray(DIP), 1.0
-    f = jg.objective(33)
     cons = jg.constraint_set("physical", margin=0.05)
-    fn = jax.jit(lambda p: f(p, robot, ON, cons, v))
-    ev = jax.jit(lambda p: jg.evaluate(robot, ON, p, v, constraints=cons, dense=False))
-    ref = jax.jit(jax.grad(lambda p: ev(p).penalized))
-    assert float(jnp.min(ev(p).end_psi)) < 0
-    g = np.asarray(jax.grad(fn)(p))
-    h = 1e-6 * np.maximum(np.abs(np.asarray(p)), 0.1)
-    e = np.eye(16)
-    fd = np.array([(fn(p + h[i] * e[i]) - fn(p - h[i] * e[i])) / (2 * h[i]) for i in range(16)])
+    args = (robot, ON, cons, v)
+    assert float(jnp.min(reference_values(p, *args)[1])) < 0  # an end condition violated
+    g, jf = (np.asarray(a) for a in penalized_derivatives(p, *args))
+    fd = central_fd(lambda q: float(penalized_value(q, *args)), p,
+                    1e-6 * np.maximum(np.abs(np.asarray(p)), 0.1))  # fmt: skip
     scale = np.max(np.abs(g))
     assert np.max(np.abs(g - fd)) < 1e-5 * scale
-    np.testing.assert_allclose(jax.jacfwd(fn)(p), g, atol=1e-12 * scale)
-    np.testing.assert_allclose(ref(p), g, atol=1e-10 * scale)
+    np.testing.assert_allclose(jf, g, atol=1e-12 * scale)
+    np.testing.assert_allclose(reference_gradients(p, *args)[1], g, atol=1e-10 * scale)
 
 
 def test_objective_is_one_cached_function():

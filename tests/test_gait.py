@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import GENERIC_P
+from helpers import GENERIC_P, central_fd, reference_gradients, reference_values
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -99,28 +99,25 @@ def rel_err(a, b):
     return float(jnp.linalg.norm(a - b) / jnp.maximum(jnp.linalg.norm(b), 1e-300))
 
 
-def central_fd(f, x, h):
-    e = jnp.eye(x.size)
-    return jnp.stack(
-        [(f(x + h[i] * e[i]) - f(x - h[i] * e[i])) / (2 * h[i]) for i in range(x.size)]
-    )
-
-
 @pytest.mark.parametrize("knee", ["ck", "rk"])
 def test_gradients_match_finite_differences(knee):
-    robot = KNEES[knee]
-    v = 1.0
+    """Reverse-mode gradients of C and C_E (the reference path) against central
+    differences; one compiled program per quantity for both knees (tests/helpers.py)."""
+    args = (KNEES[knee], ON, jg.constraint_set("physical"), 1.0)
     p0 = jnp.asarray(GENERIC_P)  # a generic gait: the stored optima sit on kinks
-    C = jax.jit(lambda p: jg.evaluate(robot, ON, p, v, dense=False).criterion)
-    CE = jax.jit(lambda p: jg.evaluate(robot, ON, p, v, dense=False).penalized)
-    gC, gCE = jax.jit(jax.grad(C)), jax.jit(jax.grad(CE))
     key = jax.random.PRNGKey(0)
     h = 1e-5 * jnp.maximum(jnp.abs(p0), 0.1)
     for i in range(20):
         key, k = jax.random.split(key)
         p = p0 * (1 + 2e-3 * jax.random.normal(k, (16,)))
-        assert rel_err(gC(p), central_fd(C, p, h)) < 1e-6, i
-        assert rel_err(gCE(p), central_fd(CE, p, h)) < 1e-6, i
+        g = reference_gradients(p, *args)  # rows: C, C_E
+        fd = central_fd(lambda q: np.asarray(reference_values(q, *args)[0]), p, h).T
+        assert rel_err(g[0], fd[0]) < 1e-6, i
+        assert rel_err(g[1], fd[1]) < 1e-6, i
+    # the program is jg.evaluate's criterion and penalised value
+    ev = jg.evaluate(KNEES[knee], ON, p, 1.0, dense=False)
+    np.testing.assert_allclose(reference_values(p, *args)[0], [ev.criterion, ev.penalized],
+                               rtol=1e-12)  # fmt: skip
 
 
 def test_gradients_wrt_robot_and_actuators():

@@ -10,8 +10,11 @@ from its configured indexes and cache), and then
   modules names in an import statement, at module level or inside a function (the
   edges import scipy and matplotlib only when they are used);
 * run the installed `jaxgait study` command on a one-problem configuration written
-  here (the search, the final check, the report with its figure), with its compilation
-  cache in the temporary folder.
+  here (the search, the final check, the report with its figure), with the test
+  session's compilation cache (tests/conftest.py): its search settings are those of
+  tests/test_study.py's killed run, which runs before it in the same worker, so the
+  programs it compiled are read back where the installed jax is the same version (the
+  cache's keys hold the jax version and the program, never a source path).
 
 Neither would have failed before scipy was listed as a dependency: jax depends on scipy,
 so it is installed either way. What the scan catches, and a study run may never reach,
@@ -79,6 +82,7 @@ sys.exit(1 if failed else 0)
 # on the fewest samples, one refinement iteration where the configuration has one. It is
 # sweeps/quick.toml with these values put in; keys the installed configuration does not
 # know are left out, so that the test follows changes to the search's settings.
+# n_samples, lanes and batch are tests/test_study.py's TINY ones (shared compiled programs).
 TINY_STUDY = {
     "name": "install-check",
     "knees": ["ck"],
@@ -88,7 +92,7 @@ TINY_STUDY = {
     "starts": 1,
 }
 TINY_SEARCH = {
-    "n_samples": 9,
+    "n_samples": 5,
     "max_evals": 100,
     "restart_evals": 50,
     "lineages": 1,
@@ -96,6 +100,8 @@ TINY_SEARCH = {
     "cross_rounds": 0,
     "refine": True,
     "refine_maxiter": 1,
+    "lanes": 2,
+    "batch": 2,
 }
 # Prints the field names of the installed package's StudyConfig (the configuration keys).
 CONFIG_KEYS = (
@@ -142,9 +148,10 @@ def _packages() -> list[str]:
     )
 
 
-def _env(tmp: Path) -> dict[str, str]:
+def _env() -> dict[str, str]:
+    # JAXGAIT_CACHE and JAX_COMPILATION_CACHE_DIR: the session's cache (tests/conftest.py)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    env.update(JAXGAIT_CACHE=str(tmp / "xla-cache"), MPLBACKEND="Agg")
+    env.update(MPLBACKEND="Agg")
     return env
 
 
@@ -169,11 +176,11 @@ def fresh_env(tmp_path_factory):
     for pkg in _packages():
         shutil.copytree(ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     env_dir = tmp / "venv"
-    _run([sys.executable, "-m", "venv", str(env_dir)], tmp, _env(tmp), 300)
+    _run([sys.executable, "-m", "venv", str(env_dir)], tmp, _env(), 300)
     python = env_dir / "bin" / "python"
     # --no-compile: byte-compiling jax and scipy at install time is most of pip's work
     _run([str(python), "-m", "pip", "install", "-q", "--no-compile",
-          "--disable-pip-version-check", str(src)], tmp, _env(tmp), 900)  # fmt: skip
+          "--disable-pip-version-check", str(src)], tmp, _env(), 900)  # fmt: skip
     work = tmp / "work"
     work.mkdir()
     return python, env_dir / "bin", work
@@ -181,20 +188,21 @@ def fresh_env(tmp_path_factory):
 
 def test_every_import_resolves(fresh_env):
     python, _, work = fresh_env
-    res = _run([str(python), "-c", SCAN, *_packages()], work, _env(work), 600)
+    res = _run([str(python), "-c", SCAN, *_packages()], work, _env(), 600)
     assert "modules scanned" in res.stdout
 
 
 @pytest.mark.slow
 def test_study_runs_from_the_installed_command(fresh_env):
-    """`jaxgait study` on a one-problem sweep, in the fresh environment (most of its time
-    is compiling the search, the refinement and the final check)."""
+    """`jaxgait study` on a one-problem sweep, in the fresh environment (its compiled
+    programs are those of tests/test_study.py's killed run: read from the session's
+    cache where the installed jax is the one of .venv)."""
     python, bin_dir, work = fresh_env
-    keys = _run([str(python), "-c", CONFIG_KEYS], work, _env(work), 300).stdout.split()
+    keys = _run([str(python), "-c", CONFIG_KEYS], work, _env(), 300).stdout.split()
     (work / "tiny.toml").write_text(tiny_study(set(keys)))
     out = work / "out"
     cmd = [str(bin_dir / "jaxgait"), "study", "tiny.toml", "--output", str(out), "--quiet"]
-    _run(cmd, work, _env(work), 1200)
+    _run(cmd, work, _env(), 1200)
     for name in ("report.md", "summary.csv", "gaits.json"):
         assert (out / name).is_file(), f"{name} missing from {sorted(os.listdir(out))}"
     records = json.loads((out / "gaits.json").read_text())["records"]

@@ -118,7 +118,10 @@ def _records(out):
 def test_killed_run_resumes_to_the_same_results(tmp_path):
     config = tmp_path / "tiny.toml"
     config.write_text(TINY)
-    env = dict(os.environ, JAXGAIT_CACHE=str(tmp_path / "xla"), PYTHONPATH=str(ROOT))
+    # the session's compilation cache (tests/conftest.py): the CLI test's `optimize` and
+    # tests/test_install.py's study run the same compiled programs (same n_samples, batch
+    # and lanes), after this test in the same worker (the "study-pipeline" group)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
     full = tmp_path / "full"
     _run(config, full, env)
     killed = tmp_path / "killed"
