@@ -40,7 +40,7 @@ from ._feasibility import (  # noqa: F401  (re-exported: the modules that import
     grid_worst,
     judge,
 )
-from ._feasibility import grid_traces as _grid_traces
+from ._feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
 from ._feasibility import judge as _judge  # noqa: F401
 from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
 from ._kinematics import point_table, psi_matrix
@@ -78,7 +78,7 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     T, L = step.period, step.step_length
     inv_T = 1.0 / T
 
-    J, V, E, psi_min = sample_sums(step.a, step.b, inv_T, robot, act, cons, n_samples,
+    J, V, E = sample_sums(step.a, step.b, inv_T, robot, act, cons, n_samples,
                                    joule_on_motor)  # fmt: skip
     joule, viscous = T * J / L, T * V / L
     coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
@@ -95,19 +95,23 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     ssp_worst = grid_worst(step.a, step.b, inv_T, robot, cons, grid)
     feasible, worst = judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi)
     if dense:
-        uniform, psi_min_ends = grid_min(step.a, step.b, inv_T, robot, cons, grid[1:])
+        psi_min, uniform, psi_min_ends = grid_min(step.a, step.b, inv_T, robot, cons, grid)
         psi_min_dense = jnp.minimum(uniform, psi_min)
     else:
+        (psi_min,) = grid_min(step.a, step.b, inv_T, robot, cons, grid)
         psi_min_dense, psi_min_ends = psi_min, psi_min
 
     t = q = dq = ddq = torque = force = zmp = psi = psi_dense = None
-    if traces:
+    if traces:  # the nodes and the uniform check grid in one vectorised call
         s = jnp.asarray(lobatto_nodes(n_samples)[0])
-        q, dq, ddq = sample_coefficients(step.a, step.b, inv_T, s)
-        psi, wrench = _sample_traces(robot, cons, point_table(robot), psi_matrix(robot),
-                                     q, dq, ddq, s)  # fmt: skip
-        t, torque, force, zmp = s * T, wrench.torque, wrench.force, wrench.zmp
-        psi_dense = _grid_traces(robot, cons, step, jnp.linspace(0.0, 1.0, n_u)) if dense else psi
+        grid = jnp.concatenate([s, jnp.linspace(0.0, 1.0, n_u)]) if dense else s
+        qa, dqa, ddqa = sample_coefficients(step.a, step.b, inv_T, grid)
+        psi_all, wrench = _sample_traces(robot, cons, point_table(robot), psi_matrix(robot),
+                                         qa, dqa, ddqa, grid)  # fmt: skip
+        n = n_samples
+        q, dq, ddq, psi = qa[:n], dqa[:n], ddqa[:n], psi_all[:n]
+        t, torque, force, zmp = s * T, wrench.torque[:n], wrench.force[:n], wrench.zmp[:n]
+        psi_dense = psi_all[n:] if dense else psi
 
     return Evaluation(
         criterion=C,

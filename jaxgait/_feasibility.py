@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._constraints import FEAS_TOL, N_SSP, SSP_ROWS, SSP_SCALE, constraint_set, violation
+from ._fusion import materialize
 from ._gait import lobatto_nodes, sample, sample_coefficients
 from ._kinematics import point_table, psi_matrix
 from ._objective import _coefficient_rows, _sample_state
@@ -55,7 +56,8 @@ def grid_min(a, b, inv_T, robot, cons, grid):
     def body(i, lows):
         s = pts[i]
         q, dq, ddq, _, _ = _sample_state(first, second, inv_T, s)
-        psi, _, _ = point_terms(robot, cons, table, G, q, dq, ddq, s)
+        psi, _, _ = point_terms(robot, cons, table, G, q, dq, ddq, s, materialize)
+        psi = [materialize(x) for x in psi]
         out, lo = [], 0
         for low, hi in zip(lows, ends, strict=True):
             inside = (i >= lo) & (i < hi)

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 
-from ._constraints import N_SSP, sample_penalty
+from ._constraints import sample_penalty
 from ._gait import lobatto_nodes
 from ._kinematics import point_table, psi_matrix
 from ._objective import _coefficient_rows, _sample_state
@@ -56,12 +56,12 @@ def reference_derivative(fast, reference, primals, tangents, statics):
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(6, 7))
 def sample_sums(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
-    """(J, V, E, psi_min) over the composite Gauss-Lobatto nodes s_i, weights w_i:
+    """(J, V, E) over the composite Gauss-Lobatto nodes s_i, weights w_i:
     J = sum_i w_i sum_j kJ_j Gamma_j^2, V = sum_i w_i sum_j Fv_j dtheta_j^2,
     E = sum_i w_i (Joule + viscous + K_PENALTY x the enforced, margin-shifted SSP
-    penalties) (C_E's integrand, as the search objective sums it), psi_min (11,) =
-    min_i psi(s_i). a, b: (7, 4) spline coefficients; inv_T = 1/T. The integrals are
-    T x these sums.
+    penalties) (C_E's integrand, as the search objective sums it). a, b: (7, 4) spline
+    coefficients; inv_T = 1/T. The integrals are T x these sums (the constraints' minima
+    over the nodes: `_feasibility.grid_min`).
     NOTE: E is carried whole, not as J + V + K P: XLA's CPU backend computes each of a
     loop body's outputs in its own kernel (`_fusion.py`), and J and P would each
     recompute the sample's dynamics; under jit only the outputs a caller uses are
@@ -72,30 +72,27 @@ def sample_sums(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     nodes, weights = jnp.asarray(s_np), jnp.asarray(w_np)
 
     def body(i, carry):
-        J, V, E, low = carry
+        J, V, E = carry
         s, w = nodes[i], weights[i]
         q, dq, ddq, _, _ = _sample_state(first, second, inv_T, s)
         psi, torque, _ = point_terms(robot, cons, table, G, q, dq, ddq, s)
         joule, viscous = power_terms(act, torque, dq, joule_on_motor)
         pen = sample_penalty(cons, psi, (i == 0) | (i == n_samples - 1))
-        low = [jnp.minimum(m, x) for m, x in zip(low, psi, strict=True)]
         E = E + w * (joule + viscous + K_PENALTY * pen)
-        return J + w * joule, V + w * viscous, E, low
+        return J + w * joule, V + w * viscous, E
 
     z = jnp.zeros_like(inv_T)
-    start = (z, z, z, [jnp.full_like(inv_T, jnp.inf)] * N_SSP)
-    J, V, E, low = jax.lax.fori_loop(0, n_samples, body, start)
-    return J, V, E, jnp.stack(low)
+    return jax.lax.fori_loop(0, n_samples, body, (z, z, z))
 
 
 def reference_sums(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     """`sample_sums` with the samples vectorised (`sample_terms`): its derivative."""
-    (_, _, _, psi, _), (joule, viscous, pen) = sample_terms(
+    _, (joule, viscous, pen) = sample_terms(
         a, b, inv_T, robot, act, cons, n_samples, joule_on_motor
     )
     w = jnp.asarray(lobatto_nodes(n_samples)[1])
     E = jnp.sum(w * (joule + viscous + K_PENALTY * pen))
-    return jnp.sum(w * joule), jnp.sum(w * viscous), E, jnp.min(psi, axis=0)
+    return jnp.sum(w * joule), jnp.sum(w * viscous), E
 
 
 def _sample_sums_jvp(n_samples, joule_on_motor, primals, tangents):

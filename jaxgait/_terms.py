@@ -36,10 +36,14 @@ BIG_32 = 1e37
 DEFAULT_SAMPLES = 33
 
 
-def point_terms(robot, cons, table, G, q, dq, ddq, s):
+def point_terms(robot, cons, table, G, q, dq, ddq, s, keep=None):
     """The SSP constraint values (a list in SSP_CONSTRAINTS order), torques (6) and
-    [Fx, Fz, My] at one sample (q, dq, ddq: 7 angles each; s = t/T)."""
+    [Fx, Fz, My] at one sample (q, dq, ddq: 7 angles each; s = t/T). `keep`
+    (`_fusion.materialize`, for loops with many outputs) is applied to the wrench and the
+    swing foot's heights, which every constraint reads."""
     torque, (fx, fz, my), ((_, heel), (_, toe)) = ssp_point(robot, table, G, q, dq, ddq)
+    if keep is not None:
+        fx, fz, my, heel, toe = (keep(x) for x in (fx, fz, my, heel, toe))
     fz_safe = jnp.where(jnp.abs(fz) > 1e-12, fz, jnp.where(fz < 0, -1e-12, 1e-12))
     env = cons.clearance * (4 * s * (1 - s)) ** 2
     v = SSPVars(fx, fz, my, fz_safe, q, heel, toe, env, robot.heel_to_ankle,

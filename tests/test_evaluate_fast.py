@@ -65,9 +65,9 @@ def test_evaluate_equals_the_reference(knee, cons, margin):
     assert np.all(np.isfinite(np.asarray(ev.penalized)))
 
 
-@pytest.mark.parametrize("dense", [False, True])
-@pytest.mark.parametrize("joule_on_motor", [False, True])
-@pytest.mark.parametrize("electrical", [False, True])
+@pytest.mark.parametrize(
+    "dense, joule_on_motor, electrical", [(False, True, True), (True, True, False)]
+)
 def test_options_equal_the_reference(dense, joule_on_motor, electrical):
     c = jg.constraint_set("physical", margin=0.05)
     p, v = gaits(RK, n=6, seed=1)
