@@ -28,6 +28,7 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -51,6 +52,7 @@ N_EXTRA = 48  # slots for points added where a trace dips between samples
 SOLVE_MARGIN = 1e-6  # scaled: the solve asks g >= this, so dips between its points stay >= 0
 KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed to SLSQP
 ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
+QUICK_TOL = 1e-6  # scaled: a solve meets its grid's constraints to this (solve_feasible)
 PHI_MAX = 2.5  # rad: the knee angles' upper bound in the solve
 T_MAX = 3.0  # s
 
@@ -100,13 +102,13 @@ def from_knee_coordinates(robot, u, speed):
     return jnp.concatenate([hip, u[2:]])
 
 
-def _rows(constraints: str):
-    """Static row selections of a set: SSP rows enforced, impact rows, end rows."""
-    phys = constraints == "physical"
-    ssp = tuple(k for k, r in enumerate(SSP_ROWS) if phys or not r.physical)
-    imp = tuple(k for k, r in enumerate(IMPACT_ROWS) if phys or not r.physical)
-    end = tuple(k for k, r in enumerate(END_ROWS) if phys or not r.physical)
-    return ssp, imp, end
+def _rows(constraints: str = ""):
+    """The rows of the constraint vector: every SSP, impact and end row (those a set does
+    not enforce are a constant `OFF`, so both sets share one compiled program)."""
+    return tuple(range(len(SSP_ROWS))), tuple(range(len(IMPACT_ROWS))), tuple(range(len(END_ROWS)))
+
+
+OFF = 10.0  # the value of a row the set does not enforce (above KEEP: never in SLSQP's set)
 
 
 class _Layout(NamedTuple):
@@ -153,9 +155,12 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     keep[0, zero_rows] = keep[n_grid - 1, zero_rows] = False  # identically 0 at s = 0, 1
     on = jnp.concatenate([jnp.ones(_grid(n_grid).size, bool), extra_on])[:, None]
     g_ssp = jnp.where(jnp.asarray(keep) & on, psi, 1.0)
+    g_ssp = jnp.where(cons.mask("ssp")[None, :], g_ssp, OFF)
     imp_psi, end_psi = step_constraints(robot, cons, step)
     g_imp = imp_psi[np.asarray(imp, int)] / jnp.asarray(SCALE["impact"][list(imp)])
+    g_imp = jnp.where(cons.mask("impact"), g_imp, OFF)
     g_end = end_psi[np.asarray(end, int)] / jnp.asarray(SCALE["end"][list(end)])
+    g_end = jnp.where(cons.mask("end"), g_end, OFF)
     g_geo = jnp.stack([h2 / 0.01 - 1.0])  # the hip at least 10 cm above the ankles
     g = jnp.concatenate([g_ssp.ravel(), g_imp, g_end, g_geo])
     return C, g - SOLVE_MARGIN
@@ -174,10 +179,10 @@ def _layout(n_grid, n_extra, rows) -> _Layout:
 _FNS: dict = {}
 
 
-def _compiled(n_samples, n_grid, n_extra, constraints, electrical):
-    key = (n_samples, n_grid, n_extra, constraints, electrical)
+def _compiled(n_samples, n_grid, n_extra, electrical):
+    key = (n_samples, n_grid, n_extra, electrical)
     if key not in _FNS:
-        rows = _rows(constraints)
+        rows = _rows()
 
         def both(robot, act, cons, u, speed, s_extra, extra_on):
             f = lambda x: _values(robot, act, cons, x, speed, s_extra, extra_on, n_samples,
@@ -208,7 +213,10 @@ class ExactResult(NamedTuple):
     n_fun, n_grad (value and Jacobian calls), n_outer (solves), wall_time [s];
     active_index: the active entries of the solve's constraint vector (with
     `multipliers`), grid_added / grid_added_on: the points added to its grid; constraints,
-    electrical: the problem solved (what `sensitivities` needs to rebuild it).
+    electrical: the problem solved (what `sensitivities` needs to rebuild it);
+    solve_criterion, solve_feasible: C at the last solve's point and whether it meets
+    every constraint of the solve's grid (what a quick solve, `outer=1`, is judged by).
+    kkt_residual is inf when the start is returned (no certificate of its point).
     """
 
     p: np.ndarray
@@ -232,6 +240,8 @@ class ExactResult(NamedTuple):
     grid_added_on: np.ndarray
     constraints: str
     electrical: bool
+    solve_criterion: float
+    solve_feasible: bool
 
 
 U_NAMES = (
@@ -304,9 +314,7 @@ def solve_exact(
     if constraints not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
     cons = constraint_set(constraints, clearance=clearance, mu=mu)
-    fn, fn_value, layout, rows = _compiled(
-        int(n_samples), N_GRID, N_EXTRA, constraints, bool(electrical)
-    )
+    fn, fn_value, layout, rows = _compiled(int(n_samples), N_GRID, N_EXTRA, bool(electrical))
     speed = float(speed)
     t0 = time.perf_counter()
 
@@ -348,17 +356,25 @@ def solve_exact(
         cache.clear()
         # the working set: constraints within KEEP of their bound at the round's start
         # (SLSQP's cost grows with their number; the check after the round sees all)
-        ws = np.flatnonzero(get(u)[1] < KEEP)
-        res = minimize(
-            lambda x: get(x, False)[0] / scale,
-            u,
-            jac=lambda x: get(x)[2] / scale,
-            method="SLSQP",
-            bounds=list(zip(lo, hi, strict=True)),
-            constraints=[{"type": "ineq", "fun": lambda x, ws=ws: get(x, False)[1][ws],
-                          "jac": lambda x, ws=ws: get(x)[3][ws]}],
-            options={"maxiter": maxiter if n_outer == 1 else maxiter // 3, "ftol": 1e-12},
-        )  # fmt: skip
+        ws = get(u)[1] < KEEP
+        for _ in range(4):
+            res = minimize(
+                lambda x: get(x, False)[0] / scale,
+                u,
+                jac=lambda x: get(x)[2] / scale,
+                method="SLSQP",
+                bounds=list(zip(lo, hi, strict=True)),
+                constraints=[{"type": "ineq", "fun": lambda x, w=ws: get(x, False)[1][w],
+                              "jac": lambda x, w=ws: get(x)[3][w]}],
+                options={"maxiter": maxiter if n_outer == 1 else maxiter // 3,
+                         "ftol": 1e-12},
+            )  # fmt: skip
+            g_new = get(np.asarray(res.x), False)[1]
+            missed = (g_new < 0) & ~ws  # violated, but not in the working set
+            if not missed.any():
+                break
+            ws = ws | (g_new < KEEP)
+            u = np.asarray(res.x)
         u = np.asarray(res.x)
         p = np.asarray(from_knee_coordinates(robot, jnp.asarray(u), speed))
         c, ok, v = crit(p)
@@ -369,7 +385,7 @@ def solve_exact(
             )
         if ok and (not best[3] or c < best[2]):
             best = (p, u, c, ok, v)
-        if ok:
+        if ok or n_outer == outer:  # (points added now would not be solved for)
             break
         added = _dips(robot, cons, p, speed, rows)
         if not added.size or n_added >= N_EXTRA:
@@ -382,6 +398,9 @@ def solve_exact(
     cache.clear()
     C, g, dC, dg = get(u)
     rel, act, lam, bidx, blam = kkt_certificate(dC, g, dg, lo, hi, u)
+    solve_c, solve_ok = float(C), bool(np.min(g) >= -SOLVE_MARGIN - QUICK_TOL)
+    if best[1] is not u:  # the start is returned: the certificate is not of its point
+        rel = float("inf")
     s_all = np.concatenate([_grid(N_GRID), s_extra])
     names = {"ssp": [r.name for r in SSP_ROWS], "impact": [r.name for r in IMPACT_ROWS],
              "end": [r.name for r in END_ROWS], "geometry": ["hip_height"]}  # fmt: skip
@@ -417,6 +436,8 @@ def solve_exact(
         grid_added_on=extra_on.copy(),
         constraints=constraints,
         electrical=bool(electrical),
+        solve_criterion=solve_c,
+        solve_feasible=solve_ok,
     )
 
 
@@ -427,6 +448,7 @@ def _dips(robot, cons, p, speed, rows, n_check=2001):
     s = np.linspace(0.0, 1.0, n_check)
     psi = np.asarray(_traces_at(robot, cons, jnp.asarray(p), speed, jnp.asarray(s)))
     psi = psi[:, list(rows[0])]
+    psi[:, ~np.asarray(cons.mask("ssp"))[list(rows[0])]] = 1.0  # rows the set leaves off
     zero_rows = END_ZERO[list(rows[0])]
     psi[0, zero_rows] = psi[-1, zero_rows] = 1.0
     h = s[1] - s[0]
@@ -491,42 +513,66 @@ MASS_FIELDS = ("foot_mass", "tibia_mass", "thigh_mass", "trunk_mass")
 _LAGRANGE: dict = {}
 
 
+def _theta(robot, act, cons):
+    """The parameters of `Sensitivities`, as one vector (26,)."""
+    return jnp.concatenate([act.coulomb, act.viscous, act.joule,
+                            jnp.stack([getattr(robot, f) for f in MASS_FIELDS]),
+                            jnp.stack([robot.r1, robot.r2, cons.mu, cons.clearance])])  # fmt: skip
+
+
+def _with_theta(robot, act, cons, th):
+    """robot, act, cons with the parameters of `_theta` replaced by th (traced)."""
+    act = eqx.tree_at(lambda a: (a.coulomb, a.viscous, a.joule), act,
+                      (th[0:6], th[6:12], th[12:18]))  # fmt: skip
+    names = MASS_FIELDS + ("r1", "r2")
+    robot = eqx.tree_at(lambda r: tuple(getattr(r, f) for f in names), robot,
+                        tuple(th[18 + k] for k in range(6)))  # fmt: skip
+    cons = eqx.tree_at(lambda c: (c.mu, c.clearance), cons, (th[24], th[25]))
+    return robot, act, cons
+
+
 def sensitivities(robot, actuators, result: ExactResult, speed, n_samples=DEFAULT_SAMPLES,
                   clearance: float = 0.02, mu: float = 0.8) -> Sensitivities:  # fmt: skip
     """dC*/dtheta = d/dtheta [C(u*) - lambda^T g(u*)] at the solve's point u*, with its
     active constraints and multipliers (`solve_exact`'s result): the derivative of the
     optimum itself when u* is a KKT point (small `kkt_residual`) and the active set does
-    not change under the perturbation."""
+    not change under the perturbation. Forward mode: one tangent per parameter."""
     cons = constraint_set(result.constraints, clearance=clearance, mu=mu)
-    key = (int(n_samples), result.constraints, result.electrical)
+    key = (int(n_samples), result.electrical)
     if key not in _LAGRANGE:
-        rows = _rows(result.constraints)
+        rows = _rows()
 
-        def lagrangian(robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
-            C, g = _values(robot, act, cons, u, speed, s_extra, extra_on, int(n_samples),
-                           N_GRID, rows, result.electrical)  # fmt: skip
+        def lagrangian(th, robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
+            r, a, c = _with_theta(robot, act, cons, th)
+            C, g = _values(r, a, c, u, speed, s_extra, extra_on, int(n_samples), N_GRID, rows,
+                           result.electrical)  # fmt: skip
             return C - jnp.sum(lam * g[idx])
 
-        _LAGRANGE[key] = jax.jit(jax.grad(lagrangian, argnums=(0, 1, 2)))
+        def derivative(*args):
+            th = _theta(*args[:3])
+            f = lambda t: lagrangian(t, *args)
+            return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
+
+        _LAGRANGE[key] = jax.jit(derivative)
     # pad the active set to a fixed size (one compile): padded entries carry lambda = 0
     n = max(64, 1 << int(np.ceil(np.log2(max(result.active_index.size, 1)))))
     idx = np.zeros(n, int)
     lam = np.zeros(n)
     idx[: result.active_index.size] = result.active_index
     lam[: result.multipliers.size] = result.multipliers
-    g_r, g_a, g_c = _LAGRANGE[key](
+    d = np.asarray(_LAGRANGE[key](
         robot, actuators, cons, jnp.asarray(result.u), float(speed),
         jnp.asarray(result.grid_added), jnp.asarray(result.grid_added_on),
         jnp.asarray(idx), jnp.asarray(lam),
-    )  # fmt: skip
+    ))  # fmt: skip
     phys = result.constraints == "physical"
     return Sensitivities(
-        Cs=np.asarray(g_a.coulomb),
-        Fv=np.asarray(g_a.viscous),
-        kJ=np.asarray(g_a.joule),
-        mass=np.array([float(getattr(g_r, f)) for f in MASS_FIELDS]),
-        r1=float(g_r.r1),
-        r2=float(g_r.r2),
-        mu=float(g_c.mu) if phys else 0.0,
-        h_clear=float(g_c.clearance) if phys else 0.0,
+        Cs=d[0:6],
+        Fv=d[6:12],
+        kJ=d[12:18],
+        mass=d[18:22],
+        r1=float(d[22]),
+        r2=float(d[23]),
+        mu=float(d[24]) if phys else 0.0,
+        h_clear=float(d[25]) if phys else 0.0,
     )

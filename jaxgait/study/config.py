@@ -53,8 +53,9 @@ class StudyConfig:
     fatol: float = 1e-6
     adaptive: bool = True
     margin: float = 0.05
-    refine: bool = False
-    refine_maxiter: int = 60
+    refine: bool = True
+    refine_starts: int = 3
+    refine_maxiter: int = 200
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -66,7 +67,7 @@ _SECTIONS = {
               "speeds", "starts", "start_spread"),
     "search": ("n_samples", "max_evals", "restart_evals", "lineages", "restart_rounds",
                "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
-               "xatol", "fatol", "adaptive", "margin", "refine", "refine_maxiter"),
+               "xatol", "fatol", "adaptive", "margin", "refine", "refine_starts", "refine_maxiter"),
 }  # fmt: skip
 
 
@@ -168,8 +169,9 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
         elif key == "speeds":
             out[key] = _speeds(value)
         elif key in ("starts", "max_evals", "restart_evals", "lineages", "lanes", "batch",
-                     "restart_rounds", "cross_rounds", "refine_maxiter"):  # fmt: skip
-            lo = 0 if key in ("refine_maxiter", "restart_rounds", "cross_rounds") else 1
+                     "restart_rounds", "cross_rounds", "refine_starts",
+                     "refine_maxiter"):  # fmt: skip
+            lo = 0 if key in ("restart_rounds", "cross_rounds") else 1
             out[key] = _num(full, value, lo, 10**7, integer=True)
         elif key in ("restart_tol", "restart_scale", "agree_tol"):
             out[key] = float(_num(full, value, 0.0, 1.0))

@@ -376,6 +376,13 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
     bar.set("final check of every lineage on the refined grid (compiling first)")
     bar.say("final check of every lineage on the refined grid")
     records = final_check(problems, outcome, starts, cfg)
+    if cfg.refine:
+        from .exact import exact_stage
+
+        bar.set("exact-constraint solves (compiling first)")
+        bar.say(f"exact-constraint solves from the {cfg.refine_starts} best distinct search "
+                "results of each problem")  # fmt: skip
+        records = exact_stage(problems, records, outcome.lineages, cfg, ckpt, bar.say)
     n_conv = sum(r["converged"] for r in records)
     stages: dict = {}
     for r in records:
@@ -393,6 +400,7 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
         "resumed": bool(resumed),
         "n_converged": int(n_conv),
         "dominance_violations": len(dominance_violations(records)),
+        "n_certified": int(sum(bool(r.get("certified")) for r in records)),
         "stages": stages,
         "cross_changes": outcome.cross_changes,
         "search_evals_per_s": solver.evals_timed / solver.seconds if solver.seconds else None,

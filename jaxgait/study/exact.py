@@ -1,0 +1,166 @@
+"""The study's last stage: exact-constraint solves (`jg.solve_exact`) from each problem's
+best distinct search results, their agreement, the KKT certificate and the sensitivities
+of the optimum, and the repair of any dominance violation the solves leave.
+
+Each solve is memoised in the checkpoint (`ckpt.meta["exact"]`, saved after every solve),
+so a killed run resumes here without solving again. docs/study.md, "The exact stage".
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import jaxgait as jg
+
+CERTIFIED_KKT = 1e-6  # a gait is certified when feasible and its KKT residual is below this
+
+
+def _distinct(xs: np.ndarray, fs: np.ndarray, k: int, rel: float = 1e-6) -> list[int]:
+    """Indices of up to k rows of xs, by increasing f, no two within `rel` of each other."""
+    out: list[int] = []
+    for j in np.argsort(fs, kind="stable"):
+        if not np.isfinite(fs[j]):
+            continue
+        if all(np.max(np.abs(xs[j] - xs[i]) / (np.abs(xs[i]) + 1e-3)) > rel for i in out):
+            out.append(int(j))
+        if len(out) == k:
+            break
+    return out
+
+
+def _summary(res: jg.ExactResult) -> dict:
+    """What the checkpoint keeps of a solve (JSON)."""
+    return {
+        "p": [float(t) for t in res.p],
+        "criterion": float(res.criterion),
+        "feasible": bool(res.feasible),
+        "max_violation": float(res.max_violation),
+        "kkt_residual": float(res.kkt_residual),
+        "solve_criterion": float(res.solve_criterion),
+        "solve_feasible": bool(res.solve_feasible),
+        "active": [{"name": n, "t": t, "multiplier": m} for n, t, m in res.active],
+        "sensitivities": None,
+        "wall_time": float(res.wall_time),
+    }
+
+
+class ExactStage:
+    """Runs and memoises the exact solves of one study."""
+
+    def __init__(self, problems, cfg, ckpt, say=print):
+        self.problems = problems
+        self.cfg = cfg
+        self.ckpt = ckpt
+        self.say = say
+        self.memo = ckpt.meta.setdefault("exact", {})
+        self.seconds = 0.0
+
+    def solve(self, key: str, i: int, p0, quick: bool, sens: bool = False) -> dict:
+        if key not in self.memo:
+            pr = self.problems[i]
+            robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
+            act = jg.hydroid_actuators(pr.coulomb)
+            t0 = time.perf_counter()
+            res = jg.solve_exact(robot, act, np.asarray(p0), pr.speed, pr.constraints,
+                                 self.cfg.n_samples, maxiter=self.cfg.refine_maxiter,
+                                 outer=1 if quick else 6)  # fmt: skip
+            out = _summary(res)
+            if sens and res.feasible and np.isfinite(res.kkt_residual):
+                s = jg.sensitivities(robot, act, res, pr.speed, self.cfg.n_samples)
+                out["sensitivities"] = s.as_dict()
+            self.seconds += time.perf_counter() - t0
+            self.memo[key] = out
+            self.ckpt.save()
+        return self.memo[key]
+
+
+def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print) -> list[dict]:
+    """Replace each record's gait by its exact optimum where that is lower and feasible,
+    with the evidence: `n_agree` counts the solves from distinct search results that end
+    within `agree_tol` of the best (quick solves: one round on the solve's grid), the
+    best is solved to the end (points added until the 2,001-sample check passes) and
+    certified, and the dominance relations are restored by solving a dominated problem
+    again from the dominating gait."""
+    stage = ExactStage(problems, cfg, ckpt, say)
+    P = len(problems)
+    t0 = time.perf_counter()
+    for i, rec in enumerate(records):
+        pr = problems[i]
+        xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
+        fs = np.concatenate([[-np.inf], lineages.f[i]])  # the record's gait first
+        cand = _distinct(xs, fs, cfg.refine_starts)
+        quick = [stage.solve(f"{i}/q{n}", i, xs[j], quick=True) for n, j in enumerate(cand)]
+        vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
+        b = int(np.argmin(vals)) if np.isfinite(vals).any() else 0
+        start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
+        full = stage.solve(f"{i}/full", i, start, quick=False, sens=True)
+        _apply(rec, full, vals, cfg)
+        new = full["criterion"] if rec["exact"]["improved"] else rec["criterion"]
+        kkt = f"KKT {rec['kkt_residual']:.1e}" if rec["kkt_residual"] is not None else "no KKT"
+        say(f"exact {i + 1}/{P} {pr.knee} Coulomb {'on' if pr.coulomb else 'off'} "
+            f"{pr.constraints} {pr.speed:g} m/s: {rec['exact']['search_criterion']:.4g} -> "
+            f"{new:.4g} J/m, {rec['n_agree']} of {len(cand)} agree, {kkt} "
+            f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    _repair_dominance(problems, records, stage, cfg, say)
+    _refresh(problems, records, cfg)
+    return records
+
+
+def _refresh(problems, records, cfg) -> None:
+    """Every record's derived fields (FIELDS of run.py) re-evaluated at its gait."""
+    from .run import FIELDS, dense_eval
+
+    idx = np.arange(len(records))
+    xs = np.array([r["p"] for r in records], float)
+    ev = dense_eval(problems, idx, xs, cfg.n_samples, max(64, min(cfg.batch, 1024)))
+    for i, r in enumerate(records):
+        for k in FIELDS:
+            r[k] = bool(ev[k][i]) if k == "feasible" else float(ev[k][i])
+
+
+def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
+    """Write an exact solve's outcome into a record (in place)."""
+    search_c = float(rec["criterion"]) if rec["feasible"] else float("inf")
+    better = full["feasible"] and full["criterion"] < search_c
+    best = full["criterion"] if better else search_c
+    ok = np.isfinite(quick_vals)
+    agree = ok & (quick_vals <= best * (1 + cfg.agree_tol))
+    rec["exact"] = {
+        "search_criterion": search_c,
+        "solves": [float(v) for v in quick_vals],
+        "improved": bool(better),
+    }
+    if better:
+        rec["p"] = full["p"]
+        rec["source"] = "exact"
+    certified = bool(better and full["kkt_residual"] <= CERTIFIED_KKT)
+    rec["kkt_residual"] = float(full["kkt_residual"]) if better else None
+    rec["active"] = full["active"] if better else []
+    rec["sensitivities"] = full["sensitivities"] if better else None
+    rec["certified"] = certified
+    rec["n_exact"] = int(len(quick_vals))
+    rec["n_agree"] = int(agree.sum())
+    vals = quick_vals[agree]
+    rec["agree_range"] = [float(vals.min()), float(vals.max())] if vals.size else None
+    rec["converged"] = bool(certified and rec["n_agree"] >= 3)
+
+
+def _repair_dominance(problems, records, stage: ExactStage, cfg, say, rounds: int = 3):
+    from .run import dominance_violations
+
+    for rnd in range(rounds):
+        bad = dominance_violations(records)
+        if not bad:
+            return
+        say(f"exact: {len(bad)} dominance violations; solving the dominated problems again "
+            "from the dominating gaits")  # fmt: skip
+        index = {id(r): i for i, r in enumerate(records)}
+        for cheap, dear in bad:
+            i, j = index[id(dear)], index[id(cheap)]
+            full = stage.solve(f"{i}/from{j}r{rnd}", i, cheap["p"], quick=False, sens=True)
+            if full["feasible"] and full["criterion"] < float(dear["criterion"]):
+                vals = np.asarray(dear["exact"]["solves"], float)
+                _apply(dear, full, vals, cfg)
+                dear["source"] = "exact-cross"

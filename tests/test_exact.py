@@ -1,0 +1,135 @@
+"""The exact-constraint solve (`jg.solve_exact`), its KKT certificate and the envelope-
+theorem sensitivities (`jg.sensitivities`), each checked against something independent:
+the knee coordinates against the inverse geometry, the solution against `jg.evaluate`,
+`jg.check_feasible` and a KKT check from finite differences,
+the multipliers on a problem with a known answer, dC*/dCs against the total variation
+of the joint angles, and dC*/dtheta against re-optimised central differences."""
+
+import numpy as np
+import pytest
+
+import jaxgait as jg
+from jaxgait._dynamics import joint_matrix
+from jaxgait._gait import joint_total_variation
+from jaxgait._kkt import kkt_certificate
+
+N = 17  # samples: the quick study's (programs shared with the study tests)
+V = 1.0
+
+
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+@pytest.mark.parametrize("speed", [0.3, 1.0, 1.4])
+def test_knee_coordinates_round_trip(knee, speed):
+    robot = jg.hydroid(knee)
+    p = np.asarray(jg.initial_params(robot, speed))
+    u = np.asarray(jg.to_knee_coordinates(robot, p, speed))
+    # the knee angles are those of the inverse geometry at the start posture
+    hp = float(robot.ankle_height)
+    L = speed * p[15]
+    sup = jg.leg_inverse_geometry(robot, p[0:2] - np.array([0.0, hp]))
+    sw = jg.leg_inverse_geometry(robot, p[0:2] - np.array([-L, hp]))
+    np.testing.assert_allclose(u[:2], [float(sup.knee), float(sw.knee)], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(u[2:], p[2:])
+    back = np.asarray(jg.from_knee_coordinates(robot, u, speed))
+    np.testing.assert_allclose(back, p, rtol=0, atol=1e-10)
+
+
+def test_kkt_certificate_on_a_known_problem():
+    # min (x0 - 2)^2 + (x1 + 1)^2  s.t.  g = 1 - x0 >= 0, x1 >= 0 (a bound): the solution
+    # x = (1, 0) has lambda_g = 2 (grad C = (-2, 2) = -2 grad g + 2 e1)
+    x = np.array([1.0, 0.0])
+    grad = np.array([2 * (x[0] - 2), 2 * (x[1] + 1)])
+    g = np.array([1 - x[0], 5.0])
+    jac = np.array([[-1.0, 0.0], [0.0, 1.0]])
+    lo, hi = np.array([-np.inf, 0.0]), np.array([np.inf, np.inf])
+    res, act, lam, bidx, blam = kkt_certificate(grad, g, jac, lo, hi, x)
+    assert res < 1e-12
+    assert list(act) == [0] and list(bidx) == [1]
+    np.testing.assert_allclose(lam, [2.0], rtol=1e-12)
+    np.testing.assert_allclose(blam, [2.0], rtol=1e-12)
+    # a point that is not optimal has a residual of order 1
+    res2, *_ = kkt_certificate(np.array([-2.0, 1.0]), np.array([1.0, 5.0]), jac, lo, hi,
+                               np.array([0.0, 1.0]))  # fmt: skip
+    assert res2 > 0.5
+
+
+@pytest.fixture(scope="module")
+def solved():
+    robot = jg.hydroid("ck")
+    act = jg.hydroid_actuators(True)
+    p0 = np.asarray(jg.initial_params(robot, V))
+    res = jg.solve_exact(robot, act, p0, V, "physical", N)
+    return robot, act, p0, res
+
+
+def test_solution_is_feasible_certified_and_no_worse(solved):
+    robot, act, p0, res = solved
+    c0 = float(jg.evaluate(robot, act, p0, V, N).criterion)
+    ev = jg.evaluate(robot, act, res.p, V, N)
+    assert res.feasible and bool(ev.feasible)
+    ok, viol = jg.check_feasible(robot, act, res.p, V, "physical")
+    assert bool(ok) and float(viol) == 0.0
+    assert res.criterion == pytest.approx(float(ev.criterion), rel=1e-12)
+    assert res.criterion <= c0
+    assert res.kkt_residual <= 1e-6
+    assert res.active and all(m >= 0 for _, _, m in res.active)
+    # the gait and its knee coordinates describe one gait
+    np.testing.assert_allclose(jg.from_knee_coordinates(robot, res.u, V), res.p, atol=1e-12)
+
+
+def test_kkt_holds_with_finite_difference_gradients(solved):
+    """The certificate again, from central differences of C and of the constraints (not
+    autodiff): the gradient of C is a non-negative combination of the active ones."""
+    import jax.numpy as jnp
+
+    from jaxgait._kkt import N_EXTRA, N_GRID, _bounds, _compiled
+
+    robot, act, _, res = solved
+    _, value, _, _ = _compiled(N, N_GRID, N_EXTRA, False)
+    cons = jg.constraint_set("physical")
+    args = (jnp.asarray(res.grid_added), jnp.asarray(res.grid_added_on))
+
+    def f(u):
+        C, g = value(robot, act, cons, jnp.asarray(u), V, *args)
+        return float(C), np.asarray(g)
+
+    C0, g0 = f(res.u)
+    dC, dg = np.zeros(16), np.zeros((g0.size, 16))
+    for k in range(16):
+        h = 1e-6 * max(abs(res.u[k]), 1e-2)
+        e = np.zeros(16)
+        e[k] = h
+        (cp, gp), (cm, gm) = f(res.u + e), f(res.u - e)
+        dC[k], dg[:, k] = (cp - cm) / (2 * h), (gp - gm) / (2 * h)
+    lo, hi = _bounds()
+    rel, act_idx, lam, *_ = kkt_certificate(dC, g0, dg, lo, hi, res.u, tol=1e-5)
+    assert rel < 1e-4
+    assert act_idx.size and np.all(lam >= 0)
+
+
+def test_coulomb_sensitivity_is_total_variation(solved):
+    robot, act, _, res = solved
+    s = jg.sensitivities(robot, act, res, V, N)
+    step = jg.build_step(robot, res.p, V)
+    tv = np.asarray(joint_total_variation(step, joint_matrix()[:, :7])) / float(step.step_length)
+    np.testing.assert_allclose(s.Cs, tv, rtol=1e-9)
+    assert np.all(s.Fv > 0) and np.all(s.kJ >= 0)  # C grows with every loss coefficient
+    assert set(s.as_dict()) == {"Cs", "Fv", "kJ", "mass", "r1", "r2", "mu", "h_clear"}
+
+
+def test_sensitivity_matches_reoptimised_differences(solved):
+    """dC*/dm_tibia against central differences of re-solved optima (more parameters and
+    problems: dev/check_sensitivities.py, docs/exact.md)."""
+    robot, act, _, res = solved
+    s = jg.sensitivities(robot, act, res, V, N)
+    h = 0.05  # kg
+    c = [jg.solve_exact(robot.replace(tibia_mass=robot.tibia_mass + k * h), act, res.p, V,
+                        "physical", N).criterion for k in (1, -1)]  # fmt: skip
+    assert s.mass[1] == pytest.approx((c[0] - c[1]) / (2 * h), rel=0.02)
+
+
+def test_bad_constraint_set_is_named():
+    robot = jg.hydroid("ck")
+    with pytest.raises(ValueError, match="constraints"):
+        jg.solve_exact(robot, jg.hydroid_actuators(True), jg.initial_params(robot, V), V,
+                       "bogus", N)  # fmt: skip
