@@ -64,19 +64,21 @@ JOINED = {
     "tests/test_feasibility.py": "derivatives",
 }
 SECONDS = {
-    PIPELINE: 400, "derivatives": 300,
-    "tests/test_install.py": 300, "tests/test_cli.py": 200, "tests/test_study.py": 150,
-    "tests/test_gait.py": 150, "tests/test_nelder_mead.py": 150, "tests/test_report.py": 100,
-    "tests/test_dynamics.py": 100, "tests/test_numpy_reference.py": 100,
-    "tests/test_fast_gradients.py": 80, "tests/test_feasibility.py": 80,
-    "tests/test_fast_criterion.py": 60, "tests/test_notebooks.py": 60,
-    "tests/test_sharding.py": 60, "tests/test_plots.py": 40,
-    "tests/test_robot_kinematics.py": 30,
+    PIPELINE: 300, "derivatives": 200, "tests/test_nelder_mead.py": 90,
+    "tests/test_sharding.py": 70, "tests/test_fast_criterion.py": 60,
+    "tests/test_dynamics.py": 40, "tests/test_doc_examples.py": 35,
+    "tests/test_notebooks.py": 30, "tests/test_numpy_reference.py": 30,
+    "tests/test_cli.py": 30, "tests/test_robot_kinematics.py": 25, "tests/test_plots.py": 25,
+    "tests/test_report.py": 20, "tests/test_cache.py": 10,
 }  # fmt: skip
 
 
 def pytest_collection_modifyitems(config, items):
-    if getattr(config.option, "dist", "no") == "no":  # not distributed (or no xdist)
+    # The workers collect too, and they are the ones whose xdist_group marks count; xdist
+    # sets their option.dist to "no" and option.loadgroup to True (--dist loadgroup).
+    if not getattr(config.option, "loadgroup", False) and (
+        getattr(config.option, "dist", "no") != "loadgroup"
+    ):  # not distributed by group (or no xdist)
         return
     index, groups = {}, {}
     rank = lambda it: next(  # noqa: E731
