@@ -20,7 +20,9 @@ the achieved FLOP/s against the machine's peak (benchmarks/_common.py). Gaits: p
 starting gaits, all in reach.
 The public API's batched evaluation (float64, CK): `jax.jit(jax.vmap(...))` of
 `jg.evaluate(robot, act, p, v)` reading `.criterion` alone, `.feasible` alone, and every
-scalar (`traces=False`), at batch 1024, beside C_E in the same rounds; then (float64)
+scalar (`traces=False`), at batch 1024, beside C_E in the same rounds, and the same
+through the vectorised form `jg.evaluate` ran before (tests/oracles/evaluate_reference.py:
+"old path" rows); then (float64)
 benchmarks/bench_pinocchio.py's comparison with a Pinocchio-based per-gait criterion.
 Writes results/bench/bench_criterion.json (or bench_criterion_f32.json).
 """
@@ -45,12 +47,16 @@ import jaxgait as jg  # noqa: E402
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the oracles
 sys.path.insert(0, os.path.dirname(__file__))
 import _common as cm  # noqa: E402
+from oracles import evaluate_reference as er  # noqa: E402
 from oracles import numpy_criterion as nc  # noqa: E402
+
+from jaxgait._evaluation import TRACE_FIELDS  # noqa: E402
 
 BATCHES = (1, 64, 1024, 8192)
 GRAD_BATCH = 1024
 PUBLIC_BATCH = 1024  # batch of the public evaluation's figures (`public_evaluations`)
-PUBLIC = ("evaluate_criterion", "evaluate_feasible", "evaluate_scalars")
+PUBLIC = ("evaluate_criterion", "evaluate_feasible", "evaluate_scalars", "reference_criterion",
+          "reference_scalars")  # fmt: skip
 MEM_BATCH = 1024  # batch of the memory and FLOP figures of the summary
 N_NUMPY = 60  # gaits timed per NumPy repeat
 REPEATS = 3
@@ -110,8 +116,17 @@ def public_evaluations(robot, act):
         return jax.jit(jax.vmap(lambda p, v: getattr(jg.evaluate(robot, act, p, v), name)))
 
     scalars = jax.jit(jax.vmap(lambda p, v: jg.evaluate(robot, act, p, v, traces=False)))
+    # the same through the vectorised form jg.evaluate ran before (the tests' oracle)
+    cons = jg.constraint_set("physical")
+
+    def ref(p, v):
+        ev = er.evaluate(robot, act, cons, p, v, jg.DEFAULT_SAMPLES, True, False, False)
+        return ev._replace(**{k: None for k in TRACE_FIELDS})
+
+    ref_c = jax.jit(jax.vmap(lambda p, v: ref(p, v).criterion))
     return {"evaluate_criterion": field("criterion"), "evaluate_feasible": field("feasible"),
-            "evaluate_scalars": scalars}  # fmt: skip
+            "evaluate_scalars": scalars, "reference_criterion": ref_c,
+            "reference_scalars": jax.jit(jax.vmap(ref))}  # fmt: skip
 
 
 def setup(knee, with_grad, entry_points):
@@ -234,7 +249,8 @@ def summary_rows(res: dict) -> list[dict]:
     for r in res["rows"]:
         for k, rate in r.get("public", {}).items():
             base = r["value"][str(PUBLIC_BATCH)]
-            row(f"evals/s jg.evaluate {k[9:]} {dt} {r['knee'].upper()} batch {PUBLIC_BATCH}",
+            what = f"jg.evaluate {k[9:]}" if k.startswith("evaluate") else f"old path {k[10:]}"
+            row(f"evals/s {what} {dt} {r['knee'].upper()} batch {PUBLIC_BATCH}",
                 rate, base, rate / base,
                 "jit(vmap(...)) of the public API (scalars: traces=False); baseline: "
                 "jit(vmap(jg.penalized)) at the same batch, same rounds")  # fmt: skip
@@ -326,7 +342,8 @@ def main():
     for r in rows:
         for k, rate in r.get("public", {}).items():
             base = r["value"][PUBLIC_BATCH]
-            print(f"{r['knee']:4} jg.evaluate(...).{k[9:]:10} batch {PUBLIC_BATCH}: {rate:.4g}/s "
+            what = f"jg.evaluate(...).{k[9:]}" if k.startswith("evaluate") else f"old {k[10:]}"
+            print(f"{r['knee']:4} {what:28} batch {PUBLIC_BATCH}: {rate:.4g}/s "
                   f"= {rate / base:.2f}x jg.penalized (time ratio {base / rate:.2f})")  # fmt: skip
     for k in ("evaluate", "evaluate_many_1024"):
         if k in rows[0]["compile_s"]:
