@@ -52,6 +52,7 @@ N_EXTRA = 48  # slots for points added where a trace dips between samples
 SOLVE_MARGIN = 1e-6  # scaled: the solve asks g >= this, so dips between its points stay >= 0
 KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed to SLSQP
 ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
+FTOL = 1e-12  # SLSQP's tolerance on the (scaled) criterion
 QUICK_TOL = 1e-6  # scaled: a solve meets its grid's constraints to this (solve_feasible)
 PHI_MAX = 2.5  # rad: the knee angles' upper bound in the solve
 T_MAX = 3.0  # s
@@ -260,12 +261,12 @@ def _bounds():
     return lo, hi
 
 
-def kkt_certificate(grad, g, jac, lo, hi, u, tol=ACTIVE_TOL):
+def kkt_certificate(grad, g, jac, lo, hi, u, tol=None):
     """(residual, active index, lambda, bound index, bound multipliers) at u: lambda >= 0
     by non-negative least squares on the active constraints and bounds."""
     from scipy.optimize import nnls
 
-    act = np.flatnonzero(g <= tol)
+    act = np.flatnonzero(g <= (ACTIVE_TOL if tol is None else tol))
     at_lo = np.flatnonzero(u - lo <= 1e-9)
     at_hi = np.flatnonzero(hi - u <= 1e-9)
     cols = [jac[act].T]
@@ -367,7 +368,7 @@ def solve_exact(
                 constraints=[{"type": "ineq", "fun": lambda x, w=ws: get(x, False)[1][w],
                               "jac": lambda x, w=ws: get(x)[3][w]}],
                 options={"maxiter": maxiter if n_outer == 1 else maxiter // 3,
-                         "ftol": 1e-12},
+                         "ftol": FTOL},
             )  # fmt: skip
             g_new = get(np.asarray(res.x), False)[1]
             missed = (g_new < 0) & ~ws  # violated, but not in the working set
@@ -383,7 +384,9 @@ def solve_exact(
                 f"  solve {n_outer}: C {c:.6g} feasible {ok} violation {v:.3g} "
                 f"success {res.success} ({res.message}, {res.nit} it) added {n_added}"
             )
-        if ok and (not best[3] or c < best[2]):
+        # the solve's point is kept when no worse than the start beyond rounding: it
+        # carries the certificate
+        if ok and (not best[3] or c <= best[2] * (1 + 1e-8)):
             best = (p, u, c, ok, v)
         if ok or n_outer == outer:  # (points added now would not be solved for)
             break

@@ -54,7 +54,12 @@ class ExactStage:
         self.cfg = cfg
         self.ckpt = ckpt
         self.say = say
-        self.memo = ckpt.meta.setdefault("exact", {})
+        settings = {k: getattr(cfg, k) for k in ("refine_starts", "refine_maxiter",
+                                                 "n_samples")}  # fmt: skip
+        settings["version"] = jg.__version__
+        if ckpt.meta.get("exact_settings") != settings:  # solved with other settings
+            ckpt.meta["exact"], ckpt.meta["exact_settings"] = {}, settings
+        self.memo = ckpt.meta["exact"]
         self.seconds = 0.0
 
     def solve(self, key: str, i: int, p0, quick: bool, sens: bool = False) -> dict:
@@ -76,7 +81,8 @@ class ExactStage:
         return self.memo[key]
 
 
-def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print) -> list[dict]:
+def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
+                status=lambda text: None) -> list[dict]:  # fmt: skip
     """Replace each record's gait by its exact optimum where that is lower and feasible,
     with the evidence: `n_agree` counts the solves from distinct search results that end
     within `agree_tol` of the best (quick solves: one round on the solve's grid), the
@@ -88,6 +94,7 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print) -
     t0 = time.perf_counter()
     for i, rec in enumerate(records):
         pr = problems[i]
+        status(f"exact-constraint solves: problem {i + 1}/{P}")
         xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
         fs = np.concatenate([[-np.inf], lineages.f[i]])  # the record's gait first
         cand = _distinct(xs, fs, cfg.refine_starts)

@@ -27,6 +27,7 @@ TOTAL_MASS = 45.052  # kg: the sum of HYDROID's bodies (docs/model.md §3), used
 STUDY_QUOTED_MASS = 45.36  # kg: the total mass the study quotes
 GRAVITY = 9.81  # m/s^2
 NOT_CONVERGED = "(not converged)"
+JOINT_SHORT = ("sa", "sk", "sh", "wh", "wk", "wa")
 
 
 def title(name: str, summary: Mapping[str, Any] | None) -> str:
@@ -78,11 +79,20 @@ def _problem_cells(b) -> list[str]:
 def _convergence_section(summary) -> list[str]:
     n, k = summary["n_records"], summary["n_converged"]
     stages = ", ".join(f"{s} {c}" for s, c in summary["stages"].items())
-    lines = [
-        f"{k} of {n} problems converged: at least 3 independent lineages ended within 1 % "
-        "of the best criterion, and the last restart round improved the best by less than "
-        f"0.1 %. The stage that found each best gait: {stages}.",
-    ]
+    if summary.get("n_exact_records"):
+        lines = [
+            f"{k} of {n} problems converged: the exact-constraint solve's optimum is "
+            "certified (feasible on the 2,001-sample check, KKT residual <= 1e-6) and at "
+            "least 3 exact solves from distinct search results ended within 1 % of it. "
+            f"{summary['n_certified']} of {n} optima are certified. The stage that found "
+            f"each best gait: {stages}.",
+        ]
+    else:
+        lines = [
+            f"{k} of {n} problems converged: at least 3 independent lineages ended within "
+            "1 % of the best criterion, and the last restart round improved the best by "
+            f"less than 0.1 %. The stage that found each best gait: {stages}.",
+        ]
     if summary.get("run_n_converged") is not None and summary["run_n_converged"] != k:
         lines[0] += f" (The run itself counted {summary['run_n_converged']} converged.)"
     bad = summary["not_converged"]
@@ -94,16 +104,60 @@ def _convergence_section(summary) -> list[str]:
     if unknown:
         lines[-1] += (f" {unknown} of them carry no convergence evidence (records written "
                       "before the search recorded it) and count as not converged.")  # fmt: skip
+
+    def agreeing(b):
+        of = b.get("n_exact") if b.get("n_exact") is not None else b["n_lineages"]
+        return (
+            "?" if b["n_agree"] is None else f"{b['n_agree']}" + ("" if of is None else f" of {of}")
+        )
+
+    kkt = lambda b: "-" if b.get("kkt_residual") is None else f"{b['kkt_residual']:.1e}"
     rows = [
         [*_problem_cells(b), fmt(b["criterion"], 2) + ("" if b["feasible"] else " (infeasible)"),
-         "?" if b["n_agree"] is None else f"{b['n_agree']}"
-         + ("" if b["n_lineages"] is None else f" of {b['n_lineages']}"),
-         fmt(100 * num(b["last_improvement"]), 3, " %"), b["source"] or "-"]
+         agreeing(b), kkt(b), fmt(100 * num(b["last_improvement"]), 3, " %"),
+         b["source"] or "-"]
         for b in bad
     ]  # fmt: skip
     return lines + ["", *md_table(
-        ["knee", "r1, r2 [m]", "set", "Coulomb", "v [m/s]", "C [J/m]", "lineages agreeing",
-         "last improvement", "source"], rows)]  # fmt: skip
+        ["knee", "r1, r2 [m]", "set", "Coulomb", "v [m/s]", "C [J/m]", "solves agreeing",
+         "KKT residual", "search's last improvement", "source"], rows)]  # fmt: skip
+
+
+SENS_ROWS = (
+    [(f"Cs {j}", "Cs", k, "J/m per N m") for k, j in enumerate(JOINT_SHORT)]
+    + [(f"Fv {j}", "Fv", k, "J/m per N m s") for k, j in enumerate(JOINT_SHORT)]
+    + [(f"kJ {j}", "kJ", k, "J/m per W/(N m)^2") for k, j in enumerate(JOINT_SHORT)]
+    + [(f"mass {b}", "mass", k, "J/m per kg") for k, b in
+       enumerate(("feet", "tibias", "thighs", "trunk"))]
+    + [("r1", "r1", None, "J/m per m"), ("r2", "r2", None, "J/m per m"),
+       ("mu", "mu", None, "J/m per unit"), ("h_clear", "h_clear", None, "J/m per m")]
+)  # fmt: skip
+
+
+def _sensitivity_section(records, speed: float = 1.0) -> list[str]:
+    """The sensitivities of the optima nearest `speed` (one column per problem)."""
+    have = [r for r in records if r.sensitivities]
+    if not have:
+        return ["No record carries sensitivities (the exact stage did not run, or kept "
+                "the search's gaits)."]  # fmt: skip
+    v = min({r.speed for r in have}, key=lambda s: abs(s - speed))
+    cols = sorted((r for r in have if r.speed == v), key=lambda r: r.key)
+    head = ["parameter", "unit"] + [
+        f"{r.knee.upper()} {r.constraints} Coulomb {onoff(r.coulomb)}" for r in cols
+    ]
+    rows = []
+    for label, key, k, unit in SENS_ROWS:
+        vals = [r.sensitivities.get(key) for r in cols]
+        vals = [None if x is None else (x[k] if k is not None else x) for x in vals]
+        rows.append([label, unit] + ["-" if x is None else f"{x:.4g}" for x in vals])
+    return [
+        f"dC*/dtheta at {v:g} m/s, by the envelope theorem at each certified optimum "
+        "(`jg.sensitivities`): what one unit more of each parameter costs in J/m, the "
+        "gait re-optimised. Cs, Fv, kJ per joint (sa/sk/sh: support ankle, knee, hip; "
+        "wh/wk/wa: swing hip, knee, ankle); the masses per pair of segments (both legs "
+        "share them) and the trunk; mu and h_clear enter the physical set only.", "",
+        *md_table(head, rows),
+    ]  # fmt: skip
 
 
 def _dominance_section(summary) -> list[str]:
@@ -402,6 +456,7 @@ def report_text(records, run_info, summary, written, skipped, gaits) -> str:
         "study's ~6 (low speed) and ~2 (high speed).", "",
         *_ratio_section(summary), "",
         "## Feasibility", "", *_infeasible_section(summary, len(records)), "",
+        "## Sensitivities of the optimum", "", *_sensitivity_section(records), "",
     ]  # fmt: skip
     if len(summary["radius_pairs"]) >= 2:
         lines += ["## Radius study", "", *_radius_section(records), ""]

@@ -123,7 +123,11 @@ class GaitRecord:
     Convergence evidence: n_agree of the n_lineages independent lineages (n_starts
     starting points) ended within 1 % of the best, their criteria span agree_range, the
     last restart round improved the best by last_improvement (relative); converged says
-    whether the search judged that enough.
+    whether the search judged that enough. The exact stage (docs/study.md): n_exact
+    exact-constraint solves from distinct search results, of which n_agree ended within
+    1 % of the best; kkt_residual of the best (relative; None when the search's gait was
+    kept); certified (feasible and kkt_residual <= 1e-6); sensitivities {name: value or
+    list} [J/m per unit of the parameter] (`jg.Sensitivities`).
     Optional fields are None when the record does not carry them; `extra` keeps every
     key this model does not know (seed, jaxgait_version, ...) so `to_dict` gives back
     what `from_dict` read.
@@ -153,6 +157,10 @@ class GaitRecord:
     last_improvement: float | None = None
     agree_range: tuple[float, float] | None = None
     spread: Spread | None = None
+    n_exact: int | None = None
+    kkt_residual: float | None = None
+    certified: bool | None = None
+    sensitivities: Mapping[str, Any] | None = field(default=None, compare=False)
     extra: Mapping[str, Any] = field(default_factory=dict, compare=False)
 
     @classmethod
@@ -183,6 +191,9 @@ class GaitRecord:
             last_improvement=_opt_num(d.get("last_improvement")),
             agree_range=None if ar is None else (_num(ar[0]), _num(ar[1])),
             spread=Spread.from_dict(d.get("spread")),
+            n_exact=_opt_int(d.get("n_exact")), kkt_residual=_opt_num(d.get("kkt_residual")),
+            certified=None if d.get("certified") is None else bool(d["certified"]),
+            sensitivities=to_plain(d.get("sensitivities")),
             extra={k: to_plain(v) for k, v in d.items() if k not in known},
         )  # fmt: skip
 

@@ -83,10 +83,16 @@ def problem_batch(problems: list[Problem], margin: float = 0.0):
     return robots, acts, cons, speeds
 
 
+EXACT_KEYS = ("refine", "refine_starts", "refine_maxiter")
+
+
 def fingerprint(cfg: StudyConfig) -> str:
+    """What the search's checkpoint depends on: every setting but the names and the exact
+    stage's (whose memo, `exact.py`, keeps its own settings), so that a study run again
+    with other exact-stage settings reuses its searches."""
     d = cfg.to_dict()
-    d.pop("output", None)
-    d.pop("name", None)
+    for k in ("output", "name") + EXACT_KEYS:
+        d.pop(k, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -382,7 +388,7 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
         bar.set("exact-constraint solves (compiling first)")
         bar.say(f"exact-constraint solves from the {cfg.refine_starts} best distinct search "
                 "results of each problem")  # fmt: skip
-        records = exact_stage(problems, records, outcome.lineages, cfg, ckpt, bar.say)
+        records = exact_stage(problems, records, outcome.lineages, cfg, ckpt, bar.say, bar.set)
     n_conv = sum(r["converged"] for r in records)
     stages: dict = {}
     for r in records:

@@ -193,10 +193,13 @@ def _convergence(records: list[GaitRecord], run_info: Mapping[str, Any]) -> dict
         "n_agree": r.n_agree, "n_lineages": r.n_lineages or r.n_starts,
         "converged": r.converged,
         "last_improvement": _num(r.last_improvement), "source": r.source or "",
+        "n_exact": r.n_exact, "kkt_residual": r.kkt_residual,
     } for r in sorted(records, key=lambda r: r.key) if not r.is_converged]  # fmt: skip
     return {
         "n_converged": sum(r.is_converged for r in records),
         "n_unknown": sum(r.converged is None for r in records),
+        "n_exact_records": sum(r.n_exact is not None for r in records),
+        "n_certified": sum(bool(r.certified) for r in records),
         "not_converged": not_conv,
         "stages": dict(sorted(Counter(r.source or "?" for r in records).items())),
         "run_n_converged": run_info.get("n_converged"),
