@@ -126,6 +126,7 @@ def by_gid(ax, gid):
 CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
 RK_ASYM = jg.hydroid("rk", r1=0.03, r2=0.07)  # unequal radii: the bar weights matter
 ROBOTS = {"ck": CK, "rk": RK, "rk-asym": RK_ASYM}
+KNEES = {"ck": CK, "rk": RK}
 ON, OFF = jg.hydroid_actuators(True), jg.hydroid_actuators(False)  # Coulomb on, off
 
 

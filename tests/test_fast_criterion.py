@@ -8,15 +8,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import CK, KNEES, ON, RK
 from oracles.evaluate_reference import _evaluate  # the readable form
 
 import jaxgait as jg
 from jaxgait._criterion import K_PENALTY, _penalized
 from jaxgait._trig import ANGLE_MAX, sincos
-
-CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
-ON, OFF = jg.hydroid_actuators(True), jg.hydroid_actuators(False)
-KNEES = {"ck": CK, "rk": RK}
 
 
 def test_sincos_matches_numpy_to_an_ulp():

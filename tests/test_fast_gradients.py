@@ -13,6 +13,9 @@ import numpy as np
 import pytest
 from helpers import (
     GENERIC_P,
+    KNEES,
+    ON,
+    RK,
     central_fd,
     penalized_derivatives,
     penalized_value,
@@ -21,10 +24,6 @@ from helpers import (
 
 import jaxgait as jg
 from jaxgait._criterion import K_PENALTY
-
-CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
-ON, OFF = jg.hydroid_actuators(True), jg.hydroid_actuators(False)
-KNEES = {"ck": CK, "rk": RK}
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])  # one compile for both (tests/helpers.py)

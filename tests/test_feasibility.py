@@ -7,6 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import (
+    CK,
+    KNEES,
+    ON,
+    RK,
     central_fd,
     penalized_derivatives,
     penalized_value,
@@ -17,9 +21,6 @@ from helpers import (
 import jaxgait as jg
 from jaxgait._constraints import END_SCALE, ROWS
 
-CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
-ON = jg.hydroid_actuators(True)
-KNEES = {"ck": CK, "rk": RK}
 TOL = -1e-9
 
 # jg.initial_params(CK, 1.0) moved (along the gradient of the toe's lift-off velocity) so

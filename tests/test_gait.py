@@ -4,17 +4,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import GENERIC_P, central_fd, reference_gradients, reference_values
+from helpers import (
+    CK,
+    GENERIC_P,
+    KNEES,
+    OFF,
+    ON,
+    RK,
+    central_fd,
+    reference_gradients,
+    reference_values,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import jaxgait as jg
 from jaxgait._gait import _poly, build_step
-
-CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
-ON, OFF = jg.hydroid_actuators(True), jg.hydroid_actuators(False)
-KNEES = {"ck": CK, "rk": RK}
 
 
 def p_at(robot, speed=1.0):
@@ -211,25 +217,26 @@ def test_stored_starts_are_feasible_for_their_configuration(config):
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 wild = st.one_of(finite, st.floats(-1e300, 1e300), st.sampled_from([0.0, -1.0, 1e-300, 5.0]))
 
-_PEN = {k: jax.jit(lambda p, v, r=r: jg.penalized(r, ON, p, v)) for k, r in KNEES.items()}
+# the robot as an argument: one compiled program for both knees
+_PEN = jax.jit(lambda p, v, r: jg.penalized(r, ON, p, v))
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])
 @settings(max_examples=1500, deadline=None)
 @given(p=arrays(np.float64, 16, elements=wild), v=st.floats(0.01, 10.0))
 def test_penalized_criterion_is_never_nan(knee, p, v):
-    value = _PEN[knee](jnp.asarray(p), v)
+    value = _PEN(jnp.asarray(p), v, KNEES[knee])
     assert np.isfinite(float(value))
 
 
 def test_penalized_finite_on_random_batches():
     rng = np.random.default_rng(0)
     base = np.asarray(p_at(CK, 1.0))
-    fns = [jax.jit(jax.vmap(lambda p, r=r: jg.penalized(r, ON, p, 1.0))) for r in KNEES.values()]
+    fn = jax.jit(jax.vmap(lambda p, r: jg.penalized(r, ON, p, 1.0), (0, None)))  # both knees
     for scale in (1e-2, 1.0, 1e2, 1e8):
         ps = base + scale * rng.normal(size=(2000, 16))
-        for fn in fns:
-            out = fn(ps)
+        for robot in KNEES.values():
+            out = fn(ps, robot)
             assert np.all(np.isfinite(out)), scale
     ps = np.tile(base, (4, 1))
     ps[0, 15] = 0.0
