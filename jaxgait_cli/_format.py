@@ -38,6 +38,10 @@ def problem_name(rec: dict) -> str:
 
 
 def _agreement(rec: dict) -> str:
+    if rec.get("n_exact") is not None:  # the exact stage decided (docs/exact.md)
+        kkt = rec.get("kkt_residual")
+        kkt = "no KKT certificate" if kkt is None else f"KKT residual {float(kkt):.1e}"
+        return f" ({rec.get('n_agree')} of {rec['n_exact']} exact solves agree, {kkt})"
     n, of = rec.get("n_agree"), rec.get("n_lineages", rec.get("n_starts"))
     return f" ({n} of {of} searches agree)" if n is not None and of is not None else ""
 

@@ -13,7 +13,7 @@ from jaxgait._dynamics import joint_matrix
 from jaxgait._gait import joint_total_variation
 from jaxgait._kkt import kkt_certificate
 
-N = 17  # samples: the quick study's (programs shared with the study tests)
+N = 33  # samples: the default (programs shared with the doc examples and the study)
 V = 1.0
 
 
@@ -112,7 +112,7 @@ def test_coulomb_sensitivity_is_total_variation(solved):
     s = jg.sensitivities(robot, act, res, V, N)
     step = jg.build_step(robot, res.p, V)
     tv = np.asarray(joint_total_variation(step, joint_matrix()[:, :7])) / float(step.step_length)
-    np.testing.assert_allclose(s.Cs, tv, rtol=1e-9)
+    np.testing.assert_allclose(s.Cs, tv, rtol=1e-6)  # (build_step places the posture by Newton)
     assert np.all(s.Fv > 0) and np.all(s.kJ >= 0)  # C grows with every loss coefficient
     assert set(s.as_dict()) == {"Cs", "Fv", "kJ", "mass", "r1", "r2", "mu", "h_clear"}
 
