@@ -34,9 +34,10 @@ starts = 1
 n_samples = 5
 """
 
-# the cheapest search that runs every stage (one lineage: never "converged"); n_samples,
-# batch and lanes are those of tests/test_study.py's TINY, so that the compiled programs
-# (the search, the final check) come from the session's cache
+# the cheapest search that runs every stage of the global search (one lineage: never
+# "converged"); n_samples, batch and lanes are those of tests/test_study.py's TINY, so
+# that the compiled programs (the search, the final check) come from the session's cache;
+# the exact stage (refine, on by default) is run end to end by tests/test_install.py
 TINY_SEARCH = """
 [search]
 n_samples = 5
@@ -47,6 +48,7 @@ restart_rounds = 1
 cross_rounds = 0
 lanes = 2
 batch = 2
+refine = false
 """
 
 

@@ -99,6 +99,7 @@ TINY_SEARCH = {
     "restart_rounds": 0,
     "cross_rounds": 0,
     "refine": True,
+    "refine_starts": 1,
     "refine_maxiter": 1,
     "lanes": 2,
     "batch": 2,

@@ -16,6 +16,8 @@ from jaxgait.study.run import build_problems
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# refine = false: the exact stage (on by default) is left to tests/test_exact.py and to
+# tests/test_install.py's study; this run checks the search's checkpoint and resume
 TINY = """
 [study]
 name = "tiny"
@@ -35,6 +37,7 @@ restart_rounds = 2
 cross_rounds = 1
 batch = 2
 lanes = 2
+refine = false
 """
 
 
