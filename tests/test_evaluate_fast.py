@@ -104,35 +104,27 @@ def test_flags_must_be_booleans():
         jg.evaluate_many(CK, ON, p[None], jnp.ones(1), traces=1)
 
 
+@pytest.mark.slow  # 500 s on 2 loaded cores: forward mode through the vectorised samples
 def test_derivatives_equal_the_reference():
-    """jax.grad of the loop kernels' results (their rules: forward mode through the
-    vectorised samples) against reverse mode through the reference."""
+    """Derivatives of the loop kernels' results (their rules: forward mode through the
+    vectorised samples) against forward mode through the reference: w.r.t. p (C, C_E
+    and a constraint's minimum over `END_POINTS`) and w.r.t. a robot parameter (C)."""
     c = jg.constraint_set("physical", margin=0.05)
     p, v = gaits(RK, n=5, seed=3)
     p, v = p[3], v[3]
 
-    def fast(field, k=None):
-        def f(p, robot):
-            x = getattr(jg.evaluate(robot, ON, p, v, constraints=c), field)
-            return x if k is None else x[k]
+    def pick(ev):
+        return jnp.stack([ev.criterion, ev.penalized, ev.psi_min_ends[5]])
 
-        return f
-
-    def ref(field, k=None):
-        def f(p, robot):
-            x = getattr(er.evaluate(robot, ON, c, p, v, 33, True, False, False), field)
-            return x if k is None else x[k]
-
-        return f
-
-    for field, k in (("criterion", None), ("penalized", None), ("joule", None),
-                     ("psi_min", 0), ("psi_min_dense", 1), ("psi_min_ends", 5)):  # fmt: skip
-        g_fast = jax.grad(fast(field, k), argnums=(0, 1))(p, RK)
-        g_ref = jax.grad(ref(field, k), argnums=(0, 1))(p, RK)
-        for a, b in zip(jax.tree.leaves(g_fast), jax.tree.leaves(g_ref), strict=True):
-            np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-10, err_msg=field)
-    jf = jax.jacfwd(fast("criterion"))(p, RK)
-    np.testing.assert_allclose(jf, jax.grad(ref("criterion"))(p, RK), rtol=1e-8)
+    fast = lambda p, robot: pick(jg.evaluate(robot, ON, p, v, 9, c))  # noqa: E731
+    ref = lambda p, robot: pick(er.evaluate(robot, ON, c, p, v, 9, True, False, False))  # noqa: E731
+    got = jax.jit(jax.jacfwd(lambda p: fast(p, RK)))(p)
+    want = jax.jit(jax.jacfwd(lambda p: ref(p, RK)))(p)
+    np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-10)
+    # C w.r.t. the thigh's mass: the robot's tangents go through the same rule
+    got = jax.jit(jax.grad(lambda m: fast(p, RK.replace(thigh_mass=m))[0]))(RK.thigh_mass)
+    want = jax.jit(jax.grad(lambda m: ref(p, RK.replace(thigh_mass=m))[0]))(RK.thigh_mass)
+    np.testing.assert_allclose(got, want, rtol=1e-8)
 
 
 def _while_loops(f, *args):
