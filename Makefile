@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stamp
 
-.PHONY: install test lint format bench clean friction-study radius-study
+.PHONY: install test lint format bench clean friction-study radius-study codesign
 
 # `make friction-study QUICK=1` runs the tiny variant (sweeps/quick.toml).
 STUDY_CONFIG := $(if $(QUICK),sweeps/quick.toml,sweeps/friction_study.toml)
@@ -43,6 +43,10 @@ friction-study: $(STAMP)
 
 radius-study: $(STAMP)
 	$(BIN)/jaxgait study sweeps/radius_study.toml
+
+# knee radii by gradient, jointly with the gaits of 0.5, 1.0, 1.4 m/s (docs/exact.md)
+codesign: $(STAMP)
+	$(BIN)/python -m jaxgait.study.codesign --output results/codesign
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -50,6 +50,7 @@ from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
 N_EXTRA = 48  # slots for points added where a trace dips between samples
 SOLVE_MARGIN = 1e-6  # scaled: the solve asks g >= this, so dips between its points stay >= 0
+NEAR = 1e-3  # scaled: the start's local minima below this are added to the first grid
 KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed to SLSQP
 ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
 FTOL = 1e-12  # SLSQP's tolerance on the (scaled) criterion
@@ -332,7 +333,11 @@ def solve_exact(
     u = np.clip(u, lo, hi)
     s_extra = np.full(N_EXTRA, 0.5)
     extra_on = np.zeros(N_EXTRA, bool)
-    n_added = 0
+    # a warm start (an optimum of a nearby problem) touches its constraints at points
+    # between the grid's: those points are in the first solve's grid already
+    start = _dips(robot, cons, p0, speed, rows, below=NEAR)[: N_EXTRA // 2]
+    n_added = start.size
+    s_extra[:n_added], extra_on[:n_added] = start, True
     counts = {"f": 0, "grad": 0}
     cache: dict = {}
 
@@ -444,20 +449,20 @@ def solve_exact(
     )
 
 
-def _dips(robot, cons, p, speed, rows, n_check=2001):
-    """Normalised times where an enforced SSP trace dips below 0 between the solve's
-    samples: each run of negative values on the check grid gives its lowest point, moved
-    to the vertex of the parabola through it and its neighbours."""
+def _dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):
+    """Normalised times where an enforced SSP trace dips below `below` (scaled units; 0:
+    a violation) between the solve's samples: each run of such values on the check grid
+    gives its lowest point, located again on a fine local grid."""
     s = np.linspace(0.0, 1.0, n_check)
     psi = np.asarray(_traces_at(robot, cons, jnp.asarray(p), speed, jnp.asarray(s)))
-    psi = psi[:, list(rows[0])]
+    psi = psi[:, list(rows[0])] / SCALE["ssp"][list(rows[0])]  # scaled units
     psi[:, ~np.asarray(cons.mask("ssp"))[list(rows[0])]] = 1.0  # rows the set leaves off
     zero_rows = END_ZERO[list(rows[0])]
     psi[0, zero_rows] = psi[-1, zero_rows] = 1.0
     h = s[1] - s[0]
     found = []  # (row, s of the run's lowest check point)
     for k in range(psi.shape[1]):
-        idx = np.flatnonzero(psi[:, k] < 0)
+        idx = np.flatnonzero(psi[:, k] < below)
         for r in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if idx.size else []:
             found.append((k, s[int(r[np.argmin(psi[r, k])])]))
     if not found:

@@ -5,6 +5,9 @@ the knee coordinates against the inverse geometry, the solution against `jg.eval
 the multipliers on a problem with a known answer, dC*/dCs against the total variation
 of the joint angles, and dC*/dtheta against re-optimised central differences."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -133,3 +136,44 @@ def test_bad_constraint_set_is_named():
     with pytest.raises(ValueError, match="constraints"):
         jg.solve_exact(robot, jg.hydroid_actuators(True), jg.initial_params(robot, V), V,
                        "bogus", N)  # fmt: skip
+
+
+# ---- the committed friction study's exact stage (docs/results/friction_study) --------
+
+RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results" / "friction_study"
+
+
+def _records():
+    return json.loads((RESULTS / "gaits.json").read_text())["records"]
+
+
+def test_committed_certificates_are_consistent():
+    recs = [r for r in _records() if r.get("n_exact") is not None]
+    assert len(recs) == 104, "the committed study ran without its exact stage"
+    for r in recs:
+        if r["certified"]:
+            assert r["feasible"] and r["kkt_residual"] <= 1e-6
+            assert all(a["multiplier"] >= 0 for a in r["active"])
+        if r["converged"]:
+            assert r["certified"] and r["n_agree"] >= 3
+        # the exact stage never made a problem worse than its search
+        assert r["criterion"] <= r["exact"]["search_criterion"] * (1 + 1e-9)
+
+
+def test_committed_coulomb_sensitivities_are_total_variations():
+    """dC*/dCs_j stored with each record equals that gait's total variation of theta_j
+    over L, computed here from its parameters (an independent formula)."""
+    import jax
+
+    tv = jax.jit(lambda robot, p, v: joint_total_variation(jg.build_step(robot, p, v),
+                                                           joint_matrix()[:, :7])
+                 / (v * p[15]))  # fmt: skip
+    checked = 0
+    for r in _records():
+        if not r.get("sensitivities"):
+            continue
+        robot = jg.hydroid(r["knee"], r1=r["r1"], r2=r["r2"])
+        want = np.asarray(tv(robot, np.asarray(r["p"]), r["speed"]))
+        np.testing.assert_allclose(r["sensitivities"]["Cs"], want, rtol=1e-5)
+        checked += 1
+    assert checked >= 90
