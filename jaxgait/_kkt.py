@@ -50,7 +50,6 @@ from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
 N_EXTRA = 48  # slots for points added where a trace dips between samples
 SOLVE_MARGIN = 1e-6  # scaled: the solve asks g >= this, so dips between its points stay >= 0
-NEAR = 1e-3  # scaled: the start's local minima below this are added to the first grid
 KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed to SLSQP
 ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
 FTOL = 1e-12  # SLSQP's tolerance on the (scaled) criterion
@@ -333,11 +332,7 @@ def solve_exact(
     u = np.clip(u, lo, hi)
     s_extra = np.full(N_EXTRA, 0.5)
     extra_on = np.zeros(N_EXTRA, bool)
-    # a warm start (an optimum of a nearby problem) touches its constraints at points
-    # between the grid's: those points are in the first solve's grid already
-    start = _dips(robot, cons, p0, speed, rows, below=NEAR)[: N_EXTRA // 2]
-    n_added = start.size
-    s_extra[:n_added], extra_on[:n_added] = start, True
+    n_added = 0
     counts = {"f": 0, "grad": 0}
     cache: dict = {}
 

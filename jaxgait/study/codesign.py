@@ -56,6 +56,10 @@ class Designer:
         rows = []
         for v in self.speeds:
             res = jg.solve_exact(robot, self.act, self.last[v], v, self.constraints)
+            if not np.isfinite(res.kkt_residual):  # the warm start kept: solve from cold
+                cold = jg.solve_exact(robot, self.act, self._start(v), v, self.constraints)
+                if cold.feasible and cold.criterion <= res.criterion * (1 + 1e-6):
+                    res = cold
             s = jg.sensitivities(robot, self.act, res, v)
             ok = bool(res.feasible) and bool(np.isfinite(res.kkt_residual))
             rows.append({"speed": v, "criterion": res.criterion, "feasible": bool(res.feasible),
