@@ -285,6 +285,89 @@ def kkt_certificate(grad, g, jac, lo, hi, u, tol=None):
     return rel, act, lam[:nb], np.concatenate([at_lo, at_hi]), lam[nb:]
 
 
+class _Solve:
+    """One problem's compiled functions, the solve's grid (with the points added so far)
+    and a one-entry cache, so that SLSQP's value and Jacobian calls at a point share one
+    evaluation."""
+
+    def __init__(self, robot, act, cons, speed, n_samples, electrical):
+        self.args = (robot, act, cons)
+        self.speed = speed
+        self.fn, self.fn_value, self.layout, self.rows = _compiled(
+            int(n_samples), N_GRID, N_EXTRA, bool(electrical)
+        )
+        self.s_extra = np.full(N_EXTRA, 0.5)
+        self.extra_on = np.zeros(N_EXTRA, bool)
+        self.n_added = 0
+        self.counts = {"f": 0, "grad": 0}
+        self.cache: dict = {}
+
+    def get(self, x, jac=True):
+        """(C, g) at x, with their Jacobians when asked for (one compiled call each;
+        SLSQP's line search asks for values only)."""
+        k = x.tobytes()
+        if k not in self.cache or (jac and len(self.cache[k]) == 2):
+            args = (*self.args, jnp.asarray(x), self.speed, jnp.asarray(self.s_extra),
+                    jnp.asarray(self.extra_on))  # fmt: skip
+            out = self.fn(*args) if jac else self.fn_value(*args)
+            self.cache.clear()
+            self.cache[k] = tuple(np.asarray(t) for t in out)
+            self.counts["grad" if jac else "f"] += 1
+        return self.cache[k]
+
+    def round(self, u, scale, maxiter):
+        """One SLSQP solve from u on the current grid. The working set: the constraints
+        within KEEP of their bound at the start (SLSQP's cost grows with their number),
+        grown and the solve repeated if one left out ends violated."""
+        from scipy.optimize import minimize
+
+        self.cache.clear()
+        lo, hi = _bounds()
+        ws = self.get(u)[1] < KEEP
+        for _ in range(4):
+            res = minimize(
+                lambda x: self.get(x, False)[0] / scale, u,
+                jac=lambda x: self.get(x)[2] / scale, method="SLSQP",
+                bounds=list(zip(lo, hi, strict=True)),
+                constraints=[{"type": "ineq", "fun": lambda x, w=ws: self.get(x, False)[1][w],
+                              "jac": lambda x, w=ws: self.get(x)[3][w]}],
+                options={"maxiter": maxiter, "ftol": FTOL},
+            )  # fmt: skip
+            g_new = self.get(np.asarray(res.x), False)[1]
+            if not ((g_new < 0) & ~ws).any():
+                break
+            ws = ws | (g_new < KEEP)
+            u = np.asarray(res.x)
+        return res
+
+    def add_points(self, added) -> bool:
+        """Add normalised times to the grid; False when there is nothing (room) to add."""
+        if not added.size or self.n_added >= N_EXTRA:
+            return False
+        added = added[: N_EXTRA - self.n_added]
+        self.s_extra[self.n_added : self.n_added + added.size] = added
+        self.extra_on[self.n_added : self.n_added + added.size] = True
+        self.n_added += added.size
+        return True
+
+    def certificate(self, u):
+        """(relative KKT residual, active index, multipliers, active list, C, g) at u."""
+        self.cache.clear()
+        C, g, dC, dg = self.get(u)
+        lo, hi = _bounds()
+        rel, act, lam, bidx, blam = kkt_certificate(dC, g, dg, lo, hi, u)
+        s_all = np.concatenate([_grid(N_GRID), self.s_extra])
+        names = {"ssp": [r.name for r in SSP_ROWS], "impact": [r.name for r in IMPACT_ROWS],
+                 "end": [r.name for r in END_ROWS], "geometry": ["hip_height"]}  # fmt: skip
+        k = len(self.rows[0])
+        active = []
+        for i, m in zip(act, lam, strict=True):
+            name = names[str(self.layout.kind[i])][int(self.layout.row[i])]
+            active.append((name, float(s_all[i // k]) if i < s_all.size * k else None, float(m)))
+        active += [(f"bound:{U_NAMES[j]}", None, float(m)) for j, m in zip(bidx, blam, strict=True)]
+        return rel, act, lam, active, float(C), g
+
+
 def solve_exact(
     robot,
     actuators,
@@ -308,16 +391,14 @@ def solve_exact(
     itself when the solve finds nothing better and p0 is feasible — with the KKT residual,
     the active constraints and their multipliers at the solve's point.
     """
-    from scipy.optimize import minimize
-
     from ._criterion import check_feasible, evaluate
 
     if constraints not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
     cons = constraint_set(constraints, clearance=clearance, mu=mu)
-    fn, fn_value, layout, rows = _compiled(int(n_samples), N_GRID, N_EXTRA, bool(electrical))
     speed = float(speed)
     t0 = time.perf_counter()
+    sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
 
     def crit(p):
         ev = evaluate(robot, actuators, jnp.asarray(p), speed, n_samples, cons, dense=False,
@@ -327,121 +408,41 @@ def solve_exact(
 
     p0 = np.asarray(p0, dtype=float)
     c0, ok0, v0 = crit(p0)
-    u = np.asarray(to_knee_coordinates(robot, jnp.asarray(p0), speed))
     lo, hi = _bounds()
-    u = np.clip(u, lo, hi)
-    s_extra = np.full(N_EXTRA, 0.5)
-    extra_on = np.zeros(N_EXTRA, bool)
-    n_added = 0
-    counts = {"f": 0, "grad": 0}
-    cache: dict = {}
-
-    def get(x, jac=True):
-        """(C, g) at x, with their Jacobians when asked for (one compiled call each;
-        SLSQP's line search asks for values only)."""
-        k = x.tobytes()
-        if k not in cache or (jac and len(cache[k]) == 2):
-            args = (robot, actuators, cons, jnp.asarray(x), speed, jnp.asarray(s_extra),
-                    jnp.asarray(extra_on))  # fmt: skip
-            out = fn(*args) if jac else fn_value(*args)
-            cache.clear()
-            cache[k] = tuple(np.asarray(t) for t in out)
-            counts["grad" if jac else "f"] += 1
-        return cache[k]
-
-    scale = max(abs(c0), 1.0)
+    u = np.clip(np.asarray(to_knee_coordinates(robot, jnp.asarray(p0), speed)), lo, hi)
     best = (p0, u, c0, ok0, v0)
-    res = None
-    n_outer = 0
+    res, n_outer = None, 0
     for n_outer in range(1, outer + 1):
-        cache.clear()
-        # the working set: constraints within KEEP of their bound at the round's start
-        # (SLSQP's cost grows with their number; the check after the round sees all)
-        ws = get(u)[1] < KEEP
-        for _ in range(4):
-            res = minimize(
-                lambda x: get(x, False)[0] / scale,
-                u,
-                jac=lambda x: get(x)[2] / scale,
-                method="SLSQP",
-                bounds=list(zip(lo, hi, strict=True)),
-                constraints=[{"type": "ineq", "fun": lambda x, w=ws: get(x, False)[1][w],
-                              "jac": lambda x, w=ws: get(x)[3][w]}],
-                options={"maxiter": maxiter if n_outer == 1 else maxiter // 3,
-                         "ftol": FTOL},
-            )  # fmt: skip
-            g_new = get(np.asarray(res.x), False)[1]
-            missed = (g_new < 0) & ~ws  # violated, but not in the working set
-            if not missed.any():
-                break
-            ws = ws | (g_new < KEEP)
-            u = np.asarray(res.x)
+        res = sv.round(u, max(abs(c0), 1.0), maxiter if n_outer == 1 else maxiter // 3)
         u = np.asarray(res.x)
         p = np.asarray(from_knee_coordinates(robot, jnp.asarray(u), speed))
         c, ok, v = crit(p)
         if verbose:
-            print(
-                f"  solve {n_outer}: C {c:.6g} feasible {ok} violation {v:.3g} "
-                f"success {res.success} ({res.message}, {res.nit} it) added {n_added}"
-            )
+            print(f"  solve {n_outer}: C {c:.6g} feasible {ok} violation {v:.3g} success "
+                  f"{res.success} ({res.message}, {res.nit} it) added {sv.n_added}")  # fmt: skip
         # the solve's point is kept when no worse than the start beyond rounding: it
         # carries the certificate
         if ok and (not best[3] or c <= best[2] * (1 + 1e-8)):
             best = (p, u, c, ok, v)
         if ok or n_outer == outer:  # (points added now would not be solved for)
             break
-        added = _dips(robot, cons, p, speed, rows)
-        if not added.size or n_added >= N_EXTRA:
+        if not sv.add_points(_dips(robot, cons, p, speed, sv.rows)):
             break
-        added = added[: N_EXTRA - n_added]
-        s_extra[n_added : n_added + added.size] = added
-        extra_on[n_added : n_added + added.size] = True
-        n_added += added.size
-    # the certificate at the solve's own point
-    cache.clear()
-    C, g, dC, dg = get(u)
-    rel, act, lam, bidx, blam = kkt_certificate(dC, g, dg, lo, hi, u)
-    solve_c, solve_ok = float(C), bool(np.min(g) >= -SOLVE_MARGIN - QUICK_TOL)
+    rel, act, lam, active, solve_c, g = sv.certificate(u)
     if best[1] is not u:  # the start is returned: the certificate is not of its point
         rel = float("inf")
-    s_all = np.concatenate([_grid(N_GRID), s_extra])
-    names = {"ssp": [r.name for r in SSP_ROWS], "impact": [r.name for r in IMPACT_ROWS],
-             "end": [r.name for r in END_ROWS], "geometry": ["hip_height"]}  # fmt: skip
-    active = []
-    n_ssp = s_all.size * len(rows[0])
-    for i, m in zip(act, lam, strict=True):
-        kind = str(layout.kind[i])
-        row = int(layout.row[i])
-        t = float(s_all[i // len(rows[0])]) if i < n_ssp else None
-        active.append((names[kind][row], t, float(m)))
-    for j, m in zip(bidx, blam, strict=True):
-        active.append((f"bound:{U_NAMES[j]}", None, float(m)))
     p, u_b, c, ok, v = best
     return ExactResult(
-        p=p,
-        u=u_b,
-        criterion=c,
-        feasible=ok,
-        max_violation=v,
-        kkt_residual=float(rel),
-        active=active,
-        multipliers=lam,
+        p=p, u=u_b, criterion=c, feasible=ok, max_violation=v, kkt_residual=float(rel),
+        active=active, multipliers=lam,
         success=bool(res.success) if res is not None else False,
         message=str(res.message) if res is not None else "",
-        start_criterion=c0,
-        start_feasible=ok0,
-        n_fun=counts["f"],
-        n_grad=counts["grad"],
-        n_outer=n_outer,
-        wall_time=time.perf_counter() - t0,
-        active_index=act,
-        grid_added=s_extra.copy(),
-        grid_added_on=extra_on.copy(),
-        constraints=constraints,
-        electrical=bool(electrical),
-        solve_criterion=solve_c,
-        solve_feasible=solve_ok,
-    )
+        start_criterion=c0, start_feasible=ok0, n_fun=sv.counts["f"],
+        n_grad=sv.counts["grad"], n_outer=n_outer, wall_time=time.perf_counter() - t0,
+        active_index=act, grid_added=sv.s_extra.copy(), grid_added_on=sv.extra_on.copy(),
+        constraints=constraints, electrical=bool(electrical), solve_criterion=solve_c,
+        solve_feasible=bool(np.min(g) >= -SOLVE_MARGIN - QUICK_TOL),
+    )  # fmt: skip
 
 
 def _dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):
