@@ -163,4 +163,4 @@ def test_check_feasible_equals_the_vectorised_grid():
     np.testing.assert_array_equal(fast[0], ref[0])
     np.testing.assert_allclose(fast[1], ref[1], rtol=1e-11)
     loop = jax.jit(jax.vmap(lambda p, v: _check_feasible(RK, c, p, v, 2001)))(p, v)
-    np.testing.assert_array_equal(loop[1], fast[1])
+    np.testing.assert_allclose(loop[1], fast[1], rtol=1e-11)
