@@ -242,38 +242,44 @@ def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> li
             source = ORIGINS[lin.origin[i, own[i]]]
             source = {"table": "multistart", "design": "multistart",
                       "stored": "multistart"}.get(source, source)  # fmt: skip
-        best = float(pick["criterion"]) if bool(pick["feasible"]) else np.inf
-        agree = np.isfinite(crit[i]) & (crit[i] <= best * (1 + cfg.agree_tol))
-        agree_vals = crit[i][agree]
-        n_agree = int(agree.sum())
-        gain = float(outcome.last_gain[i])
-        ok = np.isfinite(crit[i])
-        records.append({
-            **dataclasses.asdict(problems[i]),
-            "p": [float(t) for t in x],
-            **{k: (bool(pick[k]) if k == "feasible" else float(pick[k])) for k in FIELDS},
-            "source": source,
-            "n_evals": int(outcome.n_evals[i]),
-            "n_starts": int(starts.shape[1]),
-            "n_lineages": int(K),
-            "n_agree": n_agree,
-            "last_improvement": gain,
-            "cross_pending": bool(outcome.pending[i]),
-            "converged": bool(n_agree >= 3 and gain < cfg.restart_tol and np.isfinite(best)
-                              and not outcome.pending[i]
-                              and source not in ("start", "final-check")),
-            "agree_range": ([float(agree_vals.min()), float(agree_vals.max())]
-                            if n_agree else None),  # fmt: skip
-            "lineages": sorted(float(t) for t in crit[i][ok]),
-            "stage_best": {k: float(s[i]) for k, s in outcome.stage_best.items()},
-            "spread": {
-                "min": float(crit[i][ok].min()) if ok.any() else None,
-                "median": float(np.median(crit[i][ok])) if ok.any() else None,
-                "max": float(crit[i][ok].max()) if ok.any() else None,
-                "n_feasible": int(ok.sum()),
-            },
-        })  # fmt: skip
+        records.append(_record(problems[i], x, pick, source, crit[i], i, outcome, starts, cfg))
     return records
+
+
+def _record(problem, x, pick, source, crit_i, i, outcome, starts, cfg) -> dict:
+    """One problem's record: its gait, the FIELDS of the pick, and the search's evidence
+    (crit_i: its lineages' feasible criteria, inf where infeasible)."""
+    best = float(pick["criterion"]) if bool(pick["feasible"]) else np.inf
+    agree = np.isfinite(crit_i) & (crit_i <= best * (1 + cfg.agree_tol))
+    agree_vals = crit_i[agree]
+    n_agree = int(agree.sum())
+    gain = float(outcome.last_gain[i])
+    ok = np.isfinite(crit_i)
+    return {
+        **dataclasses.asdict(problem),
+        "p": [float(t) for t in x],
+        **{k: (bool(pick[k]) if k == "feasible" else float(pick[k])) for k in FIELDS},
+        "source": source,
+        "n_evals": int(outcome.n_evals[i]),
+        "n_starts": int(starts.shape[1]),
+        "n_lineages": int(crit_i.size),
+        "n_agree": n_agree,
+        "last_improvement": gain,
+        "cross_pending": bool(outcome.pending[i]),
+        "converged": bool(n_agree >= 3 and gain < cfg.restart_tol and np.isfinite(best)
+                          and not outcome.pending[i]
+                          and source not in ("start", "final-check")),
+        "agree_range": ([float(agree_vals.min()), float(agree_vals.max())]
+                        if n_agree else None),
+        "lineages": sorted(float(t) for t in crit_i[ok]),
+        "stage_best": {k: float(s[i]) for k, s in outcome.stage_best.items()},
+        "spread": {
+            "min": float(crit_i[ok].min()) if ok.any() else None,
+            "median": float(np.median(crit_i[ok])) if ok.any() else None,
+            "max": float(crit_i[ok].max()) if ok.any() else None,
+            "n_feasible": int(ok.sum()),
+        },
+    }  # fmt: skip
 
 
 def dominance_violations(records, rel: float = 1e-3) -> list[tuple[dict, dict]]:
@@ -341,6 +347,31 @@ def run_study(
         return _run_locked(cfg, out, ckpt_path, bar, report)
 
 
+def _run_info(cfg, records, ckpt, resumed, wall, outcome, solver) -> dict:
+    """gaits.json's "run": settings, timing, machine, and the counts the report checks."""
+    stages: dict = {}
+    for r in records:
+        stages[r["source"]] = stages.get(r["source"], 0) + 1
+    return {
+        "settings": cfg.to_dict(),
+        "seed": cfg.seed,
+        "jaxgait_version": jg.__version__,
+        "wall_time_s": wall,
+        "started": ckpt.meta["started"],
+        "finished": datetime.datetime.now().isoformat(timespec="seconds"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, jax {jax.__version__}, "
+        f"{jax.devices()[0].platform}",
+        "total_mass": float(jg.hydroid("ck").total_mass),
+        "resumed": bool(resumed),
+        "n_converged": int(sum(r["converged"] for r in records)),
+        "dominance_violations": len(dominance_violations(records)),
+        "n_certified": int(sum(bool(r.get("certified")) for r in records)),
+        "stages": stages,
+        "cross_changes": outcome.cross_changes,
+        "search_evals_per_s": solver.evals_timed / solver.seconds if solver.seconds else None,
+    }
+
+
 def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
     ckpt = Checkpoint(ckpt_path, fingerprint(cfg))
     resumed = ckpt.load()
@@ -390,31 +421,14 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
                 "results of each problem")  # fmt: skip
         records = exact_stage(problems, records, outcome.lineages, cfg, ckpt, bar.say, bar.set)
     n_conv = sum(r["converged"] for r in records)
-    stages: dict = {}
-    for r in records:
-        stages[r["source"]] = stages.get(r["source"], 0) + 1
-    run_info = {
-        "settings": cfg.to_dict(),
-        "seed": cfg.seed,
-        "jaxgait_version": jg.__version__,
-        "wall_time_s": elapsed0 + time.perf_counter() - t_start,
-        "started": ckpt.meta["started"],
-        "finished": datetime.datetime.now().isoformat(timespec="seconds"),
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, jax {jax.__version__}, "
-        f"{jax.devices()[0].platform}",
-        "total_mass": float(jg.hydroid("ck").total_mass),
-        "resumed": bool(resumed),
-        "n_converged": int(n_conv),
-        "dominance_violations": len(dominance_violations(records)),
-        "n_certified": int(sum(bool(r.get("certified")) for r in records)),
-        "stages": stages,
-        "cross_changes": outcome.cross_changes,
-        "search_evals_per_s": solver.evals_timed / solver.seconds if solver.seconds else None,
-    }
+    run_info = _run_info(
+        cfg, records, ckpt, resumed, elapsed0 + time.perf_counter() - t_start, outcome, solver
+    )
     bar.say(f"{n_conv} of {P} problems converged; "
             f"{sum(r['feasible'] for r in records)} feasible")  # fmt: skip
     if report:
         from .report import write_results
 
+        bar.set("writing the report and its figures")
         write_results(out, records, run_info)
     return {"records": records, "run_info": run_info}
