@@ -217,7 +217,8 @@ class ExactResult(NamedTuple):
     electrical: the problem solved (what `sensitivities` needs to rebuild it);
     solve_criterion, solve_feasible: C at the last solve's point and whether it meets
     every constraint of the solve's grid (what a quick solve, `outer=1`, is judged by).
-    kkt_residual is inf when the start is returned (no certificate of its point).
+    kkt_residual is inf when the start is returned (no certificate of its point); mu,
+    clearance: the friction coefficient and clearance height the physical set used.
     """
 
     p: np.ndarray
@@ -243,6 +244,8 @@ class ExactResult(NamedTuple):
     electrical: bool
     solve_criterion: float
     solve_feasible: bool
+    mu: float
+    clearance: float
 
 
 U_NAMES = (
@@ -441,7 +444,8 @@ def solve_exact(
         n_grad=sv.counts["grad"], n_outer=n_outer, wall_time=time.perf_counter() - t0,
         active_index=act, grid_added=sv.s_extra.copy(), grid_added_on=sv.extra_on.copy(),
         constraints=constraints, electrical=bool(electrical), solve_criterion=solve_c,
-        solve_feasible=bool(np.min(g) >= -SOLVE_MARGIN - QUICK_TOL),
+        solve_feasible=bool(np.min(g) >= -SOLVE_MARGIN - QUICK_TOL), mu=float(mu),
+        clearance=float(clearance),
     )  # fmt: skip
 
 
@@ -493,7 +497,10 @@ class Sensitivities(NamedTuple):
     Cs, Fv, kJ (6,): each joint's Coulomb [per N m], viscous [per N m s] and Joule
     [per W/(N m)^2] coefficient (docs/model.md §1 joint order); mass (4,): the foot,
     tibia, thigh and trunk masses [per kg] (each a pair of bodies but the trunk: the model
-    gives both legs the same segments); r1, r2 [per m]: the knee radii; mu: the friction
+    gives both legs the same segments); r1, r2 [per m]: the knee radii, each alone (NaN at
+    the revolute knee r1 = r2 = 0, where C* does not change with one radius alone: a
+    rolling knee with one radius 0 is a revolute knee); R [per m]: both radii grown
+    together, r1 = r2 = R / 2 (defined at the revolute knee too); mu: the friction
     coefficient; h_clear [per m]: the swing foot's clearance height (mu and h_clear enter
     the "physical" set only; 0 for "paper").
     """
@@ -504,12 +511,14 @@ class Sensitivities(NamedTuple):
     mass: np.ndarray
     r1: float
     r2: float
+    R: float
     mu: float
     h_clear: float
 
     def as_dict(self) -> dict:
-        """Plain floats and lists (gaits.json's `sensitivities`)."""
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else float(v))
+        """Plain floats and lists (gaits.json's `sensitivities`; NaN as None)."""
+        plain = lambda v: None if np.isnan(v) else float(v)  # noqa: E731
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else plain(v))
                 for k, v in self._asdict().items()}  # fmt: skip
 
 
@@ -535,13 +544,18 @@ def _with_theta(robot, act, cons, th):
     return robot, act, cons
 
 
-def sensitivities(robot, actuators, result: ExactResult, speed, n_samples=DEFAULT_SAMPLES,
-                  clearance: float = 0.02, mu: float = 0.8) -> Sensitivities:  # fmt: skip
+def sensitivities(robot, actuators, result: ExactResult, speed,
+                  n_samples=DEFAULT_SAMPLES) -> Sensitivities:  # fmt: skip
     """dC*/dtheta = d/dtheta [C(u*) - lambda^T g(u*)] at the solve's point u*, with its
     active constraints and multipliers (`solve_exact`'s result): the derivative of the
     optimum itself when u* is a KKT point (small `kkt_residual`) and the active set does
-    not change under the perturbation. Forward mode: one tangent per parameter."""
-    cons = constraint_set(result.constraints, clearance=clearance, mu=mu)
+    not change under the perturbation. Forward mode: one tangent per parameter. The
+    problem (set, mu, clearance, electrical) is the one `result` solved; a result without
+    a certificate (the solve kept its start: kkt_residual inf) is refused."""
+    if not np.isfinite(result.kkt_residual):
+        raise ValueError("sensitivities need a certified solve: this result kept its start "
+                         "(kkt_residual = inf); solve from another start")  # fmt: skip
+    cons = constraint_set(result.constraints, clearance=result.clearance, mu=result.mu)
     key = (int(n_samples), result.electrical)
     if key not in _LAGRANGE:
         rows = _rows()
@@ -570,13 +584,15 @@ def sensitivities(robot, actuators, result: ExactResult, speed, n_samples=DEFAUL
         jnp.asarray(idx), jnp.asarray(lam),
     ))  # fmt: skip
     phys = result.constraints == "physical"
+    ck = not isinstance(robot.r1, jax.core.Tracer) and float(robot.r1) == float(robot.r2) == 0
     return Sensitivities(
         Cs=d[0:6],
         Fv=d[6:12],
         kJ=d[12:18],
         mass=d[18:22],
-        r1=float(d[22]),
-        r2=float(d[23]),
+        r1=float("nan") if ck else float(d[22]),
+        r2=float("nan") if ck else float(d[23]),
+        R=0.5 * float(d[22] + d[23]),
         mu=float(d[24]) if phys else 0.0,
         h_clear=float(d[25]) if phys else 0.0,
     )

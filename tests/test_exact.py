@@ -117,7 +117,9 @@ def test_coulomb_sensitivity_is_total_variation(solved):
     tv = np.asarray(joint_total_variation(step, joint_matrix()[:, :7])) / float(step.step_length)
     np.testing.assert_allclose(s.Cs, tv, rtol=1e-6)  # (build_step places the posture by Newton)
     assert np.all(s.Fv > 0) and np.all(s.kJ >= 0)  # C grows with every loss coefficient
-    assert set(s.as_dict()) == {"Cs", "Fv", "kJ", "mass", "r1", "r2", "mu", "h_clear"}
+    # at the revolute knee one radius alone is no derivative (r1 = 0 or r2 = 0 is CK again)
+    assert np.isnan(s.r1) and np.isnan(s.r2) and np.isfinite(s.R)
+    assert set(s.as_dict()) == {"Cs", "Fv", "kJ", "mass", "r1", "r2", "R", "mu", "h_clear"}
 
 
 def test_sensitivity_matches_reoptimised_differences(solved):

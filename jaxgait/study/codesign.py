@@ -29,6 +29,15 @@ GRID = (0.0, 0.05, 0.1)
 HYDROID = (0.05, 0.05)
 
 
+def _radius_gradient(s) -> list[float]:
+    """(dC*/dr1, dC*/dr2); at the revolute knee, where one radius alone changes nothing,
+    both are dC*/dR, the derivative along r1 = r2 = R / 2 (the one direction that
+    leaves the revolute knee)."""
+    if np.isfinite(s.r1) and np.isfinite(s.r2):
+        return [s.r1, s.r2]
+    return [s.R, s.R]
+
+
 class Designer:
     """Exact optima per speed for given radii, warm-started, with their gradients."""
 
@@ -65,7 +74,7 @@ class Designer:
             rows.append({"speed": v, "criterion": res.criterion, "feasible": bool(res.feasible),
                          "kkt_residual": float(res.kkt_residual),
                          "certified": ok and res.kkt_residual <= 1e-6,
-                         "grad": [s.r1, s.r2] if ok else [float("nan")] * 2,
+                         "grad": _radius_gradient(s) if ok else [float("nan")] * 2,
                          "p": [float(x) for x in res.p]})  # fmt: skip
             if keep and res.feasible:
                 self.last[v] = np.asarray(res.p)

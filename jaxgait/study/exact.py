@@ -110,8 +110,9 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
             f"{pr.constraints} {pr.speed:g} m/s: {rec['exact']['search_criterion']:.4g} -> "
             f"{new:.4g} J/m, {rec['n_agree']} of {len(cand)} agree, {kkt} "
             f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
-    _repair_dominance(problems, records, stage, cfg, say)
-    _refresh(problems, records, cfg)
+    _refresh(problems, records, cfg)  # the criteria the dominance check compares
+    if _repair_dominance(problems, records, stage, cfg, say):
+        _refresh(problems, records, cfg)
     return records
 
 
@@ -125,6 +126,19 @@ def _refresh(problems, records, cfg) -> None:
     for i, r in enumerate(records):
         for k in FIELDS:
             r[k] = bool(ev[k][i]) if k == "feasible" else float(ev[k][i])
+
+
+def _plain_sensitivities(s: dict | None, rec: dict) -> dict | None:
+    """The stored sensitivities with R (both radii together, r1 = r2 = R / 2), and r1, r2
+    None at the revolute knee (`jg.Sensitivities`; solves memoised before R existed)."""
+    if s is None:
+        return None
+    s = dict(s)
+    if s.get("R") is None and s.get("r1") is not None and s.get("r2") is not None:
+        s["R"] = 0.5 * (s["r1"] + s["r2"])
+    if float(rec["r1"]) == 0 and float(rec["r2"]) == 0:
+        s["r1"] = s["r2"] = None
+    return s
 
 
 def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
@@ -145,7 +159,7 @@ def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
     certified = bool(better and full["kkt_residual"] <= CERTIFIED_KKT)
     rec["kkt_residual"] = float(full["kkt_residual"]) if better else None
     rec["active"] = full["active"] if better else []
-    rec["sensitivities"] = full["sensitivities"] if better else None
+    rec["sensitivities"] = _plain_sensitivities(full["sensitivities"], rec) if better else None
     rec["certified"] = certified
     rec["n_exact"] = int(len(quick_vals))
     rec["n_agree"] = int(agree.sum())
@@ -157,10 +171,11 @@ def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
 def _repair_dominance(problems, records, stage: ExactStage, cfg, say, rounds: int = 3):
     from .run import dominance_violations
 
+    changed = False
     for rnd in range(rounds):
         bad = dominance_violations(records)
         if not bad:
-            return
+            return changed
         say(f"exact: {len(bad)} dominance violations; solving the dominated problems again "
             "from the dominating gaits")  # fmt: skip
         index = {id(r): i for i, r in enumerate(records)}
@@ -169,5 +184,10 @@ def _repair_dominance(problems, records, stage: ExactStage, cfg, say, rounds: in
             full = stage.solve(f"{i}/from{j}r{rnd}", i, cheap["p"], quick=False, sens=True)
             if full["feasible"] and full["criterion"] < float(dear["criterion"]):
                 vals = np.asarray(dear["exact"]["solves"], float)
+                search_c = dear["exact"]["search_criterion"]
                 _apply(dear, full, vals, cfg)
+                dear["exact"]["search_criterion"] = search_c
+                dear["criterion"] = full["criterion"]  # (refreshed with the rest after)
                 dear["source"] = "exact-cross"
+                changed = True
+    return changed

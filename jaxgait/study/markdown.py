@@ -130,6 +130,7 @@ SENS_ROWS = (
     + [(f"mass {b}", "mass", k, "J/m per kg") for k, b in
        enumerate(("feet", "tibias", "thighs", "trunk"))]
     + [("r1", "r1", None, "J/m per m"), ("r2", "r2", None, "J/m per m"),
+       ("R (r1 = r2 = R/2)", "R", None, "J/m per m"),
        ("mu", "mu", None, "J/m per unit"), ("h_clear", "h_clear", None, "J/m per m")]
 )  # fmt: skip
 
@@ -155,7 +156,9 @@ def _sensitivity_section(records, speed: float = 1.0) -> list[str]:
         "(`jg.sensitivities`): what one unit more of each parameter costs in J/m, the "
         "gait re-optimised. Cs, Fv, kJ per joint (sa/sk/sh: support ankle, knee, hip; "
         "wh/wk/wa: swing hip, knee, ankle); the masses per pair of segments (both legs "
-        "share them) and the trunk; mu and h_clear enter the physical set only.", "",
+        "share them) and the trunk; r1, r2 each alone (- at CK, where one radius alone "
+        "leaves a revolute knee), R both together; mu and h_clear enter the physical set "
+        "only.", "",
         *md_table(head, rows),
     ]  # fmt: skip
 
