@@ -179,3 +179,15 @@ def test_committed_coulomb_sensitivities_are_total_variations():
         np.testing.assert_allclose(r["sensitivities"]["Cs"], want, rtol=1e-5)
         checked += 1
     assert checked >= 90
+
+
+def test_committed_codesign_is_no_worse_than_its_grid():
+    """make codesign's committed result: the gradient optimum is at least as good as every
+    grid point, and each per-speed optimum it reports is feasible."""
+    out = json.loads((RESULTS.parent / "codesign" / "codesign.json").read_text())
+    best = out["optimum"]["best"]
+    assert best["J"] <= min(o["J"] for o in out["grid"]) * (1 + 1e-9)
+    assert all(r["feasible"] for r in best["per_speed"])
+    assert 0 <= best["r1"] <= out["r_max"] and 0 <= best["r2"] <= out["r_max"]
+    # J is the weighted mean of the per-speed optima
+    assert best["J"] == pytest.approx(np.mean([r["criterion"] for r in best["per_speed"]]))
