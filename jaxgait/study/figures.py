@@ -29,6 +29,7 @@ FIGURES = {
     "coulomb_ratio": "coulomb_ratio.png",
     "rk_saving": "rk_saving.png",
     "radius_map": "radius_map.png",
+    "sensitivities": "sensitivities_vs_speed.png",
 }
 
 CAPTIONS = {
@@ -40,6 +41,8 @@ CAPTIONS = {
     "coulomb_ratio": "Coulomb ratio vs speed",
     "rk_saving": "RK saving vs speed",
     "radius_map": "criterion over the knee radii",
+    "sensitivities": "what a unit of each parameter costs at the optimum, per speed (RK, "
+    '"physical", Coulomb on)',
 }
 
 
@@ -162,6 +165,47 @@ def _radius(records):
     return draw
 
 
+JOINTS_SHORT = ("support ankle", "support knee", "support hip", "swing hip", "swing knee",
+                "swing ankle")  # fmt: skip
+
+
+def _sensitivities(main, knee="rk", cset="physical", coulomb=True):
+    def draw(path):
+        pick = [r for r in main if r.knee == knee and r.constraints == cset
+                and r.coulomb == coulomb and r.sensitivities]  # fmt: skip
+        rows = sorted(pick, key=lambda r: r.speed)
+        if len(rows) < 2:
+            return f"fewer than 2 speeds with sensitivities ({knee}, {cset}, Coulomb {coulomb})"
+        from .. import plots
+
+        v = [r.speed for r in rows]
+        S = [r.sensitivities for r in rows]
+        fig, axs = _figure((11.0, 7.4), nrows=2, ncols=2)
+        panels = (
+            ("Cs", JOINTS_SHORT, "dC*/dCs [J/m per N m]"),
+            ("kJ", JOINTS_SHORT, "dC*/dkJ [J/m per W/(N m)^2]"),
+            ("mass", ("feet", "tibias", "thighs", "trunk"), "dC*/dm [J/m per kg]"),
+        )
+        for ax, (key, names, label) in zip(axs, panels, strict=False):
+            for k, name in enumerate(names):
+                ax.plot(v, [s[key][k] for s in S], "o-", ms=3, label=name)
+            ax.set_ylabel(label)
+            ax.legend(fontsize=7)
+        ax = axs[3]
+        ax.plot(v, [s.get("R") if s.get("R") is not None else float("nan") for s in S], "o-",
+                ms=3, label="R (r1 = r2 = R/2) [J/m per m]")  # fmt: skip
+        ax.plot(v, [s["h_clear"] for s in S], "s-", ms=3, label="h_clear [J/m per m]")
+        ax.legend(fontsize=7)
+        for ax in axs:
+            ax.set_xlabel("speed [m/s]")
+            ax.grid(alpha=0.3)
+        fig.suptitle(f"sensitivities of the optimum: {knee.upper()}, {cset}, Coulomb "
+                     f"{'on' if coulomb else 'off'}")  # fmt: skip
+        plots.save(fig, path)
+
+    return draw
+
+
 def draw_figures(out_dir: Path, records, gaits: GaitCache, names: Collection[str]):
     """Draw the figures of `names` (keys of FIGURES) whose data is present into
     `out_dir`; return ({name: file}, {name: reason not drawn})."""
@@ -175,6 +219,7 @@ def draw_figures(out_dir: Path, records, gaits: GaitCache, names: Collection[str
     makers["rk_saving"] = _pair_figure(main, "rk_saving")
     if len(rk_pairs(records)) >= 2:
         makers["radius_map"] = _radius(records)
+    makers["sensitivities"] = _sensitivities(main)
     written: dict[str, str] = {}
     skipped: dict[str, str] = {}
     for name, make in makers.items():  # in FIGURES order: Fig. 4 before Fig. 5

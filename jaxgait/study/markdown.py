@@ -159,7 +159,9 @@ def _sensitivity_section(records, speed: float = 1.0) -> list[str]:
         "share them) and the trunk; r1, r2 each alone (- at CK, where one radius alone "
         "leaves a revolute knee), R both together; mu and h_clear enter the physical set "
         "only.", "",
-        *md_table(head, rows),
+        *md_table(head, rows), "",
+        f"Over the speeds: [{FIGURES['sensitivities']}]({FIGURES['sensitivities']}) "
+        "(when drawn; the figures section says).",
     ]  # fmt: skip
 
 
