@@ -32,13 +32,19 @@ def test_the_104_problems_are_there_with_their_evidence(study):
     assert len(records) == len(keys) == 104
     for r in records:
         assert r["n_starts"] >= 3 and 1 <= r["n_lineages"] <= r["n_starts"]
-        assert 0 <= r["n_agree"] <= r["n_lineages"]
-        if r["converged"]:
+        exact = r.get("n_exact") is not None  # the exact stage's evidence (docs/study.md)
+        assert 0 <= r["n_agree"] <= (r["n_exact"] if exact else r["n_lineages"])
+        if r["converged"] and exact:
+            assert r["n_agree"] >= 3 and r["certified"] and r["kkt_residual"] <= 1e-6
+        elif r["converged"]:
             assert r["n_agree"] >= 3 and r["last_improvement"] < 1e-3
             assert not r["cross_pending"] and r["source"] not in ("start", "final-check")
         if r["n_agree"]:
             lo, hi = r["agree_range"]
-            assert r["criterion"] <= lo * (1 + 1e-12) and hi <= r["criterion"] * 1.01 + 1e-12
+            # the exact stage's quick solves meet the constraints on their own grid only,
+            # and may end a hair (< 1e-4) below the certified optimum
+            assert r["criterion"] <= lo * (1 + (1e-4 if exact else 1e-12))
+            assert hi <= r["criterion"] * 1.01 + 1e-12
     assert run["n_converged"] == sum(r["converged"] for r in records)
 
 
