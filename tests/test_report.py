@@ -40,6 +40,7 @@ PNGS = [
     "fig5_torques_1.0.png",
     "coulomb_ratio.png",
     "rk_saving.png",
+    "sensitivities_vs_speed.png",
 ]
 UNCONVERGED = (("ck", True, "physical", 0.3), ("rk", False, "paper", 1.0))
 VIOLATION = ("ck", True, "paper", 0.6)  # made 5 % cheaper than the same problem without Coulomb
@@ -53,6 +54,11 @@ def full_records():
     r = find(records, k, c, s, v)
     r["criterion"] = c = 0.95 * find(records, k, False, s, v)["criterion"]
     r.update(penalized=c, cost_of_transport=c / M_G, agree_range=[c, c * (1 + AGREE_WIDTH)])
+    for rec in records:  # the exact stage's sensitivities (made up; the figure reads them)
+        x = float(rec["speed"])
+        rec["sensitivities"] = {"Cs": [1.0 + x] * 6, "Fv": [2.0] * 6, "kJ": [100 * x] * 6,
+                                "mass": [100 * x, -10 * x, -5 * x, -0.1], "r1": 5.0,
+                                "r2": 5.0, "R": 5.0, "mu": 0.0, "h_clear": 250.0}  # fmt: skip
     return records
 
 
