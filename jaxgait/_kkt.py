@@ -43,8 +43,8 @@ from ._constraints import (
 )
 from ._criterion import END_POINTS, _grid_traces
 from ._dynamics import joint_matrix
-from ._gait import joint_total_variation, lobatto_nodes, step_from_posture
-from ._kinematics import _leg_terms, knee_weights, leg_inverse_geometry
+from ._gait import joint_total_variation, lobatto_nodes, start_posture, step_from_posture
+from ._kinematics import _leg_terms, knee_weights
 from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
 
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
@@ -88,11 +88,8 @@ def posture_from_knees(robot, phi_sup, phi_sw, step_length):
 def to_knee_coordinates(robot, p, speed):
     """u (16,): p with (xH0, zH0) replaced by the start's (support, swing) knee angles."""
     p = jnp.asarray(p, dtype=float)
-    hp = robot.ankle_height
-    L = speed * p[15]
-    sup = leg_inverse_geometry(robot, p[0:2] - jnp.stack([0.0 * hp, hp]))
-    sw = leg_inverse_geometry(robot, p[0:2] - jnp.stack([-L, hp]))
-    return jnp.concatenate([jnp.stack([sup.knee, sw.knee]), p[2:]])
+    q, _, _ = start_posture(robot, p[0:2], speed * p[15])  # the step's own placement
+    return jnp.concatenate([jnp.stack([q[2] - q[1], q[3] - q[4]]), p[2:]])
 
 
 def from_knee_coordinates(robot, u, speed):
@@ -103,7 +100,7 @@ def from_knee_coordinates(robot, u, speed):
     return jnp.concatenate([hip, u[2:]])
 
 
-def _rows(constraints: str = ""):
+def _rows():
     """The rows of the constraint vector: every SSP, impact and end row (those a set does
     not enforce are a constant `OFF`, so both sets share one compiled program)."""
     return tuple(range(len(SSP_ROWS))), tuple(range(len(IMPACT_ROWS))), tuple(range(len(END_ROWS)))

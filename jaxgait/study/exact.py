@@ -60,14 +60,12 @@ class ExactStage:
         if ckpt.meta.get("exact_settings") != settings:  # solved with other settings
             ckpt.meta["exact"], ckpt.meta["exact_settings"] = {}, settings
         self.memo = ckpt.meta["exact"]
-        self.seconds = 0.0
 
     def solve(self, key: str, i: int, p0, quick: bool, sens: bool = False) -> dict:
         if key not in self.memo:
             pr = self.problems[i]
             robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
             act = jg.hydroid_actuators(pr.coulomb)
-            t0 = time.perf_counter()
             res = jg.solve_exact(robot, act, np.asarray(p0), pr.speed, pr.constraints,
                                  self.cfg.n_samples, maxiter=self.cfg.refine_maxiter,
                                  outer=1 if quick else 6)  # fmt: skip
@@ -75,7 +73,6 @@ class ExactStage:
             if sens and res.feasible and np.isfinite(res.kkt_residual):
                 s = jg.sensitivities(robot, act, res, pr.speed, self.cfg.n_samples)
                 out["sensitivities"] = s.as_dict()
-            self.seconds += time.perf_counter() - t0
             self.memo[key] = out
             self.ckpt.save()
         return self.memo[key]
