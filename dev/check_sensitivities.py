@@ -91,7 +91,7 @@ def main():
             def make(t, field=field):
                 return robot.replace(**{field: t}), act, {}
 
-            cases.append((field, sens.mass[k], th, th, make, False))
+            cases.append((field, sens.mass_pairs[k], th, th, make, False))
         for field, env in (("r1", sens.r1), ("r2", sens.r2)):
             th = float(getattr(robot, field))
 

@@ -54,6 +54,9 @@ KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed t
 ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
 FTOL = 1e-12  # SLSQP's tolerance on the (scaled) criterion
 QUICK_TOL = 1e-6  # scaled: a solve meets its grid's constraints to this (solve_feasible)
+KKT_TOL = 1e-6  # a gait is certified when its relative KKT residual is at most this
+POLISH_STEPS = 4  # Newton steps on the active set's KKT equations after SLSQP (polish)
+POLISH_H = 1e-5  # relative step of the Hessian's central differences in the polish
 PHI_MAX = 2.5  # rad: the knee angles' upper bound in the solve
 T_MAX = 3.0  # s
 
@@ -214,7 +217,8 @@ class ExactResult(NamedTuple):
     electrical: the problem solved (what `sensitivities` needs to rebuild it);
     solve_criterion, solve_feasible: C at the last solve's point and whether it meets
     every constraint of the solve's grid (what a quick solve, `outer=1`, is judged by).
-    kkt_residual is inf when the start is returned (no certificate of its point); mu,
+    the certificate (kkt_residual, active, multipliers) is of the point returned, the
+    start included when no solve improved on it; mu,
     clearance: the friction coefficient and clearance height the physical set used.
     """
 
@@ -340,6 +344,54 @@ class _Solve:
             u = np.asarray(res.x)
         return res
 
+    def polish(self, u, steps=POLISH_STEPS):
+        """Newton steps on the KKT equations of the strongly active set (the rows and
+        bounds whose multiplier is > 0), from SLSQP's point u: SLSQP's quasi-Newton ends
+        with a residual that often stalls just above `KKT_TOL`; with the Lagrangian's
+        Hessian (central differences of its exact gradient, h = `POLISH_H`) a step or two
+        brings it to rounding level. A step is kept only while the residual falls and
+        every constraint of the grid stays met to `QUICK_TOL`; the last kept u is returned.
+        """
+        lo, hi = _bounds()
+        rel0 = None
+        for _ in range(steps):
+            self.cache.clear()
+            _, g, dC, dg = self.get(u)
+            rel, act, lam, bidx, _ = kkt_certificate(dC, g, dg, lo, hi, u)
+            rel0 = rel if rel0 is None else rel0
+            if rel <= KKT_TOL * 1e-3:
+                break
+            A = act[lam > 0]
+            free = np.setdiff1d(np.arange(u.size), bidx)
+            lam_a = lam[lam > 0]
+
+            def grad_l(x, A=A, lam_a=lam_a):
+                self.cache.clear()
+                _, _, dC_x, dg_x = self.get(x)
+                return dC_x - dg_x[A].T @ lam_a
+
+            H = np.zeros((free.size, free.size))
+            for k, j in enumerate(free):
+                h = POLISH_H * max(1.0, abs(u[j]))
+                e = np.zeros_like(u)
+                e[j] = h
+                H[:, k] = (grad_l(u + e) - grad_l(u - e))[free] / (2 * h)
+            H = 0.5 * (H + H.T)
+            J = dg[A][:, free]
+            r = (dC - dg[A].T @ lam_a)[free]
+            K = np.block([[H, -J.T], [J, np.zeros((A.size, A.size))]])
+            step = np.linalg.lstsq(K, -np.concatenate([r, g[A]]), rcond=1e-12)[0]
+            u_new = u.copy()
+            u_new[free] += step[: free.size]
+            u_new = np.clip(u_new, lo, hi)
+            self.cache.clear()
+            _, g_n, dC_n, dg_n = self.get(u_new)
+            rel_n = kkt_certificate(dC_n, g_n, dg_n, lo, hi, u_new)[0]
+            if not (rel_n < rel and g_n.min() >= -QUICK_TOL):
+                break
+            u = u_new
+        return u
+
     def add_points(self, added) -> bool:
         """Add normalised times to the grid; False when there is nothing (room) to add."""
         if not added.size or self.n_added >= N_EXTRA:
@@ -381,6 +433,7 @@ def solve_exact(
     electrical: bool = False,
     clearance: float = 0.02,
     mu: float = 0.8,
+    polish: bool = True,
     verbose: bool = False,
 ) -> ExactResult:
     """Minimise C subject to the exact constraints of the set, from p0, and certify it.
@@ -389,7 +442,9 @@ def solve_exact(
     `END_POINTS`, and the points added where the 2,001-sample check found a trace dipping
     below 0 between them: up to `outer` solves). Returns the best feasible point met — p0
     itself when the solve finds nothing better and p0 is feasible — with the KKT residual,
-    the active constraints and their multipliers at the solve's point.
+    the active constraints and their multipliers at the solve's point. `polish`: Newton
+    steps on the active set's KKT equations after the last solve (`_Solve.polish`), kept
+    when they lower the residual and the gait stays feasible and no worse.
     """
     from ._criterion import check_feasible, evaluate
 
@@ -428,10 +483,18 @@ def solve_exact(
             break
         if not sv.add_points(_dips(robot, cons, p, speed, sv.rows)):
             break
-    rel, act, lam, active, solve_c, g = sv.certificate(u)
-    if best[1] is not u:  # the start is returned: the certificate is not of its point
-        rel = float("inf")
+    solve_c, solve_g = sv.get(u, False)[:2]
+    if polish and res is not None:
+        u_pol = sv.polish(best[1])
+        if u_pol is not best[1]:
+            p_pol = np.asarray(from_knee_coordinates(robot, jnp.asarray(u_pol), speed))
+            c, ok, v = crit(p_pol)
+            if verbose:
+                print(f"  polish: C {c:.6g} feasible {ok} violation {v:.3g}")
+            if ok and (not best[3] or c <= best[2] * (1 + 1e-8)):
+                best = (p_pol, u_pol, c, ok, v)
     p, u_b, c, ok, v = best
+    rel, act, lam, active, _, _ = sv.certificate(u_b)  # of the point returned
     return ExactResult(
         p=p, u=u_b, criterion=c, feasible=ok, max_violation=v, kkt_residual=float(rel),
         active=active, multipliers=lam,
@@ -440,8 +503,8 @@ def solve_exact(
         start_criterion=c0, start_feasible=ok0, n_fun=sv.counts["f"],
         n_grad=sv.counts["grad"], n_outer=n_outer, wall_time=time.perf_counter() - t0,
         active_index=act, grid_added=sv.s_extra.copy(), grid_added_on=sv.extra_on.copy(),
-        constraints=constraints, electrical=bool(electrical), solve_criterion=solve_c,
-        solve_feasible=bool(np.min(g) >= -SOLVE_MARGIN - QUICK_TOL), mu=float(mu),
+        constraints=constraints, electrical=bool(electrical), solve_criterion=float(solve_c),
+        solve_feasible=bool(np.min(solve_g) >= -SOLVE_MARGIN - QUICK_TOL), mu=float(mu),
         clearance=float(clearance),
     )  # fmt: skip
 
@@ -492,9 +555,13 @@ class Sensitivities(NamedTuple):
     """dC*/dtheta of an optimum [J/m per unit of theta], by the envelope theorem.
 
     Cs, Fv, kJ (6,): each joint's Coulomb [per N m], viscous [per N m s] and Joule
-    [per W/(N m)^2] coefficient (docs/model.md §1 joint order); mass (4,): the foot,
-    tibia, thigh and trunk masses [per kg] (each a pair of bodies but the trunk: the model
-    gives both legs the same segments); r1, r2 [per m]: the knee radii, each alone (NaN at
+    [per W/(N m)^2] coefficient (docs/model.md §1 joint order); mass (7,): each body's
+    mass [per kg], in the body order of docs/model.md §1 (support foot, tibia, thigh,
+    swing thigh, tibia, foot, trunk). Each leg is the support leg one step and the swing
+    leg the next, and the gait is the same step mirrored, so over the two-step cycle a
+    leg body's derivative is half that of its pair (`mass_pairs`): mass[0] = mass[5],
+    mass[1] = mass[4], mass[2] = mass[3]. mass_pairs (4,): feet, tibias, thighs (both of
+    each changed together) and trunk [per kg]. r1, r2 [per m]: the knee radii, each alone (NaN at
     the revolute knee r1 = r2 = 0, where C* does not change with one radius alone: a
     rolling knee with one radius 0 is a revolute knee); R [per m]: both radii grown
     together, r1 = r2 = R / 2 (defined at the revolute knee too); mu: the friction
@@ -506,6 +573,7 @@ class Sensitivities(NamedTuple):
     Fv: np.ndarray
     kJ: np.ndarray
     mass: np.ndarray
+    mass_pairs: np.ndarray
     r1: float
     r2: float
     R: float
@@ -520,6 +588,16 @@ class Sensitivities(NamedTuple):
 
 
 MASS_FIELDS = ("foot_mass", "tibia_mass", "thigh_mass", "trunk_mass")
+
+
+def body_masses(pairs):
+    """dC*/dm per body (7,), docs/model.md §1 order, from the derivatives (4,) for the
+    feet, tibias, thighs (each pair together) and the trunk: half a pair's for each of
+    its bodies (`Sensitivities`)."""
+    f, t, h, k = (float(x) for x in pairs)
+    return np.array([f / 2, t / 2, h / 2, h / 2, t / 2, f / 2, k])
+
+
 _LAGRANGE: dict = {}
 
 
@@ -586,7 +664,8 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
         Cs=d[0:6],
         Fv=d[6:12],
         kJ=d[12:18],
-        mass=d[18:22],
+        mass=body_masses(d[18:22]),
+        mass_pairs=d[18:22],
         r1=float("nan") if ck else float(d[22]),
         r2=float("nan") if ck else float(d[23]),
         R=0.5 * float(d[22] + d[23]),

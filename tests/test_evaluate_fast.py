@@ -116,15 +116,16 @@ def test_derivatives_equal_the_reference():
     def pick(ev):
         return jnp.stack([ev.criterion, ev.penalized, ev.psi_min_ends[5]])
 
-    fast = lambda p, robot: pick(jg.evaluate(robot, ON, p, v, 9, c))  # noqa: E731
-    ref = lambda p, robot: pick(er.evaluate(robot, ON, c, p, v, 9, True, False, False))  # noqa: E731
-    got = jax.jit(jax.jacfwd(lambda p: fast(p, RK)))(p)
-    want = jax.jit(jax.jacfwd(lambda p: ref(p, RK)))(p)
-    np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-10)
-    # C w.r.t. the thigh's mass: the robot's tangents go through the same rule
-    got = jax.jit(jax.grad(lambda m: fast(p, RK.replace(thigh_mass=m))[0]))(RK.thigh_mass)
-    want = jax.jit(jax.grad(lambda m: ref(p, RK.replace(thigh_mass=m))[0]))(RK.thigh_mass)
-    np.testing.assert_allclose(got, want, rtol=1e-8)
+    fast = lambda p, m: pick(jg.evaluate(RK.replace(thigh_mass=m), ON, p, v, 9, c))  # noqa: E731
+    ref = lambda p, m: pick(
+        er.evaluate(RK.replace(thigh_mass=m), ON, c, p, v, 9, True, False, False)
+    )  # noqa: E731
+    # one program per path: w.r.t. p and the thigh's mass at once (the robot's tangents
+    # go through the same rule)
+    (gp, gm), (wp, wm) = (jax.jit(jax.jacfwd(f, argnums=(0, 1)))(p, RK.thigh_mass)
+                          for f in (fast, ref))  # fmt: skip
+    np.testing.assert_allclose(gp, wp, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(gm[0], wm[0], rtol=1e-8)
 
 
 def _while_loops(f, *args):

@@ -74,7 +74,7 @@ def test_solution_is_feasible_certified_and_no_worse(solved):
     assert bool(ok) and float(viol) == 0.0
     assert res.criterion == pytest.approx(float(ev.criterion), rel=1e-12)
     assert res.criterion <= c0
-    assert res.kkt_residual <= 1e-6
+    assert res.kkt_residual <= 1e-10  # polished (SLSQP alone ends at 1.1e-9 here)
     assert res.active and all(m >= 0 for _, _, m in res.active)
     # the gait and its knee coordinates describe one gait
     np.testing.assert_allclose(jg.from_knee_coordinates(robot, res.u, V), res.p, atol=1e-12)
@@ -119,7 +119,11 @@ def test_coulomb_sensitivity_is_total_variation(solved):
     assert np.all(s.Fv > 0) and np.all(s.kJ >= 0)  # C grows with every loss coefficient
     # at the revolute knee one radius alone is no derivative (r1 = 0 or r2 = 0 is CK again)
     assert np.isnan(s.r1) and np.isnan(s.r2) and np.isfinite(s.R)
-    assert set(s.as_dict()) == {"Cs", "Fv", "kJ", "mass", "r1", "r2", "R", "mu", "h_clear"}
+    assert set(s.as_dict()) == {"Cs", "Fv", "kJ", "mass", "mass_pairs", "r1", "r2", "R", "mu",
+                                "h_clear"}  # fmt: skip
+    # each leg body: half its pair's derivative (support one step, swing the next)
+    np.testing.assert_allclose(s.mass, np.array(s.mass_pairs)[[0, 1, 2, 2, 1, 0, 3]]
+                               / np.array([2, 2, 2, 2, 2, 2, 1]))  # fmt: skip
 
 
 def test_sensitivity_matches_reoptimised_differences(solved):
@@ -130,7 +134,7 @@ def test_sensitivity_matches_reoptimised_differences(solved):
     h = 0.05  # kg
     c = [jg.solve_exact(robot.replace(tibia_mass=robot.tibia_mass + k * h), act, res.p, V,
                         "physical", N).criterion for k in (1, -1)]  # fmt: skip
-    assert s.mass[1] == pytest.approx((c[0] - c[1]) / (2 * h), rel=0.02)
+    assert s.mass_pairs[1] == pytest.approx((c[0] - c[1]) / (2 * h), rel=0.02)
 
 
 def test_bad_constraint_set_is_named():

@@ -41,6 +41,7 @@ PNGS = [
     "coulomb_ratio.png",
     "rk_saving.png",
     "sensitivities_vs_speed.png",
+    "fig3_electrical_vs_speed.png",
 ]
 UNCONVERGED = (("ck", True, "physical", 0.3), ("rk", False, "paper", 1.0))
 VIOLATION = ("ck", True, "paper", 0.6)  # made 5 % cheaper than the same problem without Coulomb
@@ -50,15 +51,22 @@ FULL_RUN_INFO = {**RUN_INFO, "dominance_violations": 1, "n_converged": 102,
 
 def full_records():
     records = make_records(unconverged=UNCONVERGED)
-    k, c, s, v = VIOLATION
-    r = find(records, k, c, s, v)
-    r["criterion"] = c = 0.95 * find(records, k, False, s, v)["criterion"]
-    r.update(penalized=c, cost_of_transport=c / M_G, agree_range=[c, c * (1 + AGREE_WIDTH)])
     for rec in records:  # the exact stage's sensitivities (made up; the figure reads them)
         x = float(rec["speed"])
         rec["sensitivities"] = {"Cs": [1.0 + x] * 6, "Fv": [2.0] * 6, "kJ": [100 * x] * 6,
-                                "mass": [100 * x, -10 * x, -5 * x, -0.1], "r1": 5.0,
+                                "mass": [50 * x, -5 * x, -2.5 * x, -2.5 * x, -5 * x,
+                                         50 * x, -0.1],
+                                "mass_pairs": [100 * x, -10 * x, -5 * x, -0.1], "r1": 5.0,
                                 "r2": 5.0, "R": 5.0, "mu": 0.0, "h_clear": 250.0}  # fmt: skip
+        c = float(rec["criterion"])  # the electrical criterion's entry: C_E = C + impact
+        rec["electrical"] = {"criterion": 1.1 * c, "criterion_C": 1.03 * c,
+                             "impact_loss_per_m": 0.07 * c, "feasible": bool(rec["feasible"]),
+                             "kkt_residual": 1e-9, "certified": True, "n_exact": 3,
+                             "n_agree": 3, "converged": True, "p": rec["p"]}  # fmt: skip
+    k, c, s, v = VIOLATION  # (its C_E entry stays the one made above: no violation)
+    r = find(records, k, c, s, v)
+    r["criterion"] = c = 0.95 * find(records, k, False, s, v)["criterion"]
+    r.update(penalized=c, cost_of_transport=c / M_G, agree_range=[c, c * (1 + AGREE_WIDTH)])
     return records
 
 
@@ -168,6 +176,27 @@ def test_table1_numbers_with_impact_loss(full):
     assert "45.052" in md and "45.36" in md
 
 
+def test_electrical_table_and_figure(full):
+    out, records, res, md = full
+    assert (out / report.FIGURES["fig3_electrical"]).stat().st_size > 10_000
+    sec = md.split("## Table I, electrical criterion")[1].split("\n## ")[0]
+    for knee, coulomb in report.SERIES:
+        for cset in ("paper", "physical"):
+            r = find(records, knee, coulomb, cset, 1.0)
+            e = r["electrical"]
+            head = f"| {knee.upper()}, Coulomb {'on' if coulomb else 'off'} | {cset} |"
+            cells = [
+                c.strip()
+                for c in next(ln for ln in sec.splitlines() if ln.startswith(head))
+                .strip("|")
+                .split("|")
+            ]
+            assert cells[4] == f"{r['criterion'] + r['impact_loss_per_m']:.2f}"
+            assert cells[5] == f"{e['criterion']:.2f}"
+            assert cells[7] == f"{e['impact_loss_per_m']:.2f}"
+            assert cells[8] == f"{100 * e['impact_loss_per_m'] / e['criterion']:.1f} %"
+
+
 def _saving(ck, rk):
     return 100 * (ck - rk) / ck
 
@@ -262,16 +291,23 @@ def test_dominance_count(full):
                      other.get("constraints", r["constraints"]), r["speed"])  # fmt: skip
             pairs += 1
             n += opt(r) < 0.999 * opt(o)
-    assert (dom["n"], dom["n_pairs"]) == (n, pairs) == (1, 104)
+            if r["electrical"]["feasible"] and o["electrical"]["feasible"]:
+                pairs += 1  # C_E* obeys the same relation
+                n += r["electrical"]["criterion"] < 0.999 * o["electrical"]["criterion"]
+        if r["electrical"]["feasible"]:
+            pairs += 1  # and C_E* >= C* for the same problem
+            n += r["electrical"]["criterion"] < 0.999 * opt(r)
+    assert (dom["n"], dom["n_pairs"]) == (n, pairs)
+    assert n == 1 and pairs > 300
     (v,) = dom["violations"]
     assert (v["kind"], v["knee"], v["coulomb"], v["constraints"], v["speed"]) == (
         "coulomb", *VIOLATION)  # fmt: skip
     assert v["deficit"] == pytest.approx(5.0)
     assert dom["run"] == 1
-    assert "**Dominance violations: 1** (of 104 pairs checked)" in md
+    assert f"**Dominance violations: 1** (of {pairs} pairs checked)" in md
     assert "The run reported 1." in md
     assert "| CK | 0, 0 | paper | on | 0.6 | Coulomb on < off |" in md
-    assert "dominance violations: 1 of 104 pairs (the run reported 1)" in (
+    assert f"dominance violations: 1 of {pairs} pairs (the run reported 1)" in (
         report.format_summary(res["summary"]))  # fmt: skip
 
 

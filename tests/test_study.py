@@ -72,6 +72,12 @@ def test_default_config_has_the_104_problems():
         ({"search": {"max_evals": 1.5}}, "search.max_evals"),
         ({"search": {"xatol": -1.0}}, "search.xatol"),
         ({"search": {"refine": "yes"}}, "search.refine"),
+        ({"search": {"electrical": 1}}, "search.electrical"),
+        # the electrical criterion is solved by the exact stage, which refine = false drops
+        (
+            {"study": {"speeds": [1.0]}, "search": {"refine": False, "electrical": True}},
+            "search.electrical",
+        ),
     ],
 )
 def test_bad_config_names_key_and_value(doc, key):

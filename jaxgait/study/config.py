@@ -56,6 +56,7 @@ class StudyConfig:
     refine: bool = True
     refine_starts: int = 3
     refine_maxiter: int = 200
+    electrical: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -67,7 +68,8 @@ _SECTIONS = {
               "speeds", "starts", "start_spread"),
     "search": ("n_samples", "max_evals", "restart_evals", "lineages", "restart_rounds",
                "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
-               "xatol", "fatol", "adaptive", "margin", "refine", "refine_starts", "refine_maxiter"),
+               "xatol", "fatol", "adaptive", "margin", "refine", "refine_starts", "refine_maxiter",
+               "electrical"),
 }  # fmt: skip
 
 
@@ -186,7 +188,7 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
             out[key] = float(_num(full, value, 0.0, 10.0))
         elif key == "start_spread":
             out[key] = float(_num(full, value, 0.0, 5.0))
-        elif key in ("adaptive", "refine"):
+        elif key in ("adaptive", "refine", "electrical"):
             if not isinstance(value, bool):
                 _fail(full, value, "must be true or false")
             out[key] = value
@@ -207,7 +209,10 @@ def _check_consistent(data, out, given, source) -> None:
         for key in ("knees", "r1", "r2"):
             if key in out:
                 _fail(given[key], data["study"][key], why)
-    elif out.get("knees") == ("ck",):
+    if out.get("electrical") and out.get("refine") is False:
+        _fail(given["electrical"], True, "the electrical criterion is solved by the exact "
+              "stage; it needs search.refine = true")  # fmt: skip
+    if "radii" in out:
         why = "a rolling-knee radius, unused with knees = ['ck']; drop it or add 'rk'"
         for key in ("r1", "r2"):
             if key in out:

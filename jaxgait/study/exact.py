@@ -43,6 +43,7 @@ def _summary(res: jg.ExactResult) -> dict:
         "active": [{"name": n, "t": t, "multiplier": m} for n, t, m in res.active],
         "sensitivities": None,
         "wall_time": float(res.wall_time),
+        "polished": True,
     }
 
 
@@ -61,14 +62,21 @@ class ExactStage:
             ckpt.meta["exact"], ckpt.meta["exact_settings"] = {}, settings
         self.memo = ckpt.meta["exact"]
 
-    def solve(self, key: str, i: int, p0, quick: bool, sens: bool = False) -> dict:
+    def solve(self, key: str, i: int, p0, quick: bool, sens: bool = False,
+              electrical: bool = False) -> dict:  # fmt: skip
+        old = self.memo.get(key)
+        if old is not None and not quick and not old.get("polished"):
+            # a full solve memoised before the KKT polish (`jg.solve_exact(polish=True)`):
+            # continued from its end point, which the polish certifies
+            p0 = old["p"]
+            del self.memo[key]
         if key not in self.memo:
             pr = self.problems[i]
             robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
             act = jg.hydroid_actuators(pr.coulomb)
             res = jg.solve_exact(robot, act, np.asarray(p0), pr.speed, pr.constraints,
                                  self.cfg.n_samples, maxiter=self.cfg.refine_maxiter,
-                                 outer=1 if quick else 6)  # fmt: skip
+                                 outer=1 if quick else 6, electrical=electrical)  # fmt: skip
             out = _summary(res)
             if sens and res.feasible and np.isfinite(res.kkt_residual):
                 s = jg.sensitivities(robot, act, res, pr.speed, self.cfg.n_samples)
@@ -110,7 +118,62 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
     _refresh(problems, records, cfg)  # the criteria the dominance check compares
     if _repair_dominance(problems, records, stage, cfg, say):
         _refresh(problems, records, cfg)
+    if cfg.electrical:
+        electrical_stage(problems, records, lineages, cfg, stage, say, status)
     return records
+
+
+def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=print,
+                     status=lambda text: None) -> None:  # fmt: skip
+    """Each problem solved again for the electrical criterion C_E = C + impact loss / L
+    (the kinetic energy lost at landing, which the motors must restore), by the same
+    exact solves: quick ones from the C optimum and the search's next best distinct
+    results, the best solved to the end and certified. Written to each record as
+    `electrical` (`_electrical_record`); the C record itself is left as it is."""
+    P = len(problems)
+    t0 = time.perf_counter()
+    for i, rec in enumerate(records):
+        pr = problems[i]
+        status(f"electrical criterion: problem {i + 1}/{P}")
+        xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
+        fs = np.concatenate([[-np.inf], lineages.f[i]])  # the C optimum first
+        cand = _distinct(xs, fs, cfg.refine_starts)
+        quick = [stage.solve(f"E{i}/q{n}", i, xs[j], quick=True, electrical=True)
+                 for n, j in enumerate(cand)]  # fmt: skip
+        vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
+        b = int(np.argmin(vals)) if np.isfinite(vals).any() else 0
+        start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
+        full = stage.solve(f"E{i}/full", i, start, quick=False, electrical=True)
+        rec["electrical"] = e = _electrical_record(pr, full, vals, cfg)
+        say(f"electrical {i + 1}/{P} {pr.knee} Coulomb {'on' if pr.coulomb else 'off'} "
+            f"{pr.constraints} {pr.speed:g} m/s: C_E {e['criterion']:.4g} J/m (C "
+            f"{e['criterion_C']:.4g} + impact {e['impact_loss_per_m']:.4g}), "
+            f"{e['n_agree']} of {e['n_exact']} agree, KKT {e['kkt_residual']:.1e} "
+            f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+
+
+def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
+    """A record's `electrical` entry: C_E* and its gait p, the criterion C and the impact
+    loss per metre of that gait (C_E = C + impact), its certificate and agreement."""
+    robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
+    act = jg.hydroid_actuators(pr.coulomb)
+    ev = jg.evaluate(robot, act, np.asarray(full["p"]), pr.speed, cfg.n_samples,
+                     pr.constraints, dense=False)  # fmt: skip
+    best = float(full["criterion"]) if full["feasible"] else float("inf")
+    agree = np.isfinite(quick_vals) & (quick_vals <= best * (1 + cfg.agree_tol))
+    certified = bool(full["feasible"] and full["kkt_residual"] <= CERTIFIED_KKT)
+    return {
+        "criterion": float(full["criterion"]),
+        "criterion_C": float(ev.criterion),
+        "impact_loss_per_m": float(ev.impact_loss_per_m),
+        "feasible": bool(full["feasible"]),
+        "kkt_residual": float(full["kkt_residual"]),
+        "certified": certified,
+        "n_exact": int(quick_vals.size),
+        "n_agree": int(agree.sum()),
+        "converged": bool(certified and agree.sum() >= 3),
+        "p": full["p"],
+    }
 
 
 def _refresh(problems, records, cfg) -> None:

@@ -30,6 +30,7 @@ FIGURES = {
     "rk_saving": "rk_saving.png",
     "radius_map": "radius_map.png",
     "sensitivities": "sensitivities_vs_speed.png",
+    "fig3_electrical": "fig3_electrical_vs_speed.png",
 }
 
 CAPTIONS = {
@@ -43,6 +44,8 @@ CAPTIONS = {
     "radius_map": "criterion over the knee radii",
     "sensitivities": "what a unit of each parameter costs at the optimum, per speed (RK, "
     '"physical", Coulomb on)',
+    "fig3_electrical": "Fig. 3 for the electrical criterion: C_E* = min (C + impact loss / L) "
+    "vs speed, beside C*",
 }
 
 
@@ -79,6 +82,40 @@ def _fig3(main, cset):
             return f'no records of the "{cset}" constraint set'
         fig, (ax,) = _figure((6.8, 4.6))
         plots.criterion_vs_speed(rows, constraints=cset, ax=ax)
+        plots.save(fig, path)
+
+    return draw
+
+
+def _fig3_electrical(main):
+    """C_E* (solid) and C* (dashed) vs speed, one panel per constraint set, one colour
+    per series (knee, Coulomb)."""
+
+    def draw(path):
+        rows = [r for r in main if r.electrical and r.electrical.get("feasible")]
+        if not rows:
+            return "no record carries the electrical criterion (search.electrical = false)"
+        sets = [c for c in SETS if any(r.constraints == c for r in rows)]
+        fig, axs = _figure((6.4 * len(sets), 4.6), ncols=len(sets))
+        for ax, cset in zip(axs, sets, strict=True):
+            for n, (knee, coulomb) in enumerate((k, c) for k in ("ck", "rk")
+                                                 for c in (False, True)):  # fmt: skip
+                pick = sorted((r for r in rows if r.constraints == cset and r.knee == knee
+                               and r.coulomb == coulomb), key=lambda r: r.speed)  # fmt: skip
+                if not pick:
+                    continue
+                v = [r.speed for r in pick]
+                name = f"{knee.upper()}, Coulomb {'on' if coulomb else 'off'}"
+                ax.plot(v, [r.electrical["criterion"] for r in pick], "o-", ms=3,
+                        color=f"C{n}", label=f"{name}: C_E*")  # fmt: skip
+                ax.plot(v, [r.criterion for r in pick], "--", color=f"C{n}", alpha=0.7,
+                        label=f"{name}: C*")  # fmt: skip
+            ax.set_title(f'"{cset}" constraints')
+            ax.set_xlabel("speed [m/s]")
+            ax.set_ylabel("criterion [J/m]")
+            ax.legend(fontsize=7)
+        from .. import plots
+
         plots.save(fig, path)
 
     return draw
@@ -184,10 +221,14 @@ def _sensitivities(main, knee="rk", cset="physical", coulomb=True):
         panels = (
             ("Cs", JOINTS_SHORT, "dC*/dCs [J/m per N m]"),
             ("kJ", JOINTS_SHORT, "dC*/dkJ [J/m per W/(N m)^2]"),
-            ("mass", ("feet", "tibias", "thighs", "trunk"), "dC*/dm [J/m per kg]"),
+            (
+                "mass",
+                ((0, "a foot"), (1, "a tibia"), (2, "a thigh"), (6, "trunk")),
+                "dC*/dm, one body [J/m per kg]",
+            ),
         )
         for ax, (key, names, label) in zip(axs, panels, strict=False):
-            for k, name in enumerate(names):
+            for k, name in names if key == "mass" else enumerate(names):
                 ax.plot(v, [s[key][k] for s in S], "o-", ms=3, label=name)
             ax.set_ylabel(label)
             ax.legend(fontsize=7)
@@ -220,6 +261,7 @@ def draw_figures(out_dir: Path, records, gaits: GaitCache, names: Collection[str
     if len(rk_pairs(records)) >= 2:
         makers["radius_map"] = _radius(records)
     makers["sensitivities"] = _sensitivities(main)
+    makers["fig3_electrical"] = _fig3_electrical(main)
     written: dict[str, str] = {}
     skipped: dict[str, str] = {}
     for name, make in makers.items():  # in FIGURES order: Fig. 4 before Fig. 5

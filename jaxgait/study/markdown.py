@@ -127,8 +127,8 @@ SENS_ROWS = (
     [(f"Cs {j}", "Cs", k, "J/m per N m") for k, j in enumerate(JOINT_SHORT)]
     + [(f"Fv {j}", "Fv", k, "J/m per N m s") for k, j in enumerate(JOINT_SHORT)]
     + [(f"kJ {j}", "kJ", k, "J/m per W/(N m)^2") for k, j in enumerate(JOINT_SHORT)]
-    + [(f"mass {b}", "mass", k, "J/m per kg") for k, b in
-       enumerate(("feet", "tibias", "thighs", "trunk"))]
+    + [(f"mass, one {b}", "mass", k, "J/m per kg") for k, b in
+       enumerate(("foot", "tibia", "thigh"))] + [("mass, trunk", "mass", 6, "J/m per kg")]
     + [("r1", "r1", None, "J/m per m"), ("r2", "r2", None, "J/m per m"),
        ("R (r1 = r2 = R/2)", "R", None, "J/m per m"),
        ("mu", "mu", None, "J/m per unit"), ("h_clear", "h_clear", None, "J/m per m")]
@@ -177,11 +177,17 @@ def _dominance_section(summary) -> list[str]:
     ]
     if dom.get("run") is not None:
         lines[0] += f" The run reported {dom['run']}."
+    if any(row[c] and row[c].get("electrical") for row in summary["table1"] for c in SETS):
+        lines[0] += (" With the electrical criterion, C_E* >= C* for every problem (the impact "
+                     "loss is >= 0 under the same constraints) and C_E* obeys the same two "
+                     "relations; those pairs are counted too.")  # fmt: skip
     if not dom["violations"]:
         return lines
     rows = []
     for v in dom["violations"]:
-        what = "Coulomb on < off" if v["kind"] == "coulomb" else "physical < paper"
+        what = {"coulomb": "Coulomb on < off", "constraints": "physical < paper",
+                "electrical >= C": "C_E* < C*", "electrical coulomb": "C_E*: Coulomb on < off",
+                "electrical constraints": "C_E*: physical < paper"}[v["kind"]]  # fmt: skip
         hi, lo = v["expected_higher"], v["lower"]
         rows.append([*_problem_cells(v), what,
                      fmt(hi["criterion"], 2) + ("" if hi["feasible"] else " (infeasible)"),
@@ -440,6 +446,39 @@ def _table1_section(summary, mass) -> list[str]:
     ]  # fmt: skip
 
 
+def _electrical_section(summary) -> list[str]:
+    """Table I's electrical column: C_E* = min (C + impact loss / L) beside C*, per series
+    and set, at the table's speed; [] when the run did not solve it."""
+    rows = []
+    for row in summary["table1"]:
+        for cset in SETS:
+            pt = row[cset]
+            e = pt and pt.get("electrical")
+            if not e:
+                continue
+            rows.append([
+                f"{row['knee'].upper()}, Coulomb {onoff(row['coulomb'])}", cset,
+                fmt(pt["speed"], 1), _cell(pt, "criterion", 2), fmt(e["at_c_optimum"], 2),
+                fmt(e["criterion"], 2) + ("" if e["feasible"] else " (infeasible)")
+                + ("" if e["converged"] else " " + NOT_CONVERGED),
+                fmt(e["criterion_C"], 2), fmt(e["impact_loss_per_m"], 2),
+                fmt(e["impact_share"], 1, " %"),
+            ])  # fmt: skip
+    if not rows:
+        return []
+    return [
+        "## Table I, electrical criterion", "",
+        "C_E = C + impact loss / L: the kinetic energy lost at landing, which the motors "
+        "must restore, charged to the criterion (`search.electrical = true`; docs/study.md). "
+        "C_E* is solved for on its own (exact solves from the C optimum and the search's "
+        "next best gaits); beside it, C* and the C optimum's own C + impact loss, then C_E* "
+        "split into C and the impact loss of its gait.", "",
+        *md_table(["series", "set", "v [m/s]", "C* [J/m]", "C* + its impact [J/m]",
+                   "C_E* [J/m]", "of which C [J/m]", "of which impact [J/m]",
+                   "impact share"], rows),
+    ]  # fmt: skip
+
+
 def report_text(records, run_info, summary, written, skipped, gaits) -> str:
     """report.md's text. `records`: GaitRecords; `summary`: summarize(records, run_info)
     (None without records); `written` / `skipped`: the figures drawn ({name: file}) and
@@ -452,6 +491,7 @@ def report_text(records, run_info, summary, written, skipped, gaits) -> str:
         "## Convergence", "", *_convergence_section(summary), "",
         "## Dominance check", "", *_dominance_section(summary), "",
         *_table1_section(summary, num(run_info.get("total_mass", TOTAL_MASS))), "",
+        *_electrical_section(summary), "",
         "## RK saving over speeds", "",
         "Mean over the speeds of 100 (C_CK - C_RK) / C_CK, against the study's 4.6 % "
         "(Coulomb off) and 4.4 % (Coulomb on).", "",

@@ -127,7 +127,10 @@ class GaitRecord:
     exact-constraint solves from distinct search results, of which n_agree ended within
     1 % of the best; kkt_residual of the best (relative; None when the search's gait was
     kept); certified (feasible and kkt_residual <= 1e-6); sensitivities {name: value or
-    list} [J/m per unit of the parameter] (`jg.Sensitivities`).
+    list} [J/m per unit of the parameter] (`jg.Sensitivities`). electrical (with
+    `search.electrical = true`): the same problem solved for C_E = C + impact loss / L —
+    {criterion (C_E*), criterion_C and impact_loss_per_m of that gait [J/m], feasible,
+    kkt_residual, certified, n_exact, n_agree, converged, p}.
     Optional fields are None when the record does not carry them; `extra` keeps every
     key this model does not know (seed, jaxgait_version, ...) so `to_dict` gives back
     what `from_dict` read.
@@ -161,6 +164,7 @@ class GaitRecord:
     kkt_residual: float | None = None
     certified: bool | None = None
     sensitivities: Mapping[str, Any] | None = field(default=None, compare=False)
+    electrical: Mapping[str, Any] | None = field(default=None, compare=False)
     extra: Mapping[str, Any] = field(default_factory=dict, compare=False)
 
     @classmethod
@@ -194,6 +198,7 @@ class GaitRecord:
             n_exact=_opt_int(d.get("n_exact")), kkt_residual=_opt_num(d.get("kkt_residual")),
             certified=None if d.get("certified") is None else bool(d["certified"]),
             sensitivities=to_plain(d.get("sensitivities")),
+            electrical=to_plain(d.get("electrical")),
             extra={k: to_plain(v) for k, v in d.items() if k not in known},
         )  # fmt: skip
 

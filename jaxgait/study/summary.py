@@ -80,6 +80,23 @@ def _point(r: GaitRecord) -> dict[str, Any]:
         "n_evals": r.n_evals, "n_agree": r.n_agree, "converged": r.converged,
         "last_improvement": _num(r.last_improvement),
         "agree_range": None if r.agree_range is None else list(r.agree_range),
+        "electrical": _electrical_point(r),
+    }  # fmt: skip
+
+
+def _electrical_point(r: GaitRecord) -> dict[str, Any] | None:
+    """C_E* of the record's problem (its `electrical` entry) beside C* and the C
+    optimum's own C_E = C* + its impact loss per metre; None without the entry."""
+    e = r.electrical
+    if not e:
+        return None
+    at_c = r.criterion + _num(r.impact_loss_per_m)
+    return {
+        "criterion": _num(e.get("criterion")), "criterion_C": _num(e.get("criterion_C")),
+        "impact_loss_per_m": _num(e.get("impact_loss_per_m")),
+        "feasible": bool(e.get("feasible")), "converged": e.get("converged") is True,
+        "kkt_residual": _num(e.get("kkt_residual")), "at_c_optimum": at_c,
+        "impact_share": 100.0 * _num(e.get("impact_loss_per_m")) / _num(e.get("criterion")),
     }  # fmt: skip
 
 
@@ -183,8 +200,32 @@ def dominance(records, tol: float = DOMINANCE_TOL) -> dict[str, Any]:
                     "lower": {"criterion": lo.criterion, "feasible": lo.feasible},
                     "deficit": deficit,
                 })  # fmt: skip
-    return {"n": len(violations), "n_pairs": n_pairs, "tolerance": tol,
-            "violations": violations}  # fmt: skip
+    n_e, bad_e = _electrical_dominance(recs, tol)
+    return {"n": len(violations) + len(bad_e), "n_pairs": n_pairs + n_e, "tolerance": tol,
+            "violations": violations + bad_e}  # fmt: skip
+
+
+def _electrical_dominance(recs, tol) -> tuple[int, list[dict[str, Any]]]:
+    """C_E*(problem) >= C*(problem) (the impact loss is >= 0 under the same constraints),
+    and C_E*'s own Coulomb and constraint-set relations: (pairs checked, violations)."""
+    with_e = {r.key: r for r in recs if r.electrical and r.electrical.get("feasible")}
+    opt = lambda r: _num(r.electrical["criterion"])  # noqa: E731
+    n, bad = 0, []
+    for hi in sorted(with_e.values(), key=lambda r: r.key):
+        pairs = [("electrical >= C", hi.optimum)]
+        if hi.coulomb and (lo := with_e.get((*hi.key[:3], False, *hi.key[4:]))):
+            pairs.append(("electrical coulomb", opt(lo)))
+        if hi.constraints == "physical" and (lo := with_e.get((*hi.key[:4], "paper",
+                                                                hi.key[5]))):  # fmt: skip
+            pairs.append(("electrical constraints", opt(lo)))
+        for kind, lower in pairs:
+            n += 1
+            if lower > opt(hi) * (1.0 + tol):
+                bad.append({"kind": kind, **_problem(hi),
+                            "expected_higher": {"criterion": opt(hi), "feasible": True},
+                            "lower": {"criterion": lower, "feasible": True},
+                            "deficit": 100.0 * (lower - opt(hi)) / lower})  # fmt: skip
+    return n, bad
 
 
 def _convergence(records: list[GaitRecord], run_info: Mapping[str, Any]) -> dict[str, Any]:
