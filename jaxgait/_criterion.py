@@ -43,7 +43,7 @@ from ._feasibility import (  # noqa: F401  (re-exported: the modules that import
 from ._feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
 from ._feasibility import judge as _judge  # noqa: F401
 from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
-from ._kinematics import point_table, psi_matrix
+from ._kinematics import knee_weights, point_table
 from ._objective import (  # noqa: F401  (re-exported: the modules that import them here)
     _coefficient_rows,
     _integrand,
@@ -106,7 +106,7 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
         s = jnp.asarray(lobatto_nodes(n_samples)[0])
         grid = jnp.concatenate([s, jnp.linspace(0.0, 1.0, n_u)]) if dense else s
         qa, dqa, ddqa = sample_coefficients(step.a, step.b, inv_T, grid)
-        psi_all, wrench = _sample_traces(robot, cons, point_table(robot), psi_matrix(robot),
+        psi_all, wrench = _sample_traces(robot, cons, point_table(robot), knee_weights(robot),
                                          qa, dqa, ddqa, grid)  # fmt: skip
         n = n_samples
         q, dq, ddq, psi = qa[:n], dqa[:n], ddqa[:n], psi_all[:n]

@@ -25,14 +25,14 @@ from ._fusion import materialize
 from ._kinematics import (
     BODY_ANGLE,
     COMS,
+    _angles,
     _jacobian_rows,
     _kin_point,
-    _psi,
     _to_q,
     _trig,
     _unit,
+    knee_weights,
     point_table,
-    psi_matrix,
     relative_kinematics,
 )
 from ._robot import Robot, check_single
@@ -136,28 +136,28 @@ def _masses(robot: Robot):
     return m, i
 
 
-def _generalized_forces(robot, table, G, trig, dpsi, ddpsi, ddq, ddhip):
+def _generalized_forces(robot, table, G, trig, dang, ddang, ddq, ddhip):
     """tau = D ddX + H + Q (9,) from the bodies' CoM accelerations, unrolled:
-    tau_psi_k = sum_b m_b (a_b + g e_z) . d(CoM_b)/d psi_k, then the chain rule to q."""
+    tau_ang_k = sum_b m_b (a_b + g e_z) . d(CoM_b)/d ang_k, then the chain rule to q."""
     m, inertia = _masses(robot)
-    tau_psi = [None] * 9
+    tau_ang = [None] * 9
     fx_tot = fz_tot = 0.0
     for b, name in enumerate(COMS):
-        _, _, (ax, az) = _kin_point(table[name], trig, dpsi, ddpsi)
+        _, _, (ax, az) = _kin_point(table[name], trig, dang, ddang)
         fx = m[b] * (ax + ddhip[0])
         fz = m[b] * (az + ddhip[1] + robot.gravity)
         fx_tot, fz_tot = fx_tot + fx, fz_tot + fz
         for k, kind, coef in table[name]:
             _, (dx, dz) = _unit(trig, k, kind)
             t = coef * (dx * fx + dz * fz)
-            tau_psi[k] = t if tau_psi[k] is None else tau_psi[k] + t
-    tau_q = [t + inertia[i] * ddq[i] for i, t in enumerate(_to_q(G, tau_psi))]
+            tau_ang[k] = t if tau_ang[k] is None else tau_ang[k] + t
+    tau_q = [t + inertia[i] * ddq[i] for i, t in enumerate(_to_q(G, tau_ang))]
     return tau_q + [fx_tot, fz_tot]
 
 
 def _kin(G, q, dq, ddq):
-    trig = _trig(_psi(G, q))
-    return trig, _psi(G, dq), _psi(G, ddq)
+    trig = _trig(_angles(G, q))
+    return trig, _angles(G, dq), _angles(G, ddq)
 
 
 @_checked
@@ -165,9 +165,9 @@ def generalized_forces(robot: Robot, X, dX, ddX) -> Float[Array, "9"]:
     """D(X) ddX + H(X, dX) + Q(X) of the free robot [N m for angles, N for xH, zH]."""
     check_single(robot)
     X, dX, ddX = _vec("X", X, 9), _vec("dX", dX, 9), _vec("ddX", ddX, 9)
-    table, G = point_table(robot), psi_matrix(robot)
-    trig, dpsi, ddpsi = _kin(G, X[:7], dX[:7], ddX[:7])
-    tau = _generalized_forces(robot, table, G, trig, dpsi, ddpsi, ddX[:7], ddX[7:9])
+    table, G = point_table(robot), knee_weights(robot)
+    trig, dang, ddang = _kin(G, X[:7], dX[:7], ddX[:7])
+    tau = _generalized_forces(robot, table, G, trig, dang, ddang, ddX[:7], ddX[7:9])
     z = jnp.zeros_like(X[0])
     return jnp.stack([t + z for t in tau])
 
@@ -202,8 +202,8 @@ def mass_matrix(robot: Robot, X) -> Float[Array, "9 9"]:
     """D(X) = sum_b m_b J_b^T J_b + I_b e_b e_b^T of the free robot (symmetric, > 0)."""
     check_single(robot)
     X = _vec("X", X, 9)
-    table, G = point_table(robot), psi_matrix(robot)
-    trig = _trig(_psi(G, X[:7]))
+    table, G = point_table(robot), knee_weights(robot)
+    trig = _trig(_angles(G, X[:7]))
     z = jnp.zeros_like(X[0])
     rows = _mass_entries(robot, table, G, trig)
     return jnp.stack([jnp.stack([z + e for e in row]) for row in rows])
@@ -230,7 +230,7 @@ def energy(robot: Robot, X, dX) -> tuple[Array, Array]:
     """(kinetic, potential) energy [J] of the 7 bodies; potential is zero at z = 0."""
     check_single(robot)
     X, dX = _vec("X", X, 9), _vec("dX", dX, 9)
-    table, G = point_table(robot), psi_matrix(robot)
+    table, G = point_table(robot), knee_weights(robot)
     m, inertia = _masses(robot)
     rel = relative_kinematics(table, G, X[:7], dX[:7], dX[:7] * 0, COMS)
     v = rel.vel + dX[7:9]
@@ -284,7 +284,7 @@ def ssp_inverse_dynamics(robot: Robot, q, dq, ddq) -> SSPWrench:
     """
     check_single(robot)
     q, dq, ddq = _vec("q", q, 7), _vec("dq", dq, 7), _vec("ddq", ddq, 7)
-    wrench, _ = ssp_sample(robot, point_table(robot), psi_matrix(robot), q, dq, ddq)
+    wrench, _ = ssp_sample(robot, point_table(robot), knee_weights(robot), q, dq, ddq)
     return wrench
 
 
@@ -292,13 +292,13 @@ def ssp_point(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
     """SSP inverse dynamics as plain lists of scalars: torques (6), [Fx, Fz, My] (3), and
     the absolute (x, z) of the named points. Nothing is stacked, so that a caller's
     arithmetic on the results fuses with them (the criterion's sample loop)."""
-    trig, dpsi, ddpsi = _kin(G, q, dq, ddq)
-    (px, pz), _, (ax, az) = _kin_point(table["sole0"], trig, dpsi, ddpsi)
+    trig, dang, ddang = _kin(G, q, dq, ddq)
+    (px, pz), _, (ax, az) = _kin_point(table["sole0"], trig, dang, ddang)
     hip, ddhip = (-px, -pz), (-ax, -az)  # O0 is fixed at the origin
-    tau = _generalized_forces(robot, table, G, trig, dpsi, ddpsi, ddq, ddhip)
+    tau = _generalized_forces(robot, table, G, trig, dang, ddang, ddq, ddhip)
     jx, jz = _jacobian_rows(table["sole0"], trig, G)
     torque, force = _back_substitute(tau, (jx, jz))
-    pos = [_kin_point(table[n], trig, dpsi, ddpsi)[0] for n in names]
+    pos = [_kin_point(table[n], trig, dang, ddang)[0] for n in names]
     return torque, force, [(hip[0] + x, hip[1] + y) for x, y in pos]
 
 
@@ -343,9 +343,9 @@ def _landing_system(robot, q, dq):
     """The impact's mass matrix D (9 x 9), the rows A (3 x 9) of the landing foot's
     constraint d[x, z of O5, q5]/dX, and the pre-impact velocities dX- (9), as nested
     lists of scalars."""
-    table, G = point_table(robot), psi_matrix(robot)
-    trig, dpsi, ddpsi = _kin(G, q, dq, dq * 0)
-    _, (vx, vz), _ = _kin_point(table["sole0"], trig, dpsi, ddpsi)
+    table, G = point_table(robot), knee_weights(robot)
+    trig, dang, ddang = _kin(G, q, dq, dq * 0)
+    _, (vx, vz), _ = _kin_point(table["sole0"], trig, dang, ddang)
     dXm = [dq[i] for i in range(7)] + [-vx, -vz]
     jx, jz = _jacobian_rows(table["sole5"], trig, G)
     rows = [list(jx) + [1.0, None], list(jz) + [None, 1.0], [None] * 5 + [1.0] + [None] * 3]
@@ -389,9 +389,9 @@ def _impact(robot, q, dq):
     # relative to O5) and whose right side is the pre-impact momentum about it. The
     # impulse is read off rows xH, zH and q5 of D (dX+ - dX-) = A^T I (A's columns for
     # xH, zH are the identity), with no further solve. `_impact_kkt` is the 12 x 12 form.
-    table, G = point_table(robot), psi_matrix(robot)
+    table, G = point_table(robot), knee_weights(robot)
     m, inertia = _masses(robot)
-    trig = _trig(_psi(G, q))
+    trig = _trig(_angles(G, q))
     trig = type(trig)([materialize(x) for x in trig.s], [materialize(x) for x in trig.c])
     j5 = [_row(r) for r in _jacobian_rows(table["sole5"], trig, G)]
     j0 = [_row(r) for r in _jacobian_rows(table["sole0"], trig, G)]

@@ -14,7 +14,7 @@ import numpy as np
 from ._constraints import FEAS_TOL, N_SSP, SSP_ROWS, SSP_SCALE, constraint_set, violation
 from ._fusion import materialize
 from ._gait import lobatto_nodes, sample, sample_coefficients
-from ._kinematics import point_table, psi_matrix
+from ._kinematics import knee_weights, point_table
 from ._objective import _coefficient_rows, _sample_state
 from ._sample_sums import reference_derivative
 from ._terms import DEFAULT_SAMPLES, T_MIN, check_inputs, gait_penalties, point_terms, prepare
@@ -48,7 +48,7 @@ def grid_min(a, b, inv_T, robot, cons, grid):
     `grid_points` segments): (len(grid), 11), from the spline coefficients a, b (7, 4)
     and 1/T. One loop over all the segments' points, nothing stored per point."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
-    table, G = point_table(robot), psi_matrix(robot)
+    table, G = point_table(robot), knee_weights(robot)
     parts = [grid_points(g) for g in grid]
     pts = jnp.asarray(np.concatenate(parts))
     ends = np.cumsum([len(x) for x in parts])
@@ -77,7 +77,7 @@ def reference_grid_min(a, b, inv_T, robot, cons, grid):
     for g in grid:
         s = jnp.asarray(grid_points(g))
         q, dq, ddq = sample_coefficients(a, b, inv_T, s)
-        psi, _ = sample_traces(robot, cons, point_table(robot), psi_matrix(robot), q, dq, ddq, s)
+        psi, _ = sample_traces(robot, cons, point_table(robot), knee_weights(robot), q, dq, ddq, s)
         out.append(jnp.min(psi, axis=0))
     return jnp.stack(out)
 
@@ -92,7 +92,7 @@ grid_min.defjvp(_grid_min_jvp, symbolic_zeros=True)
 def grid_traces(robot, cons, step, s):
     """The SSP traces (len(s), 11) [SI] at normalised times s (vectorised)."""
     q, dq, ddq = sample(step, s)
-    psi, _ = sample_traces(robot, cons, point_table(robot), psi_matrix(robot), q, dq, ddq, s)
+    psi, _ = sample_traces(robot, cons, point_table(robot), knee_weights(robot), q, dq, ddq, s)
     return psi
 
 
@@ -114,7 +114,7 @@ def grid_worst(a, b, inv_T, robot, cons, grid):
     falls as the value grows). One output, so that XLA's CPU backend computes each point's
     dynamics once (`_fusion.py`, benchmarks/NOTES.md 22)."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
-    table, G = point_table(robot), psi_matrix(robot)
+    table, G = point_table(robot), knee_weights(robot)
     pts = jnp.asarray(np.concatenate([grid_points(g) for g in grid]))
 
     def body(i, worst):

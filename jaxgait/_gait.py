@@ -197,10 +197,10 @@ def _tv_cubic(c0, c1, c2, c3, with_grad=False):
     qq = -0.5 * (qb + jnp.where(qb >= 0, sq, -sq))  # stable roots: qq / qa and qc / qq
     ok1 = real & (jnp.abs(qa) > 1e-300)
     ok2 = real & (jnp.abs(qq) > 1e-300)
-    r1 = jnp.where(ok1, qq / jnp.where(ok1, qa, 1.0), 0.0)
-    r2 = jnp.where(ok2, qc / jnp.where(ok2, qq, 1.0), 0.0)
+    root1 = jnp.where(ok1, qq / jnp.where(ok1, qa, 1.0), 0.0)
+    root2 = jnp.where(ok2, qc / jnp.where(ok2, qq, 1.0), 0.0)
     # the clipped roots lie in [0, 1/2]: sorting the four points is one min and one max
-    x1, x2 = jnp.clip(r1, 0, 0.5), jnp.clip(r2, 0, 0.5)
+    x1, x2 = jnp.clip(root1, 0, 0.5), jnp.clip(root2, 0, 0.5)
     xs = (0.0, jnp.minimum(x1, x2), jnp.maximum(x1, x2), 0.5)
     v = [c0 + x * (c1 + x * (c2 + x * c3)) for x in xs]
     tv = jnp.abs(v[1] - v[0]) + jnp.abs(v[2] - v[1]) + jnp.abs(v[3] - v[2])

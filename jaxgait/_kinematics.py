@@ -1,9 +1,9 @@
 """Forward and inverse kinematics of the planar biped, one code path for CK and RK knees.
 
 NOTE: every point of the robot is written as
-    P = H + sum_k cu[k] u(psi_k) + cv[k] v(psi_k),
+    P = H + sum_k cu[k] u(ang_k) + cv[k] v(ang_k),
 with u(a) = (-sin a, cos a) (the link direction of docs/model.md §1), v(a) = (cos a, sin a)
-(the sole direction of a foot), and the angle basis psi = [q0..q6, g1, g2], where the
+(the sole direction of a foot), and the angle basis ang = [q0..q6, g1, g2], where the
 rolling-knee bar angles g1 = w1 q1 + w2 q2 and g2 = w1 q4 + w2 q3, w_i = r_i / (r1 + r2)
 (docs/model.md §2). The coefficients depend only on the robot; which (point, angle) pairs
 are non-zero is fixed, so a point's table is a short static list of terms and every
@@ -72,32 +72,27 @@ def knee_weights(robot: Robot) -> tuple[Array, Array]:
     return w1, 1.0 - w1
 
 
-def psi_matrix(robot: Robot):
-    """The map q -> psi, as the knee weights (w1, w2): psi = [q, w1 q1 + w2 q2, w1 q4 + w2 q3]."""
-    return knee_weights(robot)
-
-
-def _psi(G, q):
-    """psi (9 scalars) from q (7,) and the knee weights G = (w1, w2)."""
+def _angles(G, q):
+    """The angle basis ang (9 scalars) from q (7,) and the knee weights G = (w1, w2)."""
     w1, w2 = G
     qs = [q[i] for i in range(7)]
     return qs + [w1 * qs[1] + w2 * qs[2], w1 * qs[4] + w2 * qs[3]]
 
 
-def _to_q(G, d_psi):
-    """Chain rule: a row over psi (9 entries, None = 0) -> a row over q (7 entries)."""
+def _to_q(G, d_ang):
+    """Chain rule: a row over ang (9 entries, None = 0) -> a row over q (7 entries)."""
     w1, w2 = G
-    out = list(d_psi[:7])
+    out = list(d_ang[:7])
 
     def add(i, x):
         out[i] = x if out[i] is None else out[i] + x
 
-    if d_psi[G1] is not None:
-        add(1, w1 * d_psi[G1])
-        add(2, w2 * d_psi[G1])
-    if d_psi[G2] is not None:
-        add(4, w1 * d_psi[G2])
-        add(3, w2 * d_psi[G2])
+    if d_ang[G1] is not None:
+        add(1, w1 * d_ang[G1])
+        add(2, w2 * d_ang[G1])
+    if d_ang[G2] is not None:
+        add(4, w1 * d_ang[G2])
+        add(3, w2 * d_ang[G2])
     return out
 
 
@@ -159,29 +154,29 @@ class _Trig(NamedTuple):
     c: list
 
 
-def _trig(psi):
-    sc = [sincos(a) for a in psi]
+def _trig(ang):
+    sc = [sincos(a) for a in ang]
     return _Trig([x[0] for x in sc], [x[1] for x in sc])
 
 
 def _unit(trig, k, kind):
-    """(x, z) of u(psi_k) or v(psi_k), and of its derivative d/dpsi_k."""
+    """(x, z) of u(ang_k) or v(ang_k), and of its derivative d/dang_k."""
     s, c = trig.s[k], trig.c[k]
     if kind == "u":  # u = (-s, c), u' = -v = (-c, -s)
         return (-s, c), (-c, -s)
     return (c, s), (-s, c)  # v = (c, s), v' = u
 
 
-def _kin_point(terms, trig, dpsi, ddpsi):
+def _kin_point(terms, trig, dang, ddang):
     """pos, vel, acc (each an (x, z) pair of scalars) of one point, unrolled."""
     px = pz = vx = vz = ax = az = 0.0
     for k, kind, coef in terms:
         (ex, ez), (dx, dz) = _unit(trig, k, kind)
-        w, al = dpsi[k], ddpsi[k]
+        w, al = dang[k], ddang[k]
         cw, cw2 = coef * w, coef * w * w
         px, pz = px + coef * ex, pz + coef * ez
         vx, vz = vx + cw * dx, vz + cw * dz
-        # d2/dt2 e(psi) = e'(psi) ddpsi - e(psi) dpsi^2  (e'' = -e for u and v)
+        # d2/dt2 e(ang) = e'(ang) ddang - e(ang) dang^2  (e'' = -e for u and v)
         ax, az = ax + coef * al * dx - cw2 * ex, az + coef * al * dz - cw2 * ez
     return (px, pz), (vx, vz), (ax, az)
 
@@ -194,11 +189,11 @@ def _stack_pairs(pairs, like):
 def relative_kinematics(table, G, q, dq, ddq, names=POINTS) -> PointKinematics:
     """Kinematics of the named points relative to the hip (the hip's own motion excluded).
 
-    `table` = point_table(robot), `G` = psi_matrix(robot); q, dq, ddq are the 7 angles.
+    `table` = point_table(robot), `G` = knee_weights(robot); q, dq, ddq are the 7 angles.
     """
-    trig = _trig(_psi(G, q))
-    dpsi, ddpsi = _psi(G, dq), _psi(G, ddq)
-    out = [_kin_point(table[n], trig, dpsi, ddpsi) for n in names]
+    trig = _trig(_angles(G, q))
+    dang, ddang = _angles(G, dq), _angles(G, ddq)
+    out = [_kin_point(table[n], trig, dang, ddang) for n in names]
     return PointKinematics(*(_stack_pairs([o[i] for o in out], q[0]) for i in range(3)))
 
 
@@ -217,7 +212,7 @@ def points(robot: Robot, X: Float[Array, "9"]) -> dict[str, Float[Array, "2"]]:
     check_single(robot)
     X = jnp.asarray(X)
     q, hip = X[:7], X[7:9]
-    rel = relative_kinematics(point_table(robot), psi_matrix(robot), q, q * 0, q * 0).pos
+    rel = relative_kinematics(point_table(robot), knee_weights(robot), q, q * 0, q * 0).pos
     return {name: hip + rel[i] for i, name in enumerate(POINTS)}
 
 
@@ -235,7 +230,7 @@ def ssp_coordinates(robot: Robot, q, dq=None):
     check_single(robot)
     q = jnp.asarray(q)
     dq = jnp.zeros_like(q) if dq is None else jnp.asarray(dq)
-    hip, dhip, _, _ = support_hip(point_table(robot), psi_matrix(robot), q, dq, dq * 0)
+    hip, dhip, _, _ = support_hip(point_table(robot), knee_weights(robot), q, dq, dq * 0)
     return jnp.concatenate([q, hip]), jnp.concatenate([dq, dhip])
 
 

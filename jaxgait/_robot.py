@@ -51,7 +51,7 @@ def _as_leaf(name: str, value) -> Array:
     return jnp.asarray(arr, dtype=float)
 
 
-def _fmt(value) -> str:
+def _value_text(value) -> str:
     arr = np.asarray(value)
     return f"{arr.item():g}" if arr.ndim == 0 else np.array2string(arr, precision=6)
 
@@ -118,11 +118,11 @@ class Robot(eqx.Module):
             raise ValueError(f"Robot fields must all have the same shape, got {detail}")
         for n, v in concrete.items():
             if not np.all(np.isfinite(v)):
-                raise ValueError(f"Robot.{n} must be finite, got {_fmt(v)}")
+                raise ValueError(f"Robot.{n} must be finite, got {_value_text(v)}")
             if n in _POSITIVE and not np.all(v > 0):
-                raise ValueError(f"Robot.{n} must be > 0, got {_fmt(v)}")
+                raise ValueError(f"Robot.{n} must be > 0, got {_value_text(v)}")
             if n in _NONNEGATIVE and not np.all(v >= 0):
-                raise ValueError(f"Robot.{n} must be >= 0, got {_fmt(v)}")
+                raise ValueError(f"Robot.{n} must be >= 0, got {_value_text(v)}")
         pairs = (
             ("r1", "tibia_length", "knee radius r1 must be smaller than the tibia length"),
             ("r2", "thigh_length", "knee radius r2 must be smaller than the thigh length"),
@@ -136,7 +136,9 @@ class Robot(eqx.Module):
                 strict = small in ("r1", "r2", "heel_to_ankle")
                 bad = s >= b if strict else s > b
                 if np.any(bad):
-                    raise ValueError(f"{msg}: Robot.{small}={_fmt(s)}, Robot.{big}={_fmt(b)}")
+                    raise ValueError(
+                        f"{msg}: Robot.{small}={_value_text(s)}, Robot.{big}={_value_text(b)}"
+                    )
 
     @property
     def total_mass(self) -> Float[Array, "*batch"]:
@@ -188,9 +190,9 @@ class Actuators(eqx.Module):
             if v.ndim == 0 or v.shape[-1] != 6:
                 raise ValueError(f"Actuators.{n} must have shape (..., 6), got {v.shape}")
             if not np.all(np.isfinite(v)):
-                raise ValueError(f"Actuators.{n} must be finite, got {_fmt(v)}")
+                raise ValueError(f"Actuators.{n} must be finite, got {_value_text(v)}")
             if not np.all(v >= 0):
-                raise ValueError(f"Actuators.{n} must be >= 0, got {_fmt(v)}")
+                raise ValueError(f"Actuators.{n} must be >= 0, got {_value_text(v)}")
         shapes = {np.shape(getattr(self, n)) for n in ("joule", "coulomb", "viscous")}
         if len(shapes) > 1:
             raise ValueError(f"Actuators fields must have the same shape, got {shapes}")

@@ -25,7 +25,7 @@ from ._constraints import (
 )
 from ._dynamics import SSPWrench, _safe_div, ssp_point
 from ._gait import N_PARAMS, build_step, coefficient_lists, lobatto_nodes, sample_coefficients
-from ._kinematics import _kin_point, _psi, _trig, point_table, psi_matrix
+from ._kinematics import _angles, _kin_point, _trig, knee_weights, point_table
 from ._robot import Actuators, Robot, check_single
 from ._trig import ANGLE_MAX
 
@@ -111,15 +111,15 @@ def end_velocities(robot, step) -> EndVars:
     splines' values and slopes at s = 0 and s = 1; the support sole point is fixed).
     Unrolled scalar kinematics (`_kin_point`), so that the search objective's few extra
     operations fuse with the rest of its per-gait work."""
-    table, G = point_table(robot), psi_matrix(robot)
+    table, G = point_table(robot), knee_weights(robot)
     inv_T = 1.0 / step.period
     a, b = coefficient_lists(step.a), coefficient_lists(step.b)
     out = []
     for q, dq in (([r[0] for r in a], [r[1] * inv_T for r in a]),
                   ([r[0] for r in b], [-r[1] * inv_T for r in b])):  # fmt: skip
-        trig, dpsi = _trig(_psi(G, q)), _psi(G, dq)
-        zero = [0.0] * len(dpsi)
-        vz = {n: _kin_point(table[n], trig, dpsi, zero)[1][1] for n in ("sole0", "heel5", "toe5")}
+        trig, dang = _trig(_angles(G, q)), _angles(G, dq)
+        zero = [0.0] * len(dang)
+        vz = {n: _kin_point(table[n], trig, dang, zero)[1][1] for n in ("sole0", "heel5", "toe5")}
         out += [vz["heel5"] - vz["sole0"], vz["toe5"] - vz["sole0"]]
     return EndVars(*out)
 
@@ -159,7 +159,7 @@ def finish(C, pen, p_finite):
 def sample_terms(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     """Every sample at once (vectorised): q, dq, ddq, the traces psi (n, 11), the wrench,
     and the Joule, viscous and (enforced, margin-shifted) penalty integrands (n,)."""
-    table, G = point_table(robot), psi_matrix(robot)
+    table, G = point_table(robot), knee_weights(robot)
     s = jnp.asarray(lobatto_nodes(n_samples)[0])
     q, dq, ddq = sample_coefficients(a, b, inv_T, s)
     psi, wrench = traces(robot, cons, table, G, q, dq, ddq, s)

@@ -5,7 +5,7 @@ criterion needs both of ~9 angles at every sample, and a shared reduction plus t
 polynomials is several times cheaper and fuses with the arithmetic around it
 (benchmarks/NOTES.md). The reduction subtracts k pi/2 in three parts (Cody-Waite), exact
 for |x| <= ANGLE_MAX; the Taylor polynomials on |r| <= pi/4 are accurate to about one ulp
-(tests/test_trig.py). The derivative is defined as the exact pair (cos, -sin).
+(tests/test_fast_criterion.py). The derivative is defined as the exact pair (cos, -sin).
 Angles beyond ANGLE_MAX still give finite values in [-1, 1], but not accurate ones:
 the criterion penalises gaits whose angles reach that far (docs/gait.md).
 """

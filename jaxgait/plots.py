@@ -193,7 +193,7 @@ def _same(a, b) -> bool:
     return a == b
 
 
-def _paired(records, key, a, b, **match):
+def _paired_arrays(records, key, a, b, **match):
     """Speeds where both records (key = a) and (key = b) exist under `match`, with their
     criteria, joint feasibility and joint convergence."""
     va, ca, fa, oka = _series(records, **{key: a}, **match)
@@ -544,7 +544,7 @@ def coulomb_ratio_vs_speed(records, ax=None):
     any_bad = any_weak = False
     for cset in _sets(records):
         for knee in ("ck", "rk"):
-            v, off, on, f, ok = _paired(records, "coulomb", False, True, knee=knee,
+            v, off, on, f, ok = _paired_arrays(records, "coulomb", False, True, knee=knee,
                                         constraints=cset)  # fmt: skip
             if len(v) == 0:
                 continue
@@ -582,7 +582,7 @@ def rk_saving_vs_speed(records, ax=None):
     any_bad = any_weak = False
     for cset in _sets(records):
         for coulomb in (False, True):
-            v, ck, rk, f, ok = _paired(records, "knee", "ck", "rk", coulomb=coulomb,
+            v, ck, rk, f, ok = _paired_arrays(records, "knee", "ck", "rk", coulomb=coulomb,
                                        constraints=cset)  # fmt: skip
             if len(v) == 0:
                 continue

@@ -83,3 +83,29 @@ def test_criteria_are_reproduced_by_evaluate(study):
                          r["speed"], n, r["constraints"])  # fmt: skip
         assert float(ev.criterion) == pytest.approx(r["criterion"], rel=1e-9)
         assert bool(ev.feasible)
+
+
+def test_electrical_optima_are_consistent(study):
+    """search.electrical: C_E* = min (C + impact loss / L) of each problem, >= C* (the
+    impact loss is >= 0 under the same constraints), <= the C optimum's own C + impact
+    loss (a feasible gait of the same problem), split into C and impact loss as
+    `jg.evaluate` splits it, and feasible on the 2,001-sample grid."""
+    records, run = study
+    assert run["settings"]["electrical"] is True
+    for r in records:
+        e = r["electrical"]
+        assert e["feasible"]
+        assert e["criterion"] >= r["criterion"] * (1 - 1e-9)
+        assert e["criterion"] <= (r["criterion"] + r["impact_loss_per_m"]) * (1 + 1e-8)
+        assert e["criterion"] == pytest.approx(e["criterion_C"] + e["impact_loss_per_m"],
+                                               rel=1e-9)  # fmt: skip
+    n = run["settings"]["n_samples"]
+    for r in records[5::13]:
+        e = r["electrical"]
+        robot, act = _robot(r), jg.hydroid_actuators(r["coulomb"])
+        ev = jg.evaluate(robot, act, np.asarray(e["p"]), r["speed"], n, r["constraints"],
+                         electrical=True)  # fmt: skip
+        assert float(ev.criterion) == pytest.approx(e["criterion"], rel=1e-9)
+        ok, viol = jg.check_feasible(robot, act, np.asarray(e["p"]), r["speed"],
+                                     r["constraints"], n_uniform=2001)  # fmt: skip
+        assert bool(ok) and float(viol) == 0

@@ -71,7 +71,7 @@ def _ratio(off: float, on: float) -> float:
     return on / off if off != 0 else math.nan
 
 
-def _point(r: GaitRecord) -> dict[str, Any]:
+def _table_point(r: GaitRecord) -> dict[str, Any]:
     return {
         "speed": r.speed, "criterion": r.criterion,
         "cost_of_transport": _num(r.cost_of_transport), "feasible": r.feasible,
@@ -115,7 +115,7 @@ def _table1(main) -> list[dict[str, Any]]:
         }  # fmt: skip
         for cset in SETS:
             r = find_record(main, knee, cset, coulomb)
-            row[cset] = _point(r) if r is not None else None
+            row[cset] = _table_point(r) if r is not None else None
         table.append(row)
     return table
 
@@ -257,7 +257,7 @@ def _cheapest_paper(records) -> dict[str, Any] | None:
         if r.better_than(best):
             best = r
     return {"knee": best.knee, "r1": best.r1, "r2": best.r2, "coulomb": best.coulomb,
-            **_point(best)}  # fmt: skip
+            **_table_point(best)}  # fmt: skip
 
 
 def summarize(records, run_info: Mapping[str, Any] | None = None) -> dict[str, Any]:

@@ -76,11 +76,11 @@ def _terms(r):
     return coms, sole0
 
 
-def _psi(r, q):
+def _angles(r, q):
     return np.concatenate([q, [r.w1 * q[1] + r.w2 * q[2], r.w1 * q[4] + r.w2 * q[3]]])
 
 
-def _dpsi_dq(r):
+def _dang_dq(r):
     G = np.zeros((9, 7))
     G[:7, :7] = np.eye(7)
     G[7, 1], G[7, 2] = r.w1, r.w2
@@ -88,11 +88,11 @@ def _dpsi_dq(r):
     return G
 
 
-def _point(terms, psi, dpsi, ddpsi):
+def _body_point(terms, ang, dang, ddang):
     acc = np.zeros(2)
     jac = np.zeros((2, 9))
     for c, kind, k in terms:
-        a, w, al = psi[k], dpsi[k], ddpsi[k]
+        a, w, al = ang[k], dang[k], ddang[k]
         if kind == "u":
             acc += c * (_du(a) * al - _u(a) * w * w)
             jac[:, k] += c * _du(a)
@@ -104,14 +104,14 @@ def _point(terms, psi, dpsi, ddpsi):
 
 def ssp_inverse_dynamics(r, q, dq, ddq):
     """Torques (6,) and [Fx, Fz, My] for one state; same equations as jaxgait."""
-    G = _dpsi_dq(r)
-    psi, dpsi, ddpsi = _psi(r, q), G @ dq, G @ ddq
+    G = _dang_dq(r)
+    ang, dang, ddang = _angles(r, q), G @ dq, G @ ddq
     coms, sole0 = _terms(r)
-    acc_sole, jac_sole = _point(sole0, psi, dpsi, ddpsi)
+    acc_sole, jac_sole = _body_point(sole0, ang, dang, ddang)
     ddhip = -acc_sole
     tau = np.zeros(9)
     for b, terms in enumerate(coms):
-        acc, jac = _point(terms, psi, dpsi, ddpsi)
+        acc, jac = _body_point(terms, ang, dang, ddang)
         f = r.m[b] * (acc + ddhip + np.array([0.0, r.gravity]))
         tau[:7] += (jac @ G).T @ f
         tau[7:] += f
