@@ -152,8 +152,8 @@ def _sort(simplex: Array, fsim: Array) -> tuple[Array, Array]:
     m = fsim.shape[1]
     if m <= _RANK_SORT_MAX:
         # NOTE: for small simplices a rank computation (O(m^2) compares) is faster on CPU
-        # than XLA's sort (benchmarks/NOTES.md). rank_i = #{j: f_j < f_i} + #{j < i: f_j == f_i} is exactly
-        # the position a stable sort gives vertex i.
+        # than XLA's sort (benchmarks/NOTES.md). rank_i = #{j: f_j < f_i} + #{j < i:
+        # f_j == f_i} is exactly the position a stable sort gives vertex i.
         i = jnp.arange(m)
         before = (fsim[:, None, :] < fsim[:, :, None]) | (
             (fsim[:, None, :] == fsim[:, :, None]) & (i[None, :] < i[:, None])[None]
