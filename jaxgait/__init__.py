@@ -67,6 +67,7 @@ from ._initial import ExtrapolationWarning as ExtrapolationWarning
 from ._initial import initial_params as initial_params
 from ._kkt import ExactResult as ExactResult
 from ._kkt import Sensitivities as Sensitivities
+from ._kkt import body_masses as body_masses
 from ._kkt import from_knee_coordinates as from_knee_coordinates
 from ._kkt import sensitivities as sensitivities
 from ._kkt import solve_exact as solve_exact

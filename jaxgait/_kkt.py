@@ -484,15 +484,18 @@ def solve_exact(
         if not sv.add_points(_dips(robot, cons, p, speed, sv.rows)):
             break
     solve_c, solve_g = sv.get(u, False)[:2]
-    if polish and res is not None:
-        u_pol = sv.polish(best[1])
-        if u_pol is not best[1]:
-            p_pol = np.asarray(from_knee_coordinates(robot, jnp.asarray(u_pol), speed))
-            c, ok, v = crit(p_pol)
-            if verbose:
-                print(f"  polish: C {c:.6g} feasible {ok} violation {v:.3g}")
-            if ok and (not best[3] or c <= best[2] * (1 + 1e-8)):
-                best = (p_pol, u_pol, c, ok, v)
+    # polished from the point kept and from the last solve's (which may have been left
+    # for a hair of violation or of C that the polish removes)
+    for u_c in [best[1]] + ([u] if polish and u is not best[1] else []):
+        u_pol = sv.polish(u_c) if polish and res is not None else u_c
+        if u_pol is u_c:
+            continue
+        p_pol = np.asarray(from_knee_coordinates(robot, jnp.asarray(u_pol), speed))
+        c, ok, v = crit(p_pol)
+        if verbose:
+            print(f"  polish: C {c:.6g} feasible {ok} violation {v:.3g}")
+        if ok and (not best[3] or c <= best[2] * (1 + 1e-8)):
+            best = (p_pol, u_pol, c, ok, v)
     p, u_b, c, ok, v = best
     rel, act, lam, active, _, _ = sv.certificate(u_b)  # of the point returned
     return ExactResult(

@@ -90,9 +90,10 @@ def test_scalars_without_traces_are_the_same():
     assert one.q is None and one.criterion.shape == ()
     np.testing.assert_allclose(one.criterion, full.criterion[3], rtol=1e-14)
     # the contract's traces (docs/model.md 9) are there by default
-    ev = jg.evaluate(CK, OFF, p[3], v[3], n_samples=21)
-    assert ev.t.shape == (21,) and ev.q.shape == (21, 7) and ev.torque.shape == (21, 6)
-    assert ev.force.shape == (21, 3) and ev.zmp.shape == (21,)
+    n = jg.DEFAULT_SAMPLES
+    ev = jg.evaluate(CK, OFF, p[3], v[3])
+    assert ev.t.shape == (n,) and ev.q.shape == (n, 7) and ev.torque.shape == (n, 6)
+    assert ev.force.shape == (n, 3) and ev.zmp.shape == (n,)
 
 
 def test_flags_must_be_booleans():

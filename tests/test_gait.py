@@ -95,8 +95,9 @@ def test_quadrature_converges(knee):
             n = jg.DEFAULT_SAMPLES
             ev = jg.evaluate(robot, act, p, v, n)
             assert bool(ev.feasible)
-            c2 = jg.evaluate(robot, act, p, v, 2 * n - 1).criterion
-            c4 = jg.evaluate(robot, act, p, v, 4 * n - 3).criterion
+            # (C alone: no traces, no check grid, so the finer grids compile small programs)
+            c2, c4 = (jg.evaluate(robot, act, p, v, k * n - k + 1, dense=False,
+                                  traces=False).criterion for k in (2, 4))  # fmt: skip
             assert abs(ev.criterion - c2) < 1e-4 * abs(c2)
             assert abs(c2 - c4) < 1e-6 * abs(c4)
 

@@ -15,6 +15,10 @@ import numpy as np
 import jaxgait as jg
 
 CERTIFIED_KKT = 1e-6  # a gait is certified when feasible and its KKT residual is below this
+# The solver's version in the memo: a full solve memoised by an earlier version and not
+# certified is continued from its end point (1: the KKT polish; 2: polished from the
+# last solve's point too)
+SOLVER_VERSION = 2
 
 
 def _distinct(xs: np.ndarray, fs: np.ndarray, k: int, rel: float = 1e-6) -> list[int]:
@@ -43,8 +47,16 @@ def _summary(res: jg.ExactResult) -> dict:
         "active": [{"name": n, "t": t, "multiplier": m} for n, t, m in res.active],
         "sensitivities": None,
         "wall_time": float(res.wall_time),
-        "polished": True,
+        "solver_version": SOLVER_VERSION,
     }
+
+
+def _stale(entry: dict) -> bool:
+    """A memoised full solve made by an earlier solver (`SOLVER_VERSION`; entries of
+    version 1 say "polished") that did not end certified."""
+    version = entry.get("solver_version", 1 if entry.get("polished") else 0)
+    certified = entry["feasible"] and entry["kkt_residual"] <= CERTIFIED_KKT
+    return version < SOLVER_VERSION and not certified
 
 
 class ExactStage:
@@ -65,10 +77,8 @@ class ExactStage:
     def solve(self, key: str, i: int, p0, quick: bool, sens: bool = False,
               electrical: bool = False) -> dict:  # fmt: skip
         old = self.memo.get(key)
-        if old is not None and not quick and not old.get("polished"):
-            # a full solve memoised before the KKT polish (`jg.solve_exact(polish=True)`):
-            # continued from its end point, which the polish certifies
-            p0 = old["p"]
+        if old is not None and not quick and _stale(old):
+            p0 = old["p"]  # continued from its end point
             del self.memo[key]
         if key not in self.memo:
             pr = self.problems[i]
@@ -144,12 +154,91 @@ def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=pr
         b = int(np.argmin(vals)) if np.isfinite(vals).any() else 0
         start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
         full = stage.solve(f"E{i}/full", i, start, quick=False, electrical=True)
+        at_c = float(rec["criterion"]) + float(rec["impact_loss_per_m"])  # C_E of C's optimum
+        if not (full["feasible"] and full["criterion"] <= at_c * (1 + 1e-9)):
+            # worse than the C optimum itself (whose quick solve ended off its grid):
+            # solved to the end from there
+            again = stage.solve(f"E{i}/fromC", i, rec["p"], quick=False, electrical=True)
+            if again["feasible"] and (not full["feasible"] or
+                                      again["criterion"] < full["criterion"]):  # fmt: skip
+                full = again
         rec["electrical"] = e = _electrical_record(pr, full, vals, cfg)
         say(f"electrical {i + 1}/{P} {pr.knee} Coulomb {'on' if pr.coulomb else 'off'} "
             f"{pr.constraints} {pr.speed:g} m/s: C_E {e['criterion']:.4g} J/m (C "
             f"{e['criterion_C']:.4g} + impact {e['impact_loss_per_m']:.4g}), "
             f"{e['n_agree']} of {e['n_exact']} agree, KKT {e['kkt_residual']:.1e} "
             f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    _cross_electrical(problems, records, stage, cfg, say, status)
+    _repair_electrical(problems, records, stage, cfg, say)
+
+
+def _cross_electrical(problems, records, stage: ExactStage, cfg, say, status) -> None:
+    """The problems whose C_E* did not converge, solved again from the C_E optima of
+    every other problem of the same speed (quick solves, the best solved to the end):
+    their own starts are C's optima and search results, which may all lie in C's basin."""
+    todo = [i for i, r in enumerate(records) if not r["electrical"]["converged"]]
+    for n, i in enumerate(todo):
+        status(f"electrical criterion, cross round: problem {n + 1}/{len(todo)}")
+        pr, old = problems[i], records[i]["electrical"]
+        others = [j for j, q in enumerate(problems) if j != i and q.speed == pr.speed]
+        quick = [stage.solve(f"E{i}/x{j}", i, records[j]["electrical"]["p"], quick=True,
+                             electrical=True) for j in others]  # fmt: skip
+        vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
+        all_vals = np.concatenate([np.asarray(old["solves"], float), vals])
+        if not np.isfinite(vals).any() or vals.min() >= old["criterion"] * (1 - 1e-6):
+            e = _electrical_record(pr, _as_full(old), all_vals, cfg)
+            e["source"] = old.get("source", "exact")
+        else:
+            full = stage.solve(f"E{i}/xfull", i, quick[int(np.argmin(vals))]["p"],
+                               quick=False, electrical=True)  # fmt: skip
+            better = full["feasible"] and full["criterion"] < old["criterion"]
+            e = _electrical_record(pr, full if better else _as_full(old), all_vals, cfg)
+            e["source"] = "exact-cross" if better else old.get("source", "exact")
+        records[i]["electrical"] = e
+    if todo:
+        now = sum(records[i]["electrical"]["converged"] for i in todo)
+        say(f"electrical cross round: {now} of {len(todo)} unconverged problems converged")
+
+
+def _as_full(e: dict) -> dict:
+    """An `electrical` entry read back as the solve it came from."""
+    return {"criterion": e["criterion"], "feasible": e["feasible"], "p": e["p"],
+            "kkt_residual": e["kkt_residual"]}  # fmt: skip
+
+
+def _repair_electrical(problems, records, stage: ExactStage, cfg, say, rounds: int = 3):
+    """C_E*'s own dominance relations (Coulomb on >= off, physical >= paper), restored
+    as for C: the dominated problem solved again from the dominating gait."""
+    index = {(pr.knee, pr.r1, pr.r2, pr.coulomb, pr.constraints, pr.speed): i
+             for i, pr in enumerate(problems)}  # fmt: skip
+    for rnd in range(rounds):
+        bad = []
+        for i, pr in enumerate(problems):
+            key = (pr.knee, pr.r1, pr.r2, pr.coulomb, pr.constraints, pr.speed)
+            lower = []  # the problems whose C_E* must not exceed this one's
+            if pr.coulomb:
+                lower.append(index.get((*key[:3], False, *key[4:])))
+            if pr.constraints == "physical":
+                lower.append(index.get((*key[:4], "paper", key[5])))
+            hi = records[i]["electrical"]
+            for j in (j for j in lower if j is not None):
+                lo = records[j]["electrical"]
+                if hi["feasible"] and (not lo["feasible"] or
+                                       lo["criterion"] > hi["criterion"] * (1 + 1e-9)):  # fmt: skip
+                    bad.append((i, j))
+        if not bad:
+            return
+        say(f"electrical: {len(bad)} dominance violations; solving the dominated problems "
+            "again from the dominating gaits")  # fmt: skip
+        for i, j in bad:
+            full = stage.solve(f"E{j}/from{i}r{rnd}", j, records[i]["electrical"]["p"],
+                               quick=False, electrical=True)  # fmt: skip
+            lo = records[j]["electrical"]
+            if full["feasible"] and (not lo["feasible"] or full["criterion"] < lo["criterion"]):
+                vals = np.asarray(lo["solves"], float)  # judged against the new best
+                e = _electrical_record(problems[j], full, vals, cfg)
+                e["source"] = "exact-cross"
+                records[j]["electrical"] = e
 
 
 def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
@@ -172,6 +261,8 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
         "n_exact": int(quick_vals.size),
         "n_agree": int(agree.sum()),
         "converged": bool(certified and agree.sum() >= 3),
+        "solves": [float(v) for v in quick_vals],
+        "source": "exact",
         "p": full["p"],
     }
 
@@ -189,11 +280,15 @@ def _refresh(problems, records, cfg) -> None:
 
 
 def _plain_sensitivities(s: dict | None, rec: dict) -> dict | None:
-    """The stored sensitivities with R (both radii together, r1 = r2 = R / 2), and r1, r2
-    None at the revolute knee (`jg.Sensitivities`; solves memoised before R existed)."""
+    """The stored sensitivities with R (both radii together, r1 = r2 = R / 2), mass per
+    body (7) beside mass_pairs (4), and r1, r2 None at the revolute knee
+    (`jg.Sensitivities`; solves memoised before R or the per-body masses existed)."""
     if s is None:
         return None
     s = dict(s)
+    if len(s.get("mass") or ()) == 4:
+        s["mass_pairs"] = s["mass"]
+        s["mass"] = jg.body_masses(s["mass"]).tolist()
     if s.get("R") is None and s.get("r1") is not None and s.get("r2") is not None:
         s["R"] = 0.5 * (s["r1"] + s["r2"])
     if float(rec["r1"]) == 0 and float(rec["r2"]) == 0:

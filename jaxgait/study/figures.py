@@ -45,7 +45,7 @@ CAPTIONS = {
     "sensitivities": "what a unit of each parameter costs at the optimum, per speed (RK, "
     '"physical", Coulomb on)',
     "fig3_electrical": "Fig. 3 for the electrical criterion: C_E* = min (C + impact loss / L) "
-    "vs speed, beside C*",
+    "vs speed (hollow markers: not converged), beside C*",
 }
 
 
@@ -106,8 +106,14 @@ def _fig3_electrical(main):
                     continue
                 v = [r.speed for r in pick]
                 name = f"{knee.upper()}, Coulomb {'on' if coulomb else 'off'}"
-                ax.plot(v, [r.electrical["criterion"] for r in pick], "o-", ms=3,
-                        color=f"C{n}", label=f"{name}: C_E*")  # fmt: skip
+                ce = [r.electrical["criterion"] for r in pick]
+                ax.plot(v, ce, "o-", ms=3, color=f"C{n}", label=f"{name}: C_E*",
+                        markevery=[bool(r.electrical.get("converged")) for r in pick])  # fmt: skip
+                weak = [(x, y) for x, y, r in zip(v, ce, pick, strict=True)
+                        if not r.electrical.get("converged")]  # fmt: skip
+                if weak:  # hollow: not converged
+                    ax.plot(*zip(*weak, strict=True), "o", ms=6, mfc="white", mec=f"C{n}",
+                            gid="not_converged")  # fmt: skip
                 ax.plot(v, [r.criterion for r in pick], "--", color=f"C{n}", alpha=0.7,
                         label=f"{name}: C*")  # fmt: skip
             ax.set_title(f'"{cset}" constraints')

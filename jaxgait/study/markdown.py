@@ -466,8 +466,14 @@ def _electrical_section(summary) -> list[str]:
             ])  # fmt: skip
     if not rows:
         return []
+    conv = summary["electrical"]
+    weak = [f"{b['knee'].upper()} {b['constraints']} Coulomb {onoff(b['coulomb'])} "
+            f"{b['speed']:g} m/s" for b in conv["not_converged"]]  # fmt: skip
     return [
         "## Table I, electrical criterion", "",
+        f"{conv['n_converged']} of {conv['n']} C_E* optima converged (certified, and at "
+        f"least 3 exact solves from distinct starts within 1 %), {conv['n_certified']} "
+        "certified" + (f"; not converged: {', '.join(weak)}." if weak else "."), "",
         "C_E = C + impact loss / L: the kinetic energy lost at landing, which the motors "
         "must restore, charged to the criterion (`search.electrical = true`; docs/study.md). "
         "C_E* is solved for on its own (exact solves from the C optimum and the search's "

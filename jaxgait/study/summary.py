@@ -278,7 +278,8 @@ def summarize(records, run_info: Mapping[str, Any] | None = None) -> dict[str, A
     coulomb_ratio: per (knee, constraints) C(on) / C(off) per speed with bands, at the
     lowest and the highest speed beside the published ~6 and ~2; dominance (see
     `dominance`, plus "run": the run's own count or None); infeasible; cheapest_paper;
-    radius_pairs.
+    radius_pairs; electrical: counts of the records with a C_E* optimum (n), certified
+    and converged, and the problems whose C_E* did not converge.
     """
     run_info = run_info or {}
     records = dedup(records)
@@ -309,6 +310,20 @@ def summarize(records, run_info: Mapping[str, Any] | None = None) -> dict[str, A
             if not r.feasible
         ],  # fmt: skip
         "cheapest_paper": _cheapest_paper(records),
+        "electrical": {
+            "n": sum(bool(r.electrical) for r in records),
+            "n_certified": sum(
+                bool(r.electrical and r.electrical.get("certified")) for r in records
+            ),
+            "n_converged": sum(
+                bool(r.electrical and r.electrical.get("converged")) for r in records
+            ),
+            "not_converged": [
+                _problem(r)
+                for r in sorted(records, key=lambda r: r.key)
+                if r.electrical and not r.electrical.get("converged")
+            ],
+        },  # fmt: skip
         "radius_pairs": [list(pr) for pr in rk_pairs(records)],
     }
 
