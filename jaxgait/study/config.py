@@ -204,15 +204,15 @@ def _check_consistent(data, out, given, source) -> None:
             "to sweep, e.g. knees, coulomb, constraints, speeds: sweeps/friction_study.toml "
             "lists every key"
         )
+    if out.get("electrical") and out.get("refine") is False:
+        _fail(given["electrical"], True, "the electrical criterion is solved by the exact "
+              "stage; it needs search.refine = true")  # fmt: skip
     if "radii" in out:
         why = "study.radii sets the knees and their radii; give one or the other"
         for key in ("knees", "r1", "r2"):
             if key in out:
                 _fail(given[key], data["study"][key], why)
-    if out.get("electrical") and out.get("refine") is False:
-        _fail(given["electrical"], True, "the electrical criterion is solved by the exact "
-              "stage; it needs search.refine = true")  # fmt: skip
-    if "radii" in out:
+    elif out.get("knees") == ("ck",):
         why = "a rolling-knee radius, unused with knees = ['ck']; drop it or add 'rk'"
         for key in ("r1", "r2"):
             if key in out:
