@@ -155,8 +155,9 @@ def _sensitivity_section(records, speed: float = 1.0) -> list[str]:
         f"dC*/dtheta at {v:g} m/s, by the envelope theorem at each certified optimum "
         "(`jg.sensitivities`): what one unit more of each parameter costs in J/m, the "
         "gait re-optimised. Cs, Fv, kJ per joint (sa/sk/sh: support ankle, knee, hip; "
-        "wh/wk/wa: swing hip, knee, ankle); the masses per pair of segments (both legs "
-        "share them) and the trunk; r1, r2 each alone (- at CK, where one radius alone "
+        "wh/wk/wa: swing hip, knee, ankle); the masses per body (each leg is the support "
+        "leg one step and the swing leg the next, so a foot, tibia or thigh costs half what "
+        "the pair costs) and the trunk; r1, r2 each alone (- at CK, where one radius alone "
         "leaves a revolute knee), R both together; mu and h_clear enter the physical set "
         "only.", "",
         *md_table(head, rows), "",
