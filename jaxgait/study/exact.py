@@ -110,20 +110,13 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
     for i, rec in enumerate(records):
         pr = problems[i]
         status(f"exact-constraint solves: problem {i + 1}/{P}")
-        xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
-        fs = np.concatenate([[-np.inf], lineages.f[i]])  # the record's gait first
-        cand = _distinct(xs, fs, cfg.refine_starts)
-        quick = [stage.solve(f"{i}/q{n}", i, xs[j], quick=True) for n, j in enumerate(cand)]
-        vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
-        b = int(np.argmin(vals)) if np.isfinite(vals).any() else 0
-        start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
-        full = stage.solve(f"{i}/full", i, start, quick=False, sens=True)
+        full, vals = _best_of_starts(stage, i, rec, lineages, cfg, "", sens=True)
         _apply(rec, full, vals, cfg)
         new = full["criterion"] if rec["exact"]["improved"] else rec["criterion"]
         kkt = f"KKT {rec['kkt_residual']:.1e}" if rec["kkt_residual"] is not None else "no KKT"
         say(f"exact {i + 1}/{P} {pr.knee} Coulomb {'on' if pr.coulomb else 'off'} "
             f"{pr.constraints} {pr.speed:g} m/s: {rec['exact']['search_criterion']:.4g} -> "
-            f"{new:.4g} J/m, {rec['n_agree']} of {len(cand)} agree, {kkt} "
+            f"{new:.4g} J/m, {rec['n_agree']} of {vals.size} agree, {kkt} "
             f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
     _refresh(problems, records, cfg)  # the criteria the dominance check compares
     if _repair_dominance(problems, records, stage, cfg, say):
@@ -131,6 +124,25 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
     if cfg.electrical:
         electrical_stage(problems, records, lineages, cfg, stage, say, status)
     return records
+
+
+def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=False,
+                    electrical=False) -> tuple[dict, np.ndarray]:  # fmt: skip
+    """Quick solves from the record's gait and the search's next best distinct results
+    (`refine_starts` in all), the best of them solved to the end: (the full solve, the
+    quick solves' criteria, inf where one ended off its grid's constraints). Memo keys
+    `{prefix}{i}/q{n}` and `{prefix}{i}/full`."""
+    xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
+    fs = np.concatenate([[-np.inf], lineages.f[i]])  # the record's gait first
+    cand = _distinct(xs, fs, cfg.refine_starts)
+    quick = [stage.solve(f"{prefix}{i}/q{n}", i, xs[j], quick=True, electrical=electrical)
+             for n, j in enumerate(cand)]  # fmt: skip
+    vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
+    b = int(np.argmin(vals)) if np.isfinite(vals).any() else 0
+    start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
+    full = stage.solve(f"{prefix}{i}/full", i, start, quick=False, sens=sens,
+                       electrical=electrical)  # fmt: skip
+    return full, vals
 
 
 def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=print,
@@ -145,15 +157,8 @@ def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=pr
     for i, rec in enumerate(records):
         pr = problems[i]
         status(f"electrical criterion: problem {i + 1}/{P}")
-        xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
-        fs = np.concatenate([[-np.inf], lineages.f[i]])  # the C optimum first
-        cand = _distinct(xs, fs, cfg.refine_starts)
-        quick = [stage.solve(f"E{i}/q{n}", i, xs[j], quick=True, electrical=True)
-                 for n, j in enumerate(cand)]  # fmt: skip
-        vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
-        b = int(np.argmin(vals)) if np.isfinite(vals).any() else 0
-        start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
-        full = stage.solve(f"E{i}/full", i, start, quick=False, electrical=True)
+        # (from the C optimum first)
+        full, vals = _best_of_starts(stage, i, rec, lineages, cfg, "E", electrical=True)
         at_c = float(rec["criterion"]) + float(rec["impact_loss_per_m"])  # C_E of C's optimum
         if not (full["feasible"] and full["criterion"] <= at_c * (1 + 1e-9)):
             # worse than the C optimum itself (whose quick solve ended off its grid):
