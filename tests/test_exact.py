@@ -15,6 +15,7 @@ import jaxgait as jg
 from jaxgait._dynamics import joint_matrix
 from jaxgait._gait import joint_total_variation
 from jaxgait._kkt import kkt_certificate
+from jaxgait.study.codesign import SAME_J
 
 N = 33  # samples: the default (programs shared with the doc examples and the study)
 V = 1.0
@@ -190,7 +191,7 @@ def test_committed_codesign_is_no_worse_than_its_grid():
     grid point, and each per-speed optimum it reports is feasible."""
     out = json.loads((RESULTS.parent / "codesign" / "codesign.json").read_text())
     best = out["optimum"]["best"]
-    assert best["J"] <= min(o["J"] for o in out["grid"]) * (1 + 1e-9)
+    assert best["J"] <= min(o["J"] for o in out["grid"]) * (1 + SAME_J)
     assert all(r["feasible"] for r in best["per_speed"])
     assert 0 <= best["r1"] <= out["r_max"] and 0 <= best["r2"] <= out["r_max"]
     # J is the weighted mean of the per-speed optima

@@ -27,6 +27,9 @@ import numpy as np
 R_MAX = 0.1  # m: the design box of the radius study
 GRID = (0.0, 0.05, 0.1)
 HYDROID = (0.05, 0.05)
+# Two certified exact solves of one design from different starts agree to ~1e-7 relative
+# (distinct KKT points, practically equal): J values within this are the same J
+SAME_J = 1e-6
 
 
 def _radius_gradient(s) -> list[float]:
@@ -117,7 +120,7 @@ def report(out: dict) -> str:
     gbest = min(pts, key=lambda o: o["J"])
     ck = next(o for o in pts if o["r1"] == 0 and o["r2"] == 0)
     hyd = next(o for o in pts if (o["r1"], o["r2"]) == HYDROID)
-    ok = best["J"] <= gbest["J"] * (1 + 1e-9)
+    ok = best["J"] <= gbest["J"] * (1 + SAME_J)
     lines = [
         "# Knee co-design by gradient",
         "",
@@ -130,7 +133,9 @@ def report(out: dict) -> str:
         f"({len(out['optimum']['path'])} evaluations, {out['optimum']['message']}).",
         "",
         f"Best grid point: r1 = {gbest['r1']:g}, r2 = {gbest['r2']:g} m, J = {gbest['J']:.3f} "
-        "J/m. " + ("The gradient optimum is at least as good." if ok else
+        "J/m. " + (f"The gradient optimum is at least as good (within {SAME_J:g} relative, the "
+                   "precision of two certified solves of one design from different "
+                   "starts)." if ok else
                    "**The gradient optimum is worse than the best grid point**: the search "
                    "stopped in another basin; take the grid point."),
         "",
