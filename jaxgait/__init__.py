@@ -65,6 +65,7 @@ from ._initial import INITIAL_CONFIGS as INITIAL_CONFIGS
 from ._initial import INITIAL_SPEED_RANGE as INITIAL_SPEED_RANGE
 from ._initial import ExtrapolationWarning as ExtrapolationWarning
 from ._initial import initial_params as initial_params
+from ._kkt import KKT_TOL as KKT_TOL
 from ._kkt import ExactResult as ExactResult
 from ._kkt import Sensitivities as Sensitivities
 from ._kkt import body_masses as body_masses

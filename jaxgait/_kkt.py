@@ -248,6 +248,12 @@ class ExactResult(NamedTuple):
     mu: float
     clearance: float
 
+    @property
+    def certified(self) -> bool:
+        """Feasible on the 2,001-sample check and kkt_residual <= `KKT_TOL`: a KKT point
+        of the problem, whose criterion is a local optimum's."""
+        return bool(self.feasible and self.kkt_residual <= KKT_TOL)
+
 
 U_NAMES = (
     ("phi_sup", "phi_sw", "a60")
@@ -353,12 +359,10 @@ class _Solve:
         every constraint of the grid stays met to `QUICK_TOL`; the last kept u is returned.
         """
         lo, hi = _bounds()
-        rel0 = None
+        self.cache.clear()  # (the grid stays as it is below: the cache may serve)
         for _ in range(steps):
-            self.cache.clear()
             _, g, dC, dg = self.get(u)
             rel, act, lam, bidx, _ = kkt_certificate(dC, g, dg, lo, hi, u)
-            rel0 = rel if rel0 is None else rel0
             if rel <= KKT_TOL * 1e-3:
                 break
             A = act[lam > 0]
@@ -366,7 +370,6 @@ class _Solve:
             lam_a = lam[lam > 0]
 
             def grad_l(x, A=A, lam_a=lam_a):
-                self.cache.clear()
                 _, _, dC_x, dg_x = self.get(x)
                 return dC_x - dg_x[A].T @ lam_a
 
@@ -384,7 +387,6 @@ class _Solve:
             u_new = u.copy()
             u_new[free] += step[: free.size]
             u_new = np.clip(u_new, lo, hi)
-            self.cache.clear()
             _, g_n, dC_n, dg_n = self.get(u_new)
             rel_n = kkt_certificate(dC_n, g_n, dg_n, lo, hi, u_new)[0]
             if not (rel_n < rel and g_n.min() >= -QUICK_TOL):
@@ -442,7 +444,7 @@ def solve_exact(
     `END_POINTS`, and the points added where the 2,001-sample check found a trace dipping
     below 0 between them: up to `outer` solves). Returns the best feasible point met — p0
     itself when the solve finds nothing better and p0 is feasible — with the KKT residual,
-    the active constraints and their multipliers at the solve's point. `polish`: Newton
+    the active constraints and their multipliers at the point returned. `polish`: Newton
     steps on the active set's KKT equations after the last solve (`_Solve.polish`), kept
     when they lower the residual and the gait stays feasible and no worse.
     """
@@ -486,8 +488,9 @@ def solve_exact(
     solve_c, solve_g = sv.get(u, False)[:2]
     # polished from the point kept and from the last solve's (which may have been left
     # for a hair of violation or of C that the polish removes)
-    for u_c in [best[1]] + ([u] if polish and u is not best[1] else []):
-        u_pol = sv.polish(u_c) if polish and res is not None else u_c
+    starts = [best[1]] + ([u] if u is not best[1] else []) if polish and res is not None else []
+    for u_c in starts:
+        u_pol = sv.polish(u_c)
         if u_pol is u_c:
             continue
         p_pol = np.asarray(from_knee_coordinates(robot, jnp.asarray(u_pol), speed))
@@ -628,11 +631,15 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
     active constraints and multipliers (`solve_exact`'s result): the derivative of the
     optimum itself when u* is a KKT point (small `kkt_residual`) and the active set does
     not change under the perturbation. Forward mode: one tangent per parameter. The
-    problem (set, mu, clearance, electrical) is the one `result` solved; a result without
-    a certificate (the solve kept its start: kkt_residual inf) is refused."""
-    if not np.isfinite(result.kkt_residual):
-        raise ValueError("sensitivities need a certified solve: this result kept its start "
-                         "(kkt_residual = inf); solve from another start")  # fmt: skip
+    problem (set, mu, clearance, electrical) is the one `result` solved. A result that is
+    not certified (`ExactResult.certified`: away from a KKT point the envelope theorem
+    does not give dC*/dtheta) is refused."""
+    if not result.certified:
+        raise ValueError(
+            f"sensitivities need a certified solve (feasible, kkt_residual <= {KKT_TOL:g}); "
+            f"this one has feasible = {result.feasible}, kkt_residual = "
+            f"{result.kkt_residual:.3g}: solve again from its gait or another start"
+        )
     cons = constraint_set(result.constraints, clearance=result.clearance, mu=result.mu)
     key = (int(n_samples), result.electrical)
     if key not in _LAGRANGE:

@@ -196,3 +196,14 @@ def test_committed_codesign_is_no_worse_than_its_grid():
     assert 0 <= best["r1"] <= out["r_max"] and 0 <= best["r2"] <= out["r_max"]
     # J is the weighted mean of the per-speed optima
     assert best["J"] == pytest.approx(np.mean([r["criterion"] for r in best["per_speed"]]))
+
+
+def test_sensitivities_refuse_a_result_that_is_not_certified(solved):
+    """Away from a KKT point the envelope theorem gives no dC*/dtheta: refused, naming
+    the residual (and an infeasible gait likewise)."""
+    robot, act, _, res = solved
+    assert res.certified
+    with pytest.raises(ValueError, match="kkt_residual = 0.001"):
+        jg.sensitivities(robot, act, res._replace(kkt_residual=1e-3), V, N)
+    with pytest.raises(ValueError, match="feasible = False"):
+        jg.sensitivities(robot, act, res._replace(feasible=False), V, N)

@@ -278,9 +278,13 @@ def test_dominance_count(full):
     _, records, res, md = full
     dom = res["summary"]["dominance"]
 
-    # independent count over the dicts: on >= off and physical >= paper, within 0.1 %
+    # independent count over the dicts: on >= off and physical >= paper, within 0.1 %, for
+    # C* and C_E*, and C_E* >= C*; an infeasible optimum counts as +inf
     def opt(r):
         return r["criterion"] if r["feasible"] else math.inf
+
+    def opt_e(r):
+        return opt(r["electrical"])
 
     n, pairs = 0, 0
     for r in records:
@@ -290,16 +294,11 @@ def test_dominance_count(full):
                 continue
             o = find(records, r["knee"], other.get("coulomb", r["coulomb"]),
                      other.get("constraints", r["constraints"]), r["speed"])  # fmt: skip
-            pairs += 1
-            n += opt(r) < 0.999 * opt(o)
-            if r["electrical"]["feasible"] and o["electrical"]["feasible"]:
-                pairs += 1  # C_E* obeys the same relation
-                n += r["electrical"]["criterion"] < 0.999 * o["electrical"]["criterion"]
-        if r["electrical"]["feasible"]:
-            pairs += 1  # and C_E* >= C* for the same problem
-            n += r["electrical"]["criterion"] < 0.999 * opt(r)
-    assert (dom["n"], dom["n_pairs"]) == (n, pairs)
-    assert n == 1 and pairs > 300
+            pairs += 2
+            n += (opt(r) < 0.999 * opt(o)) + (opt_e(r) < 0.999 * opt_e(o))
+        pairs += 1
+        n += opt_e(r) < 0.999 * opt(r)
+    assert (dom["n"], dom["n_pairs"]) == (n, pairs) == (1, 312)
     (v,) = dom["violations"]
     assert (v["kind"], v["knee"], v["coulomb"], v["constraints"], v["speed"]) == (
         "coulomb", *VIOLATION)  # fmt: skip

@@ -68,16 +68,16 @@ class Designer:
         rows = []
         for v in self.speeds:
             res = jg.solve_exact(robot, self.act, self.last[v], v, self.constraints)
-            if not np.isfinite(res.kkt_residual):  # the warm start kept: solve from cold
+            if not res.certified:  # the warm start led nowhere certified: solve from cold
                 cold = jg.solve_exact(robot, self.act, self._start(v), v, self.constraints)
                 if cold.feasible and cold.criterion <= res.criterion * (1 + 1e-6):
                     res = cold
-            s = jg.sensitivities(robot, self.act, res, v)
-            ok = bool(res.feasible) and bool(np.isfinite(res.kkt_residual))
+            ok = res.certified
+            grad = (_radius_gradient(jg.sensitivities(robot, self.act, res, v)) if ok
+                    else [float("nan")] * 2)  # fmt: skip
             rows.append({"speed": v, "criterion": res.criterion, "feasible": bool(res.feasible),
-                         "kkt_residual": float(res.kkt_residual),
-                         "certified": ok and res.kkt_residual <= 1e-6,
-                         "grad": _radius_gradient(s) if ok else [float("nan")] * 2,
+                         "kkt_residual": float(res.kkt_residual), "certified": ok,
+                         "grad": grad,
                          "p": [float(x) for x in res.p]})  # fmt: skip
             if keep and res.feasible:
                 self.last[v] = np.asarray(res.p)

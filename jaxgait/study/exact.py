@@ -14,7 +14,7 @@ import numpy as np
 
 import jaxgait as jg
 
-CERTIFIED_KKT = 1e-6  # a gait is certified when feasible and its KKT residual is below this
+CERTIFIED_KKT = jg.KKT_TOL  # certified: feasible and a KKT residual at most this
 # The solver's version in the memo: a full solve memoised by an earlier version and not
 # certified is continued from its end point (1: the KKT polish; 2: polished from the
 # last solve's point too)
@@ -88,7 +88,7 @@ class ExactStage:
                                  self.cfg.n_samples, maxiter=self.cfg.refine_maxiter,
                                  outer=1 if quick else 6, electrical=electrical)  # fmt: skip
             out = _summary(res)
-            if sens and res.feasible and np.isfinite(res.kkt_residual):
+            if sens and res.certified:
                 s = jg.sensitivities(robot, act, res, pr.speed, self.cfg.n_samples)
                 out["sensitivities"] = s.as_dict()
             self.memo[key] = out
@@ -213,30 +213,22 @@ def _as_full(e: dict) -> dict:
 
 def _repair_electrical(problems, records, stage: ExactStage, cfg, say, rounds: int = 3):
     """C_E*'s own dominance relations (Coulomb on >= off, physical >= paper), restored
-    as for C: the dominated problem solved again from the dominating gait."""
-    index = {(pr.knee, pr.r1, pr.r2, pr.coulomb, pr.constraints, pr.speed): i
-             for i, pr in enumerate(problems)}  # fmt: skip
+    as for C (`run.dominance_violations` on the records' C_E* entries): the dominated
+    problem solved again from the dominating gait."""
+    from .run import dominance_violations
+
     for rnd in range(rounds):
-        bad = []
-        for i, pr in enumerate(problems):
-            key = (pr.knee, pr.r1, pr.r2, pr.coulomb, pr.constraints, pr.speed)
-            lower = []  # the problems whose C_E* must not exceed this one's
-            if pr.coulomb:
-                lower.append(index.get((*key[:3], False, *key[4:])))
-            if pr.constraints == "physical":
-                lower.append(index.get((*key[:4], "paper", key[5])))
-            hi = records[i]["electrical"]
-            for j in (j for j in lower if j is not None):
-                lo = records[j]["electrical"]
-                if hi["feasible"] and (not lo["feasible"] or
-                                       lo["criterion"] > hi["criterion"] * (1 + 1e-9)):  # fmt: skip
-                    bad.append((i, j))
+        proxies = [{**r, **{k: r["electrical"][k] for k in ("criterion", "feasible", "p")}}
+                   for r in records]  # fmt: skip
+        bad = dominance_violations(proxies)
         if not bad:
             return
         say(f"electrical: {len(bad)} dominance violations; solving the dominated problems "
             "again from the dominating gaits")  # fmt: skip
-        for i, j in bad:
-            full = stage.solve(f"E{j}/from{i}r{rnd}", j, records[i]["electrical"]["p"],
+        index = {id(x): i for i, x in enumerate(proxies)}
+        for cheap, dear in bad:
+            j = index[id(dear)]
+            full = stage.solve(f"E{j}/from{index[id(cheap)]}r{rnd}", j, cheap["p"],
                                quick=False, electrical=True)  # fmt: skip
             lo = records[j]["electrical"]
             if full["feasible"] and (not lo["feasible"] or full["criterion"] < lo["criterion"]):
@@ -319,7 +311,9 @@ def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
     certified = bool(better and full["kkt_residual"] <= CERTIFIED_KKT)
     rec["kkt_residual"] = float(full["kkt_residual"]) if better else None
     rec["active"] = full["active"] if better else []
-    rec["sensitivities"] = _plain_sensitivities(full["sensitivities"], rec) if better else None
+    # (memo entries made before sensitivities needed a certificate may carry some)
+    rec["sensitivities"] = (_plain_sensitivities(full["sensitivities"], rec)
+                            if certified else None)  # fmt: skip
     rec["certified"] = certified
     rec["n_exact"] = int(len(quick_vals))
     rec["n_agree"] = int(agree.sum())

@@ -14,7 +14,7 @@ import warnings
 from collections.abc import Callable, Collection
 from pathlib import Path
 
-from .records import SETS, GaitCache, find_record, main_records, paired, rk_pairs, select
+from .records import SERIES, SETS, GaitCache, find_record, main_records, paired, rk_pairs, select
 
 __all__ = ["FIGURES", "CAPTIONS", "FIGURE_SAMPLES", "draw_figures", "radius_subset"]
 
@@ -98,8 +98,7 @@ def _fig3_electrical(main):
         sets = [c for c in SETS if any(r.constraints == c for r in rows)]
         fig, axs = _figure((6.4 * len(sets), 4.6), ncols=len(sets))
         for ax, cset in zip(axs, sets, strict=True):
-            for n, (knee, coulomb) in enumerate((k, c) for k in ("ck", "rk")
-                                                 for c in (False, True)):  # fmt: skip
+            for n, (knee, coulomb) in enumerate(SERIES):
                 pick = sorted((r for r in rows if r.constraints == cset and r.knee == knee
                                and r.coulomb == coulomb), key=lambda r: r.speed)  # fmt: skip
                 if not pick:

@@ -172,60 +172,46 @@ def _coulomb_ratio(main) -> list[dict[str, Any]]:
     return out
 
 
+def _c_value(r: GaitRecord) -> tuple[float, bool]:
+    return r.criterion, r.feasible
+
+
+def _e_value(r: GaitRecord) -> tuple[float, bool] | None:
+    e = r.electrical
+    return (_num(e.get("criterion")), bool(e.get("feasible"))) if e else None
+
+
 def dominance(records, tol: float = DOMINANCE_TOL) -> dict[str, Any]:
     """The dominance check over every pair of problems that differ only in Coulomb (on
-    vs off) or in the constraint set (physical vs paper): {"n" (violations), "n_pairs"
-    (pairs checked), "tolerance", "violations": [{"kind", the higher problem's fields,
-    "expected_higher" and "lower" (criterion, feasible), "deficit" [%]}]}."""
-    recs = dedup(records)
-    by_key = {r.key: r for r in recs}
-    violations, n_pairs = [], 0
-    for hi in sorted(recs, key=lambda r: r.key):
-        partners = []
-        if hi.coulomb:
-            partners.append(("coulomb", (*hi.key[:3], False, *hi.key[4:])))
-        if hi.constraints == "physical":
-            partners.append(("constraints", (*hi.key[:4], "paper", hi.key[5])))
-        for kind, k in partners:
-            lo = by_key.get(k)
-            if lo is None:
-                continue
-            n_pairs += 1
-            if lo.optimum > hi.optimum * (1.0 + tol):  # as the runner counts them
-                deficit = (100.0 * (lo.optimum - hi.optimum) / lo.optimum
-                           if math.isfinite(lo.optimum) else math.inf)  # fmt: skip
-                violations.append({
-                    "kind": kind, **_problem(hi),
-                    "expected_higher": {"criterion": hi.criterion, "feasible": hi.feasible},
-                    "lower": {"criterion": lo.criterion, "feasible": lo.feasible},
-                    "deficit": deficit,
-                })  # fmt: skip
-    n_e, bad_e = _electrical_dominance(recs, tol)
-    return {"n": len(violations) + len(bad_e), "n_pairs": n_pairs + n_e, "tolerance": tol,
-            "violations": violations + bad_e}  # fmt: skip
-
-
-def _electrical_dominance(recs, tol) -> tuple[int, list[dict[str, Any]]]:
-    """C_E*(problem) >= C*(problem) (the impact loss is >= 0 under the same constraints),
-    and C_E*'s own Coulomb and constraint-set relations: (pairs checked, violations)."""
-    with_e = {r.key: r for r in recs if r.electrical and r.electrical.get("feasible")}
-    opt = lambda r: _num(r.electrical["criterion"])  # noqa: E731
-    n, bad = 0, []
-    for hi in sorted(with_e.values(), key=lambda r: r.key):
-        pairs = [("electrical >= C", hi.optimum)]
-        if hi.coulomb and (lo := with_e.get((*hi.key[:3], False, *hi.key[4:]))):
-            pairs.append(("electrical coulomb", opt(lo)))
-        if hi.constraints == "physical" and (lo := with_e.get((*hi.key[:4], "paper",
-                                                                hi.key[5]))):  # fmt: skip
-            pairs.append(("electrical constraints", opt(lo)))
-        for kind, lower in pairs:
-            n += 1
-            if lower > opt(hi) * (1.0 + tol):
-                bad.append({"kind": kind, **_problem(hi),
-                            "expected_higher": {"criterion": opt(hi), "feasible": True},
-                            "lower": {"criterion": lower, "feasible": True},
-                            "deficit": 100.0 * (lower - opt(hi)) / lower})  # fmt: skip
-    return n, bad
+    vs off) or in the constraint set (physical vs paper), for C* and, where records carry
+    it, for C_E* (kinds "electrical coulomb", "electrical constraints"), and C_E* >= C*
+    of each problem ("electrical >= C"): {"n" (violations), "n_pairs" (pairs checked),
+    "tolerance", "violations": [{"kind", the higher problem's fields, "expected_higher"
+    and "lower" (criterion, feasible), "deficit" [%]}]}. An infeasible optimum counts as
+    +inf."""
+    recs = sorted(dedup(records), key=lambda r: r.key)
+    pairs = []  # (kind, the record expected higher, its (value, feasible), the lower's)
+    for prefix, value in (("", _c_value), ("electrical ", _e_value)):
+        by_key = {r.key: r for r in recs if value(r) is not None}
+        for hi in by_key.values():
+            if hi.coulomb and (lo := by_key.get((*hi.key[:3], False, *hi.key[4:]))):
+                pairs.append((prefix + "coulomb", hi, value(hi), value(lo)))
+            if hi.constraints == "physical" and (
+                    lo := by_key.get((*hi.key[:4], "paper", hi.key[5]))):  # fmt: skip
+                pairs.append((prefix + "constraints", hi, value(hi), value(lo)))
+    pairs += [("electrical >= C", r, _e_value(r), _c_value(r)) for r in recs if r.electrical]
+    violations = []
+    for kind, hi, (c_hi, f_hi), (c_lo, f_lo) in pairs:
+        o_hi, o_lo = (c_hi if f_hi else math.inf), (c_lo if f_lo else math.inf)
+        if o_lo > o_hi * (1.0 + tol):  # as the runner counts them
+            violations.append({
+                "kind": kind, **_problem(hi),
+                "expected_higher": {"criterion": c_hi, "feasible": f_hi},
+                "lower": {"criterion": c_lo, "feasible": f_lo},
+                "deficit": 100.0 * (o_lo - o_hi) / o_lo if math.isfinite(o_lo) else math.inf,
+            })  # fmt: skip
+    return {"n": len(violations), "n_pairs": len(pairs), "tolerance": tol,
+            "violations": violations}  # fmt: skip
 
 
 def _convergence(records: list[GaitRecord], run_info: Mapping[str, Any]) -> dict[str, Any]:
