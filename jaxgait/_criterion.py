@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -71,6 +72,11 @@ _prepare, _sample_terms = prepare, sample_terms  # the names other modules impor
 _check_inputs = check_inputs
 
 
+def _no_tangent(tree):
+    """`tree` with jax.lax.stop_gradient on its array leaves (others kept as they are)."""
+    return jax.tree.map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
+
+
 def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical,
               traces=True):  # fmt: skip
     """One gait's `Evaluation` (traced: the inputs are not checked; `evaluate` checks)."""
@@ -92,7 +98,9 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
 
     n_u = dense_size(n_samples)
     grid = (("nodes", n_samples), ("uniform", n_u), ("ends",)) if dense else (("nodes", n_samples),)
-    ssp_worst = grid_worst(step.a, step.b, inv_T, robot, cons, grid)
+    # feasible and max_violation carry no derivative (a flag and a max of minima): their
+    # loop's inputs are cut from the tangents, so a derivative program never traces it
+    ssp_worst = grid_worst(*_no_tangent((step.a, step.b, inv_T, robot, cons)), grid)
     feasible, worst = judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi)
     if dense:
         psi_min, uniform, psi_min_ends = grid_min(step.a, step.b, inv_T, robot, cons, grid)

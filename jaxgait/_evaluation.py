@@ -26,7 +26,8 @@ class Evaluation(NamedTuple):
       (`jaxgait._constraints.ROWS`: 1 = 100 N, 1 cm of ZMP, 2 mm of height, 1 cm/s, ...;
       an out-of-reach hip in units of 2 mm, a period below 0.01 s relative to 0.01 s, an
       angle beyond the range in units of 0.1 rad); 0 exactly when feasible
-      [dimensionless].
+      [dimensionless]. Neither ``feasible`` nor ``max_violation`` carries a derivative
+      (their check loop is cut from the tangents; differentiate ``psi_min*``).
     - ``active``: (11,) which SSP constraints (`jg.SSP_CONSTRAINTS` order) the set
       enforces [bool].
     - ``psi_min``: (11,) each SSP constraint's minimum over the N nodes [its SI unit:

@@ -72,14 +72,15 @@ def grid_min(a, b, inv_T, robot, cons, grid):
 
 
 def reference_grid_min(a, b, inv_T, robot, cons, grid):
-    """`grid_min` with the points vectorised: its derivative."""
-    out = []
-    for g in grid:
-        s = jnp.asarray(grid_points(g))
-        q, dq, ddq = sample_coefficients(a, b, inv_T, s)
-        psi, _ = sample_traces(robot, cons, point_table(robot), knee_weights(robot), q, dq, ddq, s)
-        out.append(jnp.min(psi, axis=0))
-    return jnp.stack(out)
+    """`grid_min` with the points vectorised: its derivative. All the segments' points in
+    one vectorised call (one trace of the point's dynamics, not one per segment)."""
+    parts = [grid_points(g) for g in grid]
+    s = jnp.asarray(np.concatenate(parts))
+    q, dq, ddq = sample_coefficients(a, b, inv_T, s)
+    psi, _ = sample_traces(robot, cons, point_table(robot), knee_weights(robot), q, dq, ddq, s)
+    ends = np.cumsum([0] + [len(x) for x in parts])
+    pairs = zip(ends[:-1], ends[1:], strict=True)
+    return jnp.stack([jnp.min(psi[lo:hi], axis=0) for lo, hi in pairs])
 
 
 def _grid_min_jvp(grid, primals, tangents):
