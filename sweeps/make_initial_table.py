@@ -61,7 +61,7 @@ def module_text(table: dict, source: dict, origin: str) -> str:
     for k in sorted(table):
         lines.append(f"    {k!r}: {{")
         for v, p in table[k].items():
-            lines.append(f"        {v!r}: [{', '.join(f'{x:.12g}' for x in p)}],")
+            lines.append(f"        {v!r}: [{', '.join(repr(float(x)) for x in p)}],")
         lines.append("    },")
     lines += ["}", "", "# which entries come from converged optima, which only from feasible ones",
               "SOURCE = {"]  # fmt: skip

@@ -17,6 +17,7 @@ from helpers import (
     ON,
     RK,
     central_fd,
+    generic_params,
     penalized_derivatives,
     penalized_value,
     reference_gradients,
@@ -53,7 +54,7 @@ def test_penalized_gradient(knee):
 
 
 def test_penalized_gradient_wrt_robot_and_actuators():
-    v, p = 0.9, jg.initial_params(RK, 0.9)
+    v, p = 0.9, generic_params(RK, 0.9)  # away from the optimum's kinks (helpers)
 
     def ce(r1, cs_scale, mass):
         robot = RK.replace(r1=r1, trunk_mass=mass)
@@ -174,11 +175,14 @@ def test_materialize_derivatives_are_the_identity():
 def test_float32_mode():
     """JAXGAIT_X64=0: float32 throughout, close to float64 on a feasible gait, and finite
     (capped below float32's range) on a badly infeasible one."""
+    # a generic gait, with slack in every constraint: at an exact optimum (the stored
+    # starts) constraints touch, and float32's rounding may put one on the wrong side
+    p0 = [float(x) for x in generic_params(RK, 0.6)]
     code = textwrap.dedent(
-        """
+        f"""
         import numpy as np, jaxgait as jg
         r, a = jg.hydroid("rk"), jg.hydroid_actuators(True)
-        p = np.asarray(jg.initial_params(r, 0.6))
+        p = np.asarray({p0!r})
         ok = jg.penalized(r, a, p, 0.6)
         bad = p.copy(); bad[1] += 0.05; bad[3:9] *= 3
         worst = jg.penalized(r, a, bad, 0.6)
@@ -191,6 +195,6 @@ def test_float32_mode():
     dtype, ok, worst = res.stdout.split()
     assert dtype == "float32"
     r = jg.hydroid("rk")
-    ref = float(jg.penalized(r, ON, jg.initial_params(r, 0.6), 0.6))
+    ref = float(jg.penalized(r, ON, jnp.asarray(p0), 0.6))
     assert abs(float(ok) - ref) < 1e-4 * ref
     assert np.isfinite(float(worst)) and float(worst) > K_PENALTY

@@ -12,6 +12,7 @@ from helpers import (
     ON,
     RK,
     central_fd,
+    generic_params,
     penalized_derivatives,
     penalized_value,
     reference_gradients,
@@ -187,7 +188,7 @@ def test_objective_is_one_cached_function():
     assert f is not jg.objective(33, electrical=True)
     assert hash(f) == hash(jg.objective(33))
     cons = jg.constraint_set("physical", margin=0.05)
-    p = jg.initial_params(RK, 0.7)
+    p = generic_params(RK, 0.7)  # the penalty's rounding is smooth here (helpers)
     ref = jg.penalized(RK, ON, p, 0.7, constraints=cons)
     # the same function; the two calls are compiled apart, so XLA may fuse differently
     np.testing.assert_allclose(f(p, RK, ON, cons, 0.7), ref, rtol=1e-13)

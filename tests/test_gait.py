@@ -12,6 +12,7 @@ from helpers import (
     ON,
     RK,
     central_fd,
+    generic_params,
     reference_gradients,
     reference_values,
 )
@@ -129,7 +130,7 @@ def test_gradients_match_finite_differences(knee):
 
 def test_gradients_wrt_robot_and_actuators():
     v = 1.0
-    p = p_at(RK, v)
+    p = generic_params(RK, v)  # central differences away from the optimum's kinks
 
     def c_of(r1, r2, cs_scale, mass):
         robot = RK.replace(r1=r1, r2=r2, trunk_mass=mass)
@@ -152,7 +153,7 @@ def test_batch_of_52_equals_single_calls():
     robots = jg.stack([CK, RK])
     acts = jg.stack([OFF, ON])
     speeds = jnp.round(jnp.arange(0.2, 1.41, 0.1), 2)
-    ps = jax.vmap(lambda v: jg.initial_params(CK, v))(speeds)
+    ps = jax.vmap(lambda v: generic_params(CK, v))(speeds)  # batched == single to 1e-12
     f = jax.vmap(  # knees x friction x speeds
         jax.vmap(
             jax.vmap(lambda r, a, p, v: jg.evaluate(r, a, p, v), (None, None, 0, 0)),

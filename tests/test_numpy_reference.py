@@ -11,7 +11,7 @@ import functools
 
 import numpy as np
 import pytest
-from helpers import ROBOTS
+from helpers import ROBOTS, generic_params
 from oracles import numpy_criterion as nc
 
 import jaxgait as jg
@@ -35,11 +35,9 @@ TABLES = ("psi", "q", "dq", "ddq", "torque", "force")
 
 
 def _start(robot, speed):
-    if hasattr(jg, "initial_params"):
-        return np.asarray(jg.initial_params(robot, speed), dtype=float)
-    p = np.array([-0.25, 0.76, 0.0] + [0.0] * 12 + [0.55])
-    p[0] *= speed
-    return p
+    # generic gaits: at the stored exact optima, active constraints and joint rates that
+    # vanish make two codes' rounding differ by more than the tolerance (helpers)
+    return np.asarray(generic_params(robot, speed), dtype=float)
 
 
 @functools.cache
@@ -101,8 +99,7 @@ def test_evaluate_matches_numpy(knee, coulomb, cons):
         # worth it here; nc.penalized is the search objective the benchmark times
         pe = float(ev.penalized)
         assert abs(pe - nc.penalized(m, p, v, N, cons)) <= RTOL * abs(pe)
-    if hasattr(jg, "initial_params"):
-        assert n_feasible >= 3  # the unperturbed starting gaits
+    assert n_feasible >= 3  # the unperturbed starting gaits
 
 
 @pytest.mark.parametrize("knee", list(ROBOTS))

@@ -109,3 +109,17 @@ def test_electrical_optima_are_consistent(study):
         ok, viol = jg.check_feasible(robot, act, np.asarray(e["p"]), r["speed"],
                                      r["constraints"], n_uniform=2001)  # fmt: skip
         assert bool(ok) and float(viol) == 0
+
+
+def test_the_stored_starts_are_these_optima(study):
+    """`jg.initial_params` at a stored speed returns the committed study's optimum of that
+    problem, exactly (sweeps/make_initial_table.py), and its SOURCE table says which of
+    them converged as the records do."""
+    from jaxgait._initial_table import SOURCE
+
+    records, _ = study
+    for r in records:
+        config, v = (r["knee"], bool(r["coulomb"]), r["constraints"]), round(r["speed"], 6)
+        p = np.asarray(jg.initial_params(_robot(r), v, config[1], config[2]))
+        np.testing.assert_array_equal(p, np.asarray(r["p"]), err_msg=str((config, v)))
+        assert SOURCE[config][v] == ("converged" if r["converged"] else "feasible")
