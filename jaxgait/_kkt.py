@@ -45,6 +45,7 @@ from ._criterion import END_POINTS, _grid_traces
 from ._dynamics import joint_matrix
 from ._gait import joint_total_variation, lobatto_nodes, start_posture, step_from_posture
 from ._kinematics import _leg_terms, knee_weights
+from ._refine import PARAM_LOWER, PARAM_UPPER
 from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
 
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
@@ -267,6 +268,7 @@ def _bounds():
     lo = np.full(16, -np.inf)
     hi = np.full(16, np.inf)
     lo[0:2], hi[0:2] = 0.0, PHI_MAX
+    lo[2], hi[2] = PARAM_LOWER[2], PARAM_UPPER[2]  # an upright trunk (docs/model.md 7)
     lo[15], hi[15] = T_MIN, T_MAX
     return lo, hi
 

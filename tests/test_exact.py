@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import generic_params
 
 import jaxgait as jg
 from jaxgait._dynamics import joint_matrix
@@ -61,7 +62,8 @@ def test_kkt_certificate_on_a_known_problem():
 def solved():
     robot = jg.hydroid("ck")
     act = jg.hydroid_actuators(True)
-    p0 = np.asarray(jg.initial_params(robot, V))
+    # a search's gait, not the stored optimum (where the solve would have nothing to do)
+    p0 = np.asarray(generic_params(robot, V))
     res = jg.solve_exact(robot, act, p0, V, "physical", N)
     return robot, act, p0, res
 
@@ -125,6 +127,17 @@ def test_coulomb_sensitivity_is_total_variation(solved):
     # each leg body: half its pair's derivative (support one step, swing the next)
     np.testing.assert_allclose(s.mass, np.array(s.mass_pairs)[[0, 1, 2, 2, 1, 0, 3]]
                                / np.array([2, 2, 2, 2, 2, 2, 1]))  # fmt: skip
+
+
+def test_trunk_stays_upright(solved):
+    """The trunk's start angle a60 is a bound of the solve (|a60| <= 0.5 rad, docs/model.md
+    7b): from a start beyond it, the solution lies on it or inside, and is feasible."""
+    robot, act, _, res = solved
+    p = np.asarray(res.p).copy()
+    p[2] = -0.7  # rad: leaning back beyond the bound
+    out = jg.solve_exact(robot, act, p, V, "physical", N)
+    assert jg.PARAM_LOWER[2] - 1e-12 <= out.p[2] <= jg.PARAM_UPPER[2] + 1e-12
+    assert out.feasible
 
 
 def test_sensitivity_matches_reoptimised_differences(solved):
