@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from jaxgait.cli import main
@@ -191,3 +192,22 @@ def test_speed_transfer_keeps_the_step_length():
     moved = move_to_speed(xs, v_from, v_to)
     np.testing.assert_allclose(moved[:, 15] * v_to, xs[:, 15] * v_from)
     np.testing.assert_array_equal(moved[:, :15], xs[:, :15])
+
+
+def test_an_exact_solve_that_ties_the_search_certifies_its_gait():
+    """When the search already stands on the exact optimum (its start is a stored
+    optimum), the exact solve ends at the same value: the record takes the solve's
+    certified point, and converges when three solves agree; a worse solve is not taken."""
+    from types import SimpleNamespace
+
+    from jaxgait.study.exact import TIE, _apply
+
+    cfg = SimpleNamespace(agree_tol=0.01)
+    full = {"p": [1.0] * 16, "criterion": 34.47, "feasible": True, "kkt_residual": 1e-12,
+            "active": [], "sensitivities": None}  # fmt: skip
+    for c_search, taken in ((34.47, True), (34.47 * (1 - TIE / 2), True), (34.0, False)):
+        rec = {"criterion": c_search, "feasible": True, "p": [0.0] * 16, "source": "start"}
+        _apply(rec, full, np.array([34.47, 34.48, 34.5]), cfg)
+        assert rec["certified"] is taken and rec["converged"] is taken, c_search
+        assert (rec["source"] == "exact") is taken and (rec["p"] == full["p"]) is taken
+        assert rec["exact"]["improved"] is False

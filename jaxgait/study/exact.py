@@ -15,6 +15,7 @@ import numpy as np
 import jaxgait as jg
 
 CERTIFIED_KKT = jg.KKT_TOL  # certified: feasible and a KKT residual at most this
+TIE = 1e-9  # relative: an exact solve this close to the search's value found the same optimum
 # The solver's version in the memo: a full solve memoised by an earlier version and not
 # certified is continued from its end point (1: the KKT polish; 2: polished from the
 # last solve's point too)
@@ -296,14 +297,16 @@ def _plain_sensitivities(s: dict | None, rec: dict) -> dict | None:
 def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
     """Write an exact solve's outcome into a record (in place)."""
     search_c = float(rec["criterion"]) if rec["feasible"] else float("inf")
-    better = full["feasible"] and full["criterion"] < search_c
-    best = full["criterion"] if better else search_c
+    # a tie is the same optimum, now with its certificate: the search may start at an
+    # exact optimum (the stored starts are the committed study's)
+    better = full["feasible"] and full["criterion"] <= search_c * (1 + TIE)
+    best = min(full["criterion"], search_c) if better else search_c
     ok = np.isfinite(quick_vals)
     agree = ok & (quick_vals <= best * (1 + cfg.agree_tol))
     rec["exact"] = {
         "search_criterion": search_c,
         "solves": [float(v) for v in quick_vals],
-        "improved": bool(better),
+        "improved": bool(better and full["criterion"] < search_c),
     }
     if better:
         rec["p"] = full["p"]
