@@ -211,3 +211,26 @@ def test_an_exact_solve_that_ties_the_search_certifies_its_gait():
         assert rec["certified"] is taken and rec["converged"] is taken, c_search
         assert (rec["source"] == "exact") is taken and (rec["p"] == full["p"]) is taken
         assert rec["exact"]["improved"] is False
+
+
+def test_the_search_gait_is_solved_too_when_the_best_quick_basin_ends_above_it():
+    """The best quick solve ends (once every dip is checked) above the search's value:
+    the search's own gait is solved to the end and taken (memo key i/own)."""
+    from types import SimpleNamespace
+
+    from jaxgait.study.exact import _best_of_starts
+
+    def solve(key, i, p0, quick, sens=False, electrical=False):
+        calls.append(key)
+        if quick:
+            return {"p": [0.5] * 16, "solve_criterion": 34.46, "solve_feasible": True}
+        c = {"0/full": 34.50, "0/own": 34.47}[key]
+        return {"p": list(p0), "criterion": c, "feasible": True, "kkt_residual": 1e-12}
+
+    calls = []
+    stage = SimpleNamespace(solve=solve)
+    rec = {"p": [1.0] * 16, "criterion": 34.47, "feasible": True}
+    lineages = SimpleNamespace(x=np.ones((1, 2, 16)) * [[[2.0], [3.0]]], f=np.array([[35, 36]]))
+    full, vals = _best_of_starts(stage, 0, rec, lineages, SimpleNamespace(refine_starts=3), "")
+    assert calls[-2:] == ["0/full", "0/own"] and full["criterion"] == 34.47
+    assert full["p"] == rec["p"] and vals.tolist() == [34.46] * 3

@@ -23,10 +23,11 @@ SOLVER_VERSION = 2
 
 
 def _distinct(xs: np.ndarray, fs: np.ndarray, k: int, rel: float = 1e-6) -> list[int]:
-    """Indices of up to k rows of xs, by increasing f, no two within `rel` of each other."""
+    """Indices of up to k rows of xs, by increasing f (-inf first: a row to keep in any
+    case), no two within `rel` of each other; rows of f NaN or +inf are left out."""
     out: list[int] = []
     for j in np.argsort(fs, kind="stable"):
-        if not np.isfinite(fs[j]):
+        if np.isnan(fs[j]) or fs[j] == np.inf:
             continue
         if all(np.max(np.abs(xs[j] - xs[i]) / (np.abs(xs[i]) + 1e-3)) > rel for i in out):
             out.append(int(j))
@@ -143,7 +144,19 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
     start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
     full = stage.solve(f"{prefix}{i}/full", i, start, quick=False, sens=sens,
                        electrical=electrical)  # fmt: skip
+    if not electrical and rec["feasible"] and not _takes(full, float(rec["criterion"])):
+        # the best quick solve's basin, once every dip is checked, ends above the search:
+        # the search's own gait solved to the end (it may be the optimum already)
+        own = stage.solve(f"{prefix}{i}/own", i, rec["p"], quick=False, sens=sens)
+        if own["feasible"] and (not full["feasible"] or own["criterion"] < full["criterion"]):
+            full = own
     return full, vals
+
+
+def _takes(full: dict, search_c: float) -> bool:
+    """Whether a full solve replaces a search's gait of criterion `search_c`: feasible and
+    not above it (within `TIE`: a tie is the same optimum, now certified)."""
+    return bool(full["feasible"] and full["criterion"] <= search_c * (1 + TIE))
 
 
 def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=print,
@@ -299,7 +312,7 @@ def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
     search_c = float(rec["criterion"]) if rec["feasible"] else float("inf")
     # a tie is the same optimum, now with its certificate: the search may start at an
     # exact optimum (the stored starts are the committed study's)
-    better = full["feasible"] and full["criterion"] <= search_c * (1 + TIE)
+    better = _takes(full, search_c)
     best = min(full["criterion"], search_c) if better else search_c
     ok = np.isfinite(quick_vals)
     agree = ok & (quick_vals <= best * (1 + cfg.agree_tol))
