@@ -66,7 +66,7 @@ JOINED = {
 SECONDS = {  # test_exact / test_evaluate_fast: guesses (new files, not yet measured here)
     "tests/test_evaluate_fast.py": 350, PIPELINE: 300, "tests/test_exact.py": 250,
     "derivatives": 200, "tests/test_nelder_mead.py": 90,
-    "tests/test_sharding.py": 70, "tests/test_fast_criterion.py": 60,
+    "tests/test_sharding.py": 70, "tests/test_fast_criterion.py": 60, "tests/test_cma_es.py": 45,
     "tests/test_dynamics.py": 40, "tests/test_doc_examples.py": 35,
     "tests/test_notebooks.py": 30, "tests/test_numpy_reference.py": 30,
     "tests/test_cli.py": 30, "tests/test_robot_kinematics.py": 25, "tests/test_plots.py": 25,

@@ -57,6 +57,7 @@ class StudyConfig:
     refine_starts: int = 3
     refine_maxiter: int = 200
     electrical: bool = False
+    cmaes_evals: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -68,6 +69,7 @@ _SECTIONS = {
               "speeds", "starts", "start_spread"),
     "search": ("n_samples", "max_evals", "restart_evals", "lineages", "restart_rounds",
                "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
+               "cmaes_evals",
                "xatol", "fatol", "adaptive", "margin", "refine", "refine_starts", "refine_maxiter",
                "electrical"),
 }  # fmt: skip
@@ -175,6 +177,8 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
                      "refine_maxiter"):  # fmt: skip
             lo = 0 if key in ("restart_rounds", "cross_rounds") else 1
             out[key] = _num(full, value, lo, 10**7, integer=True)
+        elif key == "cmaes_evals":  # 0: no CMA-ES stage
+            out[key] = _num(full, value, 0, 10**8, integer=True)
         elif key in ("restart_tol", "restart_scale", "agree_tol"):
             out[key] = float(_num(full, value, 0.0, 1.0))
         elif key == "n_samples":

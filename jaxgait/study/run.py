@@ -93,6 +93,8 @@ def fingerprint(cfg: StudyConfig) -> str:
     d = cfg.to_dict()
     for k in ("output", "name") + EXACT_KEYS:
         d.pop(k, None)
+    if not d.get("cmaes_evals"):  # off: the fingerprint of the studies made before it
+        d.pop("cmaes_evals", None)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
