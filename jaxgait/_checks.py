@@ -9,6 +9,7 @@ inside traced code the numerics are made safe instead (NaN in, NaN out, never a 
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -45,3 +46,26 @@ def check_finite(**inputs) -> None:
         arr = as_real(name, x)
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name} must be finite, got {fmt(arr)}")
+
+
+def args_axes(args: tuple, args_in_axes, B: int) -> tuple:
+    """Each argument's vmap axis (0 or None) from `args_in_axes` (one for all, or a tuple
+    of one per argument), checked: ValueError naming the argument whose batched leaf has
+    no leading axis of length B (jg.nelder_mead, jg.cma_es)."""
+    multi = isinstance(args_in_axes, tuple)
+    in_axes = args_in_axes if multi else (args_in_axes,) * len(args)
+    if len(in_axes) != len(args) or any(a not in (0, None) for a in in_axes):
+        raise ValueError(
+            f"args_in_axes must be 0, None or a tuple of {len(args)} entries each 0 or None, "
+            f"got {args_in_axes!r}"
+        )
+    for i, (a, ax) in enumerate(zip(args, in_axes, strict=True)):
+        if ax == 0:
+            for leaf in jax.tree_util.tree_leaves(a):
+                shape = jnp.shape(leaf)
+                if len(shape) == 0 or shape[0] != B:
+                    raise ValueError(
+                        f"args[{i}] is batched (args_in_axes=0) but has a leaf of shape "
+                        f"{shape}; expected leading axis B = {B}"
+                    )
+    return in_axes

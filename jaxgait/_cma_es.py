@@ -27,6 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from ._checks import args_axes
+
 __all__ = ["cma_es", "CMAESResult", "default_popsize"]
 
 _MAX_COND = 1e14  # stop a problem when cond(C) exceeds this (Hansen's ConditionCov)
@@ -471,21 +473,7 @@ def cma_es(
         max_evals=jnp.asarray(max_evals, jnp.int32),
     )
 
-    in_axes = (args_in_axes,) * len(args) if not isinstance(args_in_axes, tuple) else args_in_axes
-    if len(in_axes) != len(args) or any(a not in (0, None) for a in in_axes):
-        raise ValueError(
-            f"args_in_axes must be 0, None or a tuple of {len(args)} entries each 0 or None, "
-            f"got {args_in_axes!r}"
-        )
-    for i, (a, ax) in enumerate(zip(args, in_axes, strict=True)):
-        if ax == 0:
-            for leaf in jax.tree_util.tree_leaves(a):
-                shape = jnp.shape(leaf)
-                if len(shape) == 0 or shape[0] != B:
-                    raise ValueError(
-                        f"args[{i}] is batched (args_in_axes=0) but has a leaf of shape "
-                        f"{shape}; expected leading axis B = {B}"
-                    )
+    in_axes = args_axes(tuple(args), args_in_axes, B)
     keys = _problem_keys(key, B)
     return _solve(
         f,

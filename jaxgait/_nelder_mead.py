@@ -24,6 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, UInt
 
+from ._checks import args_axes
+
 __all__ = ["nelder_mead", "NelderMeadResult", "RESULT_MESSAGES", "initial_simplex"]
 
 #: Meaning of ``NelderMeadResult.result``.
@@ -457,19 +459,5 @@ def nelder_mead(
         zero_bits=jnp.zeros((lanes, n), _UINT[jnp.dtype(x0.dtype).itemsize]),
     )
 
-    in_axes = (args_in_axes,) * len(args) if not isinstance(args_in_axes, tuple) else args_in_axes
-    if len(in_axes) != len(args) or any(a not in (0, None) for a in in_axes):
-        raise ValueError(
-            f"args_in_axes must be 0, None or a tuple of {len(args)} entries each 0 or None, "
-            f"got {args_in_axes!r}"
-        )
-    for i, (a, ax) in enumerate(zip(args, in_axes, strict=True)):
-        if ax == 0:
-            for leaf in jax.tree_util.tree_leaves(a):
-                shape = jnp.shape(leaf)
-                if len(shape) == 0 or shape[0] != B:
-                    raise ValueError(
-                        f"args[{i}] is batched (args_in_axes=0) but has a leaf of shape "
-                        f"{shape}; expected leading axis B = {B}"
-                    )
+    in_axes = args_axes(tuple(args), args_in_axes, B)
     return _solve(f, x0, tuple(args), lim, in_axes, bool(adaptive), int(history))
