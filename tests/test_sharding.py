@@ -14,14 +14,13 @@ SCRIPT = r"""
 import json, sys
 import jax, jax.numpy as jnp, numpy as np
 import jaxgait as jg
-from jaxgait._criterion import _penalized
 B = 8
 r = jg.stack([jg.hydroid("ck"), jg.hydroid("rk")] * 4)
 a = jg.stack([jg.hydroid_actuators(True), jg.hydroid_actuators(False)] * 4)
 c = jg.stack([jg.constraint_set("physical"), jg.constraint_set("paper")] * 4)
 v = jnp.linspace(0.5, 1.2, B)
 x0 = jax.vmap(lambda s: jg.initial_params(None, s))(v)
-f = lambda x, r, a, c, s: _penalized(r, a, c, x, s, 9)  # the study's objective
+f = jg.objective(9)  # the study's objective (no margin here), f(x, robot, act, cons, v)
 x0d, args = jg.shard_batch((x0, (r, a, c, v)))
 res = jg.nelder_mead(f, x0d, *args, max_iters=40)
 ev = jg.evaluate_many(*jg.shard_batch((r, a)), res.x, args[3], 9, dense=False)
