@@ -4,7 +4,7 @@ does CMA-ES find basins that Nelder-Mead misses? (docs/global_search.md)
 
     PYTHONPATH=/tmp/evosax_pkgs .venv/bin/python dev/compare_global_search.py \
         [--budget 240000] [--seeds 3] [--pop 64] [--out results/global_search.json] \
-        [--exact] [--cache DIR]
+        [--exact] [--cache DIR] [--methods nm,cma_centre,cma_box,jg_cma_es]
 
 (About 8 minutes and 490 CPU-seconds on 2 shared cores with --exact, compiles included.)
 
@@ -38,6 +38,12 @@ space-filling box around it (search.BOX_HALF, spread 1).
   uniform random point of the box. Same evaluation budget per problem as A. Then
   ("+polish") two Nelder-Mead restarts (scale 0.2, 3000 evaluations each) from
   its best, counted apart.
+- Method C, jaxgait's own CMA-ES (`jg.cma_es`, "jg_cma_es"): B's protocol with box
+  restarts, in x with a per-coordinate sigma0 (sigma0 box units), bounds
+  jg.PARAM_LOWER/UPPER; problems batched by centre (speed); a run ends by jg.cma_es's
+  ftol/xtol/cond criteria or the round's budget cap, and restarts by calling it again
+  from a uniform random point of the box (class JGCMA). `--methods` picks a subset of
+  the methods; evosax is imported only for cma_centre/cma_box.
 
 Reported per method, problem and seed: best value, the best at 25 %, 50 %, 100 % of the
 budget, evaluations; per method: wall and process CPU seconds (compilation excluded and
@@ -64,13 +70,18 @@ import numpy as np
 import jaxgait as jg
 from jaxgait.study.search import BOX_HALF, design_starts, simplex_at
 
-try:
-    from evosax.algorithms import CMA_ES
-except ImportError as e:  # pragma: no cover - reported, not handled
-    raise SystemExit(
-        f"evosax is needed ({e}); see the module docstring: install it into "
-        "/tmp/evosax_pkgs and run with PYTHONPATH=/tmp/evosax_pkgs"
-    ) from e
+
+def _evosax_cma():
+    """evosax's CMA_ES class, imported only when an evosax method is run."""
+    try:
+        from evosax.algorithms import CMA_ES
+    except ImportError as e:  # pragma: no cover - reported, not handled
+        raise SystemExit(
+            f"evosax is needed ({e}); see the module docstring: install it into "
+            "/tmp/evosax_pkgs and run with PYTHONPATH=/tmp/evosax_pkgs"
+        ) from e
+    return CMA_ES
+
 
 ROOT = Path(__file__).resolve().parents[1]
 GAITS = ROOT / "docs/results/friction_study/gaits.json"
@@ -93,6 +104,7 @@ LANES = 256
 CHUNK = 500  # multistart chunk (evaluations per search per call), for the anytime curve
 N_DIM = 16
 FRACTIONS = (0.25, 0.5, 1.0)
+METHODS = ("nm", "cma_centre", "cma_box", "jg_cma_es")
 
 
 # ----------------------------------------------------------------------------------
@@ -319,7 +331,7 @@ class CMA:
     per compiled call (lax.scan); the best of every generation is returned."""
 
     def __init__(self, f, pop, sigma0, restart, gens=25):
-        self.es = CMA_ES(population_size=pop, solution=jnp.zeros(N_DIM))
+        self.es = _evosax_cma()(population_size=pop, solution=jnp.zeros(N_DIM))
         self.params = self.es.default_params.replace(std_init=jnp.asarray(sigma0))
         self.pop, self.restart, self.gens = pop, restart, gens
         self.stall_gens = 10 + math.ceil(30 * N_DIM / pop)
@@ -431,6 +443,121 @@ class CMA:
         }
 
 
+# ----------------------------------------------------------------------------------
+# Method C: jaxgait's own CMA-ES (jg.cma_es), restarts by calling it again
+
+
+def _gated(f):
+    """f(x, *args) where a problem is active, 0 elsewhere: a problem whose budget is spent
+    sees a constant and stops (ftol) after 10 + 30 n / lambda generations, uncounted."""
+
+    def g(x, active, *a):
+        return jnp.where(active, f(x, *a), 0.0)
+
+    return g
+
+
+class JGCMA:
+    """`jg.cma_es` under Method B's protocol: the same sigma0 in box units (as a per-
+    coordinate sigma0 in x, the period's relative to T_c), popsize, budget and box restart
+    rule; bounds jg.PARAM_LOWER/UPPER. sigma0 is shared by a call's problems, so the
+    problems are batched by centre (= by speed): one call per group and restart round.
+    A run ends by jg.cma_es's own criteria (ftol, xtol, cond(C) > 1e14) or at the round's
+    cap (the least budget left among the group's active problems, whole generations);
+    then every active problem of the group restarts from a uniform random point of the
+    box, with a fresh key, within its remaining budget."""
+
+    FTOL, XTOL = 1e-6, 1e-9
+
+    def __init__(self, f, pop, sigma0, c0):
+        self.pop = pop
+        self.f = _gated(f)  # one object: jg.cma_es hashes f by identity
+        uniq = np.unique(c0, axis=0)
+        self.groups = [np.flatnonzero(np.all(c0 == u, axis=1)) for u in uniq]
+        self.sigma = []
+        for idx in self.groups:
+            scale = np.ones(N_DIM)
+            scale[15] = c0[idx[0], 15]  # T = T_c (1 + BOX_HALF_T z_T)
+            self.sigma.append(jnp.asarray(sigma0 * BOX_HALF * scale))
+        self.mid = 0.5 * (np.asarray(jg.PARAM_LOWER) + np.asarray(jg.PARAM_UPPER))
+
+    def _call(self, g, x0, active, args, cap, key):
+        idx = self.groups[g]
+        res = jg.cma_es(
+            self.f,
+            jnp.asarray(x0),
+            self.sigma[g],
+            jnp.asarray(active),
+            *take(args, idx),
+            lower=jg.PARAM_LOWER,
+            upper=jg.PARAM_UPPER,
+            popsize=self.pop,
+            max_evals=int(cap),
+            key=key,
+            ftol=self.FTOL,
+            xtol=self.XTOL,
+        )
+        res.f.block_until_ready()
+        return res
+
+    def compile(self, args, c0) -> float:
+        t0 = time.perf_counter()
+        for g, idx in enumerate(self.groups):
+            self._call(g, c0[idx], np.ones(len(idx), bool), args, self.pop, jax.random.key(0))
+        return time.perf_counter() - t0
+
+    def run(self, args, c0, budget, seed) -> dict:
+        P, lam = len(c0), self.pop
+        clock = Clock()
+        used = np.zeros(P, np.int64)
+        best_f, best_x = np.full(P, np.inf), c0.copy()
+        runs = np.zeros(P, np.int64)
+        converged = np.zeros(P, np.int64)
+        curve = []
+        rng = np.random.default_rng([seed, 7])
+        x_next = c0.copy()  # the first run of every problem starts at the centre
+        key = jax.random.key(seed)
+        n_call = 0
+        while True:
+            any_run = False
+            for g, idx in enumerate(self.groups):
+                left = budget - used[idx]
+                active = left >= lam
+                if not active.any():
+                    continue
+                any_run = True
+                cap = int(left[active].min() // lam * lam)
+                x0 = np.where(active[:, None], x_next[idx], self.mid)
+                with clock:
+                    res = self._call(g, x0, active, args, cap, jax.random.fold_in(key, n_call))
+                    fr = finite(res.f)
+                n_call += 1
+                n = np.where(active, np.asarray(res.n_evals), 0)
+                used[idx] += n
+                runs[idx] += active
+                converged[idx] += active & np.asarray(res.converged)
+                better = active & (fr < best_f[idx])
+                best_f[idx] = np.where(better, fr, best_f[idx])
+                best_x[idx] = np.where(better[:, None], np.asarray(res.x), best_x[idx])
+                # box rule: the next run from a uniform random point of the box
+                z = rng.uniform(-1.0, 1.0, (len(idx), N_DIM))
+                x_next[idx] = np.asarray(to_x(jnp.asarray(z), jnp.asarray(c0[idx])))
+                curve.append((used.copy(), best_f.copy(), clock.wall, clock.cpu))
+            if not any_run:
+                break
+        return {
+            "best_f": best_f.tolist(),
+            "best_x": best_x.tolist(),
+            "restarts": (runs - 1).tolist(),
+            "converged_runs": converged.tolist(),
+            "calls": n_call,
+            "evals": used.tolist(),
+            "wall_s": clock.wall,
+            "cpu_s": clock.cpu,
+            "curve": [(u.tolist(), b.tolist(), w, c) for u, b, w, c in curve],
+        }
+
+
 def polish(f, args, x, rounds=2) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Nelder-Mead restarts (scale 0.2, 3000 evaluations) from x (P, 16)."""
     P = len(x)
@@ -521,9 +648,19 @@ def main():
     ap.add_argument(
         "--exact",
         action="store_true",
-        help="also solve exactly (jg.solve_exact) from the seed-0 best of nm and cma_box",
+        help="also solve exactly (jg.solve_exact) from the seed-0 best of nm, cma_box and "
+        "jg_cma_es (those run)",
+    )
+    ap.add_argument(
+        "--methods",
+        default=",".join(METHODS),
+        help=f"comma-separated subset of {','.join(METHODS)} (cma_*: evosax)",
     )
     a = ap.parse_args()
+    methods = tuple(m for m in METHODS if m in a.methods.split(","))
+    unknown = set(a.methods.split(",")) - set(METHODS)
+    if unknown or not methods:
+        ap.error(f"--methods: unknown {sorted(unknown)}; choose from {METHODS}")
     if a.budget < K_STARTS * MAX_EVALS:
         print(f"note: a budget under {K_STARTS * MAX_EVALS} cuts Nelder-Mead's multistart short")
     if a.cache:
@@ -538,23 +675,29 @@ def main():
     centre_vals = np.asarray(f_batch(jnp.asarray(c0), *args)).tolist()
 
     compile_s = {}
-    t = nm_compile(f, args, c0)
-    compile_s.update({f"nm_{k}": v for k, v in t.items()})
+    if "nm" in methods:
+        t = nm_compile(f, args, c0)
+        compile_s.update({f"nm_{k}": v for k, v in t.items()})
     cmas = {
         name: CMA(f, a.pop, a.sigma, rule)
         for name, rule in (("cma_centre", "centre"), ("cma_box", "box"))
+        if name in methods
     }
     for name, cma in cmas.items():
         compile_s[name] = cma.compile(cma.init(jax.random.key(0), P), args, c0)
-    t0 = time.perf_counter()
-    polish(f, args, c0, rounds=1)
-    compile_s["polish"] = time.perf_counter() - t0  # compile + one short polish
+    if "jg_cma_es" in methods:
+        cmas["jg_cma_es"] = JGCMA(f, a.pop, a.sigma, c0)
+        compile_s["jg_cma_es"] = cmas["jg_cma_es"].compile(args, c0)
+    if cmas:
+        t0 = time.perf_counter()
+        polish(f, args, c0, rounds=1)
+        compile_s["polish"] = time.perf_counter() - t0  # compile + one short polish
     print("compile [s]:", {k: round(v, 1) for k, v in compile_s.items()}, flush=True)
 
-    methods = ("nm", "cma_centre", "cma_box")
     runs = {m: [] for m in methods}
     for seed in range(a.seeds):
-        runs["nm"].append(run_nm(f, args, c0, a.budget, seed))
+        if "nm" in methods:
+            runs["nm"].append(run_nm(f, args, c0, a.budget, seed))
         for name, cma in cmas.items():
             r = cma.run(args, c0, a.budget, seed)
             x, fx, used, dt = polish(f, args, np.asarray(r["best_x"]))
@@ -581,7 +724,7 @@ def main():
                 r["polish"]["dense"] = {k: v[1].tolist() for k, v in chk.items()}
     print(f"dense checks: {time.perf_counter() - t0:.1f} s (with compilation)", flush=True)
     if a.exact:
-        for m in ("nm", "cma_box"):
+        for m in [m for m in ("nm", "cma_box", "jg_cma_es") if m in methods]:
             r = runs[m][0]
             r["exact"] = exact_solves(
                 np.asarray(r["polish"]["x"] if "polish" in r else r["best_x"])
@@ -645,7 +788,9 @@ def main():
                 row[m]["polished_feasible"] = [r["polish"]["dense"]["feasible"][i] for r in rs]
         # distinct gaits: distance (box units, max norm) of each CMA best to NM's best
         # and to the nearest of NM's 8 lineages, per seed
-        for m in methods[1:]:
+        for m in methods if "nm" in methods else ():
+            if m == "nm":
+                continue
             d_best, d_lin = [], []
             for rn, rc in zip(runs["nm"], runs[m], strict=True):
                 zc = to_z(np.asarray(rc["best_x"][i]), c0[i])
@@ -676,6 +821,8 @@ def main():
             "max_evals": MAX_EVALS,
             "restart_scale": RESTART_SCALE,
             "chunk": CHUNK,
+            "methods": methods,
+            "jg_cma_es_ftol_xtol": (JGCMA.FTOL, JGCMA.XTOL),
         },
         "machine": {
             "cpus": os.cpu_count(),
@@ -753,6 +900,8 @@ def print_table(summary, methods):
                 txt += f", exact {fmt(e['criterion'])}{'' if e['certified'] else ' (uncert.)'}"
             parts.append(txt)
         print(f"  {name} (study C {fmt(row['criterion'])}): " + "; ".join(parts))
+    if "nm" not in methods or len(methods) < 2:
+        return
     print("\ndistance (box units, max norm) of the CMA best to NM's best / nearest lineage")
     for row in summary["problems"]:
         name = f"{row['knee'].upper()} {row['constraints']} {row['speed']:g}"
@@ -761,7 +910,8 @@ def print_table(summary, methods):
             + ",".join(f"{d:.2f}" for d in row[m]["dist_to_nm_best"])
             + " / "
             + ",".join(f"{d:.2f}" for d in row[m]["dist_to_nearest_nm_lineage"])
-            for m in methods[1:]
+            for m in methods
+            if m != "nm" and "dist_to_nm_best" in row[m]
         ]
         print(f"  {name}: " + "; ".join(parts))
 
