@@ -168,14 +168,14 @@ def _generation(evaluate, prm: _Params, lam: int, lim: _Limits, x0, s0, lower, u
     dz = z * st.scale[:, None, :]
     y = _sum(st.basis[:, None, :, j] * dz[:, :, None, j] for j in range(n))  # (B, lam, n)
     u = st.mean[:, None, :] + st.sigma[:, None, None] * y
-    x = x0[:, None, :] + s0 * u
+    x = x0[:, None, :] + s0[:, None, :] * u
     xc = jnp.clip(x, lower, upper)
     fx = _finite(evaluate(xc))  # (B, lam), NaN/inf -> +inf
 
     # bound penalty on the ranking value: squared distance to the box in units of the
     # sampling standard deviation per coordinate, times the generation's spread of f
     var = st.sigma[:, None] ** 2 * jnp.diagonal(st.cov, axis1=1, axis2=2)  # (B, n)
-    out = ((x - xc) / s0) ** 2 / var[:, None, :]
+    out = ((x - xc) / s0[:, None, :]) ** 2 / var[:, None, :]
     out2 = _sum(out[..., i] for i in range(n))  # (B, lam)
     gamma = jax.vmap(_penalty_scale)(fx)
     frank = jnp.where(out2 > 0, fx + gamma[:, None] * out2, fx)
@@ -311,6 +311,7 @@ def _solve(f, x0, s0, lower, upper, keys, args, lim: _Limits, in_axes: tuple, la
     copies = max(1, -(-_MIN_BATCH // B))
     if copies > 1:
         x0, keys = jnp.tile(x0, (copies, 1)), jnp.tile(keys, copies)
+        s0 = jnp.tile(s0, (copies, 1))
         evaluate_one = evaluate
         evaluate = lambda points: jnp.tile(evaluate_one(points), (copies, 1))
 
@@ -380,7 +381,7 @@ def _problem_keys(key: Any, B: int) -> Array:
 def cma_es(
     f: Callable[..., ArrayLike],
     x0: Float[ArrayLike, "B n"],
-    sigma0: float | Float[ArrayLike, " n"],
+    sigma0: float | Float[ArrayLike, " n"] | Float[ArrayLike, "B n"],
     *args: Any,
     lower: Float[ArrayLike, " n"] | None = None,
     upper: Float[ArrayLike, " n"] | None = None,
@@ -406,8 +407,9 @@ def cma_es(
             NaN/inf values rank as ``+inf`` (worse than any finite value).
         x0: ``(B, n)`` centres of the initial distributions (units of ``f``'s argument);
             clipped into ``[lower, upper]`` first. ``x0`` itself is not evaluated.
-        sigma0: initial standard deviation, a positive scalar or ``(n,)`` per coordinate
-            (units of x); it is the unit of the normalised coordinates.
+        sigma0: initial standard deviation, a positive scalar, ``(n,)`` per coordinate
+            or ``(B, n)`` per problem and coordinate (units of x); it is the unit of the
+            normalised coordinates.
         *args: extra arguments passed to ``f``, pytrees of arrays.
         lower, upper: optional ``(n,)`` bounds in x (entries may be infinite; None: none).
             Candidates are clipped into the box before ``f`` is called, and for ranking
@@ -449,7 +451,14 @@ def cma_es(
         raise ValueError("x0 contains NaN or inf")
     dtype = x0.dtype
 
-    s0 = _vector("sigma0", sigma0, n, dtype)
+    s0 = jnp.asarray(sigma0, dtype)
+    if s0.ndim == 2:  # one (n,) per problem
+        if s0.shape != (B, n):
+            raise ValueError(f"sigma0 must be a scalar or have shape ({n},) or ({B}, {n}), "
+                             f"got shape {s0.shape}")  # fmt: skip
+    else:
+        s0 = _vector("sigma0", sigma0, n, dtype)
+    s0 = jnp.broadcast_to(s0, (B, n))
     if not isinstance(s0, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(s0) & (s0 > 0))):
         raise ValueError(f"sigma0 must be positive and finite, got {sigma0!r}")
     lo = _vector("lower", lower, n, dtype, -np.inf)

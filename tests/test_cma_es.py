@@ -105,6 +105,24 @@ def test_batch_invariance_exact():
         )
 
 
+def test_per_problem_sigma0():
+    """sigma0 (B, n): problem b gives bit for bit what it gives alone with its row."""
+    x0, c, A, f0 = _batch_problems()
+    key = jax.random.PRNGKey(3)
+    sig = np.linspace(0.2, 0.8, 5)[:, None] * np.array([1.0, 0.5, 2.0, 1.0])
+    r = cma_es(nan_quad, x0, sig, c, A, f0, key=key, **_BOUNDS)
+    for b in (0, 2, 4):
+        sl = slice(b, b + 1)
+        kb = jax.random.fold_in(key, b)[None]
+        alone = cma_es(nan_quad, x0[sl], sig[b], c[sl], A[sl], f0[sl], key=kb, **_BOUNDS)
+        for name in r._fields:
+            np.testing.assert_array_equal(
+                np.asarray(getattr(alone, name))[0], np.asarray(getattr(r, name))[b], name
+            )
+    with pytest.raises(ValueError, match="sigma0"):
+        cma_es(nan_quad, x0, sig[:3], c, A, f0, **_BOUNDS)
+
+
 def test_deterministic_for_a_key():
     x0, c, A, f0 = _batch_problems()
     a = cma_es(nan_quad, x0, 0.5, c, A, f0, key=jax.random.key(3), **_BOUNDS)

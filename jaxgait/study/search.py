@@ -202,12 +202,13 @@ class Solver:
     def cma(self, tag: str, x0: np.ndarray, max_evals: int, seed: int):
         """Best points (P, 16) and values (P,) of one bounded CMA-ES per problem
         (`jg.cma_es`), all problems at once, from x0 (P, 16) with steps of CMAES_SIGMA
-        box half-widths; memoised like the solver calls."""
+        half-widths of the design box (BOX_HALF, whatever start_spread is), within
+        jg.PARAM_LOWER/UPPER; memoised like the solver calls."""
         key = f"{tag}#0"
         if key + "/x" not in self.ckpt.arrays:
             self.report(tag, 1, 1, False)
-            spread = self.cfg.start_spread * BOX_HALF
-            sigma = CMAES_SIGMA * np.concatenate([spread[:15], [spread[15] * x0[:, 15].mean()]])
+            sigma = CMAES_SIGMA * np.broadcast_to(BOX_HALF, x0.shape).copy()
+            sigma[:, 15] *= x0[:, 15]  # the period's half-width is relative to each start's
             res = jg.cma_es(self.f, jnp.asarray(x0), jnp.asarray(sigma), *self.args,
                             lower=jnp.asarray(jg.PARAM_LOWER), upper=jnp.asarray(jg.PARAM_UPPER),
                             popsize=CMAES_POPSIZE, max_evals=max_evals,
