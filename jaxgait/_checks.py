@@ -69,3 +69,13 @@ def args_axes(args: tuple, args_in_axes, B: int) -> tuple:
                         f"{shape}; expected leading axis B = {B}"
                     )
     return in_axes
+
+
+def check_tol(name: str, value) -> jax.Array:
+    """A non-negative scalar tolerance as a float array (ValueError naming `name` for a
+    negative, NaN or non-scalar concrete value; traced values pass)."""
+    if not isinstance(value, jax.core.Tracer):
+        v = np.asarray(value, dtype=float)
+        if v.shape != () or not (v >= 0):  # also rejects NaN
+            raise ValueError(f"{name} must be a non-negative scalar, got {value!r}")
+    return jnp.asarray(value, dtype=jnp.result_type(float))

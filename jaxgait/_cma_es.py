@@ -28,6 +28,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ._checks import args_axes
+from ._checks import check_tol as _check_tol
 
 __all__ = ["cma_es", "CMAESResult", "default_popsize"]
 
@@ -331,14 +332,6 @@ def _solve(f, x0, s0, lower, upper, keys, args, lim: _Limits, in_axes: tuple, la
         converged=st.converged[:B],
         mean=(x0 + s0 * st.mean)[:B],
     )
-
-
-def _check_tol(name: str, value: Any) -> Array:
-    if not isinstance(value, jax.core.Tracer):
-        v = np.asarray(value, dtype=float)
-        if v.shape != () or not (v >= 0):  # also rejects NaN
-            raise ValueError(f"{name} must be a non-negative scalar, got {value!r}")
-    return jnp.asarray(value, dtype=jnp.result_type(float))
 
 
 def _check_int(name: str, value: Any, least: int) -> int:

@@ -25,6 +25,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, UInt
 
 from ._checks import args_axes
+from ._checks import check_tol as _check_tol
 
 __all__ = ["nelder_mead", "NelderMeadResult", "RESULT_MESSAGES", "initial_simplex"]
 
@@ -367,14 +368,6 @@ def _solve(f, x0, args, lim: _Limits, in_axes: tuple, adaptive: bool, history: i
         simplex_f=out.simplex_f,
         history_f=out.history,
     )
-
-
-def _check_tol(name: str, value: Any) -> Array:
-    if not isinstance(value, jax.core.Tracer):
-        v = np.asarray(value, dtype=float)
-        if v.shape != () or not (v >= 0):  # also rejects NaN
-            raise ValueError(f"{name} must be a non-negative scalar, got {value!r}")
-    return jnp.asarray(value, dtype=jnp.result_type(float))
 
 
 def _check_limit(name: str, value: Any) -> int:
