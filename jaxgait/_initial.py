@@ -27,10 +27,19 @@ from ._checks import as_real, fmt, is_traced
 from ._initial_table import OPTIMA
 from ._robot import Robot
 
+
+def table_arrays(table: dict) -> tuple[dict, dict]:
+    """({config: sorted speeds}, {config: their gaits (k, 16)}) of a table of the form of
+    `_initial_table.OPTIMA` ({config: {speed: p}})."""
+    speeds = {k: np.array(sorted(table[k])) for k in table}
+    return speeds, {k: np.array([table[k][v] for v in speeds[k]]) for k in table}
+
+
+_SPEEDS, _PARAMS = table_arrays(OPTIMA)
+
+
 #: The stored configurations: (knee, coulomb, constraints).
 INITIAL_CONFIGS = tuple(sorted(OPTIMA))
-_SPEEDS = {k: np.array(sorted(OPTIMA[k])) for k in INITIAL_CONFIGS}
-_PARAMS = {k: np.array([OPTIMA[k][v] for v in _SPEEDS[k]]) for k in INITIAL_CONFIGS}
 INITIAL_SPEED_RANGE = (
     float(max(s[0] for s in _SPEEDS.values())),
     float(min(s[-1] for s in _SPEEDS.values())),
@@ -64,12 +73,11 @@ def _check_speed(speed) -> None:
         )
 
 
-def _interp(config, v):
+def _interp(speeds, params, v):
     """The entry at the stored speed nearest v, moved to v at constant step length
     (period T v_s / v): optima of neighbouring speeds lie in different basins, so a
     linear blend of two of them is mostly infeasible, while one moved gait stays close
-    to its own basin."""
-    speeds, params = _SPEEDS[config], _PARAMS[config]
+    to its own basin. speeds (k,), params (k, 16): one configuration's entries."""
     sp = jnp.asarray(speeds)
     i = jnp.argmin(jnp.abs(jnp.expand_dims(v, -1) - sp), axis=-1)
     p = jnp.asarray(params)[i]
@@ -96,10 +104,20 @@ def initial_params(
     if not isinstance(coulomb, bool | np.bool_):
         raise ValueError(f"coulomb must be True or False, got {coulomb!r}")
     _check_speed(speed)
+    return from_table(_SPEEDS, _PARAMS, robot, speed, coulomb, constraints)
+
+
+def from_table(speeds: dict, params: dict, robot, speed, coulomb: bool, constraints: str):
+    """`initial_params`'s rule on any table (`table_arrays`), unchecked: the nearest
+    entry of the configuration moved to `speed`, the RK entry where r1 + r2 > 0."""
     v = jnp.asarray(speed, dtype=float)
-    ck = _interp(("ck", bool(coulomb), constraints), v)
+
+    def pick(knee):
+        config = (knee, bool(coulomb), constraints)
+        return _interp(speeds[config], params[config], v)
+
+    ck = pick("ck")
     if robot is None:
         return ck
-    rk = _interp(("rk", bool(coulomb), constraints), v)
     rolling = (jnp.asarray(robot.r1) + jnp.asarray(robot.r2)) > 0
-    return jnp.where(jnp.expand_dims(rolling, -1), rk, ck)
+    return jnp.where(jnp.expand_dims(rolling, -1), pick("rk"), ck)

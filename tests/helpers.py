@@ -139,26 +139,22 @@ def central_fd(f, x, h):
     return np.stack([(f(x + h[i] * e[i]) - f(x - h[i] * e[i])) / (2 * h[i]) for i in range(x.size)])
 
 
-def generic_params(robot, speed, coulomb: bool = True, constraints: str = "physical"):
-    """`jg.initial_params` on the generic table (tests/oracles/generic_gaits.py: feasible
-    gaits, none at an exact optimum), by the same rule: the entry of the nearest stored
-    speed moved to `speed` at constant step length; RK's entry when r1 + r2 > 0. For the
-    tests that compare two implementations or take finite differences (jit/vmap-able)."""
+@functools.cache
+def _generic_table():
     from oracles.generic_gaits import GAITS
 
-    def entry(knee):
-        table = GAITS[(knee, bool(coulomb), constraints)]
-        speeds = jnp.asarray(sorted(table))
-        params = jnp.asarray([table[v] for v in sorted(table)])
-        v = jnp.asarray(speed, dtype=float)
-        i = jnp.argmin(jnp.abs(jnp.expand_dims(v, -1) - speeds), axis=-1)
-        return params[i].at[..., 15].multiply(speeds[i] / v)
+    from jaxgait._initial import table_arrays
 
-    ck, rk = entry("ck"), entry("rk")
-    if robot is None:
-        return ck
-    rolling = (jnp.asarray(robot.r1) + jnp.asarray(robot.r2)) > 0
-    return jnp.where(jnp.expand_dims(rolling, -1), rk, ck)
+    return table_arrays(GAITS)
+
+
+def generic_params(robot, speed, coulomb: bool = True, constraints: str = "physical"):
+    """`jg.initial_params` on the generic table (tests/oracles/generic_gaits.py: feasible
+    gaits, none at an exact optimum), by its rule (`jaxgait._initial.from_table`). For the
+    tests that compare two implementations or take finite differences (jit/vmap-able)."""
+    from jaxgait._initial import from_table
+
+    return from_table(*_generic_table(), robot, speed, coulomb, constraints)
 
 
 # A generic gait for derivative tests: the feasible start of the earlier stored table at

@@ -129,15 +129,27 @@ def test_coulomb_sensitivity_is_total_variation(solved):
                                / np.array([2, 2, 2, 2, 2, 2, 1]))  # fmt: skip
 
 
-def test_trunk_stays_upright(solved):
+# A gait with the trunk hanging below the hip (a60 = -3.12 rad) that a CMA-ES search found
+# on the "paper" set at CK, Coulomb on, 0.5 m/s (docs/global_search.md): without a bound on
+# a60 the exact solve from it ends at C = 15.14 J/m with a60 = -3.116, 11 % below the
+# upright optimum (docs/results/friction_study: 17.031 J/m)
+TRUNK_DOWN = [-0.106585341402, 0.840528859508, -3.123956489224, 0.433597680911,
+              0.435760971529, 0.754079015117, -0.878948190043, -0.300557485246,
+              0.305857514344, 0.646150944725, -0.000391921833, 1.165512093682,
+              1.94272963236, 2.304557866539, 0.595804318046, 0.429088151332]  # fmt: skip
+
+
+def test_trunk_stays_upright():
     """The trunk's start angle a60 is a bound of the solve (|a60| <= 0.5 rad, docs/model.md
-    7b): from a start beyond it, the solution lies on it or inside, and is feasible."""
-    robot, act, _, res = solved
-    p = np.asarray(res.p).copy()
-    p[2] = -0.7  # rad: leaning back beyond the bound
-    out = jg.solve_exact(robot, act, p, V, "physical", N)
+    7b): from the trunk-down gait the solve ends upright, at the study's optimum."""
+    robot = jg.hydroid("ck")
+    out = jg.solve_exact(robot, jg.hydroid_actuators(True), np.asarray(TRUNK_DOWN), 0.5,
+                         "paper", N)  # fmt: skip
     assert jg.PARAM_LOWER[2] - 1e-12 <= out.p[2] <= jg.PARAM_UPPER[2] + 1e-12
-    assert out.feasible
+    assert out.certified
+    study = [r for r in _records() if (r["knee"], r["coulomb"], r["constraints"], r["speed"])
+             == ("ck", True, "paper", 0.5)]  # fmt: skip
+    assert out.criterion == pytest.approx(study[0]["criterion"], rel=1e-4)
 
 
 def test_sensitivity_matches_reoptimised_differences(solved):
