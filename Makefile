@@ -7,8 +7,9 @@ STAMP := $(VENV)/.stamp
 
 .PHONY: install test lint format bench clean friction-study radius-study codesign
 
-# `make friction-study QUICK=1` runs the tiny variant (sweeps/quick.toml).
-STUDY_CONFIG := $(if $(QUICK),sweeps/quick.toml,sweeps/friction_study.toml)
+# `make friction-study QUICK=1` runs the tiny variant (sweeps/quick.toml), `DEEP=1` the
+# deep one (sweeps/friction_study_deep.toml: longer searches, the electrical criterion).
+STUDY_CONFIG := $(if $(QUICK),sweeps/quick.toml,$(if $(DEEP),sweeps/friction_study_deep.toml,sweeps/friction_study.toml))
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)

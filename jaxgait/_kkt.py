@@ -104,6 +104,11 @@ def from_knee_coordinates(robot, u, speed):
     return jnp.concatenate([hip, u[2:]])
 
 
+# the solve's own calls, compiled (eager, each took ~85 ms of small dispatches)
+_to_u = jax.jit(to_knee_coordinates)
+_from_u = jax.jit(from_knee_coordinates)
+
+
 def _rows():
     """The rows of the constraint vector: every SSP, impact and end row (those a set does
     not enforce are a constant `OFF`, so both sets share one compiled program)."""
@@ -468,13 +473,13 @@ def solve_exact(
     p0 = np.asarray(p0, dtype=float)
     c0, ok0, v0 = crit(p0)
     lo, hi = _bounds()
-    u = np.clip(np.asarray(to_knee_coordinates(robot, jnp.asarray(p0), speed)), lo, hi)
+    u = np.clip(np.asarray(_to_u(robot, jnp.asarray(p0), speed)), lo, hi)
     best = (p0, u, c0, ok0, v0)
     res, n_outer = None, 0
     for n_outer in range(1, outer + 1):
         res = sv.round(u, max(abs(c0), 1.0), maxiter if n_outer == 1 else maxiter // 3)
         u = np.asarray(res.x)
-        p = np.asarray(from_knee_coordinates(robot, jnp.asarray(u), speed))
+        p = np.asarray(_from_u(robot, jnp.asarray(u), speed))
         c, ok, v = crit(p)
         if verbose:
             print(f"  solve {n_outer}: C {c:.6g} feasible {ok} violation {v:.3g} success "
@@ -495,7 +500,7 @@ def solve_exact(
         u_pol = sv.polish(u_c)
         if u_pol is u_c:
             continue
-        p_pol = np.asarray(from_knee_coordinates(robot, jnp.asarray(u_pol), speed))
+        p_pol = np.asarray(_from_u(robot, jnp.asarray(u_pol), speed))
         c, ok, v = crit(p_pol)
         if verbose:
             print(f"  polish: C {c:.6g} feasible {ok} violation {v:.3g}")

@@ -139,19 +139,25 @@ def gaits():
     return out
 
 
+# the constraint set is an argument (traced): one program of each for both sets
+_evaluate_all = jax.jit(jax.vmap(lambda r, c, p, v: jg.evaluate(r, ON, p, v, constraints=c),
+                                 (0, None, 0, 0)))  # fmt: skip
+_check_all = jax.jit(jax.vmap(lambda r, c, p, v: jg.check_feasible(r, ON, p, v, c, 2001),
+                              (0, None, 0, 0)))  # fmt: skip
+
+
 @pytest.mark.parametrize("cons", ["paper", "physical"])
 def test_check_grid_agrees_with_2001_uniform_samples(cons):
     """feasible (the 8x grid + END_POINTS) equals check_feasible on 2,001 uniform samples
     + END_POINTS for every gait; max_violation is 0 exactly when feasible, and the two
     grids' violations agree to the resolution of the coarser grid."""
-    ev_fn = jax.jit(jax.vmap(lambda r, p, v: jg.evaluate(r, ON, p, v, constraints=cons)))
-    ck_fn = jax.jit(jax.vmap(lambda r, p, v: jg.check_feasible(r, ON, p, v, cons, 2001)))
     cases = gaits()
     robots = jg.stack([r for r, _, _ in cases])
     ps = jnp.asarray(np.stack([p for _, p, _ in cases]))
     vs = jnp.asarray([v for _, _, v in cases])
-    ev = ev_fn(robots, ps, vs)
-    ok, worst = ck_fn(robots, ps, vs)
+    c = jg.constraint_set(cons)
+    ev = _evaluate_all(robots, c, ps, vs)
+    ok, worst = _check_all(robots, c, ps, vs)
     feas = np.asarray(ev.feasible)
     np.testing.assert_array_equal(feas, np.asarray(ok))
     assert 5 < feas.sum() < feas.size  # both verdicts occur

@@ -21,13 +21,19 @@ c = jg.stack([jg.constraint_set("physical"), jg.constraint_set("paper")] * 4)
 v = jnp.linspace(0.5, 1.2, B)
 x0 = jax.vmap(lambda s: jg.initial_params(None, s))(v)
 f = jg.objective(9)  # the study's objective (no margin here), f(x, robot, act, cons, v)
-x0d, args = jg.shard_batch((x0, (r, a, c, v)))
-res = jg.nelder_mead(f, x0d, *args, max_iters=40)
-ev = jg.evaluate_many(*jg.shard_batch((r, a)), res.x, args[3], 9, dense=False)
-json.dump({"devices": len(jax.devices()), "shards": len(res.x.sharding.device_set),
-           "x": np.asarray(res.x).tolist(), "f": np.asarray(res.f).tolist(),
-           "n_evals": np.asarray(res.n_evals).tolist(),
-           "criterion": np.asarray(ev.criterion).tolist()}, sys.stdout)
+
+def run(x0, r, a, c, v):
+    res = jg.nelder_mead(f, x0, r, a, c, v, max_iters=40)
+    ev = jg.evaluate_many(r, a, res.x, v, 9, dense=False, traces=False)
+    return {"shards": len(res.x.sharding.device_set), "x": np.asarray(res.x).tolist(),
+            "f": np.asarray(res.f).tolist(), "n_evals": np.asarray(res.n_evals).tolist(),
+            "criterion": np.asarray(ev.criterion).tolist()}
+
+# the same batch on the first device alone, then sharded over every device (one
+# process: the programs are traced once)
+out = {"devices": len(jax.devices()), "one": run(x0, r, a, c, v)}
+out["all"] = run(*jg.shard_batch((x0, r, a, c, v)))
+json.dump(out, sys.stdout)
 """
 
 
@@ -41,8 +47,9 @@ def _run(n_devices, tmp_path):
 
 
 def test_two_devices_give_identical_results(tmp_path):
-    one, two = _run(1, tmp_path), _run(2, tmp_path)
-    assert one["devices"] == 1 and two["devices"] == 2 and two["shards"] == 2
+    res = _run(2, tmp_path)
+    one, two = res["one"], res["all"]
+    assert res["devices"] == 2 and one["shards"] == 1 and two["shards"] == 2
     # the searches are bit-identical; a sharded evaluation may round its last bit apart
     for key in ("x", "f", "n_evals"):
         assert one[key] == two[key], key

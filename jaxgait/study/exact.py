@@ -88,7 +88,8 @@ class ExactStage:
             act = jg.hydroid_actuators(pr.coulomb)
             res = jg.solve_exact(robot, act, np.asarray(p0), pr.speed, pr.constraints,
                                  self.cfg.n_samples, maxiter=self.cfg.refine_maxiter,
-                                 outer=1 if quick else 6, electrical=electrical)  # fmt: skip
+                                 outer=1 if quick else 6, electrical=electrical,
+                                 polish=not quick)  # fmt: skip
             out = _summary(res)
             if sens and res.certified:
                 s = jg.sensitivities(robot, act, res, pr.speed, self.cfg.n_samples)
