@@ -205,7 +205,11 @@ def test_an_exact_solve_that_ties_the_search_certifies_its_gait():
     cfg = SimpleNamespace(agree_tol=0.01)
     full = {"p": [1.0] * 16, "criterion": 34.47, "feasible": True, "kkt_residual": 1e-12,
             "active": [], "sensitivities": None}  # fmt: skip
-    for c_search, taken in ((34.47, True), (34.47 * (1 - TIE / 2), True), (34.0, False)):
+    # (1e-7 below: two certified points of one optimum measured up to that far apart,
+    # from the stored optima; a search's value 1 % below is another basin)
+    cases = ((34.47, True), (34.47 * (1 - 1e-7), True), (34.47 * (1 - TIE / 2), True),
+             (34.47 * (1 - 2 * TIE), False), (34.0, False))  # fmt: skip
+    for c_search, taken in cases:
         rec = {"criterion": c_search, "feasible": True, "p": [0.0] * 16, "source": "start"}
         _apply(rec, full, np.array([34.47, 34.48, 34.5]), cfg)
         assert rec["certified"] is taken and rec["converged"] is taken, c_search

@@ -15,7 +15,11 @@ import numpy as np
 import jaxgait as jg
 
 CERTIFIED_KKT = jg.KKT_TOL  # certified: feasible and a KKT residual at most this
-TIE = 1e-9  # relative: an exact solve this close to the search's value found the same optimum
+# relative: an exact solve this close to the search's value found the same optimum. Two
+# certified points of one optimum differ by more than rounding (solve_exact keeps a point
+# up to 1e-8 above its start, twice: solve and polish; a search gait may touch a
+# constraint within the check's 1e-9 tolerance): measured 4e-9 to 1e-7 from stored optima
+TIE = 1e-6
 # The solver's version in the memo: a full solve memoised by an earlier version and not
 # certified is continued from its end point (1: the KKT polish; 2: polished from the
 # last solve's point too)
@@ -88,8 +92,7 @@ class ExactStage:
             act = jg.hydroid_actuators(pr.coulomb)
             res = jg.solve_exact(robot, act, np.asarray(p0), pr.speed, pr.constraints,
                                  self.cfg.n_samples, maxiter=self.cfg.refine_maxiter,
-                                 outer=1 if quick else 6, electrical=electrical,
-                                 polish=not quick)  # fmt: skip
+                                 outer=1 if quick else 6, electrical=electrical)  # fmt: skip
             out = _summary(res)
             if sens and res.certified:
                 s = jg.sensitivities(robot, act, res, pr.speed, self.cfg.n_samples)
