@@ -54,6 +54,7 @@ SOLVE_MARGIN = 1e-6  # scaled: the solve asks g >= this, so dips between its poi
 KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed to SLSQP
 ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
 FTOL = 1e-12  # SLSQP's tolerance on the (scaled) criterion
+NEAR = 1e-3  # scaled: a trace this close to 0 on the check grid may touch it between samples
 QUICK_TOL = 1e-6  # scaled: a solve meets its grid's constraints to this (solve_feasible)
 KKT_TOL = 1e-6  # a gait is certified when its relative KKT residual is at most this
 POLISH_STEPS = 4  # Newton steps on the active set's KKT equations after SLSQP (polish)
@@ -508,6 +509,16 @@ def solve_exact(
             best = (p_pol, u_pol, c, ok, v)
     p, u_b, c, ok, v = best
     rel, act, lam, active, _, _ = sv.certificate(u_b)  # of the point returned
+    if rel > KKT_TOL and ok:
+        # a trace touching 0 between the grid's points has no row to carry its multiplier
+        # (a start that is already an optimum adds no points): certified again with the
+        # lowest points of the traces that come within NEAR of 0 on the grid too
+        near = _dips(robot, cons, p, speed, sv.rows, below=NEAR)
+        near = near[~np.isin(near, sv.s_extra[sv.extra_on])]
+        if sv.add_points(near):
+            again = sv.certificate(u_b)
+            if again[0] < rel:
+                rel, act, lam, active = again[:4]
     return ExactResult(
         p=p, u=u_b, criterion=c, feasible=ok, max_violation=v, kkt_residual=float(rel),
         active=active, multipliers=lam,

@@ -152,6 +152,19 @@ def test_trunk_stays_upright():
     assert out.criterion == pytest.approx(study[0]["criterion"], rel=1e-4)
 
 
+def test_a_start_at_an_optimum_is_certified_with_its_touching_dips():
+    """From a committed optimum (RK, Coulomb off, "paper", 0.8 m/s) the solve returns that
+    point; its traces touch 0 between the fresh grid's samples, where no row carries a
+    multiplier (KKT residual 2.8e-2 on that grid alone): the certificate adds the points
+    where they come within NEAR of 0 and falls to ~3e-6."""
+    (rec,) = [r for r in _records() if (r["knee"], r["coulomb"], r["constraints"], r["speed"])
+              == ("rk", False, "paper", 0.8)]  # fmt: skip
+    out = jg.solve_exact(jg.hydroid("rk"), jg.hydroid_actuators(False), np.asarray(rec["p"]),
+                         0.8, "paper", N)  # fmt: skip
+    assert out.feasible and out.criterion == pytest.approx(rec["criterion"], rel=1e-9)
+    assert out.kkt_residual < 1e-4
+
+
 def test_sensitivity_matches_reoptimised_differences(solved):
     """dC*/dm_tibia against central differences of re-solved optima (more parameters and
     problems: dev/check_sensitivities.py, docs/exact.md)."""
