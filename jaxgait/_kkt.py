@@ -444,6 +444,7 @@ def solve_exact(
     clearance: float = 0.02,
     mu: float = 0.8,
     polish: bool = True,
+    certify: bool = True,
     verbose: bool = False,
 ) -> ExactResult:
     """Minimise C subject to the exact constraints of the set, from p0, and certify it.
@@ -454,7 +455,9 @@ def solve_exact(
     itself when the solve finds nothing better and p0 is feasible — with the KKT residual,
     the active constraints and their multipliers at the point returned. `polish`: Newton
     steps on the active set's KKT equations after the last solve (`_Solve.polish`), kept
-    when they lower the residual and the gait stays feasible and no worse.
+    when they lower the residual and the gait stays feasible and no worse. `certify=False`
+    skips the certificate (kkt_residual NaN, no active constraints): for a solve whose
+    point alone is wanted, such as the study's quick solves.
     """
     from ._criterion import check_feasible, evaluate
 
@@ -508,8 +511,10 @@ def solve_exact(
         if ok and (not best[3] or c <= best[2] * (1 + 1e-8)):
             best = (p_pol, u_pol, c, ok, v)
     p, u_b, c, ok, v = best
-    rel, act, lam, active, _, _ = sv.certificate(u_b)  # of the point returned
-    if rel > KKT_TOL and ok:
+    rel, act, lam, active = np.nan, np.zeros(0, int), np.zeros(0), []
+    if certify:
+        rel, act, lam, active, _, _ = sv.certificate(u_b)  # of the point returned
+    if certify and rel > KKT_TOL and ok:
         # a trace touching 0 between the grid's points has no row to carry its multiplier
         # (a start that is already an optimum adds no points): certified again with the
         # lowest points of the traces that come within NEAR of 0 on the grid too

@@ -156,13 +156,19 @@ def test_a_start_at_an_optimum_is_certified_with_its_touching_dips():
     """From a committed optimum (RK, Coulomb off, "paper", 0.8 m/s) the solve returns that
     point; its traces touch 0 between the fresh grid's samples, where no row carries a
     multiplier (KKT residual 2.8e-2 on that grid alone): the certificate adds the points
-    where they come within NEAR of 0 and falls to ~3e-6."""
+    where they come within NEAR of 0 and falls to ~3e-6. A quick solve (one round,
+    certify=False) returns the same point, with no certificate."""
     (rec,) = [r for r in _records() if (r["knee"], r["coulomb"], r["constraints"], r["speed"])
               == ("rk", False, "paper", 0.8)]  # fmt: skip
     out = jg.solve_exact(jg.hydroid("rk"), jg.hydroid_actuators(False), np.asarray(rec["p"]),
                          0.8, "paper", N)  # fmt: skip
     assert out.feasible and out.criterion == pytest.approx(rec["criterion"], rel=1e-9)
     assert out.kkt_residual < 1e-4
+    # the study's quick solve: one round, no certificate, the same point
+    quick = jg.solve_exact(jg.hydroid("rk"), jg.hydroid_actuators(False), np.asarray(rec["p"]),
+                           0.8, "paper", N, outer=1, certify=False)  # fmt: skip
+    assert np.isnan(quick.kkt_residual) and not quick.certified and quick.active == []
+    assert quick.criterion == pytest.approx(out.criterion, rel=1e-9)
 
 
 def test_sensitivity_matches_reoptimised_differences(solved):

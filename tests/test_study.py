@@ -235,6 +235,41 @@ def test_the_search_gait_is_solved_too_when_the_best_quick_basin_ends_above_it()
     stage = SimpleNamespace(solve=solve)
     rec = {"p": [1.0] * 16, "criterion": 34.47, "feasible": True}
     lineages = SimpleNamespace(x=np.ones((1, 2, 16)) * [[[2.0], [3.0]]], f=np.array([[35, 36]]))
-    full, vals = _best_of_starts(stage, 0, rec, lineages, SimpleNamespace(refine_starts=3), "")
+    cfg = SimpleNamespace(refine_starts=3, agree_tol=0.01)
+    full, vals = _best_of_starts(stage, 0, rec, lineages, cfg, "")
     assert calls[-2:] == ["0/full", "0/own"] and full["criterion"] == 34.47
     assert full["p"] == rec["p"] and vals.tolist() == [34.46] * 3
+
+
+def test_more_lineages_are_solved_while_fewer_than_three_agree():
+    """Quick solves go on past `refine_starts` through the further lineages' ends while
+    fewer than 3 agree within agree_tol, and stop as soon as 3 do (or the ends run out);
+    a problem whose first 3 agree gets no more."""
+    from types import SimpleNamespace
+
+    from jaxgait.study.exact import _best_of_starts
+
+    def run(quick_c):
+        calls = []
+
+        def solve(key, i, p0, quick, sens=False, electrical=False):
+            calls.append(key)
+            if quick:
+                c = quick_c[int(key.split("/q")[1])]
+                return {"p": list(p0), "solve_criterion": c, "solve_feasible": c < np.inf}
+            return {"p": list(p0), "criterion": 30.0, "feasible": True, "kkt_residual": 1e-12}
+
+        rec = {"p": [1.0] * 16, "criterion": 30.0, "feasible": True}
+        x = np.arange(2.0, 8.0)[None, :, None] * np.ones((1, 6, 16))  # 6 distinct ends
+        lineages = SimpleNamespace(x=x, f=np.arange(31.0, 37.0)[None])
+        cfg = SimpleNamespace(refine_starts=3, agree_tol=0.01)
+        full, vals = _best_of_starts(SimpleNamespace(solve=solve), 0, rec, lineages, cfg, "")
+        return [k for k in calls if "/q" in k], vals
+
+    keys, vals = run([30.0, 30.1, 40.0, np.inf, 30.2, 30.0, 30.0])
+    assert keys == ["0/q0", "0/q1", "0/q2", "0/q3", "0/q4"]
+    assert vals.tolist() == [30.0, 30.1, 40.0, np.inf, 30.2]
+    keys, _ = run([30.0, 30.1, 30.2, 30.0, 30.0, 30.0, 30.0])
+    assert keys == ["0/q0", "0/q1", "0/q2"]
+    keys, vals = run([30.0, 40.0, 41.0, 42.0, 43.0, 44.0, 45.0])  # all 7 starts tried
+    assert len(keys) == 7 and vals.size == 7

@@ -92,7 +92,8 @@ class ExactStage:
             act = jg.hydroid_actuators(pr.coulomb)
             res = jg.solve_exact(robot, act, np.asarray(p0), pr.speed, pr.constraints,
                                  self.cfg.n_samples, maxiter=self.cfg.refine_maxiter,
-                                 outer=1 if quick else 6, electrical=electrical)  # fmt: skip
+                                 outer=1 if quick else 6, electrical=electrical,
+                                 certify=not quick)  # fmt: skip
             out = _summary(res)
             if sens and res.certified:
                 s = jg.sensitivities(robot, act, res, pr.speed, self.cfg.n_samples)
@@ -135,15 +136,21 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
 def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=False,
                     electrical=False) -> tuple[dict, np.ndarray]:  # fmt: skip
     """Quick solves from the record's gait and the search's next best distinct results
-    (`refine_starts` in all), the best of them solved to the end: (the full solve, the
-    quick solves' criteria, inf where one ended off its grid's constraints). Memo keys
+    (`refine_starts` in all; then the further lineages' ends, one at a time, while fewer
+    than 3 (or `refine_starts`, if smaller) agree), the best of them solved to the end:
+    (the full solve, the quick solves' criteria, inf where one ended off its grid's
+    constraints). Memo keys
     `{prefix}{i}/q{n}` and `{prefix}{i}/full`."""
     xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
     fs = np.concatenate([[-np.inf], lineages.f[i]])  # the record's gait first
-    cand = _distinct(xs, fs, cfg.refine_starts)
-    quick = [stage.solve(f"{prefix}{i}/q{n}", i, xs[j], quick=True, electrical=electrical)
-             for n, j in enumerate(cand)]  # fmt: skip
-    vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
+    quick, vals = [], np.zeros(0)
+    for n, j in enumerate(_distinct(xs, fs, len(xs))):
+        if n >= cfg.refine_starts and _n_agree(vals, cfg.agree_tol) >= min(3, cfg.refine_starts):
+            break
+        quick.append(stage.solve(f"{prefix}{i}/q{n}", i, xs[j], quick=True,
+                                 electrical=electrical))  # fmt: skip
+        q = quick[-1]
+        vals = np.append(vals, q["solve_criterion"] if q["solve_feasible"] else np.inf)
     b = int(np.argmin(vals)) if np.isfinite(vals).any() else 0
     start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
     full = stage.solve(f"{prefix}{i}/full", i, start, quick=False, sens=sens,
@@ -155,6 +162,12 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
         if own["feasible"] and (not full["feasible"] or own["criterion"] < full["criterion"]):
             full = own
     return full, vals
+
+
+def _n_agree(vals: np.ndarray, tol: float) -> int:
+    """How many of the quick solves' criteria lie within `tol` of their best."""
+    ok = np.isfinite(vals)
+    return int((vals[ok] <= vals[ok].min() * (1 + tol)).sum()) if ok.any() else 0
 
 
 def _takes(full: dict, search_c: float) -> bool:
