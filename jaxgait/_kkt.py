@@ -325,8 +325,8 @@ class _Solve:
         SLSQP's line search asks for values only)."""
         k = x.tobytes()
         if k not in self.cache or (jac and len(self.cache[k]) == 2):
-            args = (*self.args, jnp.asarray(x), self.speed, jnp.asarray(self.s_extra),
-                    jnp.asarray(self.extra_on))  # fmt: skip
+            # (numpy in: jit's own conversion; jnp.asarray first cost ~10 % of a solve)
+            args = (*self.args, x, self.speed, self.s_extra, self.extra_on)
             out = self.fn(*args) if jac else self.fn_value(*args)
             self.cache.clear()
             self.cache[k] = tuple(np.asarray(t) for t in out)
