@@ -16,6 +16,7 @@ lineage started.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -35,12 +36,13 @@ def main(argv=None) -> int:
     from jaxgait.study.run import run_study
 
     jg.enable_compilation_cache()
-    study = {"radii": RADII, "coulomb": [True], "constraints": ["physical"],
-             "speeds": [0.5, 1.0, 1.4]}  # fmt: skip
     runs = {}
     for tag, evals in (("off", 0), ("on", args.cmaes_evals)):
-        cfg = load_config(args.config, {"study": {**study, "name": f"cmaes_{tag}"},
-                                        "search": {"cmaes_evals": evals}})  # fmt: skip
+        cfg = load_config(args.config, {"search": {"cmaes_evals": evals}})
+        # (the base config names knees; radii replaces them)
+        cfg = dataclasses.replace(cfg, name=f"cmaes_{tag}", radii=tuple(map(tuple, RADII)),
+                                  coulomb=(True,), constraints=("physical",),
+                                  speeds=(0.5, 1.0, 1.4))  # fmt: skip
         t0 = time.perf_counter()
         res = run_study(cfg, output=Path(args.out) / tag, progress=False, report=False)
         runs[tag] = {"wall_s": time.perf_counter() - t0, "records": res["records"]}
