@@ -2,15 +2,18 @@
 designs whose stored starts are not their optima: which finds lower optima, and at what
 cost in wall time? (docs/study.md, "A population method")
 
-    .venv/bin/python dev/compare_cmaes_stage.py [--cmaes-evals 4000] [--out results/cmaes_stage]
+    .venv/bin/python dev/compare_cmaes_stage.py [--cmaes-evals 48000] [--out results/cmaes_stage]
 
 Problems: rolling knees of radii (r1, r2) = (0.1, 0.1), (0.02, 0.1) and (0.1, 0.02), Coulomb
 friction on, the "physical" set, 0.5, 1.0 and 1.4 m/s (9 problems). The stored table
 holds the (0.05, 0.05) knee's optima only, so every start is another design's gait. Both
 runs use sweeps/friction_study.toml's search and exact-stage settings; only cmaes_evals
-differs. Each run is a resumable study in <out>/off and <out>/on; the table compares,
-per problem, the search's best value, the final criterion and where the final gait's
-lineage started.
+differs (48,000 by default: the multistart's own budget, 24 starts x 2,000). Each run is
+a resumable study in <out>/off and <out>/on (run again, it reads them back); the table
+compares, per problem, the search objective after the whole search (multistart,
+restarts, cross-seeding; after the CMA-ES stage alone for "cma") and the final criterion
+after the exact stage. The first run pays the compiles; the wall times are not a fair
+race between the two.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ RADII = [[0.1, 0.1], [0.02, 0.1], [0.1, 0.02]]
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cmaes-evals", type=int, default=4000, help="CMA-ES budget per problem")
+    ap.add_argument("--cmaes-evals", type=int, default=48000, help="CMA-ES budget per problem")
     ap.add_argument("--out", default="results/cmaes_stage", help="results folder")
     ap.add_argument("--config", default="sweeps/friction_study.toml", help="base study")
     args = ap.parse_args(argv)
@@ -49,16 +52,24 @@ def main(argv=None) -> int:
         print(f"cmaes_evals = {evals}: {time.perf_counter() - t0:.0f} s, "
               f"{res['run_info']['n_converged']} of {len(res['records'])} converged")  # fmt: skip
     rows = []
-    print("radii         v    search best (off / on)    criterion (off / on)   on/off - 1")
+    print("radii         v    search objective (off / on / cma)    criterion (off / on)")
     for a, b in zip(runs["off"]["records"], runs["on"]["records"], strict=True):
-        sa, sb = a["exact"]["search_criterion"], b["exact"]["search_criterion"]
+        sa, sb = a["stage_best"]["cross"], b["stage_best"]["cross"]
+        sc = b["stage_best"].get("cmaes", float("nan"))
         ca, cb = float(a["criterion"]), float(b["criterion"])
         rows.append({"r1": a["r1"], "r2": a["r2"], "speed": a["speed"], "search_off": sa,
-                     "search_on": sb, "criterion_off": ca, "criterion_on": cb,
+                     "search_on": sb, "cmaes": sc, "criterion_off": ca, "criterion_on": cb,
                      "converged_off": a["converged"], "converged_on": b["converged"],
-                     "stage_best_on": b.get("stage_best")})  # fmt: skip
-        print(f"({a['r1']:.2f}, {a['r2']:.2f}) {a['speed']:4.1f} {sa:10.2f} / {sb:<10.2f} "
-              f"{ca:10.3f} / {cb:<10.3f} {cb / ca - 1:+.2%}")  # fmt: skip
+                     "stage_best_off": a["stage_best"],
+                     "stage_best_on": b["stage_best"]})  # fmt: skip
+        print(f"({a['r1']:.2f}, {a['r2']:.2f}) {a['speed']:4.1f} {sa:10.2f} / {sb:<10.2f} / "
+              f"{sc:<10.2f} {ca:10.4f} / {cb:<10.4f}")  # fmt: skip
+    lower = sum(r["search_on"] < r["search_off"] * (1 - 1e-3) for r in rows)
+    gap = max(abs(r["criterion_on"] / r["criterion_off"] - 1) for r in rows)
+    print(
+        f"search objective lower with CMA-ES on {lower} of {len(rows)} problems; "
+        f"final criteria differ by at most {gap:.1e} (relative)"
+    )
     out = {"cmaes_evals": args.cmaes_evals, "rows": rows,
            "wall_s": {k: v["wall_s"] for k, v in runs.items()}}  # fmt: skip
     Path(args.out).mkdir(parents=True, exist_ok=True)

@@ -325,7 +325,7 @@ class _Solve:
         SLSQP's line search asks for values only)."""
         k = x.tobytes()
         if k not in self.cache or (jac and len(self.cache[k]) == 2):
-            # (numpy in: jit's own conversion; jnp.asarray first cost ~10 % of a solve)
+            # (numpy arrays in, converted by jit itself: benchmarks/NOTES.md §27)
             args = (*self.args, x, self.speed, self.s_extra, self.extra_on)
             out = self.fn(*args) if jac else self.fn_value(*args)
             self.cache.clear()

@@ -164,10 +164,15 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
     return full, vals
 
 
+def _agreeing(vals: np.ndarray, best: float, tol: float) -> np.ndarray:
+    """Which quick solves' criteria (inf: ended off their grid) lie within `tol` of best."""
+    return np.isfinite(vals) & (vals <= best * (1 + tol))
+
+
 def _n_agree(vals: np.ndarray, tol: float) -> int:
-    """How many of the quick solves' criteria lie within `tol` of their best."""
+    """How many of the quick solves' criteria lie within `tol` of their own best."""
     ok = np.isfinite(vals)
-    return int((vals[ok] <= vals[ok].min() * (1 + tol)).sum()) if ok.any() else 0
+    return int(_agreeing(vals, vals[ok].min(), tol).sum()) if ok.any() else 0
 
 
 def _takes(full: dict, search_c: float) -> bool:
@@ -277,7 +282,7 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
     ev = jg.evaluate(robot, act, np.asarray(full["p"]), pr.speed, cfg.n_samples,
                      pr.constraints, dense=False)  # fmt: skip
     best = float(full["criterion"]) if full["feasible"] else float("inf")
-    agree = np.isfinite(quick_vals) & (quick_vals <= best * (1 + cfg.agree_tol))
+    agree = _agreeing(quick_vals, best, cfg.agree_tol)
     certified = bool(full["feasible"] and full["kkt_residual"] <= CERTIFIED_KKT)
     return {
         "criterion": float(full["criterion"]),
@@ -331,8 +336,7 @@ def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
     # exact optimum (the stored starts are the committed study's)
     better = _takes(full, search_c)
     best = min(full["criterion"], search_c) if better else search_c
-    ok = np.isfinite(quick_vals)
-    agree = ok & (quick_vals <= best * (1 + cfg.agree_tol))
+    agree = _agreeing(quick_vals, best, cfg.agree_tol)
     rec["exact"] = {
         "search_criterion": search_c,
         "solves": [float(v) for v in quick_vals],
