@@ -58,6 +58,7 @@ class StudyConfig:
     refine_maxiter: int = 200
     electrical: bool = False
     cmaes_evals: int = 0
+    exact_workers: int = 0  # worker processes of the exact stage; 0: one per core (<= 8)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -71,7 +72,7 @@ _SECTIONS = {
                "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
                "cmaes_evals",
                "xatol", "fatol", "adaptive", "margin", "refine", "refine_starts", "refine_maxiter",
-               "electrical"),
+               "electrical", "exact_workers"),
 }  # fmt: skip
 
 
@@ -179,6 +180,8 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
             out[key] = _num(full, value, lo, 10**7, integer=True)
         elif key == "cmaes_evals":  # 0: no CMA-ES stage
             out[key] = _num(full, value, 0, 10**8, integer=True)
+        elif key == "exact_workers":  # 0: one per usable core
+            out[key] = _num(full, value, 0, 256, integer=True)
         elif key in ("restart_tol", "restart_scale", "agree_tol"):
             out[key] = float(_num(full, value, 0.0, 1.0))
         elif key == "n_samples":

@@ -2,13 +2,15 @@
 best distinct search results, their agreement, the KKT certificate and the sensitivities
 of the optimum, and the repair of any dominance violation the solves leave.
 
-Each solve is memoised in the checkpoint (`ckpt.meta["exact"]`, saved after every solve),
-so a killed run resumes here without solving again. docs/study.md, "The exact stage".
+Each solve is memoised in the checkpoint (`ckpt.meta["exact"]`, saved after every solve,
+or after every problem where the problems are solved in worker processes), so a killed run
+resumes here without solving again. docs/study.md, "The exact stage".
 """
 
 from __future__ import annotations
 
 import time
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -66,13 +68,18 @@ def _stale(entry: dict) -> bool:
 
 
 class ExactStage:
-    """Runs and memoises the exact solves of one study."""
+    """Runs and memoises the exact solves of one study; `pool` (a `_workers.Workers` or
+    None): where the solves run (None: in this process)."""
 
-    def __init__(self, problems, cfg, ckpt, say=print):
+    def __init__(self, problems, cfg, ckpt, say=print, pool=None, memo=None):
         self.problems = problems
         self.cfg = cfg
         self.ckpt = ckpt
         self.say = say
+        self.pool = pool
+        if memo is not None:  # a worker's: its problem's entries, saved by the parent
+            self.memo = memo
+            return
         settings = {k: getattr(cfg, k) for k in ("refine_starts", "refine_maxiter",
                                                  "n_samples")}  # fmt: skip
         settings["version"] = jg.__version__
@@ -87,20 +94,74 @@ class ExactStage:
             p0 = old["p"]  # continued from its end point
             del self.memo[key]
         if key not in self.memo:
-            pr = self.problems[i]
-            robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
-            act = jg.hydroid_actuators(pr.coulomb)
-            res = jg.solve_exact(robot, act, np.asarray(p0), pr.speed, pr.constraints,
-                                 self.cfg.n_samples, maxiter=self.cfg.refine_maxiter,
-                                 outer=1 if quick else 6, electrical=electrical,
-                                 certify=not quick)  # fmt: skip
-            out = _summary(res)
-            if sens and res.certified:
-                s = jg.sensitivities(robot, act, res, pr.speed, self.cfg.n_samples)
-                out["sensitivities"] = s.as_dict()
-            self.memo[key] = out
-            self.ckpt.save()
+            args = (self.problems[i], np.asarray(p0, float), quick, sens, electrical,
+                    self.cfg.n_samples, self.cfg.refine_maxiter)  # fmt: skip
+            self.memo[key] = self.pool.run(solve_one, *args) if self.pool else solve_one(*args)
+            if self.ckpt is not None:
+                self.ckpt.save()
         return self.memo[key]
+
+
+def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
+              maxiter: int) -> dict:  # fmt: skip
+    """One exact solve of problem `pr` from p0, as the memo keeps it (`_summary`), with
+    the sensitivities of a certified full solve where `sens`."""
+    robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
+    act = jg.hydroid_actuators(pr.coulomb)
+    res = jg.solve_exact(robot, act, p0, pr.speed, pr.constraints, n_samples,
+                         maxiter=maxiter, outer=1 if quick else 6, electrical=electrical,
+                         certify=not quick)  # fmt: skip
+    out = _summary(res)
+    if sens and res.certified:
+        out["sensitivities"] = jg.sensitivities(robot, act, res, pr.speed, n_samples).as_dict()
+    return out
+
+
+def solve_problem(pr, i: int, rec: dict, x: np.ndarray, f: np.ndarray, cfg, memo: dict,
+                  prefix: str = "", sens: bool = False, electrical: bool = False):  # fmt: skip
+    """`_best_of_starts` for problem i alone (in a worker process): (its memo entries after
+    the solves, which replace `memo`; the full solve; the quick solves' criteria)."""
+    stage = ExactStage({i: pr}, cfg, None, print, memo=dict(memo))
+    lineages = SimpleNamespace(x={i: x}, f={i: f})
+    full, vals = _best_of_starts(stage, i, rec, lineages, cfg, prefix, sens, electrical)
+    return stage.memo, full, vals
+
+
+def n_workers(cfg, n_problems: int) -> int:
+    """How many worker processes solve the problems: `cfg.exact_workers`, 0 for one per
+    usable CPU core (at most 8); fewer than 2 (or a single problem): none, in this
+    process."""
+    from ._workers import usable_cores
+
+    n = getattr(cfg, "exact_workers", 1) or min(len(usable_cores()), 8)
+    n = min(n, n_problems)
+    return n if n >= 2 else 0
+
+
+def _each_problem(stage: ExactStage, records, lineages, cfg, prefix, sens, electrical, status):
+    """`_best_of_starts` for every problem, in order here or in any order on the workers:
+    yields (i, full, quick criteria) as each problem is done (its memo saved)."""
+    P = len(records)
+    if stage.pool is None:
+        for i, rec in enumerate(records):
+            status(f"{'electrical criterion' if electrical else 'exact-constraint solves'}: "
+                   f"problem {i + 1}/{P}")  # fmt: skip
+            yield (i, *_best_of_starts(stage, i, rec, lineages, cfg, prefix, sens, electrical))
+        return
+    pre = [f"{prefix}{i}/" for i in range(P)]
+    jobs = [(stage.problems[i], i, rec, np.asarray(lineages.x[i]), np.asarray(lineages.f[i]),
+             cfg, {k: v for k, v in stage.memo.items() if k.startswith(pre[i])},
+             prefix, sens, electrical) for i, rec in enumerate(records)]  # fmt: skip
+    status(f"{'electrical criterion' if electrical else 'exact-constraint solves'} on "
+           f"{stage.pool.n} worker processes (compiling first)")  # fmt: skip
+    for n, (i, (memo, full, vals)) in enumerate(stage.pool.map_unordered(solve_problem, jobs)):
+        for k in [k for k in stage.memo if k.startswith(pre[i])]:
+            del stage.memo[k]
+        stage.memo.update(memo)
+        stage.ckpt.save()
+        status(f"{'electrical criterion' if electrical else 'exact-constraint solves'}: "
+               f"{n + 1}/{P} problems done on {stage.pool.n} worker processes")  # fmt: skip
+        yield i, full, vals
 
 
 def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
@@ -111,13 +172,25 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
     best is solved to the end (points added until the 2,001-sample check passes) and
     certified, and the dominance relations are restored by solving a dominated problem
     again from the dominating gait."""
-    stage = ExactStage(problems, cfg, ckpt, say)
+    from ._workers import Workers
+
+    P = len(problems)
+    with Workers(n_workers(cfg, P)) as pool:
+        stage = ExactStage(problems, cfg, ckpt, say, pool if pool.n else None)
+        _exact_problems(stage, problems, records, lineages, cfg, say, status)
+        _refresh(problems, records, cfg)  # the criteria the dominance check compares
+        if _repair_dominance(problems, records, stage, cfg, say):
+            _refresh(problems, records, cfg)
+        if cfg.electrical:
+            electrical_stage(problems, records, lineages, cfg, stage, say, status)
+    return records
+
+
+def _exact_problems(stage, problems, records, lineages, cfg, say, status) -> None:
     P = len(problems)
     t0 = time.perf_counter()
-    for i, rec in enumerate(records):
-        pr = problems[i]
-        status(f"exact-constraint solves: problem {i + 1}/{P}")
-        full, vals = _best_of_starts(stage, i, rec, lineages, cfg, "", sens=True)
+    for i, full, vals in _each_problem(stage, records, lineages, cfg, "", True, False, status):
+        pr, rec = problems[i], records[i]
         _apply(rec, full, vals, cfg)
         new = full["criterion"] if rec["exact"]["improved"] else rec["criterion"]
         kkt = f"KKT {rec['kkt_residual']:.1e}" if rec["kkt_residual"] is not None else "no KKT"
@@ -190,11 +263,9 @@ def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=pr
     `electrical` (`_electrical_record`); the C record itself is left as it is."""
     P = len(problems)
     t0 = time.perf_counter()
-    for i, rec in enumerate(records):
-        pr = problems[i]
-        status(f"electrical criterion: problem {i + 1}/{P}")
-        # (from the C optimum first)
-        full, vals = _best_of_starts(stage, i, rec, lineages, cfg, "E", electrical=True)
+    # (from the C optimum first)
+    for i, full, vals in _each_problem(stage, records, lineages, cfg, "E", False, True, status):
+        pr, rec = problems[i], records[i]
         at_c = float(rec["criterion"]) + float(rec["impact_loss_per_m"])  # C_E of C's optimum
         if not (full["feasible"] and full["criterion"] <= at_c * (1 + 1e-9)):
             # worse than the C optimum itself (whose quick solve ended off its grid):

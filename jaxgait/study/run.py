@@ -83,7 +83,7 @@ def problem_batch(problems: list[Problem], margin: float = 0.0):
     return robots, acts, cons, speeds
 
 
-EXACT_KEYS = ("refine", "refine_starts", "refine_maxiter", "electrical")
+EXACT_KEYS = ("refine", "refine_starts", "refine_maxiter", "electrical", "exact_workers")
 
 
 def fingerprint(cfg: StudyConfig) -> str:
