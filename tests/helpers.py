@@ -216,3 +216,18 @@ def reference_values(p, robot, act, cons, v):
 def reference_gradients(p, robot, act, cons, v):
     """(2, 16): the gradients of C and C_E of the reference path in p (reverse mode)."""
     return jax.jacrev(lambda q: _reference(q, robot, act, cons, v)[0])(p)
+
+
+def worker_probe(delay: float = 0.0, die: bool = False) -> dict:
+    """What an exact-stage worker process runs on (tests/test_study.py): its process id,
+    the cores it may use and XLA_FLAGS; `die`: ends the process at once."""
+    import os
+    import time
+
+    if die:
+        os._exit(3)
+    time.sleep(delay)
+    threads = [int(t) for t in os.listdir("/proc/self/task")]
+    cores = set().union(*(os.sched_getaffinity(t) for t in threads))  # of every thread
+    return {"pid": os.getpid(), "cores": sorted(cores), "flags": os.environ.get("XLA_FLAGS", ""),
+            "threads": len(threads)}  # fmt: skip

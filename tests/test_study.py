@@ -273,3 +273,79 @@ def test_more_lineages_are_solved_while_fewer_than_three_agree():
     assert keys == ["0/q0", "0/q1", "0/q2"]
     keys, vals = run([30.0, 40.0, 41.0, 42.0, 43.0, 44.0, 45.0])  # all 7 starts tried
     assert len(keys) == 7 and vals.size == 7
+
+
+def test_the_exact_stage_on_workers_keeps_what_the_serial_stage_keeps(monkeypatch):
+    """The problems solved on workers, finishing in any order (here: last first), leave
+    the memo, the full solves and the quick criteria the serial stage leaves, with a
+    stale memo entry continued from its end point in both, and the checkpoint saved
+    after each problem."""
+    from types import SimpleNamespace
+
+    import jaxgait.study.exact as ex
+
+    def solve_one(pr, p0, quick, sens, electrical, n_samples, maxiter):
+        c = pr.speed * 10 + 1e-3 * float(np.sum(p0)) + (0.0 if quick else -0.01)
+        out = {"p": list(p0 + 0.1), "criterion": c, "feasible": True, "kkt_residual": 1e-12,
+               "solve_criterion": c, "solve_feasible": True, "active": [],
+               "sensitivities": None, "solver_version": ex.SOLVER_VERSION}  # fmt: skip
+        return out
+
+    class Ckpt:
+        def __init__(self, memo):
+            self.meta, self.saves = {"exact": memo}, 0
+
+        def save(self):
+            self.saves += 1
+
+    class LastFirst:  # a pool that runs here, the last job first
+        n = 2
+
+        def run(self, fn, *args):
+            return fn(*args)
+
+        def map_unordered(self, fn, jobs):
+            for k in reversed(range(len(jobs))):
+                yield k, fn(*jobs[k])
+
+    monkeypatch.setattr(ex, "solve_one", solve_one)
+    problems = [SimpleNamespace(speed=v) for v in (0.5, 1.0, 1.4)]
+    cfg = SimpleNamespace(refine_starts=3, agree_tol=0.01, n_samples=5, refine_maxiter=3)
+    x = np.arange(1.0, 5.0)[None, :, None] * np.ones((3, 4, 16))
+    lineages = SimpleNamespace(x=x, f=np.arange(1.0, 13.0).reshape(3, 4))
+    records = [{"p": [0.0] * 16, "criterion": 100.0, "feasible": True} for _ in problems]
+    stale = {"1/full": {"p": [7.0] * 16, "criterion": 1.0, "feasible": False,
+                        "kkt_residual": 1.0, "solver_version": 1}}  # fmt: skip
+    outs = []
+    for pool in (None, LastFirst()):
+        ckpt = Ckpt(json.loads(json.dumps(stale)))
+        stage = ex.ExactStage(problems, cfg, ckpt, pool=pool, memo=ckpt.meta["exact"])
+        got = {i: (full, vals.tolist()) for i, full, vals in
+               ex._each_problem(stage, records, lineages, cfg, "", True, False, print)}  # fmt: skip
+        outs.append((stage.memo, got, ckpt.saves))
+    (memo1, got1, saves1), (memo2, got2, saves2) = outs
+    assert memo2 == memo1 and got2 == got1
+    assert memo1["1/full"]["p"][0] == 7.1  # the stale entry continued from its end point
+    assert len(memo1) == 3 * 4 and saves1 == 12 and saves2 == 3  # each solve / each problem
+
+
+def test_worker_processes_are_pinned_single_threaded_and_their_death_is_a_study_error():
+    """Each exact-stage worker runs on a core of its own with XLA on one thread; the
+    parent's XLA_FLAGS are restored after; a worker that dies ends the stage with a
+    StudyError that says what to do, not a hang or a traceback from the pool."""
+    from helpers import worker_probe
+
+    from jaxgait.study._workers import ONE_THREAD, Workers, usable_cores
+    from jaxgait.study.checkpoint import StudyError
+
+    before = os.environ.get("XLA_FLAGS")
+    n = 2 if len(usable_cores()) >= 2 else 1
+    with Workers(n) as pool:
+        got = dict(pool.map_unordered(worker_probe, [(0.5,)] * n))
+        assert pool.run(worker_probe)["flags"].endswith(ONE_THREAD)
+    assert sorted(got) == list(range(n))
+    assert len({g["pid"] for g in got.values()}) == n  # (each slept while the other started)
+    assert sorted(c for g in got.values() for c in g["cores"]) == usable_cores()[:n]
+    assert os.environ.get("XLA_FLAGS") == before
+    with pytest.raises(StudyError, match="exact_workers = 1"), Workers(1) as pool:
+        pool.run(worker_probe, 0.0, True)

@@ -42,12 +42,26 @@ def _start_worker(cores, parent: int, cache_dir: str | None, min_compile_s: floa
         os._exit(1)
     core = cores.get()
     if core is not None and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {core})
+        _pin(core)
     import jax
 
     if cache_dir:
         jax.config.update("jax_compilation_cache_dir", cache_dir)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", min_compile_s)
+
+
+def _pin(core: int) -> None:
+    """Every thread of this process onto `core`: XLA's threads, started when jaxgait was
+    imported (before this), as well as this one (threads started later inherit it)."""
+    try:
+        threads = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        threads = [0]
+    for t in threads:
+        try:
+            os.sched_setaffinity(t, {core})
+        except OSError:  # a thread that has ended since
+            pass
 
 
 class Workers:
