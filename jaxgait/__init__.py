@@ -72,6 +72,7 @@ from ._kkt import ExactResult as ExactResult
 from ._kkt import Sensitivities as Sensitivities
 from ._kkt import body_masses as body_masses
 from ._kkt import from_knee_coordinates as from_knee_coordinates
+from ._kkt import precompile_exact as precompile_exact
 from ._kkt import sensitivities as sensitivities
 from ._kkt import solve_exact as solve_exact
 from ._kkt import to_knee_coordinates as to_knee_coordinates

@@ -664,33 +664,9 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
             f"{result.kkt_residual:.3g}: solve again from its gait or another start"
         )
     cons = constraint_set(result.constraints, clearance=result.clearance, mu=result.mu)
-    key = (int(n_samples), result.electrical)
-    if key not in _LAGRANGE:
-        rows = _rows()
-
-        def lagrangian(th, robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
-            r, a, c = _with_theta(robot, act, cons, th)
-            C, g = _values(r, a, c, u, speed, s_extra, extra_on, int(n_samples), N_GRID, rows,
-                           result.electrical)  # fmt: skip
-            return C - jnp.sum(lam * g[idx])
-
-        def derivative(*args):
-            th = _theta(*args[:3])
-            f = lambda t: lagrangian(t, *args)
-            return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
-
-        _LAGRANGE[key] = jax.jit(derivative)
-    # pad the active set to a fixed size (one compile): padded entries carry lambda = 0
-    n = max(64, 1 << int(np.ceil(np.log2(max(result.active_index.size, 1)))))
-    idx = np.zeros(n, int)
-    lam = np.zeros(n)
-    idx[: result.active_index.size] = result.active_index
-    lam[: result.multipliers.size] = result.multipliers
-    d = np.asarray(_LAGRANGE[key](
-        robot, actuators, cons, jnp.asarray(result.u), float(speed),
-        jnp.asarray(result.grid_added), jnp.asarray(result.grid_added_on),
-        jnp.asarray(idx), jnp.asarray(lam),
-    ))  # fmt: skip
+    d = _lagrangian_derivative(robot, actuators, cons, result.u, speed, result.grid_added,
+                               result.grid_added_on, result.active_index, result.multipliers,
+                               n_samples, result.electrical)  # fmt: skip
     phys = result.constraints == "physical"
     ck = not isinstance(robot.r1, jax.core.Tracer) and float(robot.r1) == float(robot.r2) == 0
     return Sensitivities(
@@ -705,3 +681,85 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
         mu=float(d[24]) if phys else 0.0,
         h_clear=float(d[25]) if phys else 0.0,
     )
+
+
+def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, active,
+                           multipliers, n_samples, electrical) -> np.ndarray:  # fmt: skip
+    """d/dtheta [C(u) - lambda^T g_active(u)] (`sensitivities`), one compiled program per
+    (n_samples, electrical)."""
+    key = (int(n_samples), bool(electrical))
+    if key not in _LAGRANGE:
+        rows = _rows()
+
+        def lagrangian(th, robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
+            r, a, c = _with_theta(robot, act, cons, th)
+            C, g = _values(r, a, c, u, speed, s_extra, extra_on, key[0], N_GRID, rows, key[1])
+            return C - jnp.sum(lam * g[idx])
+
+        def derivative(*args):
+            th = _theta(*args[:3])
+            f = lambda t: lagrangian(t, *args)
+            return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
+
+        _LAGRANGE[key] = jax.jit(derivative)
+    # pad the active set to a fixed size (one compile): padded entries carry lambda = 0
+    active = np.asarray(active, int)
+    n = max(64, 1 << int(np.ceil(np.log2(max(active.size, 1)))))
+    idx = np.zeros(n, int)
+    lam = np.zeros(n)
+    idx[: active.size] = active
+    lam[: active.size] = multipliers
+    return np.asarray(_LAGRANGE[key](
+        robot, actuators, cons, jnp.asarray(u), float(speed), jnp.asarray(s_extra),
+        jnp.asarray(extra_on), jnp.asarray(idx), jnp.asarray(lam),
+    ))  # fmt: skip
+
+
+PRECOMPILE_PARTS = ("all", "solve", "check")
+
+
+def precompile_exact(
+    robot,
+    actuators,
+    p,
+    speed,
+    constraints: str = "physical",
+    n_samples: int = DEFAULT_SAMPLES,
+    *,
+    electrical: bool = False,
+    clearance: float = 0.02,
+    mu: float = 0.8,
+    part: str = "all",
+) -> None:
+    """Compile the programs that `solve_exact` and `sensitivities` run for this problem's
+    shapes (n_samples, electrical), by calling each once at gait p, so that the first
+    solve does not pay for them; with the persistent compilation cache on
+    (`jg.enable_compilation_cache`) other processes then read them from the cache.
+    part: "all"; "solve" (the criterion and constraint values with their Jacobian, the
+    evaluation and the 2,001-sample check every solve starts with) or "check" (the
+    traces that find the dips between samples, and the sensitivities' derivative): two
+    processes that take one part each share the work through the cache (the study's
+    exact-stage workers do)."""
+    from ._criterion import check_feasible, evaluate
+
+    if part not in PRECOMPILE_PARTS:
+        raise ValueError(f"part must be one of {list(PRECOMPILE_PARTS)}, got {part!r}")
+    if constraints not in ("paper", "physical"):
+        raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
+    cons = constraint_set(constraints, clearance=clearance, mu=mu)
+    speed = float(speed)
+    p = jnp.asarray(np.asarray(p, dtype=float))
+    sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
+    u = np.asarray(_to_u(robot, p, speed))
+    if part in ("all", "solve"):  # in the order a solve needs them
+        evaluate(robot, actuators, p, speed, n_samples, cons, dense=False, electrical=electrical)
+        check_feasible(robot, actuators, p, speed, cons)
+        sv.get(u, jac=False)
+        sv.get(u)
+        np.asarray(_from_u(robot, jnp.asarray(u), speed))
+    if part in ("all", "check"):
+        _dips(robot, cons, p, speed, sv.rows, below=-np.inf)  # (no dips: the coarse call)
+        local = np.tile(0.5 + np.linspace(-5e-4, 5e-4, 201), _MAX_DIPS)  # the fine calls
+        np.asarray(_traces_at(robot, cons, p, speed, jnp.asarray(local)))
+        _lagrangian_derivative(robot, actuators, cons, u, speed, sv.s_extra, sv.extra_on,
+                               np.zeros(0, int), np.zeros(0), n_samples, electrical)  # fmt: skip

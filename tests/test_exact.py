@@ -251,3 +251,26 @@ def test_sensitivities_refuse_a_result_that_is_not_certified(solved):
         jg.sensitivities(robot, act, res._replace(kkt_residual=1e-3), V, N)
     with pytest.raises(ValueError, match="feasible = False"):
         jg.sensitivities(robot, act, res._replace(feasible=False), V, N)
+
+
+def test_precompile_compiles_what_a_solve_and_its_sensitivities_run(solved):
+    """`jg.precompile_exact` (both parts, as the study's two workers take them) runs the
+    very programs a solve and its sensitivities run: after those, it adds no compiled
+    program to any of the exact stage's functions (a different shape, dtype or weak type
+    would add one), and a solve after it adds none either."""
+    from jaxgait import _kkt
+
+    robot, act, _, res = solved
+    jg.sensitivities(robot, act, res, V, N)
+    both, value = _kkt._compiled(N, _kkt.N_GRID, _kkt.N_EXTRA, False)[:2]
+    jitted = [both, value, _kkt._traces_at, _kkt._to_u, _kkt._from_u, _kkt._LAGRANGE[(N, False)]]
+    sizes = lambda: [f._cache_size() for f in jitted]  # noqa: E731
+    before = sizes()
+    assert min(before) >= 1
+    for part in ("solve", "check"):
+        jg.precompile_exact(robot, act, res.p, V, "physical", N, part=part)
+    assert sizes() == before
+    jg.solve_exact(robot, act, res.p, V, "paper", N)  # (one program serves both sets)
+    assert sizes() == before
+    with pytest.raises(ValueError, match="part must be one of"):
+        jg.precompile_exact(robot, act, res.p, V, "physical", N, part="both")

@@ -304,7 +304,8 @@ def test_the_exact_stage_on_workers_keeps_what_the_serial_stage_keeps(monkeypatc
         def run(self, fn, *args):
             return fn(*args)
 
-        def map_unordered(self, fn, jobs):
+        def map_unordered(self, fn, jobs, first=()):
+            warm.extend(args[-1] for _, args in first)  # (the precompile parts)
             for k in reversed(range(len(jobs))):
                 yield k, fn(*jobs[k])
 
@@ -316,7 +317,7 @@ def test_the_exact_stage_on_workers_keeps_what_the_serial_stage_keeps(monkeypatc
     records = [{"p": [0.0] * 16, "criterion": 100.0, "feasible": True} for _ in problems]
     stale = {"1/full": {"p": [7.0] * 16, "criterion": 1.0, "feasible": False,
                         "kkt_residual": 1.0, "solver_version": 1}}  # fmt: skip
-    outs = []
+    outs, warm = [], []
     for pool in (None, LastFirst()):
         ckpt = Ckpt(json.loads(json.dumps(stale)))
         stage = ex.ExactStage(problems, cfg, ckpt, pool=pool, memo=ckpt.meta["exact"])
@@ -327,6 +328,7 @@ def test_the_exact_stage_on_workers_keeps_what_the_serial_stage_keeps(monkeypatc
     assert memo2 == memo1 and got2 == got1
     assert memo1["1/full"]["p"][0] == 7.1  # the stale entry continued from its end point
     assert len(memo1) == 3 * 4 and saves1 == 12 and saves2 == 3  # each solve / each problem
+    assert warm == ["solve", "check"]  # each worker compiles its half first
 
 
 def test_worker_processes_are_pinned_single_threaded_and_their_death_is_a_study_error():
@@ -349,3 +351,45 @@ def test_worker_processes_are_pinned_single_threaded_and_their_death_is_a_study_
     assert os.environ.get("XLA_FLAGS") == before
     with pytest.raises(StudyError, match="exact_workers = 1"), Workers(1) as pool:
         pool.run(worker_probe, 0.0, True)
+
+
+def test_an_uncertified_full_solve_is_solved_again_from_its_end_point():
+    """A full solve that ends feasible with a KKT residual above the certificate's is
+    solved once more from its own end point (memo key i/again), and that solve is kept
+    when it ends at the same value with a smaller residual or lower; never otherwise."""
+    from types import SimpleNamespace
+
+    from jaxgait.study.exact import CERTIFIED_KKT, TIE, _best_of_starts
+
+    def run(full_kkt, again):
+        calls = []
+
+        def solve(key, i, p0, quick, sens=False, electrical=False):
+            calls.append((key, list(p0)))
+            if quick:
+                return {"p": [2.0] * 16, "solve_criterion": 30.0, "solve_feasible": True}
+            if key.endswith("/full"):
+                return {"p": [3.0] * 16, "criterion": 30.0, "feasible": True,
+                        "kkt_residual": full_kkt}  # fmt: skip
+            return {"p": [4.0] * 16, **again}
+
+        rec = {"p": [1.0] * 16, "criterion": 31.0, "feasible": True}
+        lineages = SimpleNamespace(x=np.arange(5.0, 7.0)[None, :, None] * np.ones((1, 2, 16)),
+                                   f=np.array([[32.0, 33.0]]))  # fmt: skip
+        cfg = SimpleNamespace(refine_starts=3, agree_tol=0.01)
+        full, _ = _best_of_starts(SimpleNamespace(solve=solve), 0, rec, lineages, cfg, "")
+        return [k for k, _ in calls], dict(calls), full["p"][0]
+
+    cert = {"criterion": 30.0 * (1 + TIE / 2), "feasible": True, "kkt_residual": 1e-9}
+    keys, starts, p = run(1e-4, cert)
+    assert keys[-1] == "0/again" and starts["0/again"] == [3.0] * 16 and p == 4.0
+    keys, _, p = run(1e-4, {**cert, "kkt_residual": 2e-4})  # a larger residual: kept out
+    assert keys[-1] == "0/again" and p == 3.0
+    _, _, p = run(1e-4, {**cert, "criterion": 30.0 * (1 + 2 * TIE)})  # higher: kept out
+    assert p == 3.0
+    _, _, p = run(1e-4, {**cert, "feasible": False, "criterion": 29.0})
+    assert p == 3.0
+    _, _, p = run(1e-4, {**cert, "criterion": 29.0, "kkt_residual": 1e-3})  # lower: taken
+    assert p == 4.0
+    keys, _, p = run(CERTIFIED_KKT / 2, cert)  # certified: no second solve
+    assert "0/again" not in keys and p == 3.0

@@ -112,13 +112,17 @@ class Workers:
         except BrokenProcessPool:
             raise StudyError(_BROKEN) from None
 
-    def map_unordered(self, fn, jobs):
+    def map_unordered(self, fn, jobs, first=()):
         """fn(*job) for every job, on the workers: yields (index of the job, result) in
-        the order they finish."""
-        futures = {self._pool.submit(fn, *job): k for k, job in enumerate(jobs)}
+        the order they finish. `first`: (function, args) pairs queued before the jobs,
+        whose results are dropped (their errors are raised)."""
+        futures = {self._pool.submit(g, *args): None for g, args in first}
+        futures.update({self._pool.submit(fn, *job): k for k, job in enumerate(jobs)})
         try:
             for fut in as_completed(futures):
-                yield futures[fut], fut.result()
+                out = fut.result()
+                if futures[fut] is not None:
+                    yield futures[fut], out
         except BrokenProcessPool:
             raise StudyError(_BROKEN) from None
 

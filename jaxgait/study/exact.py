@@ -127,6 +127,13 @@ def solve_problem(pr, i: int, rec: dict, x: np.ndarray, f: np.ndarray, cfg, memo
     return stage.memo, full, vals
 
 
+def precompile(pr, p, n_samples: int, electrical: bool, part: str) -> None:
+    """`jg.precompile_exact` for problem pr's shapes (in a worker)."""
+    robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
+    jg.precompile_exact(robot, jg.hydroid_actuators(pr.coulomb), p, pr.speed, pr.constraints,
+                        n_samples, electrical=electrical, part=part)  # fmt: skip
+
+
 def n_workers(cfg, n_problems: int) -> int:
     """How many worker processes solve the problems: `cfg.exact_workers`, 0 for one per
     usable CPU core (at most 8); fewer than 2 (or a single problem): none, in this
@@ -154,7 +161,12 @@ def _each_problem(stage: ExactStage, records, lineages, cfg, prefix, sens, elect
              prefix, sens, electrical) for i, rec in enumerate(records)]  # fmt: skip
     status(f"{'electrical criterion' if electrical else 'exact-constraint solves'} on "
            f"{stage.pool.n} worker processes (compiling first)")  # fmt: skip
-    for n, (i, (memo, full, vals)) in enumerate(stage.pool.map_unordered(solve_problem, jobs)):
+    # the workers compile half of the programs each first, and read the other half from
+    # the persistent cache (benchmarks/NOTES.md §28)
+    warm = [(precompile, (stage.problems[0], records[0]["p"], cfg.n_samples, electrical,
+                          ("solve", "check")[k % 2])) for k in range(stage.pool.n)]  # fmt: skip
+    done = stage.pool.map_unordered(solve_problem, jobs, first=warm)
+    for n, (i, (memo, full, vals)) in enumerate(done):
         for k in [k for k in stage.memo if k.startswith(pre[i])]:
             del stage.memo[k]
         stage.memo.update(memo)
@@ -212,8 +224,9 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
     (`refine_starts` in all; then the further lineages' ends, one at a time, while fewer
     than 3 (or `refine_starts`, if smaller) agree), the best of them solved to the end:
     (the full solve, the quick solves' criteria, inf where one ended off its grid's
-    constraints). Memo keys
-    `{prefix}{i}/q{n}` and `{prefix}{i}/full`."""
+    constraints). A full solve that ends feasible but not certified is solved once more
+    from its end point. Memo keys `{prefix}{i}/q{n}`, `{prefix}{i}/full`,
+    `{prefix}{i}/again` and `{prefix}{i}/own`."""
     xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
     fs = np.concatenate([[-np.inf], lineages.f[i]])  # the record's gait first
     quick, vals = [], np.zeros(0)
@@ -228,6 +241,13 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
     start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
     full = stage.solve(f"{prefix}{i}/full", i, start, quick=False, sens=sens,
                        electrical=electrical)  # fmt: skip
+    if full["feasible"] and full["kkt_residual"] > CERTIFIED_KKT:
+        # feasible, not certified: solved once more from its own end point (the last
+        # bits of a solve move its active set's multipliers: benchmarks/NOTES.md §28)
+        again = stage.solve(f"{prefix}{i}/again", i, full["p"], quick=False, sens=sens,
+                            electrical=electrical)  # fmt: skip
+        if _better_end(again, full):
+            full = again
     if not electrical and rec["feasible"] and not _takes(full, float(rec["criterion"])):
         # the best quick solve's basin, once every dip is checked, ends above the search:
         # the search's own gait solved to the end (it may be the optimum already)
@@ -235,6 +255,16 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
         if own["feasible"] and (not full["feasible"] or own["criterion"] < full["criterion"]):
             full = own
     return full, vals
+
+
+def _better_end(new: dict, old: dict) -> bool:
+    """Whether a feasible full solve `new` replaces `old`: lower by more than `TIE`, or
+    at the same value (within TIE) with a smaller KKT residual."""
+    if not new["feasible"]:
+        return False
+    c, c_old = new["criterion"], old["criterion"]
+    return c < c_old * (1 - TIE) or (c <= c_old * (1 + TIE) and
+                                     new["kkt_residual"] < old["kkt_residual"])  # fmt: skip
 
 
 def _agreeing(vals: np.ndarray, best: float, tol: float) -> np.ndarray:
