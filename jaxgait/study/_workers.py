@@ -15,6 +15,7 @@ import ctypes
 import multiprocessing
 import os
 import signal
+import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 
@@ -79,7 +80,16 @@ class Workers:
         import jax
 
         ctx = multiprocessing.get_context("spawn")
-        cores = ctx.Queue()
+        # multiprocessing's resource tracker (a process of its own, started by the first
+        # queue below with this process's warning options) removes the queues'
+        # semaphores when a study is interrupted (os._exit) and would warn about each:
+        # the interrupt says one line
+        quiet = "ignore::UserWarning:multiprocessing.resource_tracker"
+        sys.warnoptions.append(quiet)
+        try:
+            cores = ctx.Queue()
+        finally:
+            sys.warnoptions.remove(quiet)
         allowed = usable_cores()
         for k in range(self.n):  # one core each while there are enough of them
             cores.put(allowed[k] if self.n <= len(allowed) else None)
