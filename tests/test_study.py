@@ -393,3 +393,28 @@ def test_an_uncertified_full_solve_is_solved_again_from_its_end_point():
     assert p == 4.0
     keys, _, p = run(CERTIFIED_KKT / 2, cert)  # certified: no second solve
     assert "0/again" not in keys and p == 3.0
+
+
+def test_the_exact_stage_repairs_and_refreshes_once(monkeypatch):
+    """exact_stage: every problem solved, then the records refreshed and the dominance
+    repaired once each (a repair that changes nothing: no second refresh)."""
+    from types import SimpleNamespace
+
+    import jaxgait.study.exact as ex
+
+    calls = []
+    monkeypatch.setattr(ex, "_best_of_starts", lambda stage, i, *a: (
+        calls.append(f"solve {i}") or ({"p": [1.0] * 16, "criterion": 1.0, "feasible": True,
+                                        "kkt_residual": 1e-12, "active": [],
+                                        "sensitivities": None}, np.ones(3))))  # fmt: skip
+    monkeypatch.setattr(ex, "_refresh", lambda *a: calls.append("refresh"))
+    monkeypatch.setattr(ex, "_repair_dominance", lambda *a: calls.append("repair") or False)
+    problems = [SimpleNamespace(knee="ck", coulomb=False, constraints="paper", speed=v)
+                for v in (0.5, 1.0)]  # fmt: skip
+    cfg = SimpleNamespace(refine_starts=3, refine_maxiter=3, n_samples=5, agree_tol=0.01,
+                          electrical=False, exact_workers=1)  # fmt: skip
+    records = [{"p": [0.0] * 16, "criterion": 2.0, "feasible": True} for _ in problems]
+    ckpt = SimpleNamespace(meta={}, save=lambda: None)
+    ex.exact_stage(problems, records, None, cfg, ckpt, say=lambda *a: None)
+    assert calls == ["solve 0", "solve 1", "refresh", "repair"]
+    assert all(r["converged"] and r["source"] == "exact" for r in records)

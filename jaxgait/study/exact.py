@@ -199,6 +199,7 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
 
 
 def _exact_problems(stage, problems, records, lineages, cfg, say, status) -> None:
+    """Every problem's exact solves (`_best_of_starts`) written into its record."""
     P = len(problems)
     t0 = time.perf_counter()
     for i, full, vals in _each_problem(stage, records, lineages, cfg, "", True, False, status):
@@ -210,12 +211,6 @@ def _exact_problems(stage, problems, records, lineages, cfg, say, status) -> Non
             f"{pr.constraints} {pr.speed:g} m/s: {rec['exact']['search_criterion']:.4g} -> "
             f"{new:.4g} J/m, {rec['n_agree']} of {vals.size} agree, {kkt} "
             f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
-    _refresh(problems, records, cfg)  # the criteria the dominance check compares
-    if _repair_dominance(problems, records, stage, cfg, say):
-        _refresh(problems, records, cfg)
-    if cfg.electrical:
-        electrical_stage(problems, records, lineages, cfg, stage, say, status)
-    return records
 
 
 def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=False,
