@@ -329,6 +329,9 @@ def test_the_exact_stage_on_workers_keeps_what_the_serial_stage_keeps(monkeypatc
     assert memo1["1/full"]["p"][0] == 7.1  # the stale entry continued from its end point
     assert len(memo1) == 3 * 4 and saves1 == 12 and saves2 == 3  # each solve / each problem
     assert warm == ["solve", "check"]  # each worker compiles its half first
+    stage = ex.ExactStage(problems, cfg, Ckpt(memo2), pool=LastFirst(), memo=memo2)
+    assert len(list(ex._each_problem(stage, records, lineages, cfg, "", True, False, print))) == 3
+    assert warm == ["solve", "check"] and stage.memo == memo1  # all memoised: no compile
 
 
 def test_worker_processes_are_pinned_single_threaded_and_their_death_is_a_study_error():

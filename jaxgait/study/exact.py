@@ -159,12 +159,15 @@ def _each_problem(stage: ExactStage, records, lineages, cfg, prefix, sens, elect
     jobs = [(stage.problems[i], i, rec, np.asarray(lineages.x[i]), np.asarray(lineages.f[i]),
              cfg, {k: v for k, v in stage.memo.items() if k.startswith(pre[i])},
              prefix, sens, electrical) for i, rec in enumerate(records)]  # fmt: skip
-    status(f"{'electrical criterion' if electrical else 'exact-constraint solves'} on "
-           f"{stage.pool.n} worker processes (compiling first)")  # fmt: skip
     # the workers compile half of the programs each first, and read the other half from
-    # the persistent cache (benchmarks/NOTES.md §28)
-    warm = [(precompile, (stage.problems[0], records[0]["p"], cfg.n_samples, electrical,
-                          ("solve", "check")[k % 2])) for k in range(stage.pool.n)]  # fmt: skip
+    # the persistent cache (benchmarks/NOTES.md §28); not where every problem has its full
+    # solve memoised (a resumed run that has little or nothing left to solve)
+    warm = []
+    if any(f"{pre[i]}full" not in stage.memo for i in range(P)):
+        status(f"{'electrical criterion' if electrical else 'exact-constraint solves'} on "
+               f"{stage.pool.n} worker processes (compiling first)")  # fmt: skip
+        warm = [(precompile, (stage.problems[0], records[0]["p"], cfg.n_samples, electrical,
+                              ("solve", "check")[k % 2])) for k in range(stage.pool.n)]  # fmt: skip
     done = stage.pool.map_unordered(solve_problem, jobs, first=warm)
     for n, (i, (memo, full, vals)) in enumerate(done):
         for k in [k for k in stage.memo if k.startswith(pre[i])]:
