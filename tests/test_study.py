@@ -74,6 +74,8 @@ def test_default_config_has_the_104_problems():
         ({"search": {"xatol": -1.0}}, "search.xatol"),
         ({"search": {"refine": "yes"}}, "search.refine"),
         ({"search": {"electrical": 1}}, "search.electrical"),
+        ({"search": {"exact_workers": -1}}, "search.exact_workers"),
+        ({"search": {"exact_workers": 1.5}}, "search.exact_workers"),
         # the electrical criterion is solved by the exact stage, which refine = false drops
         (
             {"study": {"speeds": [1.0]}, "search": {"refine": False, "electrical": True}},

@@ -140,7 +140,7 @@ def n_workers(cfg, n_problems: int) -> int:
     process."""
     from ._workers import usable_cores
 
-    n = getattr(cfg, "exact_workers", 1) or min(len(usable_cores()), 8)
+    n = cfg.exact_workers or min(len(usable_cores()), 8)
     n = min(n, n_problems)
     return n if n >= 2 else 0
 
