@@ -11,6 +11,14 @@ and nothing changes on others, benchmarks/NOTES.md). XLA reads the flags when it
 backend starts, so this holds when jaxgait is imported before any JAX computation has
 run; ``JAXGAIT_XLA_FLAGS=0`` leaves ``XLA_FLAGS`` alone, and a width the user set
 there is kept.
+
+The programs that evaluate one gait at a time (`evaluate`, `penalized` and
+`check_feasible` called on concrete values, the exact solve's values and Jacobians,
+`sensitivities`) are compiled without XLA's CPU fusion emitters, per program
+(jaxgait/_jit.py): they compile in less time and run faster so. Batched programs (under
+`jax.vmap` or the caller's `jax.jit`, and the search's) keep XLA's defaults, which run a
+batch twice as fast. ``JAXGAIT_ONE_GAIT_OPTIONS=0`` compiles everything with XLA's
+defaults.
 """
 
 from . import _env  # sets XLA_FLAGS: first (XLA reads them when its backend starts)

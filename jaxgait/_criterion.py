@@ -44,6 +44,7 @@ from ._feasibility import (  # noqa: F401  (re-exported: the modules that import
 from ._feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
 from ._feasibility import judge as _judge  # noqa: F401
 from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
+from ._jit import one_gait_jit, one_gait_or_batch
 from ._kinematics import knee_weights, point_table
 from ._objective import (  # noqa: F401  (re-exported: the modules that import them here)
     _coefficient_rows,
@@ -156,6 +157,7 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
 
 _STATIC = ("n_samples", "dense", "joule_on_motor", "electrical", "traces")
 _evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
+_evaluate_one = one_gait_jit(_evaluate, static_argnames=_STATIC)  # a concrete gait
 
 
 def _flag(name, x):
@@ -199,7 +201,8 @@ def evaluate(
              ("traces", traces))  # fmt: skip
     flags = {k: _flag(k, v) for k, v in named}
     cons = constraint_set(constraints)
-    return _evaluate_jit(robot, actuators, cons, p, speed, n_samples=int(n_samples), **flags)
+    fn = one_gait_or_batch(_evaluate_one, _evaluate_jit, robot, actuators, cons, p, speed)
+    return fn(robot, actuators, cons, p, speed, n_samples=int(n_samples), **flags)
 
 
 def evaluate_many(

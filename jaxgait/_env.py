@@ -19,3 +19,8 @@ if _on("JAXGAIT_XLA_FLAGS"):
     _flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_prefer_vector_width" not in _flags:
         os.environ["XLA_FLAGS"] = (_flags + " --xla_cpu_prefer_vector_width=512").strip()
+
+# JAXGAIT_ONE_GAIT_OPTIONS (default on): the programs that evaluate one gait at a time
+# (the exact stage's values and Jacobians, a single `evaluate`, `check_feasible`, the
+# derivative programs) are compiled without XLA's CPU fusion emitters (`one_gait_jit`).
+ONE_GAIT_OPTIONS = _on("JAXGAIT_ONE_GAIT_OPTIONS")

@@ -14,6 +14,7 @@ import numpy as np
 from ._constraints import FEAS_TOL, N_SSP, SSP_ROWS, SSP_SCALE, constraint_set, violation
 from ._fusion import materialize
 from ._gait import lobatto_nodes, sample, sample_coefficients
+from ._jit import one_gait_jit, one_gait_or_batch
 from ._kinematics import knee_weights, point_table
 from ._objective import _coefficient_rows, _sample_state
 from ._sample_sums import reference_derivative
@@ -154,6 +155,7 @@ def _check_feasible(robot, cons, p, speed, n_uniform):
 
 
 _check_feasible_jit = jax.jit(_check_feasible, static_argnames=("n_uniform",))
+_check_feasible_one = one_gait_jit(_check_feasible, static_argnames=("n_uniform",))
 
 
 def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform: int = 2001):
@@ -166,5 +168,6 @@ def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform
     check_inputs(robot, actuators, p, speed, DEFAULT_SAMPLES)
     if isinstance(n_uniform, bool) or not isinstance(n_uniform, int | np.integer) or n_uniform < 2:
         raise ValueError(f"n_uniform must be an integer >= 2, got {n_uniform!r}")
-    return _check_feasible_jit(robot, constraint_set(constraints), p, speed,
-                               n_uniform=int(n_uniform))  # fmt: skip
+    cons = constraint_set(constraints)
+    fn = one_gait_or_batch(_check_feasible_one, _check_feasible_jit, robot, cons, p, speed)
+    return fn(robot, cons, p, speed, n_uniform=int(n_uniform))

@@ -44,6 +44,7 @@ from ._constraints import (
 from ._criterion import END_POINTS, _grid_traces
 from ._dynamics import joint_matrix
 from ._gait import joint_total_variation, lobatto_nodes, start_posture, step_from_posture
+from ._jit import one_gait_jit
 from ._kinematics import _leg_terms, knee_weights
 from ._refine import PARAM_LOWER, PARAM_UPPER
 from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
@@ -106,8 +107,8 @@ def from_knee_coordinates(robot, u, speed):
 
 
 # the solve's own calls, compiled (eager, each took ~85 ms of small dispatches)
-_to_u = jax.jit(to_knee_coordinates)
-_from_u = jax.jit(from_knee_coordinates)
+_to_u = one_gait_jit(to_knee_coordinates)
+_from_u = one_gait_jit(from_knee_coordinates)
 
 
 def _rows():
@@ -204,7 +205,7 @@ def _compiled(n_samples, n_grid, n_extra, electrical):
             return _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid,
                            rows, electrical)  # fmt: skip
 
-        _FNS[key] = (jax.jit(both), jax.jit(value), _layout(n_grid, n_extra, rows), rows)
+        _FNS[key] = (one_gait_jit(both), one_gait_jit(value), _layout(n_grid, n_extra, rows), rows)
     return _FNS[key]
 
 
@@ -571,7 +572,7 @@ def _dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):
 _MAX_DIPS = 16
 
 
-@jax.jit
+@one_gait_jit
 def _traces_at(robot, cons, p, speed, s):
     """The SSP traces (len(s), 11) of gait p at normalised times s."""
     from ._terms import prepare
@@ -701,7 +702,7 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
             f = lambda t: lagrangian(t, *args)
             return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
 
-        _LAGRANGE[key] = jax.jit(derivative)
+        _LAGRANGE[key] = one_gait_jit(derivative)
     # pad the active set to a fixed size (one compile): padded entries carry lambda = 0
     active = np.asarray(active, int)
     n = max(64, 1 << int(np.ceil(np.log2(max(active.size, 1)))))

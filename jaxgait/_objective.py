@@ -15,6 +15,7 @@ import jax.numpy as jnp
 from ._constraints import Constraints, constraint_set, sample_penalty
 from ._fusion import materialize
 from ._gait import coefficient_lists, coulomb_total_variation, lobatto_nodes
+from ._jit import one_gait_jit, one_gait_or_batch
 from ._kinematics import knee_weights, point_table
 from ._terms import (
     DEFAULT_SAMPLES,
@@ -189,7 +190,9 @@ def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, elec
     return finish(C, gait_pen, p_finite)
 
 
-_penalized_jit = jax.jit(_penalized, static_argnames=("n_samples", "joule_on_motor", "electrical"))
+_STATIC = ("n_samples", "joule_on_motor", "electrical")
+_penalized_jit = jax.jit(_penalized, static_argnames=_STATIC)
+_penalized_one = one_gait_jit(_penalized, static_argnames=_STATIC)  # a concrete gait
 
 
 def penalized(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints="physical"):
@@ -199,7 +202,8 @@ def penalized(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints
     code path for the samples, benchmarks/NOTES.md). One gait; vmap for batches."""
     check_inputs(robot, actuators, p, speed, n_samples)
     cons = constraint_set(constraints)
-    return _penalized_jit(robot, actuators, cons, p, speed, n_samples=int(n_samples))
+    fn = one_gait_or_batch(_penalized_one, _penalized_jit, robot, actuators, cons, p, speed)
+    return fn(robot, actuators, cons, p, speed, n_samples=int(n_samples))
 
 
 class Objective:

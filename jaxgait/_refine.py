@@ -19,6 +19,7 @@ import numpy as np
 
 from ._constraints import END_SCALE, END_ZERO, IMPACT_SCALE, SSP_SCALE, constraint_set
 from ._criterion import _evaluate_jit
+from ._jit import one_gait_jit
 from ._terms import DEFAULT_SAMPLES
 
 # Parameter bounds that keep a search among walking gaits [m, m, rad, rad, rad/s^2.., s].
@@ -47,7 +48,7 @@ _DENSE_ROWS = np.flatnonzero(END_ZERO)
 
 
 def _parts(robot, act, cons, p, speed, n_samples, margin):
-    ev = _evaluate_jit(robot, act, cons, p, speed, n_samples, True, False, False)
+    ev = _evaluate_jit(robot, act, cons, p, speed, n_samples, True, False, False)  # inlined
     g = ev.psi / SSP_SCALE - margin  # (n, 11)
     keep = np.ones(g.shape, bool)
     keep[0, END_ZERO] = keep[-1, END_ZERO] = False
@@ -78,7 +79,7 @@ def _make_fn(n_samples):
         )
         return primal[0], primal[1], tangents[0], tangents[1].T
 
-    return jax.jit(both)
+    return one_gait_jit(both)
 
 
 _FNS: dict = {}

@@ -102,3 +102,26 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(name))
     order = sorted(groups, key=lambda g: -SECONDS.get(g, SECONDS.get(g.split("[")[0], 1.0)))
     items[:] = [it for g in order for it in groups[g]]
+
+
+# Profiling aid: JAXGAIT_COMPILE_LOG=<folder> writes, per test process, one line per
+# trace / lowering / XLA compile (test, stage, program, seconds) to <folder>/<pid>.tsv.
+_LOG = os.environ.get("JAXGAIT_COMPILE_LOG")
+_NODE = ["(collection)"]
+if _LOG:
+    import jax.monitoring
+
+    Path(_LOG).mkdir(parents=True, exist_ok=True)
+    _FILE = open(Path(_LOG) / f"{os.getpid()}.tsv", "a", buffering=1)  # noqa: SIM115
+
+    def _record(event, duration, **kw):
+        if event.startswith("/jax/core/compile/"):
+            stage = event.rsplit("/", 1)[1].removesuffix("_duration")
+            _FILE.write(f"{_NODE[0]}\t{stage}\t{kw.get('fun_name', '?')}\t{duration:.3f}\n")
+
+    jax.monitoring.register_event_duration_secs_listener(_record)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    _NODE[0] = item.nodeid

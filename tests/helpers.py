@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxgait as jg
+from jaxgait._jit import one_gait_jit
 
 M_G = 45.052 * 9.81  # N: HYDROID's weight, C / (M g) is the cost of transport
 SPEEDS = [round(0.2 + 0.1 * i, 10) for i in range(13)]  # the friction study's speeds
@@ -187,13 +188,14 @@ GENERIC_P = (
 # program compiles once for every test and knee that uses it (closing over the robot
 # would bake it in as constants: one compile per knee and per test).
 # tests/test_gait.py, test_fast_gradients.py and test_feasibility.py share them (one
-# xdist group, tests/conftest.py).
+# xdist group, tests/conftest.py). They are one gait's programs, compiled as jaxgait
+# compiles its own (`one_gait_jit`: the exact stage's Jacobians, `sensitivities`).
 
 PENALIZED = jg.objective(jg.DEFAULT_SAMPLES)  # C_E, the fast path: f(p, robot, act, cons, v)
-penalized_value = jax.jit(PENALIZED)
+penalized_value = one_gait_jit(PENALIZED)
 
 
-@jax.jit
+@one_gait_jit
 def penalized_derivatives(p, robot, act, cons, v):
     """(reverse-mode gradient, forward-mode jacobian) of the fast path's C_E in p."""
     return jax.grad(PENALIZED)(p, robot, act, cons, v), jax.jacfwd(PENALIZED)(
@@ -206,13 +208,13 @@ def _reference(p, robot, act, cons, v):
     return jnp.stack([ev.criterion, ev.penalized]), ev.end_psi
 
 
-@jax.jit
+@one_gait_jit
 def reference_values(p, robot, act, cons, v):
     """([C, C_E], end_psi) of the reference path (`jg.evaluate`, dense=False)."""
     return _reference(p, robot, act, cons, v)
 
 
-@jax.jit
+@one_gait_jit
 def reference_gradients(p, robot, act, cons, v):
     """(2, 16): the gradients of C and C_E of the reference path in p (reverse mode)."""
     return jax.jacrev(lambda q: _reference(q, robot, act, cons, v)[0])(p)

@@ -12,6 +12,7 @@ import jaxgait as jg
 from jaxgait._constraints import violation
 from jaxgait._evaluation import TRACE_FIELDS
 from jaxgait._feasibility import END_POINTS, _check_feasible, grid_traces, judge
+from jaxgait._jit import one_gait_jit
 from jaxgait._terms import gait_penalties, prepare
 
 CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
@@ -123,19 +124,20 @@ def test_derivatives_equal_the_reference():
     )  # noqa: E731
     # one program per path: w.r.t. p and the thigh's mass at once (the robot's tangents
     # go through the same rule)
-    (gp, gm), (wp, wm) = (jax.jit(jax.jacfwd(f, argnums=(0, 1)))(p, RK.thigh_mass)
+    (gp, gm), (wp, wm) = (one_gait_jit(jax.jacfwd(f, argnums=(0, 1)))(p, RK.thigh_mass)
                           for f in (fast, ref))  # fmt: skip
     np.testing.assert_allclose(gp, wp, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(gm[0], wm[0], rtol=1e-8)
 
 
 def _while_loops(f, *args):
-    return jax.jit(f).lower(*args).compile().as_text().count(" while(")
+    return jax.jit(f).lower(*args).as_text().count("stablehlo.while")
 
 
 def test_a_jitted_caller_computes_what_it_uses():
     """Under jit, `.criterion` alone runs the sample loop only and `.feasible` the check
-    grid's loop (not the traces, nor the other loops): counted in the compiled program."""
+    grid's loop (not the traces, nor the other loops): counted in the program jax hands
+    to XLA (jax has already removed the loops whose results are not used)."""
     p, v = gaits(CK, n=4, seed=4)
 
     def field(name):

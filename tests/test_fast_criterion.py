@@ -183,3 +183,52 @@ def test_import_sets_the_vector_width_unless_told_not_to():
         out = subprocess.run([sys.executable, "-c", code], env=env | extra, capture_output=True,
                              text=True, check=True)  # fmt: skip
         assert out.stdout.strip() == expected, (extra, out.stdout)
+
+
+def test_one_gait_options_compute_the_same_batch():
+    """jaxgait compiles its one-gait programs with XLA's classic CPU emitters
+    (`one_gait_jit`) and its batched ones with XLA's defaults (the fusion emitters): the
+    same batch of C_E compiled both ways agrees to rounding."""
+    from helpers import generic_params
+
+    from jaxgait._jit import one_gait_jit
+
+    v = np.linspace(0.2, 1.4, 32)
+    p0 = np.stack([np.asarray(generic_params(RK, s)) for s in v])
+    scale = np.where(np.arange(32) % 2 == 0, 1e-3, 2e-2)[:, None]
+    p = jnp.asarray(p0 * (1 + scale * np.random.default_rng(5).normal(size=(32, 16))))
+    f = jax.vmap(jg.objective(jg.DEFAULT_SAMPLES), (0, None, None, None, 0))
+    c = jg.constraint_set("physical")
+    out = [np.asarray(jit(f)(p, RK, ON, c, jnp.asarray(v))) for jit in (jax.jit, one_gait_jit)]
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-10)
+    assert np.all(np.isfinite(out[0])) and np.ptp(np.log10(out[0])) > 2  # far-apart values
+
+
+def test_one_gait_programs_are_told_apart_from_batches():
+    """`one_gait_or_batch` picks the one-gait program for concrete inputs and XLA's
+    defaults for traced ones (under vmap, grad or the caller's jit); the options are
+    XLA's fusion emitters off, and none with JAXGAIT_ONE_GAIT_OPTIONS=0."""
+    import os
+    import subprocess
+    import sys
+
+    from jaxgait._jit import OPTIONS, one_gait_or_batch
+
+    p = jnp.asarray(jg.initial_params(CK, 0.8))
+    assert one_gait_or_batch("one", "batch", CK, ON, p, 0.8) == "one"
+    seen = []
+
+    def pick(q):
+        seen.append(one_gait_or_batch("one", "batch", CK, ON, q, 0.8))
+        return jnp.sum(q)
+
+    jax.vmap(pick)(p[None])
+    jax.grad(pick)(p)
+    jax.jit(pick)(p)
+    assert seen == ["batch"] * 3
+    assert OPTIONS == {"xla_cpu_use_fusion_emitters": False}
+    code = "import jaxgait._jit as j; print(j.OPTIONS)"
+    env = os.environ | {"JAXGAIT_ONE_GAIT_OPTIONS": "0"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)  # fmt: skip
+    assert out.stdout.strip() == "None"

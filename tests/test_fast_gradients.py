@@ -25,6 +25,7 @@ from helpers import (
 
 import jaxgait as jg
 from jaxgait._criterion import K_PENALTY
+from jaxgait._jit import one_gait_jit  # one gait's programs, compiled as jaxgait's own
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])  # one compile for both (tests/helpers.py)
@@ -62,7 +63,7 @@ def test_penalized_gradient_wrt_robot_and_actuators():
         return jg.penalized(robot, act, p, v)
 
     args = (0.05, 1.0, 29.27)
-    grads = jax.grad(ce, argnums=(0, 1, 2))(*args)
+    grads = one_gait_jit(jax.grad(ce, argnums=(0, 1, 2)))(*args)
     for i, gr in enumerate(grads):
         h = 1e-6 * max(abs(args[i]), 1.0)
         up, dn = list(args), list(args)
@@ -86,7 +87,7 @@ def test_impact_derivatives(knee):
 
     x = np.concatenate([q0, dq0])
     fd = central_fd(lambda z: np.asarray(out(z)), x, np.full(14, 1e-6)).T
-    for jac in (jax.jacfwd(out), jax.jacrev(out)):
+    for jac in (one_gait_jit(jax.jacfwd(out)), one_gait_jit(jax.jacrev(out))):
         J = np.asarray(jac(jnp.asarray(x)))
         assert np.max(np.abs(J - fd)) < 1e-6 * np.max(np.abs(fd))
 
@@ -108,8 +109,8 @@ def test_sample_loop_gradient_equals_vectorised_reverse_mode(knee, cons, joule_o
         _, (joule, viscous, pen) = _sample_terms(a, b, inv_T, robot, ON, c, 33, joule_on_motor)
         return jnp.sum(w * (joule + viscous + K_PENALTY * pen))
 
-    loop = jax.jit(lambda a, b, t: _sample_sum_grad(a, b, t, robot, ON, c, 33, joule_on_motor))
-    ref = jax.jit(jax.value_and_grad(vectorised, argnums=(0, 1, 2)))
+    loop = one_gait_jit(lambda a, b, t: _sample_sum_grad(a, b, t, robot, ON, c, 33, joule_on_motor))
+    ref = one_gait_jit(jax.value_and_grad(vectorised, argnums=(0, 1, 2)))
     rng = np.random.default_rng(7)
     penalised = 0
     for v in (0.4, 0.9):

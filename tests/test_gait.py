@@ -22,6 +22,7 @@ from hypothesis.extra.numpy import arrays
 
 import jaxgait as jg
 from jaxgait._gait import _poly, build_step
+from jaxgait._jit import one_gait_jit  # one gait's programs, compiled as jaxgait's own
 
 
 def p_at(robot, speed=1.0):
@@ -138,7 +139,7 @@ def test_gradients_wrt_robot_and_actuators():
         return jg.evaluate(robot, act, p, v, dense=False).criterion
 
     args = (jnp.array(0.05), jnp.array(0.05), jnp.array(1.0), jnp.array(29.27))
-    grads = jax.grad(c_of, argnums=(0, 1, 2, 3))(*args)
+    grads = one_gait_jit(jax.grad(c_of, argnums=(0, 1, 2, 3)))(*args)
     for i, g in enumerate(grads):
         h = 1e-6 * max(float(args[i]), 1.0)
         up = list(args)
@@ -277,10 +278,10 @@ def test_no_recompilation():
     size = f._cache_size()
     f(ps * 1.001, vs * 0.9)
     assert f._cache_size() == size
-    jg.evaluate(CK, ON, ps[0], 1.0)
-    n = jg._criterion._evaluate_jit._cache_size()
+    jg.evaluate(CK, ON, ps[0], 1.0)  # a concrete gait: the one-gait program (jaxgait/_jit.py)
+    n = jg._criterion._evaluate_one._cache_size()
     jg.evaluate(CK, OFF, ps[1], 0.7)
-    assert jg._criterion._evaluate_jit._cache_size() == n
+    assert jg._criterion._evaluate_one._cache_size() == n
 
 
 def test_evaluate_many_broadcasts_like_nested_vmap():

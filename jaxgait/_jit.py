@@ -1,0 +1,34 @@
+"""`one_gait_jit`: `jax.jit` with the XLA options of the programs that evaluate one gait.
+
+A gait's dynamics is thousands of scalar operations inside a loop over its samples. On
+the CPU, XLA's fusion emitters (its default code generator) turn them into many small
+kernels that take long to compile; its classic emitters compile the same program in
+about half the time, and for one gait the result also runs faster. For a batch of gaits
+(the search's 1,024 lanes) the fusion emitters' vector code runs twice as fast, so the
+batched programs keep XLA's defaults. benchmarks/bench_compile.py measures both ways
+side by side (benchmarks/NOTES.md §29). The options only touch XLA's CPU code
+generation: other backends ignore them. JAXGAIT_ONE_GAIT_OPTIONS=0 turns them off.
+"""
+
+from __future__ import annotations
+
+import jax
+
+from ._env import ONE_GAIT_OPTIONS
+
+OPTIONS = {"xla_cpu_use_fusion_emitters": False} if ONE_GAIT_OPTIONS else None
+
+
+def one_gait_jit(fn=None, **kwargs):
+    """`jax.jit(fn, **kwargs)` compiled with `OPTIONS` (usable as a decorator)."""
+    if fn is None:
+        return lambda f: jax.jit(f, compiler_options=OPTIONS, **kwargs)
+    return jax.jit(fn, compiler_options=OPTIONS, **kwargs)
+
+
+def one_gait_or_batch(one, batch, *args):
+    """`one` (compiled by `one_gait_jit`) when every array leaf of `args` is concrete,
+    `batch` (XLA's defaults) when one is traced: under `jax.vmap` the call becomes a
+    batched program, under the caller's `jax.jit` it is inlined into theirs."""
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args))
+    return batch if traced else one
