@@ -90,9 +90,10 @@ def test_scalars_without_traces_are_the_same():
     one = jg.evaluate(CK, OFF, p[3], v[3], traces=False)
     assert one.q is None and one.criterion.shape == ()
     np.testing.assert_allclose(one.criterion, full.criterion[3], rtol=1e-14)
-    # the contract's traces (docs/model.md 9) are there by default
+    # the contract's traces (docs/model.md 9) are there by default (their shapes: traced,
+    # not compiled)
     n = jg.DEFAULT_SAMPLES
-    ev = jg.evaluate(CK, OFF, p[3], v[3])
+    ev = jax.eval_shape(lambda p, v: jg.evaluate(CK, OFF, p, v), p[3], v[3])
     assert ev.t.shape == (n,) and ev.q.shape == (n, 7) and ev.torque.shape == (n, 6)
     assert ev.force.shape == (n, 3) and ev.zmp.shape == (n,)
 
