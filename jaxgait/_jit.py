@@ -3,11 +3,12 @@
 A gait's dynamics is thousands of scalar operations inside a loop over its samples. On
 the CPU, XLA's fusion emitters (its default code generator) turn them into many small
 kernels that take long to compile; its classic emitters compile the same program in
-about half the time, and for one gait the result also runs faster. For a batch of gaits
-(the search's 1,024 lanes) the fusion emitters' vector code runs twice as fast, so the
+less time (1.3x for a first exact solve, up to 2.5x for one program alone, in
+benchmarks/NOTES.md §29), and a solve's later calls run no slower. For a batch of gaits
+(the search's 1,024 lanes) the fusion emitters' vector code runs 1.7-2x as fast, so the
 batched programs keep XLA's defaults. benchmarks/bench_compile.py measures both ways
-side by side (benchmarks/NOTES.md §29). The options only touch XLA's CPU code
-generation: other backends ignore them. JAXGAIT_ONE_GAIT_OPTIONS=0 turns them off.
+side by side. The option is one of XLA's CPU settings (not measured on a GPU here).
+JAXGAIT_ONE_GAIT_OPTIONS=0 turns it off.
 """
 
 from __future__ import annotations
