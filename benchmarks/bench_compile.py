@@ -67,13 +67,13 @@ out["batch_one_gait_per_s"] = 20 * 1024 / (time.perf_counter() - t)
 print("RESULT " + json.dumps(out), flush=True)
 """
 
-FIELDS = (  # (key, label, better when lower)
-    ("evaluate_first_s", "first jg.evaluate (compile + run), s", True),
-    ("evaluate_ms", "jg.evaluate of one gait, ms", True),
-    ("solve_first_s", "first jg.solve_exact (compiles included), s", True),
-    ("solve_again_s", "second jg.solve_exact, s", True),
-    ("sensitivities_first_s", "first jg.sensitivities (compile + run), s", True),
-    ("batch_first_s", "batched search objective, first call at 1,024, s", True),
+FIELDS = (  # (key, label): times, lower is better
+    ("evaluate_first_s", "first jg.evaluate (compile + run), s"),
+    ("evaluate_ms", "jg.evaluate of one gait, ms"),
+    ("solve_first_s", "first jg.solve_exact (compiles included), s"),
+    ("solve_again_s", "second jg.solve_exact, s"),
+    ("sensitivities_first_s", "first jg.sensitivities (compile + run), s"),
+    ("batch_first_s", "batched C_E first call (same program both ways: noise), s"),
 )
 
 
@@ -92,7 +92,7 @@ def summary_rows(res: dict) -> list[dict]:
     new, old = res["one_gait_options"], res["xla_defaults"]
     rows = [cm.row(f"one gait: {label}", new[k], old[k], old[k] / new[k],
                    "baseline: XLA's default CPU emitters (JAXGAIT_ONE_GAIT_OPTIONS=0)")
-            for k, label, _ in FIELDS[:5]]  # fmt: skip
+            for k, label in FIELDS[:5]]  # fmt: skip
     rows.append(cm.row("batched C_E at 1,024 gaits/s, XLA's defaults (the search's)",
                        new["batch_per_s"], new["batch_one_gait_per_s"],
                        new["batch_per_s"] / new["batch_one_gait_per_s"],
@@ -108,7 +108,7 @@ def main():
     res["meta"] = {**cm.meta(), "uptime_start": up, "peak_rss_mib": cm.peak_rss_mib()}
     new, old = res["one_gait_options"], res["xla_defaults"]
     print(f"{'':52s} {'one_gait_jit':>13s} {'XLA defaults':>13s} {'ratio':>7s}")
-    for k, label, _ in FIELDS:
+    for k, label in FIELDS:
         print(f"{label:52s} {new[k]:13.3f} {old[k]:13.3f} {old[k] / new[k]:7.2f}")
     print(f"{'batched C_E gaits/s (XLA defaults / one_gait_jit)':52s} "
           f"{new['batch_per_s']:13.0f} {new['batch_one_gait_per_s']:13.0f} "

@@ -15,10 +15,10 @@ there is kept.
 The programs that evaluate one gait at a time (`evaluate`, `penalized` and
 `check_feasible` called on concrete values, the exact solve's values and Jacobians,
 `sensitivities`) are compiled without XLA's CPU fusion emitters, per program
-(jaxgait/_jit.py): they compile in less time and run faster so. Batched programs (under
-`jax.vmap` or the caller's `jax.jit`, and the search's) keep XLA's defaults, which run a
-batch twice as fast. ``JAXGAIT_ONE_GAIT_OPTIONS=0`` compiles everything with XLA's
-defaults.
+(jaxgait/_jit.py): they compile in less time (a first exact solve 1.3x sooner,
+benchmarks/bench_compile.py). Batched programs (under `jax.vmap` or the caller's
+`jax.jit`, and the search's) keep XLA's defaults, which run a batch 1.7-2x as fast.
+``JAXGAIT_ONE_GAIT_OPTIONS=0`` compiles everything with XLA's defaults.
 """
 
 from . import _env  # sets XLA_FLAGS: first (XLA reads them when its backend starts)

@@ -121,7 +121,6 @@ if _LOG:
 
     jax.monitoring.register_event_duration_secs_listener(_record)
 
-
-@pytest.hookimpl(tryfirst=True)
-def pytest_runtest_setup(item):
-    _NODE[0] = item.nodeid
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_runtest_setup(item):
+        _NODE[0] = item.nodeid

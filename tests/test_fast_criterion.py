@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import CK, KNEES, ON, RK
+from helpers import CK, KNEES, ON, RK, generic_params
 from oracles.evaluate_reference import _evaluate  # the readable form
 
 import jaxgait as jg
@@ -188,9 +188,7 @@ def test_import_sets_the_vector_width_unless_told_not_to():
 def test_one_gait_options_compute_the_same_batch():
     """jaxgait compiles its one-gait programs with XLA's classic CPU emitters
     (`one_gait_jit`) and its batched ones with XLA's defaults (the fusion emitters): the
-    same batch of C_E compiled both ways agrees to rounding."""
-    from helpers import generic_params
-
+    same batch of C_E compiled both ways agrees to rounding (6.7e-14 when measured)."""
     from jaxgait._jit import one_gait_jit
 
     v = np.linspace(0.2, 1.4, 32)
@@ -200,7 +198,7 @@ def test_one_gait_options_compute_the_same_batch():
     f = jax.vmap(jg.objective(jg.DEFAULT_SAMPLES), (0, None, None, None, 0))
     c = jg.constraint_set("physical")
     out = [np.asarray(jit(f)(p, RK, ON, c, jnp.asarray(v))) for jit in (jax.jit, one_gait_jit)]
-    np.testing.assert_allclose(out[0], out[1], rtol=1e-10)
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-12)
     assert np.all(np.isfinite(out[0])) and np.ptp(np.log10(out[0])) > 2  # far-apart values
 
 
