@@ -8,13 +8,26 @@ starts: `JAX_COMPILATION_CACHE_DIR` is inherited by any Python that imports jax,
 own. On a fresh clone it starts empty, so a program is compiled once per session instead
 of once per process that needs it; later sessions reuse it (its entries are keyed by the
 program, the jax version and the machine, so an edit never reads a stale entry).
+
+The session compiles with XLA's classic CPU emitters (`--xla_cpu_use_fusion_emitters=false`
+in XLA_FLAGS, set here before jax starts and inherited by the subprocesses), the option
+`one_gait_jit` gives one gait's programs in jaxgait (jaxgait/_jit.py): the suite's
+programs compile in about 3/4 of the time and its batches are small (benchmarks/NOTES.md
+§30). The cache's keys hold XLA_FLAGS, so these entries are never read by a run with
+XLA's defaults. The test that compares the two settings asks for the defaults per
+program. JAXGAIT_TEST_XLA_DEFAULTS=1 runs the session on XLA's defaults.
 """
 
 import os
 from pathlib import Path
 
-import jax
-import pytest
+CLASSIC = "--xla_cpu_use_fusion_emitters=false"
+_flags = os.environ.get("XLA_FLAGS", "")
+if os.environ.get("JAXGAIT_TEST_XLA_DEFAULTS", "0") in ("0", "") and CLASSIC not in _flags:
+    os.environ["XLA_FLAGS"] = (_flags + " " + CLASSIC).strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = Path(os.environ.get("JAXGAIT_TEST_CACHE") or ROOT / ".pytest_cache" / "jax-xla")

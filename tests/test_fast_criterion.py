@@ -188,8 +188,12 @@ def test_import_sets_the_vector_width_unless_told_not_to():
 def test_one_gait_options_compute_the_same_batch():
     """jaxgait compiles its one-gait programs with XLA's classic CPU emitters
     (`one_gait_jit`) and its batched ones with XLA's defaults (the fusion emitters): the
-    same batch of C_E compiled both ways agrees to rounding (6.7e-14 when measured)."""
+    same batch of C_E compiled both ways agrees to rounding (6.7e-14 when measured). The
+    session's XLA_FLAGS ask for the classic emitters (tests/conftest.py), so the defaults
+    are asked for per program here (a program's options take precedence)."""
     from jaxgait._jit import one_gait_jit
+
+    fusion = functools.partial(jax.jit, compiler_options={"xla_cpu_use_fusion_emitters": True})
 
     v = np.linspace(0.2, 1.4, 32)
     p0 = np.stack([np.asarray(generic_params(RK, s)) for s in v])
@@ -197,8 +201,9 @@ def test_one_gait_options_compute_the_same_batch():
     p = jnp.asarray(p0 * (1 + scale * np.random.default_rng(5).normal(size=(32, 16))))
     f = jax.vmap(jg.objective(jg.DEFAULT_SAMPLES), (0, None, None, None, 0))
     c = jg.constraint_set("physical")
-    out = [np.asarray(jit(f)(p, RK, ON, c, jnp.asarray(v))) for jit in (jax.jit, one_gait_jit)]
+    out = [np.asarray(jit(f)(p, RK, ON, c, jnp.asarray(v))) for jit in (fusion, one_gait_jit)]
     np.testing.assert_allclose(out[0], out[1], rtol=1e-12)
+    assert not np.array_equal(out[0], out[1])  # two programs, compiled two ways
     assert np.all(np.isfinite(out[0])) and np.ptp(np.log10(out[0])) > 2  # far-apart values
 
 

@@ -39,7 +39,9 @@ json.dump(out, sys.stdout)
 
 def _run(n_devices, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={n_devices}"
+    # the session's XLA_FLAGS (tests/conftest.py) and the devices
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={n_devices}"
+    env["XLA_FLAGS"] = flags.strip()
     out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
                          text=True, timeout=600, cwd=tmp_path)  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
