@@ -220,15 +220,24 @@ def reference_gradients(p, robot, act, cons, v):
     return jax.jacrev(lambda q: _reference(q, robot, act, cons, v)[0])(p)
 
 
-def worker_probe(delay: float = 0.0, die: bool = False) -> dict:
+def worker_probe(delay: float = 0.0, die: bool = False, meet: str | None = None,
+                 n: int = 1) -> dict:  # fmt: skip
     """What an exact-stage worker process runs on (tests/test_study.py): its process id,
-    the cores it may use and XLA_FLAGS; `die`: ends the process at once."""
+    the cores it may use and XLA_FLAGS; `die`: ends the process at once; `meet`: a folder
+    where the probe leaves its process id and then waits (up to 120 s) until `n`
+    different processes have, so that `n` probes run on `n` workers however slowly the
+    workers start."""
     import os
     import time
 
     if die:
         os._exit(3)
     time.sleep(delay)
+    if meet is not None:
+        open(os.path.join(meet, str(os.getpid())), "w").close()
+        t0 = time.time()
+        while len(os.listdir(meet)) < n and time.time() - t0 < 120:
+            time.sleep(0.01)
     threads = [int(t) for t in os.listdir("/proc/self/task")]
     cores = set().union(*(os.sched_getaffinity(t) for t in threads))  # of every thread
     return {"pid": os.getpid(), "cores": sorted(cores), "flags": os.environ.get("XLA_FLAGS", ""),

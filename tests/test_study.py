@@ -336,7 +336,9 @@ def test_the_exact_stage_on_workers_keeps_what_the_serial_stage_keeps(monkeypatc
     assert warm == ["solve", "check"] and stage.memo == memo1  # all memoised: no compile
 
 
-def test_worker_processes_are_pinned_single_threaded_and_their_death_is_a_study_error():
+def test_worker_processes_are_pinned_single_threaded_and_their_death_is_a_study_error(
+    tmp_path,
+):
     """Each exact-stage worker runs on a core of its own with XLA on one thread; the
     parent's XLA_FLAGS are restored after; a worker that dies ends the stage with a
     StudyError that says what to do, not a hang or a traceback from the pool."""
@@ -348,10 +350,12 @@ def test_worker_processes_are_pinned_single_threaded_and_their_death_is_a_study_
     before = os.environ.get("XLA_FLAGS")
     n = 2 if len(usable_cores()) >= 2 else 1
     with Workers(n) as pool:
-        got = dict(pool.map_unordered(worker_probe, [(0.5,)] * n))
+        # each probe waits for the others: n probes on n workers (a worker that starts
+        # slowly on a busy machine would otherwise leave both probes to the first one)
+        got = dict(pool.map_unordered(worker_probe, [(0.0, False, str(tmp_path), n)] * n))
         assert pool.run(worker_probe)["flags"].endswith(ONE_THREAD)
     assert sorted(got) == list(range(n))
-    assert len({g["pid"] for g in got.values()}) == n  # (each slept while the other started)
+    assert len({g["pid"] for g in got.values()}) == n
     assert sorted(c for g in got.values() for c in g["cores"]) == usable_cores()[:n]
     assert os.environ.get("XLA_FLAGS") == before
     with pytest.raises(StudyError, match="exact_workers = 1"), Workers(1) as pool:
