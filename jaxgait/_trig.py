@@ -12,6 +12,7 @@ the criterion penalises gaits whose angles reach that far (docs/gait.md).
 
 from __future__ import annotations
 
+import functools
 from fractions import Fraction
 
 import jax
@@ -51,7 +52,15 @@ def _horner(coefs, x):
 @jax.custom_jvp
 def sincos(x):
     """(sin x, cos x), elementwise, one range reduction for both."""
-    x = jnp.asarray(x)
+    return _sincos(jnp.asarray(x))
+
+
+# NOTE: jitted (and inlined where it is called) so that jax traces the polynomial once
+# per shape and reuses it: the criterion calls sincos ~50 times in one trace, and each
+# fresh trace of its ~60 operations took ~24 ms (benchmarks/NOTES.md 30). The program's
+# operations are the same either way.
+@functools.partial(jax.jit, inline=True)
+def _sincos(x):
     k = jnp.round(jnp.clip(x, -ANGLE_MAX, ANGLE_MAX) * _TWO_OVER_PI)
     r = ((x - k * _P1) - k * _P2) - k * _P3
     r = jnp.clip(r, -0.7854, 0.7854)  # only beyond ANGLE_MAX is it ever clipped
