@@ -56,9 +56,9 @@ def sincos(x):
 
 
 # NOTE: jitted (and inlined where it is called) so that jax traces the polynomial once
-# per shape and reuses it: the criterion calls sincos ~50 times in one trace, and each
-# fresh trace of its ~60 operations took ~24 ms (benchmarks/NOTES.md 30). The program's
-# operations are the same either way.
+# per shape and reuses it: the criterion calls sincos ~50 times in one trace, and a
+# custom_jvp function traces its body afresh at each call (benchmarks/NOTES.md 30). The
+# program's operations are the same either way.
 @functools.partial(jax.jit, inline=True)
 def _sincos(x):
     k = jnp.round(jnp.clip(x, -ANGLE_MAX, ANGLE_MAX) * _TWO_OVER_PI)
