@@ -189,7 +189,7 @@ def dense_eval(problems, idx, xs, n_samples: int, size: int) -> dict[str, np.nda
         x = np.concatenate([x, np.repeat(x[:1], size - m, axis=0)])
         take = lambda t: jax.tree.map(lambda a: a[i], t)  # noqa: B023
         ev = jg.evaluate_many(take(robots), take(acts), jnp.asarray(x), speeds[i], n_samples,
-                              take(cons))  # fmt: skip
+                              take(cons), traces=False)  # fmt: skip
         for name in FIELDS:
             out[name].append(np.asarray(getattr(ev, name))[:m])
     return {k: np.concatenate(v) for k, v in out.items()}
