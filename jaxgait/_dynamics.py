@@ -143,7 +143,7 @@ def _generalized_forces(robot, table, G, trig, dang, ddang, ddq, ddhip):
     tau_ang = [None] * 9
     fx_tot = fz_tot = 0.0
     for b, name in enumerate(COMS):
-        _, _, (ax, az) = _kin_point(table[name], trig, dang, ddang)
+        _, _, (ax, az) = _kin_point(table[name], trig, dang, ddang, pos=False, vel=False)
         fx = m[b] * (ax + ddhip[0])
         fz = m[b] * (az + ddhip[1] + robot.gravity)
         fx_tot, fz_tot = fx_tot + fx, fz_tot + fz
@@ -293,12 +293,12 @@ def ssp_point(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
     the absolute (x, z) of the named points. Nothing is stacked, so that a caller's
     arithmetic on the results fuses with them (the criterion's sample loop)."""
     trig, dang, ddang = _kin(G, q, dq, ddq)
-    (px, pz), _, (ax, az) = _kin_point(table["sole0"], trig, dang, ddang)
+    (px, pz), _, (ax, az) = _kin_point(table["sole0"], trig, dang, ddang, vel=False)
     hip, ddhip = (-px, -pz), (-ax, -az)  # O0 is fixed at the origin
     tau = _generalized_forces(robot, table, G, trig, dang, ddang, ddq, ddhip)
     jx, jz = _jacobian_rows(table["sole0"], trig, G)
     torque, force = _back_substitute(tau, (jx, jz))
-    pos = [_kin_point(table[n], trig, dang, ddang)[0] for n in names]
+    pos = [_kin_point(table[n], trig, dang, ddang, vel=False, acc=False)[0] for n in names]
     return torque, force, [(hip[0] + x, hip[1] + y) for x, y in pos]
 
 
@@ -345,7 +345,7 @@ def _landing_system(robot, q, dq):
     lists of scalars."""
     table, G = point_table(robot), knee_weights(robot)
     trig, dang, ddang = _kin(G, q, dq, dq * 0)
-    _, (vx, vz), _ = _kin_point(table["sole0"], trig, dang, ddang)
+    _, (vx, vz), _ = _kin_point(table["sole0"], trig, dang, ddang, pos=False, acc=False)
     dXm = [dq[i] for i in range(7)] + [-vx, -vz]
     jx, jz = _jacobian_rows(table["sole5"], trig, G)
     rows = [list(jx) + [1.0, None], list(jz) + [None, 1.0], [None] * 5 + [1.0] + [None] * 3]

@@ -149,9 +149,19 @@ class PointKinematics(NamedTuple):
     acc: Float[Array, "P 2"]
 
 
-class _Trig(NamedTuple):
-    s: list
-    c: list
+class _Trig:
+    """sin and cos of the angle basis (lists of scalars), and their negations, each
+    negated once where first asked for (`_unit`)."""
+
+    def __init__(self, s: list, c: list):
+        self.s, self.c = s, c
+        self._neg: dict = {}
+
+    def neg(self, which: str, k: int):
+        key = (which, k)
+        if key not in self._neg:
+            self._neg[key] = -(self.s if which == "s" else self.c)[k]
+        return self._neg[key]
 
 
 def _trig(ang):
@@ -163,22 +173,27 @@ def _unit(trig, k, kind):
     """(x, z) of u(ang_k) or v(ang_k), and of its derivative d/dang_k."""
     s, c = trig.s[k], trig.c[k]
     if kind == "u":  # u = (-s, c), u' = -v = (-c, -s)
-        return (-s, c), (-c, -s)
-    return (c, s), (-s, c)  # v = (c, s), v' = u
+        return (trig.neg("s", k), c), (trig.neg("c", k), trig.neg("s", k))
+    return (c, s), (trig.neg("s", k), c)  # v = (c, s), v' = u
 
 
-def _kin_point(terms, trig, dang, ddang):
-    """pos, vel, acc (each an (x, z) pair of scalars) of one point, unrolled."""
+def _kin_point(terms, trig, dang, ddang, pos=True, vel=True, acc=True):
+    """pos, vel, acc (each an (x, z) pair of scalars, or None where not asked for) of
+    one point, unrolled: a caller that needs one of them traces only its operations."""
     px = pz = vx = vz = ax = az = 0.0
     for k, kind, coef in terms:
         (ex, ez), (dx, dz) = _unit(trig, k, kind)
         w, al = dang[k], ddang[k]
-        cw, cw2 = coef * w, coef * w * w
-        px, pz = px + coef * ex, pz + coef * ez
-        vx, vz = vx + cw * dx, vz + cw * dz
-        # d2/dt2 e(ang) = e'(ang) ddang - e(ang) dang^2  (e'' = -e for u and v)
-        ax, az = ax + coef * al * dx - cw2 * ex, az + coef * al * dz - cw2 * ez
-    return (px, pz), (vx, vz), (ax, az)
+        if pos:
+            px, pz = px + coef * ex, pz + coef * ez
+        if vel:
+            cw = coef * w
+            vx, vz = vx + cw * dx, vz + cw * dz
+        if acc:
+            cw2 = coef * w * w
+            # d2/dt2 e(ang) = e'(ang) ddang - e(ang) dang^2  (e'' = -e for u and v)
+            ax, az = ax + coef * al * dx - cw2 * ex, az + coef * al * dz - cw2 * ez
+    return (px, pz) if pos else None, (vx, vz) if vel else None, (ax, az) if acc else None
 
 
 def _stack_pairs(pairs, like):

@@ -119,7 +119,10 @@ def end_velocities(robot, step) -> EndVars:
                   ([r[0] for r in b], [-r[1] * inv_T for r in b])):  # fmt: skip
         trig, dang = _trig(_angles(G, q)), _angles(G, dq)
         zero = [0.0] * len(dang)
-        vz = {n: _kin_point(table[n], trig, dang, zero)[1][1] for n in ("sole0", "heel5", "toe5")}
+        vz = {
+            n: _kin_point(table[n], trig, dang, zero, pos=False, acc=False)[1][1]
+            for n in ("sole0", "heel5", "toe5")
+        }
         out += [vz["heel5"] - vz["sole0"], vz["toe5"] - vz["sole0"]]
     return EndVars(*out)
 
