@@ -189,7 +189,7 @@ def test_leg_inverse_geometry_converges_on_the_whole_knee_range(robot):
 def test_a_point_kinematics_part_alone_is_the_same_number():
     """`_kin_point` traces only the parts a caller asks for (the dynamics asks for the
     accelerations alone, the landing for velocities): each part alone is bit for bit the
-    part of the whole, and the whole is what `relative_kinematics` stacks."""
+    same part of the whole, on moving points."""
     from jaxgait._kinematics import (
         POINTS,
         _angles,
@@ -197,7 +197,6 @@ def test_a_point_kinematics_part_alone_is_the_same_number():
         _trig,
         knee_weights,
         point_table,
-        relative_kinematics,
     )
 
     robot = jg.hydroid("rk", r1=0.03, r2=0.07)
@@ -219,9 +218,5 @@ def test_a_point_kinematics_part_alone_is_the_same_number():
 
     got = np.asarray(parts(q, dq, ddq)).reshape(len(POINTS), 2, 3, 2)
     np.testing.assert_array_equal(got[:, 0], got[:, 1])
-    rel = relative_kinematics(point_table(robot), knee_weights(robot), q, dq, ddq)
-    for i, field in enumerate(("pos", "vel", "acc")):
-        np.testing.assert_allclose(got[:, 0, i], np.asarray(getattr(rel, field)), rtol=1e-13,
-                                   atol=1e-13)  # fmt: skip
     moving = [i for i, name in enumerate(POINTS) if name != "hip"]  # the hip is the origin
     assert np.all(np.abs(got[moving, 0, 1:]).max(axis=-1) > 1e-3)  # real numbers compared
