@@ -77,11 +77,7 @@ from ._initial import ExtrapolationWarning as ExtrapolationWarning
 from ._initial import initial_params as initial_params
 from ._kkt import KKT_TOL as KKT_TOL
 from ._kkt import ExactResult as ExactResult
-from ._kkt import Sensitivities as Sensitivities
-from ._kkt import body_masses as body_masses
 from ._kkt import from_knee_coordinates as from_knee_coordinates
-from ._kkt import precompile_exact as precompile_exact
-from ._kkt import sensitivities as sensitivities
 from ._kkt import solve_exact as solve_exact
 from ._kkt import to_knee_coordinates as to_knee_coordinates
 from ._nelder_mead import RESULT_MESSAGES as RESULT_MESSAGES
@@ -95,6 +91,10 @@ from ._refine import PARAM_LOWER as PARAM_LOWER
 from ._refine import PARAM_UPPER as PARAM_UPPER
 from ._refine import RefineResult as RefineResult
 from ._refine import refine as refine
+from ._sensitivity import Sensitivities as Sensitivities
+from ._sensitivity import body_masses as body_masses
+from ._sensitivity import precompile_exact as precompile_exact
+from ._sensitivity import sensitivities as sensitivities
 from ._sharding import batch_mesh as batch_mesh
 from ._sharding import shard_batch as shard_batch
 from ._terms import DEFAULT_SAMPLES as DEFAULT_SAMPLES

@@ -106,8 +106,17 @@ def parser() -> argparse.ArgumentParser:
         epilog=_EPILOG, formatter_class=fmt,
     )  # fmt: skip
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="{study,optimize,show}")
-    quiet = "no status lines or progress on stderr (results and errors still print)"
+    _study_parser(sub)
+    _optimize_parser(sub)
+    _show_parser(sub)
+    return ap
 
+
+_QUIET = "no status lines or progress on stderr (results and errors still print)"
+
+
+def _study_parser(sub) -> None:
+    fmt = _Formatter
     st = sub.add_parser(
         "study", help="run (or resume) a sweep described by a TOML file", epilog=_EPILOG,
         formatter_class=fmt,
@@ -121,8 +130,11 @@ def parser() -> argparse.ArgumentParser:
     st.add_argument("--fresh", action="store_true",
                     help="start over, deleting the folder's checkpoint (default: resume "
                     "from it when there is one)")  # fmt: skip
-    st.add_argument("--quiet", action="store_true", help=quiet)
+    st.add_argument("--quiet", action="store_true", help=_QUIET)
 
+
+def _optimize_parser(sub) -> None:
+    fmt = _Formatter
     op = sub.add_parser(
         "optimize", help="optimise one gait; write gait.json and gait.png", epilog=_EPILOG,
         formatter_class=fmt,
@@ -160,8 +172,11 @@ def parser() -> argparse.ArgumentParser:
     op.add_argument("--output", metavar="DIR", default=None,
                     help="folder for gait.json and gait.png (default: one named after "
                     "the problem, e.g. results/optimize_ck_1_on_physical)")  # fmt: skip
-    op.add_argument("--quiet", action="store_true", help=quiet)
+    op.add_argument("--quiet", action="store_true", help=_QUIET)
 
+
+def _show_parser(sub) -> None:
+    fmt = _Formatter
     sh = sub.add_parser(
         "show", help="print the summary of a results folder", epilog=_EPILOG,
         formatter_class=fmt,
@@ -172,8 +187,7 @@ def parser() -> argparse.ArgumentParser:
     sh.add_argument("results", metavar="DIR",
                     help="a folder written by `jaxgait study` (gaits.json) or `jaxgait "
                     "optimize` (gait.json)")  # fmt: skip
-    sh.add_argument("--quiet", action="store_true", help=quiet)
-    return ap
+    sh.add_argument("--quiet", action="store_true", help=_QUIET)
 
 
 # --------------------------------------------------------------------------------------

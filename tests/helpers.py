@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import os
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -195,12 +196,24 @@ PENALIZED = jg.objective(jg.DEFAULT_SAMPLES)  # C_E, the fast path: f(p, robot, 
 penalized_value = one_gait_jit(PENALIZED)
 
 
+def _penalized_at(p, r1, cs_scale, trunk_mass, robot, act, cons, v):
+    """C_E with the robot's r1 and trunk mass replaced and its Coulomb coefficients scaled
+    (traced: `eqx.tree_at`, no validation)."""
+    robot = eqx.tree_at(lambda r: (r.r1, r.trunk_mass), robot, (r1, trunk_mass))
+    act = eqx.tree_at(lambda a: a.coulomb, act, act.coulomb * cs_scale)
+    return PENALIZED(p, robot, act, cons, v)
+
+
 @one_gait_jit
 def penalized_derivatives(p, robot, act, cons, v):
-    """(reverse-mode gradient, forward-mode jacobian) of the fast path's C_E in p."""
-    return jax.grad(PENALIZED)(p, robot, act, cons, v), jax.jacfwd(PENALIZED)(
-        p, robot, act, cons, v
-    )
+    """The fast path's C_E differentiated: (reverse-mode gradient in p, forward-mode
+    jacobian in p, reverse-mode gradient in (r1, Coulomb scale, trunk mass) at 1 x the
+    actuators' Coulomb coefficients). One program for both modes and all three: one
+    compile where three would each compile most of it (benchmarks/NOTES.md 32)."""
+    theta = (robot.r1, jnp.ones_like(robot.r1), robot.trunk_mass)
+    rest = (robot, act, cons, v)
+    grads = jax.grad(_penalized_at, argnums=(0, 1, 2, 3))(p, *theta, *rest)
+    return grads[0], jax.jacfwd(PENALIZED)(p, *rest), grads[1:]
 
 
 def _reference(p, robot, act, cons, v):

@@ -79,7 +79,7 @@ def test_options_equal_the_reference(dense, joule_on_motor, electrical):
 
 
 def test_scalars_without_traces_are_the_same():
-    p, v = gaits(CK, n=6, seed=2)
+    p, v = gaits(CK, n=52, seed=2)  # the README's batch size: its program, with traces
     full = jg.evaluate_many(CK, OFF, p, v)
     bare = jg.evaluate_many(CK, OFF, p, v, traces=False)
     for name in full._fields:

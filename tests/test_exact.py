@@ -258,13 +258,14 @@ def test_precompile_compiles_what_a_solve_and_its_sensitivities_run(solved):
     very programs a solve and its sensitivities run: after those, it adds no compiled
     program to any of the exact stage's functions (a different shape, dtype or weak type
     would add one), and a solve after it adds none either."""
-    from jaxgait import _criterion, _feasibility, _kkt
+    from jaxgait import _criterion, _feasibility, _kkt, _sensitivity
 
     robot, act, _, res = solved
     jg.sensitivities(robot, act, res, V, N)
     both, value = _kkt._compiled(N, _kkt.N_GRID, _kkt.N_EXTRA, False)[:2]
-    jitted = [both, value, _kkt._traces_at, _kkt._to_u, _kkt._from_u, _kkt._LAGRANGE[(N, False)],
-              _criterion._evaluate_one, _feasibility._check_feasible_one]  # fmt: skip
+    jitted = [both, value, _kkt._traces_at, _kkt._to_u, _kkt._from_u,
+              _sensitivity._LAGRANGE[(N, False)], _criterion._evaluate_one,
+              _feasibility._check_feasible_one]  # fmt: skip
     sizes = lambda: [f._cache_size() for f in jitted]  # noqa: E731
     before = sizes()
     assert min(before) >= 1

@@ -102,7 +102,7 @@ def test_penalized_equals_evaluate(knee, cons, margin):
 @pytest.mark.parametrize("electrical", [False, True])
 def test_penalized_options_equal_evaluate(joule_on_motor, electrical):
     c = jg.constraint_set("physical", margin=0.05)
-    p, v = gaits(RK, n=8, seed=1)
+    p, v = gaits(RK, seed=1)  # the shape of test_penalized_equals_evaluate's (its programs)
     fast_fn, ref_fn = batched(joule_on_motor, electrical)
     np.testing.assert_allclose(fast_fn(p, v, RK, c), ref_fn(p, v, RK, c)[0], rtol=1e-11)
 

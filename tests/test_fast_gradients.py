@@ -40,7 +40,7 @@ def test_penalized_gradient(knee):
     h = 1e-5 * np.maximum(np.abs(p0), 0.1)
     for i in range(3):
         p = p0 * (1 + 1e-3 * rng.normal(size=16))
-        gp, jf = (np.asarray(a) for a in penalized_derivatives(p, *args))
+        gp, jf = (np.asarray(a) for a in penalized_derivatives(p, *args)[:2])
         scale = np.max(np.abs(gp))
         # central differences carry O(h^2) error where the penalty curves sharply
         fd = central_fd(lambda q: float(penalized_value(q, *args)), p, h)
@@ -55,6 +55,9 @@ def test_penalized_gradient(knee):
 
 
 def test_penalized_gradient_wrt_robot_and_actuators():
+    """C_E's gradient in the knee radius r1, a scale of the Coulomb coefficients and the
+    trunk mass (the same program as `test_penalized_gradient`'s) against central
+    differences of `jg.penalized`."""
     v, p = 0.9, generic_params(RK, 0.9)  # away from the optimum's kinks (helpers)
 
     def ce(r1, cs_scale, mass):
@@ -62,8 +65,8 @@ def test_penalized_gradient_wrt_robot_and_actuators():
         act = jg.Actuators(joule=ON.joule, coulomb=ON.coulomb * cs_scale, viscous=ON.viscous)
         return jg.penalized(robot, act, p, v)
 
-    args = (0.05, 1.0, 29.27)
-    grads = one_gait_jit(jax.grad(ce, argnums=(0, 1, 2)))(*args)
+    args = (float(RK.r1), 1.0, float(RK.trunk_mass))
+    grads = penalized_derivatives(p, RK, ON, jg.constraint_set("physical"), v)[2]
     for i, gr in enumerate(grads):
         h = 1e-6 * max(abs(args[i]), 1.0)
         up, dn = list(args), list(args)

@@ -177,7 +177,7 @@ def test_gradient_with_the_end_conditions_active(knee):
     cons = jg.constraint_set("physical", margin=0.05)
     args = (robot, ON, cons, v)
     assert float(jnp.min(reference_values(p, *args)[1])) < 0  # an end condition violated
-    g, jf = (np.asarray(a) for a in penalized_derivatives(p, *args))
+    g, jf = (np.asarray(a) for a in penalized_derivatives(p, *args)[:2])
     fd = central_fd(lambda q: float(penalized_value(q, *args)), p,
                     1e-6 * np.maximum(np.abs(np.asarray(p)), 0.1))  # fmt: skip
     scale = np.max(np.abs(g))

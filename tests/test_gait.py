@@ -155,13 +155,10 @@ def test_batch_of_52_equals_single_calls():
     acts = jg.stack([OFF, ON])
     speeds = jnp.round(jnp.arange(0.2, 1.41, 0.1), 2)
     ps = jax.vmap(lambda v: generic_params(CK, v))(speeds)  # batched == single to 1e-12
-    f = jax.vmap(  # knees x friction x speeds
-        jax.vmap(
-            jax.vmap(lambda r, a, p, v: jg.evaluate(r, a, p, v), (None, None, 0, 0)),
-            (None, 0, None, None),
-        ),
-        (0, None, None, None),
-    )
+    # knees x friction x speeds, written as docs/gait.md writes it: the same program (one
+    # compile in the session's cache for both)
+    f = jax.vmap(jax.vmap(jax.vmap(jg.evaluate, (None, None, 0, 0)), (None, 0, None, None)),
+                 (0, None, None, None))  # fmt: skip
     batch = jax.jit(f)(robots, acts, ps, speeds)
     assert batch.criterion.shape == (2, 2, 13)
     for i, r in enumerate((CK, RK)):
@@ -287,13 +284,15 @@ def test_no_recompilation():
 def test_evaluate_many_broadcasts_like_nested_vmap():
     robots = jax.tree.map(lambda x: x[:, None, None], jg.stack([CK, RK]))
     acts = jax.tree.map(lambda x: x[None, :, None], jg.stack([OFF, ON]))
-    speeds = jnp.array([0.4, 0.9, 1.3])
+    # the README's batch (2 x 2 x 13 gaits, the same program: one compile in the session's
+    # cache), with CK's stored gaits for both knees
+    speeds = jnp.round(jnp.arange(0.2, 1.41, 0.1), 2)
     ps = jax.vmap(lambda v: jg.initial_params(CK, v))(speeds)
     out = jg.evaluate_many(robots, acts, ps, speeds)
-    assert out.criterion.shape == (2, 2, 3) and out.q.shape[:3] == (2, 2, 3)
+    assert out.criterion.shape == (2, 2, 13) and out.q.shape[:3] == (2, 2, 13)
     for i, r in enumerate((CK, RK)):
         for j, a in enumerate((OFF, ON)):
-            for k in range(3):
+            for k in range(0, 13, 4):
                 ev = jg.evaluate(r, a, ps[k], speeds[k])
                 np.testing.assert_allclose(out.criterion[i, j, k], ev.criterion, rtol=1e-12)
                 assert bool(out.feasible[i, j, k]) == bool(ev.feasible)

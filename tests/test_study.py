@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +87,25 @@ def test_default_config_has_the_104_problems():
 def test_bad_config_names_key_and_value(doc, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         parse_config(doc)
+
+
+def test_every_key_is_validated():
+    """Each key of each section refuses a value of no valid type (a table) with its name,
+    and keeps the value a valid file gives it (the default configuration's)."""
+    from jaxgait.study.config import _SECTIONS
+
+    default = tomllib.loads((ROOT / "sweeps" / "friction_study.toml").read_text())
+    for section, keys in _SECTIONS.items():
+        for key in keys:
+            with pytest.raises(ConfigError, match=rf"^{section}\.{key} = "):
+                parse_config({section: {key: {"a": 1}}})
+    cfg = parse_config(default)
+    for section, table in default.items():
+        for key, value in table.items():
+            if key != "speeds":  # (a range table, expanded)
+                assert getattr(cfg, key) == (tuple(value) if isinstance(value, list) else value), (
+                    key
+                )
 
 
 def test_cli_bad_config_exits_2_before_any_work(tmp_path, capsys):

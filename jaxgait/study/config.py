@@ -131,13 +131,25 @@ def _choices(key, value, allowed, kind=str):
 
 def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
     """Validate a parsed TOML document and build a StudyConfig."""
+    kw, given = _collect(data, source)
+    out: dict[str, Any] = {}
+    for key, value in kw.items():
+        full = f"{'search' if key in _SECTIONS['search'] else 'study'}.{key}"
+        out[key] = _value(key, full, value)
+    _check_consistent(data, out, given, source)
+    return StudyConfig(**out)
+
+
+def _collect(data, source) -> tuple[dict[str, Any], dict[str, str]]:
+    """The keys of every section, merged: (key -> value, key -> "section.key", the
+    latter for the cross-key checks); unknown sections and keys are errors."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a TOML table")
     for section in data:
         if section not in _SECTIONS:
             _fail(section, data[section], f"unknown section; expected {list(_SECTIONS)}")
     kw: dict[str, Any] = {}
-    given: dict[str, str] = {}  # key -> "section.key", for the cross-key checks below
+    given: dict[str, str] = {}
     for section, keys in _SECTIONS.items():
         table = data.get(section, {})
         if not isinstance(table, dict):
@@ -147,60 +159,55 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
                 _fail(f"{section}.{key}", value, f"unknown key; expected one of {list(keys)}")
             kw[key] = value
             given[key] = f"{section}.{key}"
-    out: dict[str, Any] = {}
-    for key, value in kw.items():
-        full = f"{'search' if key in _SECTIONS['search'] else 'study'}.{key}"
-        if key in ("name", "output"):
-            if not isinstance(value, str) or not value.strip():
-                _fail(full, value, "must be a non-empty string")
-            out[key] = value
-        elif key == "seed":
-            out[key] = _num(full, value, 0, integer=True)
-        elif key == "knees":
-            out[key] = _choices(full, value, ("ck", "rk"))
-        elif key in ("r1", "r2"):
-            out[key] = float(_num(full, value, 0.0, 0.3))
-        elif key == "radii":
-            pairs = isinstance(value, list) and all(isinstance(x, list) and len(x) == 2
-                                                    for x in value)  # fmt: skip
-            if not pairs or not value:
-                _fail(full, value, "must be a non-empty list of [r1, r2] pairs")
-            out[key] = tuple((float(_num(full, a, 0, 0.3)), float(_num(full, b, 0, 0.3)))
-                             for a, b in value)  # fmt: skip
-        elif key == "coulomb":
-            out[key] = _choices(full, value, (False, True), kind=bool)
-        elif key == "constraints":
-            out[key] = _choices(full, value, ("paper", "physical"))
-        elif key == "speeds":
-            out[key] = _speeds(value)
-        elif key in ("starts", "max_evals", "restart_evals", "lineages", "lanes", "batch",
-                     "restart_rounds", "cross_rounds", "refine_starts",
-                     "refine_maxiter"):  # fmt: skip
-            lo = 0 if key in ("restart_rounds", "cross_rounds") else 1
-            out[key] = _num(full, value, lo, 10**7, integer=True)
-        elif key == "cmaes_evals":  # 0: no CMA-ES stage
-            out[key] = _num(full, value, 0, 10**8, integer=True)
-        elif key == "exact_workers":  # 0: one per usable core
-            out[key] = _num(full, value, 0, 256, integer=True)
-        elif key in ("restart_tol", "restart_scale", "agree_tol"):
-            out[key] = float(_num(full, value, 0.0, 1.0))
-        elif key == "n_samples":
-            _num(full, value, 5, 10**4, integer=True)
-            if value % 2 == 0:
-                _fail(full, value, "must be odd (composite Gauss-Lobatto nodes)")
-            out[key] = value
-        elif key in ("xatol", "fatol"):
-            out[key] = float(_num(full, value, 0.0))
-        elif key == "margin":
-            out[key] = float(_num(full, value, 0.0, 10.0))
-        elif key == "start_spread":
-            out[key] = float(_num(full, value, 0.0, 5.0))
-        elif key in ("adaptive", "refine", "electrical"):
-            if not isinstance(value, bool):
-                _fail(full, value, "must be true or false")
-            out[key] = value
-    _check_consistent(data, out, given, source)
-    return StudyConfig(**out)
+    return kw, given
+
+
+_COUNTS = ("starts", "max_evals", "restart_evals", "lineages", "lanes", "batch",
+           "restart_rounds", "cross_rounds", "refine_starts", "refine_maxiter")  # fmt: skip
+
+
+def _value(key: str, full: str, value: Any) -> Any:
+    """One key's value, validated (`full`: its "section.key", named in the errors)."""
+    if key in ("name", "output"):
+        if not isinstance(value, str) or not value.strip():
+            _fail(full, value, "must be a non-empty string")
+        return value
+    if key == "seed":
+        return _num(full, value, 0, integer=True)
+    if key in ("knees", "constraints"):
+        return _choices(full, value, ("ck", "rk") if key == "knees" else ("paper", "physical"))
+    if key in ("r1", "r2"):
+        return float(_num(full, value, 0.0, 0.3))
+    if key == "radii":
+        pairs = isinstance(value, list) and all(isinstance(x, list) and len(x) == 2
+                                                for x in value)  # fmt: skip
+        if not pairs or not value:
+            _fail(full, value, "must be a non-empty list of [r1, r2] pairs")
+        return tuple((float(_num(full, a, 0, 0.3)), float(_num(full, b, 0, 0.3)))
+                     for a, b in value)  # fmt: skip
+    if key == "coulomb":
+        return _choices(full, value, (False, True), kind=bool)
+    if key == "speeds":
+        return _speeds(value)
+    if key in _COUNTS:
+        lo = 0 if key in ("restart_rounds", "cross_rounds") else 1
+        return _num(full, value, lo, 10**7, integer=True)
+    if key in ("cmaes_evals", "exact_workers"):  # 0: no CMA-ES stage / one per usable core
+        return _num(full, value, 0, 10**8 if key == "cmaes_evals" else 256, integer=True)
+    if key == "n_samples":
+        _num(full, value, 5, 10**4, integer=True)
+        if value % 2 == 0:
+            _fail(full, value, "must be odd (composite Gauss-Lobatto nodes)")
+        return value
+    if key in ("adaptive", "refine", "electrical"):
+        if not isinstance(value, bool):
+            _fail(full, value, "must be true or false")
+        return value
+    return float(_num(full, value, 0.0, _REAL_MAX[key]))  # the other keys: reals >= 0
+
+
+_REAL_MAX = {"restart_tol": 1.0, "restart_scale": 1.0, "agree_tol": 1.0, "margin": 10.0,
+             "start_spread": 5.0, "xatol": None, "fatol": None}  # fmt: skip
 
 
 def _check_consistent(data, out, given, source) -> None:

@@ -284,33 +284,39 @@ def summarize(records, run_info: Mapping[str, Any] | None = None) -> dict[str, A
         "rk_saving": _rk_saving(main),
         "coulomb_ratio": _coulomb_ratio(main),
         "dominance": dom,
-        "infeasible": [
-            {
-                **_problem(r),
-                "criterion": r.criterion,
-                "penalized": _num(r.penalized),
-                "max_violation": _num(r.max_violation),
-                "source": r.source or "",
-            }
-            for r in sorted(records, key=lambda r: r.key)
-            if not r.feasible
-        ],  # fmt: skip
+        "infeasible": _infeasible(records),
         "cheapest_paper": _cheapest_paper(records),
-        "electrical": {
-            "n": sum(bool(r.electrical) for r in records),
-            "n_certified": sum(
-                bool(r.electrical and r.electrical.get("certified")) for r in records
-            ),
-            "n_converged": sum(
-                bool(r.electrical and r.electrical.get("converged")) for r in records
-            ),
-            "not_converged": [
-                _problem(r)
-                for r in sorted(records, key=lambda r: r.key)
-                if r.electrical and not r.electrical.get("converged")
-            ],
-        },  # fmt: skip
+        "electrical": _electrical(records),
         "radius_pairs": [list(pr) for pr in rk_pairs(records)],
+    }
+
+
+def _infeasible(records) -> list[dict[str, Any]]:
+    """The infeasible records, by problem: what they minimised and how far they miss."""
+    return [
+        {
+            **_problem(r),
+            "criterion": r.criterion,
+            "penalized": _num(r.penalized),
+            "max_violation": _num(r.max_violation),
+            "source": r.source or "",
+        }
+        for r in sorted(records, key=lambda r: r.key)
+        if not r.feasible
+    ]
+
+
+def _electrical(records) -> dict[str, Any]:
+    """Counts of the records with a C_E* optimum, certified and converged, and the
+    problems whose C_E* did not converge."""
+    ordered = sorted(records, key=lambda r: r.key)
+    return {
+        "n": sum(bool(r.electrical) for r in records),
+        "n_certified": sum(bool(r.electrical and r.electrical.get("certified")) for r in records),
+        "n_converged": sum(bool(r.electrical and r.electrical.get("converged")) for r in records),
+        "not_converged": [
+            _problem(r) for r in ordered if r.electrical and not r.electrical.get("converged")
+        ],  # fmt: skip
     }
 
 

@@ -1,0 +1,219 @@
+"""The sensitivities of a certified optimum, and the exact stage's precompilation.
+
+`sensitivities` differentiates the Lagrangian C(u*) - lambda^T g(u*) of a solve of
+`jaxgait._kkt.solve_exact` with respect to the robot's, the actuators' and the
+constraint set's parameters at the solve's point u*, its active set and multipliers held
+fixed: by the envelope theorem (docs/model.md 7) that is the derivative of the optimum
+C* itself. `precompile_exact` compiles what a solve and its sensitivities run.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._constraints import constraint_set
+from ._jit import one_gait_jit
+from ._kkt import (
+    _MAX_DIPS,
+    KKT_TOL,
+    N_GRID,
+    ExactResult,
+    _dips,
+    _from_u,
+    _rows,
+    _Solve,
+    _to_u,
+    _traces_at,
+    _values,
+)
+from ._terms import DEFAULT_SAMPLES
+
+
+class Sensitivities(NamedTuple):
+    """dC*/dtheta of an optimum [J/m per unit of theta], by the envelope theorem.
+
+    Cs, Fv, kJ (6,): each joint's Coulomb [per N m], viscous [per N m s] and Joule
+    [per W/(N m)^2] coefficient (docs/model.md §1 joint order); mass (7,): each body's
+    mass [per kg], in the body order of docs/model.md §1 (support foot, tibia, thigh,
+    swing thigh, tibia, foot, trunk). Each leg is the support leg one step and the swing
+    leg the next, and the gait is the same step mirrored, so over the two-step cycle a
+    leg body's derivative is half that of its pair (`mass_pairs`): mass[0] = mass[5],
+    mass[1] = mass[4], mass[2] = mass[3]. mass_pairs (4,): feet, tibias, thighs (both of
+    each changed together) and trunk [per kg]. r1, r2 [per m]: the knee radii, each alone (NaN at
+    the revolute knee r1 = r2 = 0, where C* does not change with one radius alone: a
+    rolling knee with one radius 0 is a revolute knee); R [per m]: both radii grown
+    together, r1 = r2 = R / 2 (defined at the revolute knee too); mu: the friction
+    coefficient; h_clear [per m]: the swing foot's clearance height (mu and h_clear enter
+    the "physical" set only; 0 for "paper").
+    """
+
+    Cs: np.ndarray
+    Fv: np.ndarray
+    kJ: np.ndarray
+    mass: np.ndarray
+    mass_pairs: np.ndarray
+    r1: float
+    r2: float
+    R: float
+    mu: float
+    h_clear: float
+
+    def as_dict(self) -> dict:
+        """Plain floats and lists (gaits.json's `sensitivities`; NaN as None)."""
+        plain = lambda v: None if np.isnan(v) else float(v)  # noqa: E731
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else plain(v))
+                for k, v in self._asdict().items()}  # fmt: skip
+
+
+MASS_FIELDS = ("foot_mass", "tibia_mass", "thigh_mass", "trunk_mass")
+
+
+def body_masses(pairs):
+    """dC*/dm per body (7,), docs/model.md §1 order, from the derivatives (4,) for the
+    feet, tibias, thighs (each pair together) and the trunk: half a pair's for each of
+    its bodies (`Sensitivities`)."""
+    f, t, h, k = (float(x) for x in pairs)
+    return np.array([f / 2, t / 2, h / 2, h / 2, t / 2, f / 2, k])
+
+
+_LAGRANGE: dict = {}
+
+
+def _theta(robot, act, cons):
+    """The parameters of `Sensitivities`, as one vector (26,)."""
+    return jnp.concatenate([act.coulomb, act.viscous, act.joule,
+                            jnp.stack([getattr(robot, f) for f in MASS_FIELDS]),
+                            jnp.stack([robot.r1, robot.r2, cons.mu, cons.clearance])])  # fmt: skip
+
+
+def _with_theta(robot, act, cons, th):
+    """robot, act, cons with the parameters of `_theta` replaced by th (traced)."""
+    act = eqx.tree_at(lambda a: (a.coulomb, a.viscous, a.joule), act,
+                      (th[0:6], th[6:12], th[12:18]))  # fmt: skip
+    names = MASS_FIELDS + ("r1", "r2")
+    robot = eqx.tree_at(lambda r: tuple(getattr(r, f) for f in names), robot,
+                        tuple(th[18 + k] for k in range(6)))  # fmt: skip
+    cons = eqx.tree_at(lambda c: (c.mu, c.clearance), cons, (th[24], th[25]))
+    return robot, act, cons
+
+
+def sensitivities(robot, actuators, result: ExactResult, speed,
+                  n_samples=DEFAULT_SAMPLES) -> Sensitivities:  # fmt: skip
+    """dC*/dtheta = d/dtheta [C(u*) - lambda^T g(u*)] at the solve's point u*, with its
+    active constraints and multipliers (`solve_exact`'s result): the derivative of the
+    optimum itself when u* is a KKT point (small `kkt_residual`) and the active set does
+    not change under the perturbation. Forward mode: one tangent per parameter. The
+    problem (set, mu, clearance, electrical) is the one `result` solved. A result that is
+    not certified (`ExactResult.certified`: away from a KKT point the envelope theorem
+    does not give dC*/dtheta) is refused."""
+    if not result.certified:
+        raise ValueError(
+            f"sensitivities need a certified solve (feasible, kkt_residual <= {KKT_TOL:g}); "
+            f"this one has feasible = {result.feasible}, kkt_residual = "
+            f"{result.kkt_residual:.3g}: solve again from its gait or another start"
+        )
+    cons = constraint_set(result.constraints, clearance=result.clearance, mu=result.mu)
+    d = _lagrangian_derivative(robot, actuators, cons, result.u, speed, result.grid_added,
+                               result.grid_added_on, result.active_index, result.multipliers,
+                               n_samples, result.electrical)  # fmt: skip
+    phys = result.constraints == "physical"
+    ck = not isinstance(robot.r1, jax.core.Tracer) and float(robot.r1) == float(robot.r2) == 0
+    return Sensitivities(
+        Cs=d[0:6],
+        Fv=d[6:12],
+        kJ=d[12:18],
+        mass=body_masses(d[18:22]),
+        mass_pairs=d[18:22],
+        r1=float("nan") if ck else float(d[22]),
+        r2=float("nan") if ck else float(d[23]),
+        R=0.5 * float(d[22] + d[23]),
+        mu=float(d[24]) if phys else 0.0,
+        h_clear=float(d[25]) if phys else 0.0,
+    )
+
+
+def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, active,
+                           multipliers, n_samples, electrical) -> np.ndarray:  # fmt: skip
+    """d/dtheta [C(u) - lambda^T g_active(u)] (`sensitivities`), one compiled program per
+    (n_samples, electrical)."""
+    key = (int(n_samples), bool(electrical))
+    if key not in _LAGRANGE:
+        rows = _rows()
+
+        def lagrangian(th, robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
+            r, a, c = _with_theta(robot, act, cons, th)
+            C, g = _values(r, a, c, u, speed, s_extra, extra_on, key[0], N_GRID, rows, key[1])
+            return C - jnp.sum(lam * g[idx])
+
+        def derivative(*args):
+            th = _theta(*args[:3])
+            f = lambda t: lagrangian(t, *args)
+            return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
+
+        _LAGRANGE[key] = one_gait_jit(derivative)
+    # pad the active set to a fixed size (one compile): padded entries carry lambda = 0
+    active = np.asarray(active, int)
+    n = max(64, 1 << int(np.ceil(np.log2(max(active.size, 1)))))
+    idx = np.zeros(n, int)
+    lam = np.zeros(n)
+    idx[: active.size] = active
+    lam[: active.size] = multipliers
+    return np.asarray(_LAGRANGE[key](
+        robot, actuators, cons, jnp.asarray(u), float(speed), jnp.asarray(s_extra),
+        jnp.asarray(extra_on), jnp.asarray(idx), jnp.asarray(lam),
+    ))  # fmt: skip
+
+
+PRECOMPILE_PARTS = ("all", "solve", "check")
+
+
+def precompile_exact(
+    robot,
+    actuators,
+    p,
+    speed,
+    constraints: str = "physical",
+    n_samples: int = DEFAULT_SAMPLES,
+    *,
+    electrical: bool = False,
+    clearance: float = 0.02,
+    mu: float = 0.8,
+    part: str = "all",
+) -> None:
+    """Compile the programs that `solve_exact` and `sensitivities` run for this problem's
+    shapes (n_samples, electrical), by calling each once at gait p, so that the first
+    solve does not pay for them; with the persistent compilation cache on
+    (`jg.enable_compilation_cache`) other processes then read them from the cache.
+    part: "all"; "solve" (the criterion and constraint values with their Jacobian, the
+    evaluation and the 2,001-sample check every solve starts with) or "check" (the
+    traces that find the dips between samples, and the sensitivities' derivative): two
+    processes that take one part each share the work through the cache (the study's
+    exact-stage workers do)."""
+    from ._criterion import check_feasible, evaluate
+
+    if part not in PRECOMPILE_PARTS:
+        raise ValueError(f"part must be one of {list(PRECOMPILE_PARTS)}, got {part!r}")
+    if constraints not in ("paper", "physical"):
+        raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
+    cons = constraint_set(constraints, clearance=clearance, mu=mu)
+    speed = float(speed)
+    p = jnp.asarray(np.asarray(p, dtype=float))
+    sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
+    u = np.asarray(_to_u(robot, p, speed))
+    if part in ("all", "solve"):  # in the order a solve needs them
+        evaluate(robot, actuators, p, speed, n_samples, cons, dense=False, electrical=electrical)
+        check_feasible(robot, actuators, p, speed, cons)
+        sv.get(u, jac=False)
+        sv.get(u)
+        np.asarray(_from_u(robot, jnp.asarray(u), speed))
+    if part in ("all", "check"):
+        _dips(robot, cons, p, speed, sv.rows, below=-np.inf)  # (no dips: the coarse call)
+        local = np.tile(0.5 + np.linspace(-5e-4, 5e-4, 201), _MAX_DIPS)  # the fine calls
+        np.asarray(_traces_at(robot, cons, p, speed, jnp.asarray(local)))
+        _lagrangian_derivative(robot, actuators, cons, u, speed, sv.s_extra, sv.extra_on,
+                               np.zeros(0, int), np.zeros(0), n_samples, electrical)  # fmt: skip
