@@ -11,7 +11,7 @@ from oracles import evaluate_reference as er
 import jaxgait as jg
 from jaxgait._constraints import violation
 from jaxgait._evaluation import TRACE_FIELDS
-from jaxgait._feasibility import END_POINTS, _check_feasible, grid_traces, judge
+from jaxgait._feasibility import END_POINTS, grid_traces, judge
 from jaxgait._jit import one_gait_jit
 from jaxgait._terms import gait_penalties, prepare
 
@@ -167,5 +167,3 @@ def test_check_feasible_equals_the_vectorised_grid():
     ref = jax.jit(jax.vmap(vectorised))(p, v)
     np.testing.assert_array_equal(fast[0], ref[0])
     np.testing.assert_allclose(fast[1], ref[1], rtol=1e-11)
-    loop = jax.jit(jax.vmap(lambda p, v: _check_feasible(RK, c, p, v, 2001)))(p, v)
-    np.testing.assert_allclose(loop[1], fast[1], rtol=1e-11)

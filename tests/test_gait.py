@@ -13,6 +13,7 @@ from helpers import (
     RK,
     central_fd,
     generic_params,
+    penalized_value,
     reference_gradients,
     reference_values,
 )
@@ -217,8 +218,13 @@ def test_stored_starts_are_feasible_for_their_configuration(config):
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 wild = st.one_of(finite, st.floats(-1e300, 1e300), st.sampled_from([0.0, -1.0, 1e-300, 5.0]))
 
-# the robot as an argument: one compiled program for both knees
-_PEN = jax.jit(lambda p, v, r: jg.penalized(r, ON, p, v))
+# C_E with the robot as an argument: one compiled program for both knees, the one the
+# derivative tests' central differences call (tests/helpers.py `penalized_value`: the
+# code `jg.penalized` runs, with the physical set)
+PHYSICAL = jg.constraint_set("physical")
+_PEN = lambda p, v, r: penalized_value(p, r, ON, PHYSICAL, v)  # noqa: E731
+# a batch of 2,000 gaits of one knee at 1 m/s, the robot as an argument
+_PEN_BATCH = jax.jit(jax.vmap(lambda p, r: jg.penalized(r, ON, p, 1.0), (0, None)))
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])
@@ -232,19 +238,18 @@ def test_penalized_criterion_is_never_nan(knee, p, v):
 def test_penalized_finite_on_random_batches():
     rng = np.random.default_rng(0)
     base = np.asarray(p_at(CK, 1.0))
-    fn = jax.jit(jax.vmap(lambda p, r: jg.penalized(r, ON, p, 1.0), (0, None)))  # both knees
     for scale in (1e-2, 1.0, 1e2, 1e8):
         ps = base + scale * rng.normal(size=(2000, 16))
         for robot in KNEES.values():
-            out = fn(ps, robot)
+            out = _PEN_BATCH(ps, robot)
             assert np.all(np.isfinite(out)), scale
-    ps = np.tile(base, (4, 1))
+    ps = np.tile(base, (2000, 1))  # (the same program: rows 4.. are the stored gait)
     ps[0, 15] = 0.0
     ps[1, 15] = -1.0
     ps[2, 0] = 5.0  # hip far out of reach
     ps[3, 3:9] = 1e6  # huge end velocities
-    out = jax.vmap(lambda p: jg.penalized(CK, ON, p, 1.0))(ps)
-    assert np.all(np.isfinite(out)) and np.all(out > 1e6)
+    out = np.asarray(_PEN_BATCH(ps, CK))
+    assert np.all(np.isfinite(out)) and np.all(out[:4] > 1e6) and np.all(out[4:] < 1e6)
 
 
 def test_non_finite_input():
@@ -263,18 +268,15 @@ def test_non_finite_input():
     with pytest.raises(ValueError, match="constraints"):
         jg.evaluate(CK, ON, p_at(CK), 1.0, constraints="strict")
     # under jit the values cannot be checked: C_E is +inf, which searches treat as worst
-    out = jax.jit(lambda q: jg.penalized(CK, ON, q, 1.0))(jnp.asarray(p))
-    assert float(out) == np.inf
+    assert float(_PEN(jnp.asarray(p), 1.0, CK)) == np.inf
 
 
 def test_no_recompilation():
-    f = jax.jit(jax.vmap(lambda p, v: jg.penalized(CK, ON, p, v)))
-    ps = jnp.tile(p_at(CK), (8, 1))
-    vs = jnp.ones(8)
-    f(ps, vs)
-    size = f._cache_size()
-    f(ps * 1.001, vs * 0.9)
-    assert f._cache_size() == size
+    ps = jnp.tile(p_at(CK), (2000, 1))
+    _PEN_BATCH(ps, CK)
+    size = _PEN_BATCH._cache_size()
+    _PEN_BATCH(ps * 1.001, RK)  # new values, another knee
+    assert _PEN_BATCH._cache_size() == size
     jg.evaluate(CK, ON, ps[0], 1.0)  # a concrete gait: the one-gait program (jaxgait/_jit.py)
     n = jg._criterion._evaluate_one._cache_size()
     jg.evaluate(CK, OFF, ps[1], 0.7)
