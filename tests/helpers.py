@@ -205,15 +205,23 @@ def _penalized_at(p, r1, cs_scale, trunk_mass, robot, act, cons, v):
 
 
 @one_gait_jit
+def _penalized_grad_jvp(p, dp, robot, act, cons, v):
+    theta = (robot.r1, jnp.ones_like(robot.r1), robot.trunk_mass)
+    grads = jax.grad(_penalized_at, argnums=(0, 1, 2, 3))(p, *theta, robot, act, cons, v)
+    jvp = jax.jvp(lambda q: PENALIZED(q, robot, act, cons, v), (p,), (dp,))[1]
+    return grads[0], jvp, grads[1:]
+
+
 def penalized_derivatives(p, robot, act, cons, v):
     """The fast path's C_E differentiated: (reverse-mode gradient in p, forward-mode
     jacobian in p, reverse-mode gradient in (r1, Coulomb scale, trunk mass) at 1 x the
-    actuators' Coulomb coefficients). One program for both modes and all three: one
-    compile where three would each compile most of it (benchmarks/NOTES.md 32)."""
-    theta = (robot.r1, jnp.ones_like(robot.r1), robot.trunk_mass)
-    rest = (robot, act, cons, v)
-    grads = jax.grad(_penalized_at, argnums=(0, 1, 2, 3))(p, *theta, *rest)
-    return grads[0], jax.jacfwd(PENALIZED)(p, *rest), grads[1:]
+    actuators' Coulomb coefficients). One program for both modes and all three, the
+    forward mode a jvp whose tangent is an argument, called once per parameter: one
+    compile where three would each compile most of it, and a jvp compiles faster than a
+    jacfwd (benchmarks/NOTES.md 32)."""
+    p = jnp.asarray(p)
+    outs = [_penalized_grad_jvp(p, e, robot, act, cons, v) for e in jnp.eye(p.size)]
+    return outs[0][0], jnp.stack([o[1] for o in outs]), outs[0][2]
 
 
 def _reference(p, robot, act, cons, v):
@@ -228,9 +236,16 @@ def reference_values(p, robot, act, cons, v):
 
 
 @one_gait_jit
+def _reference_vjp(p, w, robot, act, cons, v):
+    return jax.grad(lambda q: w @ _reference(q, robot, act, cons, v)[0])(p)
+
+
 def reference_gradients(p, robot, act, cons, v):
-    """(2, 16): the gradients of C and C_E of the reference path in p (reverse mode)."""
-    return jax.jacrev(lambda q: _reference(q, robot, act, cons, v)[0])(p)
+    """(2, 16): the gradients of C and C_E of the reference path in p (reverse mode: the
+    pullback of each row's unit cotangent, as `jax.jacrev` applies them, from one program
+    that takes the cotangent as an argument: it compiles faster than the jacrev)."""
+    p = jnp.asarray(p)
+    return jnp.stack([_reference_vjp(p, w, robot, act, cons, v) for w in jnp.eye(2)])
 
 
 def worker_probe(delay: float = 0.0, die: bool = False, meet: str | None = None,

@@ -107,7 +107,7 @@ def test_flags_must_be_booleans():
         jg.evaluate_many(CK, ON, p[None], jnp.ones(1), traces=1)
 
 
-@pytest.mark.slow  # 500 s on 2 loaded cores: forward mode through the vectorised samples
+@pytest.mark.slow  # 90-120 s on 2 busy cores: forward mode through the vectorised samples
 def test_derivatives_equal_the_reference():
     """Derivatives of the loop kernels' results (their rules: forward mode through the
     vectorised samples) against forward mode through the reference: w.r.t. p (C, C_E
@@ -123,10 +123,20 @@ def test_derivatives_equal_the_reference():
     ref = lambda p, m: pick(
         er.evaluate(RK.replace(thigh_mass=m), ON, c, p, v, 9, True, False, False)
     )  # noqa: E731
-    # one program per path: w.r.t. p and the thigh's mass at once (the robot's tangents
-    # go through the same rule)
-    (gp, gm), (wp, wm) = (one_gait_jit(jax.jacfwd(f, argnums=(0, 1)))(p, RK.thigh_mass)
-                          for f in (fast, ref))  # fmt: skip
+
+    # one program per path, a jvp with the tangents as arguments: w.r.t. p and the thigh's
+    # mass (the robot's tangents go through the same rule), called once per Jacobian
+    # column (a jvp compiles in about 0.6x the time of a jacfwd: benchmarks/NOTES.md 32)
+    def jacobian(f):
+        jvp = one_gait_jit(lambda p, m, dp, dm: jax.jvp(f, (p, m), (dp, dm))[1])
+        m, zero = RK.thigh_mass, jnp.zeros_like(RK.thigh_mass)
+        cols = [jvp(p, m, e, zero) for e in jnp.eye(16)]
+        return np.stack([np.asarray(c) for c in cols], axis=1), np.asarray(
+            jvp(p, m, jnp.zeros(16), jnp.ones_like(m))
+        )
+
+    (gp, gm), (wp, wm) = (jacobian(f) for f in (fast, ref))
+    assert gp.shape == wp.shape == (3, 16) and np.all(np.isfinite(gp))
     np.testing.assert_allclose(gp, wp, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(gm[0], wm[0], rtol=1e-8)
 
