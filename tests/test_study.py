@@ -102,10 +102,9 @@ def test_every_key_is_validated():
     cfg = parse_config(default)
     for section, table in default.items():
         for key, value in table.items():
+            want = tuple(value) if isinstance(value, list) else value
             if key != "speeds":  # (a range table, expanded)
-                assert getattr(cfg, key) == (tuple(value) if isinstance(value, list) else value), (
-                    key
-                )
+                assert getattr(cfg, key) == want, key
 
 
 def test_cli_bad_config_exits_2_before_any_work(tmp_path, capsys):

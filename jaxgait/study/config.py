@@ -174,8 +174,10 @@ def _value(key: str, full: str, value: Any) -> Any:
         return value
     if key == "seed":
         return _num(full, value, 0, integer=True)
-    if key in ("knees", "constraints"):
-        return _choices(full, value, ("ck", "rk") if key == "knees" else ("paper", "physical"))
+    if key == "knees":
+        return _choices(full, value, ("ck", "rk"))
+    if key == "constraints":
+        return _choices(full, value, ("paper", "physical"))
     if key in ("r1", "r2"):
         return float(_num(full, value, 0.0, 0.3))
     if key == "radii":
@@ -192,8 +194,10 @@ def _value(key: str, full: str, value: Any) -> Any:
     if key in _COUNTS:
         lo = 0 if key in ("restart_rounds", "cross_rounds") else 1
         return _num(full, value, lo, 10**7, integer=True)
-    if key in ("cmaes_evals", "exact_workers"):  # 0: no CMA-ES stage / one per usable core
-        return _num(full, value, 0, 10**8 if key == "cmaes_evals" else 256, integer=True)
+    if key == "cmaes_evals":  # 0: no CMA-ES stage
+        return _num(full, value, 0, 10**8, integer=True)
+    if key == "exact_workers":  # 0: one per usable core
+        return _num(full, value, 0, 256, integer=True)
     if key == "n_samples":
         _num(full, value, 5, 10**4, integer=True)
         if value % 2 == 0:

@@ -316,7 +316,7 @@ def _electrical(records) -> dict[str, Any]:
         "n_converged": sum(bool(r.electrical and r.electrical.get("converged")) for r in records),
         "not_converged": [
             _problem(r) for r in ordered if r.electrical and not r.electrical.get("converged")
-        ],  # fmt: skip
+        ],
     }
 
 
