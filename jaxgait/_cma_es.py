@@ -29,6 +29,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ._checks import args_axes
 from ._checks import check_tol as _check_tol
+from ._trace_cache import trace_cached
 
 __all__ = ["cma_es", "CMAESResult", "default_popsize"]
 
@@ -287,7 +288,7 @@ def _init(x0: Array, prm: _Params) -> _State:
     )
 
 
-@eqx.filter_jit
+@trace_cached(name="cma_es", filter=True)  # kept on disk for jg.objective's f
 def _solve(f, x0, s0, lower, upper, keys, args, lim: _Limits, in_axes: tuple, lam: int):
     B, n = x0.shape
     dtype = x0.dtype

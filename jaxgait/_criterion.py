@@ -21,8 +21,6 @@ tests/oracles/evaluate_reference.py.
 
 from __future__ import annotations
 
-import functools
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -44,7 +42,7 @@ from ._feasibility import (  # noqa: F401  (re-exported: the modules that import
 from ._feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
 from ._feasibility import judge as _judge  # noqa: F401
 from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
-from ._jit import one_gait_jit, one_gait_or_batch
+from ._jit import one_gait_or_batch, one_gait_program
 from ._kinematics import knee_weights, point_table
 from ._objective import (  # noqa: F401  (re-exported: the modules that import them here)
     _coefficient_rows,
@@ -68,6 +66,7 @@ from ._terms import (  # noqa: F401  (re-exported: the modules that import them 
     sample_terms,
 )
 from ._terms import traces as _sample_traces
+from ._trace_cache import trace_cached
 
 _prepare, _sample_terms = prepare, sample_terms  # the names other modules import
 _check_inputs = check_inputs
@@ -157,7 +156,8 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
 
 _STATIC = ("n_samples", "dense", "joule_on_motor", "electrical", "traces")
 _evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
-_evaluate_one = one_gait_jit(_evaluate, static_argnames=_STATIC)  # a concrete gait
+# a concrete gait (its traced programs kept on disk, jaxgait/_trace_cache.py)
+_evaluate_one = one_gait_program(_evaluate, name="evaluate", static_argnames=_STATIC)
 
 
 def _flag(name, x):
@@ -235,8 +235,9 @@ def evaluate_many(
     if p.ndim == 0 or p.shape[-1] != N_PARAMS:
         raise ValueError(f"p must have shape (..., {N_PARAMS}), got {p.shape}")
     check_inputs(robot, actuators, p, speed, n_samples)
-    flags = [_flag(k, v) for k, v in (("dense", dense), ("joule_on_motor", joule_on_motor),
-                                      ("electrical", electrical), ("traces", traces))]  # fmt: skip
+    named = (("dense", dense), ("joule_on_motor", joule_on_motor), ("electrical", electrical),
+             ("traces", traces))  # fmt: skip
+    flags = {k: _flag(k, v) for k, v in named}
     shapes = [jnp.shape(robot.r1), jnp.shape(actuators.joule)[:-1], p.shape[:-1], speed.shape,
               jnp.shape(cons.physical)]  # fmt: skip
     try:
@@ -254,12 +255,15 @@ def evaluate_many(
     r = jax.tree.map(flat, robot)
     a = jax.tree.map(lambda x: flat(x, (6,)), actuators)
     c = jax.tree.map(flat, cons)
-    out = _evaluate_many_jit(r, a, c, flat(p, (N_PARAMS,)), flat(speed), int(n_samples), *flags)
+    out = _evaluate_many_jit(r, a, c, flat(p, (N_PARAMS,)), flat(speed), n_samples=int(n_samples),
+                             **flags)  # fmt: skip
     return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
 
-@functools.partial(jax.jit, static_argnums=(5, 6, 7, 8, 9))
-def _evaluate_many_jit(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical, traces):
+def _evaluate_batch(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical, traces):
     fn = lambda r, a, c, p, v: _evaluate(r, a, c, p, v, n_samples, dense, joule_on_motor,
                                          electrical, traces)  # fmt: skip
     return jax.vmap(fn)(r, a, c, p, v)
+
+
+_evaluate_many_jit = trace_cached(_evaluate_batch, name="evaluate_many", static_argnames=_STATIC)

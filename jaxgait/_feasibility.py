@@ -14,7 +14,7 @@ import numpy as np
 from ._constraints import FEAS_TOL, N_SSP, SSP_ROWS, SSP_SCALE, constraint_set, violation
 from ._fusion import materialize
 from ._gait import lobatto_nodes, sample, sample_coefficients
-from ._jit import one_gait_jit, one_gait_or_batch
+from ._jit import one_gait_or_batch, one_gait_program
 from ._kinematics import knee_weights, point_table
 from ._objective import _coefficient_rows, _sample_state
 from ._sample_sums import reference_derivative
@@ -155,7 +155,9 @@ def _check_feasible(robot, cons, p, speed, n_uniform):
 
 
 _check_feasible_jit = jax.jit(_check_feasible, static_argnames=("n_uniform",))
-_check_feasible_one = one_gait_jit(_check_feasible, static_argnames=("n_uniform",))
+_check_feasible_one = one_gait_program(
+    _check_feasible, name="check_feasible", static_argnames=("n_uniform",)
+)
 
 
 def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform: int = 2001):

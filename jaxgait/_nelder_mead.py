@@ -26,6 +26,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int, UInt
 
 from ._checks import args_axes
 from ._checks import check_tol as _check_tol
+from ._trace_cache import trace_cached
 
 __all__ = ["nelder_mead", "NelderMeadResult", "RESULT_MESSAGES", "initial_simplex"]
 
@@ -323,7 +324,7 @@ def initial_simplex(x0: Float[Array, "B n"]) -> Float[Array, "B n+1 n"]:
     return jnp.concatenate([x0[:, None], jnp.where(eye, bumped, x0[:, None])], axis=1)
 
 
-@eqx.filter_jit
+@trace_cached(name="nelder_mead", filter=True)  # kept on disk for jg.objective's f
 def _solve(f, x0, args, lim: _Limits, in_axes: tuple, adaptive: bool, history: int):
     n = x0.shape[-1]
     lanes = lim.zero_bits.shape[0]

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from ._constraints import Constraints, constraint_set, sample_penalty
 from ._fusion import materialize
 from ._gait import coefficient_lists, coulomb_total_variation, lobatto_nodes
-from ._jit import one_gait_jit, one_gait_or_batch
+from ._jit import one_gait_or_batch, one_gait_program
 from ._kinematics import knee_weights, point_table
 from ._terms import (
     DEFAULT_SAMPLES,
@@ -192,7 +192,8 @@ def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, elec
 
 _STATIC = ("n_samples", "joule_on_motor", "electrical")
 _penalized_jit = jax.jit(_penalized, static_argnames=_STATIC)
-_penalized_one = one_gait_jit(_penalized, static_argnames=_STATIC)  # a concrete gait
+# a concrete gait (its traced programs kept on disk, jaxgait/_trace_cache.py)
+_penalized_one = one_gait_program(_penalized, name="penalized", static_argnames=_STATIC)
 
 
 def penalized(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints="physical"):
@@ -222,6 +223,9 @@ class Objective:
 
     def _key(self):
         return (self.n_samples, self.joule_on_motor, self.electrical)
+
+    def _trace_key(self):  # what identifies it in a kept trace (jaxgait/_trace_cache.py)
+        return repr(self._key())
 
     def __hash__(self):
         return hash(self._key())

@@ -17,6 +17,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from . import files
+
 __all__ = [
     "PUBLISHED_COST_OF_TRANSPORT",
     "PUBLISHED_MASS",
@@ -679,18 +681,16 @@ def _radius_panel(fig, a, rows, v):
 
 
 def save(fig, path, dpi: int = 120):
-    """Write `fig` as a PNG at `path` atomically (`jaxgait.study.io.atomic_write`: a
+    """Write `fig` as a PNG at `path` atomically (`jaxgait.files.atomic_write`: a
     temporary file in the same folder, then `os.replace`), creating parent folders; then
     close the figure (pyplot). Accepts a Figure or an Axes (its figure). Returns the
     path."""
-    from .study.io import atomic_write
-
     if not hasattr(fig, "savefig"):
         fig = fig.figure
     try:
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi)
-        atomic_write(path, buf.getvalue())
+        files.atomic_write(path, buf.getvalue())
     finally:
         _pyplot().close(fig)
     return os.fspath(path)

@@ -1,8 +1,9 @@
-"""A study's files: writing them atomically, writing a results folder (gaits.json,
-summary.csv, figures, report.md) and reading gaits.json back.
+"""A study's files: writing a results folder (gaits.json, summary.csv, figures,
+report.md) and reading gaits.json back.
 
-Every file goes through `atomic_write` (a temporary file in the same folder, flushed to
-disk, then `os.replace`), so a reader never sees half a file, whatever kills the writer.
+Every file goes through `atomic_write` (jaxgait.files: a temporary file in the same
+folder, flushed to disk, then `os.replace`), so a reader never sees half a file, whatever
+kills the writer.
 Non-finite numbers are written to gaits.json as Python's json writes them (NaN,
 Infinity), which `load_results` reads back.
 """
@@ -13,11 +14,11 @@ import csv
 import io
 import json
 import os
-import tempfile
 from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
+from ..files import atomic_write
 from .records import GaitRecord, as_records, to_plain
 
 __all__ = [
@@ -40,29 +41,6 @@ CSV_COLUMNS = (
     "n_feasible_starts", "step_length", "period", "impact_loss_per_m", "max_violation",
     "n_starts", "n_lineages", "n_agree", "converged", "last_improvement", "agree_lo", "agree_hi",
 )  # fmt: skip
-
-
-def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
-    """Write `data` (bytes, or text written as UTF-8) to `path` atomically: a temporary
-    file in the same folder (created if needed), flushed and fsync'ed, made readable
-    (0o644), then `os.replace`d onto `path`. The temporary file, named ".tmp-*", is
-    removed if anything fails. Returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def find_results(bases=(".", "..")) -> Path:
