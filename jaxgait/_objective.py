@@ -28,6 +28,7 @@ from ._terms import (
     prepare,
     sample_terms,
 )
+from ._trace_cache import trace_cached
 
 
 def _coefficient_rows(c):
@@ -227,6 +228,13 @@ class Objective:
     def _trace_key(self):  # what identifies it in a kept trace (jaxgait/_trace_cache.py)
         return repr(self._key())
 
+    def batched(self, p, robot, actuators, constraints: Constraints, speed):
+        """f over a batch of B gaits in one compiled call: p (B, 16) and every other
+        argument batched along a leading axis of size B (`jax.vmap` of f, jitted). Its
+        traced program is kept beside the compilation cache (jaxgait/_trace_cache.py), so
+        a later process that evaluates the same shapes skips tracing it."""
+        return _batched(self, p, robot, actuators, constraints, speed)
+
     def __hash__(self):
         return hash(self._key())
 
@@ -237,6 +245,11 @@ class Objective:
         return "jaxgait.objective(n_samples={}, joule_on_motor={}, electrical={})".format(
             *self._key()
         )
+
+
+@functools.partial(trace_cached, name="objective_batch", filter=True)
+def _batched(f, p, robot, actuators, constraints, speed):
+    return jax.vmap(f)(p, robot, actuators, constraints, speed)
 
 
 @functools.cache

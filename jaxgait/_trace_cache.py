@@ -59,14 +59,19 @@ def _folder() -> Path | None:
     return Path(base) / "traces"
 
 
-@functools.cache
-def _environment() -> bytes:
-    """What every signature holds: the source of jaxgait and the versions it runs on."""
+def source_digest(root: Path) -> bytes:
+    """sha256 of every .py file under `root`, with its relative path."""
     h = hashlib.sha256()
-    root = Path(__file__).resolve().parent
     for path in sorted(root.rglob("*.py")):
         h.update(str(path.relative_to(root)).encode())
         h.update(path.read_bytes())
+    return h.digest()
+
+
+@functools.cache
+def _environment() -> bytes:
+    """What every signature holds: the source of jaxgait and the versions it runs on."""
+    h = hashlib.sha256(source_digest(Path(__file__).resolve().parent))
     for part in (jax.__version__, jaxlib.__version__, eqx.__version__, _FORMAT):
         h.update(repr(part).encode())
     return h.digest()

@@ -224,7 +224,7 @@ class Solver:
     def values(self, idx: np.ndarray, x: np.ndarray) -> np.ndarray:
         """The search objective at N points, in calls of `batch` (cheap: not memoised)."""
         n, Q = len(idx), self.cfg.batch
-        fn = _batched_objective(self.cfg.n_samples)
+        fn = search_objective(self.cfg.n_samples).batched  # its trace kept on disk
         out = []
         for k in range(0, n, Q):
             i = idx[k : k + Q]
@@ -241,15 +241,6 @@ def search_objective(n_samples: int):
     """C_E with the search's margin (`jg.objective`: one function object per
     configuration, so jg.nelder_mead, which hashes f, does not recompile)."""
     return jg.objective(n_samples)
-
-
-_BATCHED: dict = {}
-
-
-def _batched_objective(n_samples: int):
-    if n_samples not in _BATCHED:
-        _BATCHED[n_samples] = jax.jit(jax.vmap(search_objective(n_samples)))
-    return _BATCHED[n_samples]
 
 
 # ----------------------------------------------------------------------------------

@@ -1,0 +1,168 @@
+"""The traced programs kept on disk (jaxgait/_trace_cache.py): the numbers of jax's own
+jit, read back by a later process without tracing, a new file for every change of
+signature, and a bypass wherever a signature cannot name the program."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgait as jg
+from jaxgait import _trace_cache as tc
+
+ROOT = Path(__file__).resolve().parents[1]
+TRACED = []  # one entry per trace of `_scaled`
+
+
+def _scaled(x, n, *, power):
+    TRACED.append(1)
+    return {"y": x * n, "total": jnp.sum(x**power)}
+
+
+@pytest.fixture
+def folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(tc, "_folder", lambda: tmp_path / "traces")
+    return tmp_path / "traces"
+
+
+def _fresh(**kw):  # the same function as a new process would see it: nothing in memory
+    return tc.trace_cached(_scaled, name="scaled", static_argnames=("power",), **kw)
+
+
+def test_read_back_without_tracing_and_the_same_numbers(folder):
+    x = jnp.linspace(0.1, 2.0, 5)
+    want = jax.jit(_scaled, static_argnames=("power",))(x, 3.0, power=3)
+    TRACED.clear()
+    got = _fresh()(x, 3.0, power=3)
+    assert len(TRACED) == 1 and len(list(folder.iterdir())) == 1
+    again = _fresh()(x, 3.0, power=3)  # reads the file
+    assert len(TRACED) == 1
+    for out in (got, again):
+        assert jax.tree.structure(out) == jax.tree.structure(want)
+        for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(want), strict=True):
+            assert a.dtype == b.dtype and a.weak_type == b.weak_type
+            np.testing.assert_array_equal(a, b)
+    # the scalar is an argument (jax.jit's rule), not part of the signature
+    f = _fresh()
+    f(x, 3.0, power=3)
+    size = f._cache_size()
+    np.testing.assert_array_equal(f(x, 5.0, power=3)["y"], 5.0 * x)
+    assert len(TRACED) == 1 and f._cache_size() == size
+
+
+def test_every_change_of_signature_is_a_new_file(folder):
+    f = _fresh()
+    x = jnp.ones(4)
+    f(x, 2.0, power=2)
+    for args, kw in [((x, 2.0), {"power": 3}),                       # a static value
+                     ((jnp.ones(5), 2.0), {"power": 2}),             # a shape
+                     ((x.astype(jnp.float32), 2.0), {"power": 2}),   # a dtype
+                     ((x, jnp.float64(2.0)), {"power": 2}),          # a strong type
+                     ((np.ones(4), 2.0), {"power": 2})]:  # fmt: skip  # NumPy: the same as x
+        f(*args, **kw)
+    assert len(list(folder.iterdir())) == 5
+
+
+def test_bypass_where_no_signature_names_the_program(folder, monkeypatch):
+    x = jnp.arange(3.0)
+    f = _fresh()
+    # traced arguments: inlined into the caller's program as jax.jit would be
+    assert float(jax.jit(lambda x: f(x, 2.0, power=1)["total"])(x)) == 3.0
+    assert float(jax.grad(lambda x: f(x, 2.0, power=2)["total"])(x)[2]) == 4.0
+    assert not folder.exists()
+    # a static value whose repr does not identify it (a function of the user's)
+    g = tc.trace_cached(lambda x, h: h(x), name="apply", filter=True)
+    assert float(g(x, lambda y: jnp.sum(y) + 1)) == 4.0 and not folder.exists()
+    # turned off, or under jax.disable_jit
+    monkeypatch.undo()
+    monkeypatch.setenv("JAXGAIT_TRACE_CACHE", "0")
+    assert tc._folder() is None
+    monkeypatch.delenv("JAXGAIT_TRACE_CACHE")
+    assert tc._folder() is not None  # the test session's compilation cache is on
+    with jax.disable_jit():
+        assert tc._folder() is None
+
+
+def test_a_torn_file_is_written_again(folder):
+    x = jnp.arange(4.0)
+    _fresh()(x, 1.0, power=2)
+    (path,) = folder.iterdir()
+    path.write_bytes(b"not a trace")
+    assert float(_fresh()(x, 1.0, power=2)["total"]) == 14.0
+    assert path.read_bytes() != b"not a trace"
+    TRACED.clear()
+    assert float(_fresh()(x, 1.0, power=2)["total"]) == 14.0 and not TRACED
+
+
+def test_an_edit_of_jaxgait_is_a_new_signature(tmp_path):
+    (tmp_path / "a.py").write_text("x = 1\n")
+    before = tc.source_digest(tmp_path)
+    (tmp_path / "a.py").write_text("x = 2\n")
+    assert tc.source_digest(tmp_path) != before
+    assert tc.source_digest(ROOT / "jaxgait") == tc.source_digest(ROOT / "jaxgait")
+
+
+def test_penalized_equals_the_plain_jit():
+    """jaxgait's own program, exported and called, against jax's jit of the same function:
+    bit for bit."""
+    from jaxgait import _objective
+
+    robot, act = jg.hydroid("rk"), jg.hydroid_actuators(coulomb=True)
+    p = jg.initial_params(robot, 0.7)
+    cons = jg.constraint_set("physical")
+    got = jg.penalized(robot, act, p, 0.7)
+    options = {"n_samples": jg.DEFAULT_SAMPLES, "joule_on_motor": False, "electrical": False}
+    plain = _objective._penalized_one._jitted(robot, act, cons, p, 0.7, **options)
+    assert np.asarray(got).tobytes() == np.asarray(plain).tobytes()
+
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    import jax, jax.numpy as jnp
+    import jaxgait as jg
+    jg.enable_compilation_cache(sys.argv[1])
+    traced = []
+    def on(event, seconds, **kw):
+        if event.endswith("jaxpr_trace_duration"):
+            traced.append(kw.get("fun_name"))
+    jax.monitoring.register_event_duration_secs_listener(on)
+    robot, act = jg.hydroid("ck"), jg.hydroid_actuators(coulomb=False)
+    p = jg.initial_params(robot, 0.9)
+    c = float(jg.penalized(robot, act, p, 0.9, n_samples=5))
+    args = (jg.stack([robot] * 2), jg.stack([act] * 2),
+            jg.stack([jg.constraint_set("paper")] * 2), jnp.full(2, 0.9))
+    res = jg.nelder_mead(jg.objective(5), jnp.stack([p, p * 1.02]), *args, max_evals=40, lanes=2)
+    print(json.dumps({"c": c.hex(), "f": [float(v).hex() for v in res.f],
+                      "n": [int(v) for v in res.n_evals], "traced": traced}))
+    """
+)
+
+
+def test_a_later_process_reads_the_programs_back(tmp_path):
+    """Two processes on a fresh cache: the first traces and writes the programs of
+    `jg.penalized` and of a Nelder-Mead search on `jg.objective`, the second reads them
+    back, traces neither and gets the same bits."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    outs = []
+    for _ in range(2):
+        run = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path / "cache")], env=env,
+                             capture_output=True, text=True, timeout=600)  # fmt: skip
+        assert run.returncode == 0, run.stderr[-3000:]
+        outs.append(json.loads(run.stdout.splitlines()[-1]))
+    first, second = outs
+    assert {"flat"} <= set(first["traced"])  # the exported functions were traced ...
+    assert "flat" not in second["traced"] and "_solve" not in second["traced"]  # ... once
+    assert "_penalized" not in second["traced"]
+    for k in ("c", "f", "n"):
+        assert first[k] == second[k], k
+    names = sorted(p.name.split("-")[0] for p in (tmp_path / "cache" / "traces").iterdir())
+    assert names == ["nelder_mead", "penalized"]
