@@ -10,7 +10,8 @@ Each benchmark runs in its own process, in turn (never two at once: they share t
 cores), prints its own table and writes its JSON to results/bench/ (git-ignored; or
 --results / $JAXGAIT_BENCH_RESULTS): bench_dynamics.py, bench_criterion.py (float64),
 bench_criterion.py --float32 (with JAXGAIT_X64=0 set before jaxgait is imported),
-bench_nelder_mead.py, bench_nm_efficiency.py, bench_study.py, bench_compile.py. This
+bench_nelder_mead.py, bench_nm_efficiency.py, bench_study.py, bench_compile.py,
+bench_warm_start.py. This
 script then prints
 one table of the figures side by side, each benchmark's rows from its own
 `summary_rows(result)`, and writes it, with the per-script results, to bench.json in the
@@ -52,6 +53,7 @@ RUNS = (  # (name, script, arguments, extra environment, JSON it writes)
     ("nm_efficiency", "bench_nm_efficiency.py", [], {}, "bench_nm_efficiency.json"),
     ("study", "bench_study.py", [], {}, "bench_study.json"),
     ("compile", "bench_compile.py", [], {}, "bench_compile.json"),
+    ("warm_start", "bench_warm_start.py", [], {}, "bench_warm_start.json"),
 )
 
 

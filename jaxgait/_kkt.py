@@ -43,7 +43,7 @@ from ._constraints import (
 from ._criterion import END_POINTS, _grid_traces
 from ._dynamics import joint_matrix
 from ._gait import joint_total_variation, lobatto_nodes, start_posture, step_from_posture
-from ._jit import one_gait_jit
+from ._jit import one_gait_jit, one_gait_program
 from ._kinematics import _leg_terms, knee_weights
 from ._refine import PARAM_LOWER, PARAM_UPPER
 from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
@@ -204,7 +204,10 @@ def _compiled(n_samples, n_grid, n_extra, electrical):
             return _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid,
                            rows, electrical)  # fmt: skip
 
-        _FNS[key] = (one_gait_jit(both), one_gait_jit(value), _layout(n_grid, n_extra, rows), rows)
+        tag = "-".join(map(str, key))  # the closures' only inputs besides the code: the key
+        _FNS[key] = (one_gait_program(both, name=f"exact_both-{tag}"),
+                     one_gait_program(value, name=f"exact_value-{tag}"),
+                     _layout(n_grid, n_extra, rows), rows)  # fmt: skip
     return _FNS[key]
 
 
@@ -571,10 +574,12 @@ def _dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):
 _MAX_DIPS = 16
 
 
-@one_gait_jit
 def _traces_at(robot, cons, p, speed, s):
     """The SSP traces (len(s), 11) of gait p at normalised times s."""
     from ._terms import prepare
 
     step, _, _ = prepare(robot, p, speed)
     return _grid_traces(robot, cons, step, s)
+
+
+_traces_at = one_gait_program(_traces_at, name="traces_at")

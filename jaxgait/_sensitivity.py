@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._constraints import constraint_set
-from ._jit import one_gait_jit
+from ._jit import one_gait_program
 from ._kkt import (
     _MAX_DIPS,
     KKT_TOL,
@@ -155,7 +155,8 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
             f = lambda t: lagrangian(t, *args)
             return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
 
-        _LAGRANGE[key] = one_gait_jit(derivative)
+        tag = "-".join(map(str, key))  # the closure's only inputs besides the code: the key
+        _LAGRANGE[key] = one_gait_program(derivative, name=f"sensitivities-{tag}")
     # pad the active set to a fixed size (one compile): padded entries carry lambda = 0
     active = np.asarray(active, int)
     n = max(64, 1 << int(np.ceil(np.log2(max(active.size, 1)))))
