@@ -7,6 +7,10 @@ module turns that on with jaxgait's defaults. Entries are keyed by the program, 
 jax/jaxlib version, the XLA flags and the machine, so an edited function or an upgrade
 never reads a stale entry: it compiles again and adds a new one.
 
+While it is on, jaxgait also keeps the traced programs of its entry points in the
+folder's `traces/` (jaxgait/_trace_cache.py), so that a later process skips tracing and
+lowering them as well; an edit of any jaxgait source file or an upgrade starts new ones.
+
 The cache is trusted code: anyone who can write to its folder can make your process
 run their programs (JAX's warning). Keep it in a folder only you can write to.
 """
@@ -42,7 +46,9 @@ def enable_compilation_cache(
     this are not stored. Sets JAX's `jax_compilation_cache_dir` and
     `jax_persistent_cache_min_compile_time_secs` for this process; call it once, before
     the first computation you want cached (programs compiled earlier are not written).
-    Calling it again with another folder switches to that folder. Returns the folder.
+    Calling it again with another folder switches to that folder. jaxgait's traced
+    programs are kept in its `traces/` subfolder (JAXGAIT_TRACE_CACHE=0: not kept).
+    Returns the folder.
     """
     if isinstance(min_compile_time_s, bool) or not isinstance(min_compile_time_s, int | float):
         raise ValueError(f"min_compile_time_s must be a number >= 0, got {min_compile_time_s!r}")
