@@ -1,6 +1,6 @@
 """A later process's first results, with and without the traced programs kept on disk.
 
-    .venv/bin/python benchmarks/bench_warm_start.py     (about 5 minutes on 2 cores)
+    .venv/bin/python benchmarks/bench_warm_start.py     (about 9 minutes on 2 cores)
 
 JAX's compilation cache keeps XLA's compiled programs, so a second process skips
 compiling, but it still traces and lowers every program afresh. jaxgait also keeps the
@@ -10,7 +10,7 @@ default, and =0) it makes an empty cache folder, runs the same child process twi
 it (the first fills the caches, the second is the one measured) and reports the second
 run's times: importing jaxgait, the first `jg.evaluate`, `jg.penalized` and
 `jg.check_feasible` of a gait, a Nelder-Mead search on `jg.objective`, a batch of
-`jg.evaluate_many`, and a tiny study (4 problems, the test suite's). The values the
+`jg.evaluate_many`, and a tiny study (sweeps/tiny.toml, the test suite's). The values the
 child computes must be equal, bit for bit, in all four runs.
 """
 
@@ -22,30 +22,11 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import _common as cm
 
-TINY = """
-[study]
-name = "tiny"
-seed = 3
-knees = ["ck"]
-coulomb = [false, true]
-constraints = ["paper", "physical"]
-speeds = [1.0]
-starts = 3
-
-[search]
-n_samples = 5
-max_evals = 120
-restart_evals = 60
-lineages = 2
-restart_rounds = 2
-cross_rounds = 1
-batch = 2
-lanes = 2
-refine = false
-"""
+TINY = (Path(__file__).resolve().parents[1] / "sweeps" / "tiny.toml").read_text()
 
 CHILD = r"""
 import json, sys, time

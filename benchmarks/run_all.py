@@ -1,6 +1,6 @@
 """`make bench`: every product benchmark, one after the other, then ONE summary table.
 
-    .venv/bin/python benchmarks/run_all.py                  (about 14 minutes on 2 cores)
+    .venv/bin/python benchmarks/run_all.py                  (about 23 minutes on 2 cores)
     .venv/bin/python benchmarks/run_all.py --summary-only   (re-read the JSON files)
     .venv/bin/python benchmarks/run_all.py --only study     (run some, re-read the rest)
     .venv/bin/python benchmarks/run_all.py --summary-only --results benchmarks/results

@@ -35,7 +35,7 @@ n_samples = 5
 """
 
 # the cheapest search that runs every stage of the global search (one lineage: never
-# "converged"); n_samples, batch and lanes are those of tests/test_study.py's TINY, so
+# "converged"); n_samples, batch and lanes are those of sweeps/tiny.toml, so
 # that the compiled programs (the search, the final check) come from the session's cache;
 # the exact stage (refine, on by default) is run end to end by tests/test_install.py
 TINY_SEARCH = """

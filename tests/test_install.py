@@ -82,7 +82,7 @@ sys.exit(1 if failed else 0)
 # on the fewest samples, one refinement iteration where the configuration has one. It is
 # sweeps/quick.toml with these values put in; keys the installed configuration does not
 # know are left out, so that the test follows changes to the search's settings.
-# n_samples, lanes and batch are tests/test_study.py's TINY ones (shared compiled programs).
+# n_samples, lanes and batch are sweeps/tiny.toml's (shared compiled programs).
 TINY_STUDY = {
     "name": "install-check",
     "knees": ["ck"],

@@ -20,27 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # refine = false: the exact stage (on by default) is left to tests/test_exact.py and to
 # tests/test_install.py's study; this run checks the search's checkpoint and resume
-TINY = """
-[study]
-name = "tiny"
-seed = 3
-knees = ["ck"]
-coulomb = [false, true]
-constraints = ["paper", "physical"]
-speeds = [1.0]
-starts = 3
-
-[search]
-n_samples = 5
-max_evals = 120
-restart_evals = 60
-lineages = 2
-restart_rounds = 2
-cross_rounds = 1
-batch = 2
-lanes = 2
-refine = false
-"""
+TINY = (ROOT / "sweeps" / "tiny.toml").read_text()  # 4 problems x 3 starts
 
 
 def test_default_config_has_the_104_problems():
