@@ -12,8 +12,9 @@ have traced, so the numbers are the same.
 
 The signature is everything the traced program depends on: the function's name, the
 source of every jaxgait module (an edit anywhere is a new signature), the versions of
-jax, jaxlib and equinox, float64 mode, the backend, and the arguments' tree structure,
-shapes, dtypes and weak types and the values of the static ones. A static value is part
+jax, jaxlib and equinox, the jax settings that change a trace (float64 mode, matmul
+precision, dtype promotion), the backend, and the arguments' tree structure, shapes,
+dtypes and weak types and the values of the static ones. A static value is part
 of a signature only when its repr is its value (numbers, strings, booleans, None, or an
 object with a `_trace_key` method such as `jg.objective`'s functions); any other (a
 function of the user's) makes the call bypass the cache. So do traced arguments (under
@@ -174,8 +175,9 @@ class TraceCached:
     def _file(self, folder, key) -> Path:
         tree, parts, skeys = key
         h = hashlib.sha256(_environment())
-        for part in (self._name, jax.config.jax_enable_x64, jax.default_backend(),
-                     pickle.dumps(_skeleton(tree)), parts, skeys):  # fmt: skip
+        config = (jax.config.jax_enable_x64, jax.config.jax_default_matmul_precision,
+                  jax.config.jax_numpy_dtype_promotion, jax.default_backend())  # fmt: skip
+        for part in (self._name, config, pickle.dumps(_skeleton(tree)), parts, skeys):
             h.update(part if isinstance(part, bytes) else repr(part).encode())
         return folder / f"{self._name}-{h.hexdigest()[:32]}.jaxtrace"
 
