@@ -166,3 +166,20 @@ def test_a_later_process_reads_the_programs_back(tmp_path):
         assert first[k] == second[k], k
     names = sorted(p.name.split("-")[0] for p in (tmp_path / "cache" / "traces").iterdir())
     assert names == ["nelder_mead", "penalized"]
+
+
+def test_objective_batched_equals_single_gaits():
+    """`jg.objective(n).batched` (the study's values) is the objective gait by gait, with
+    robots, friction settings, constraint sets and speeds varying in the batch."""
+    f = jg.objective(5)
+    knees, coulomb, sets, speeds = ("ck", "rk"), (False, True), ("paper", "physical"), (0.6, 1.1)
+    robots = [jg.hydroid(k) for k in knees]
+    acts = [jg.hydroid_actuators(coulomb=c) for c in coulomb]
+    cons = [jg.constraint_set(s, margin=0.05) for s in sets]
+    ps = [jg.initial_params(r, v) for r, v in zip(robots, speeds, strict=True)]
+    batch = f.batched(jnp.stack(ps), jg.stack(robots), jg.stack(acts), jg.stack(cons),
+                      jnp.asarray(speeds))  # fmt: skip
+    for i in range(2):
+        one = jg.penalized(robots[i], acts[i], ps[i], speeds[i], n_samples=5, constraints=cons[i])
+        np.testing.assert_allclose(batch[i], one, rtol=1e-12)
+    assert batch.shape == (2,) and bool(jnp.all(jnp.isfinite(batch)))
