@@ -41,6 +41,7 @@ import jaxlib
 import numpy as np
 
 from ._env import FALSE
+from .files import atomic_write
 
 _FORMAT = 1  # bump when the file's layout changes
 _SCALARS = (bool, int, float, complex)
@@ -206,8 +207,6 @@ class TraceCached:
             exported = jax.export.export(jax.jit(flat))(*dynamic)
         except Exception:  # the plain jit raises the same error, or runs what export cannot
             return _BYPASS
-        from .files import atomic_write
-
         try:
             data = {"exported": bytes(exported.serialize()), "outputs": _skeleton(box["tree"])}
             atomic_write(path, pickle.dumps(data))

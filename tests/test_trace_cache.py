@@ -106,7 +106,8 @@ def test_an_edit_of_jaxgait_is_a_new_signature(tmp_path):
     before = tc.source_digest(tmp_path)
     (tmp_path / "a.py").write_text("x = 2\n")
     assert tc.source_digest(tmp_path) != before
-    assert tc.source_digest(ROOT / "jaxgait") == tc.source_digest(ROOT / "jaxgait")
+    (tmp_path / "b.py").write_text("")  # a new file too
+    assert tc.source_digest(tmp_path) not in (before, tc.source_digest(tmp_path / "none"))
 
 
 def test_penalized_equals_the_plain_jit():
