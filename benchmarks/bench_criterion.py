@@ -95,14 +95,13 @@ def aot(jitted, *args):
 def loop_body_cost(robot, act, batch=1024):
     """XLA's count of one iteration of C_E's sample loop (one sample of every gait), per
     gait: the body `_integrand` compiled alone, vmapped over the batch."""
-    from jaxgait._criterion import _coefficient_rows, _integrand
+    from jaxgait._criterion import _integrand
 
     cons = jg.constraint_set("physical")
     coef = jnp.zeros((batch, 7, 4))
 
     def one(a, b, t):
-        rows = _coefficient_rows(a), _coefficient_rows(b)
-        return _integrand(*rows, t, robot, act, cons, 5, jg.DEFAULT_SAMPLES, False)
+        return _integrand(a, b, t, robot, act, cons, 5, jg.DEFAULT_SAMPLES, False)
 
     f = jax.jit(jax.vmap(one))
     return cm.cost(f.lower(coef, coef, jnp.ones(batch)).compile(), batch)

@@ -43,7 +43,6 @@ from ._feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exporte
 from ._feasibility import judge as _judge  # noqa: F401
 from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
 from ._jit import one_gait_or_batch, one_gait_program
-from ._kinematics import knee_weights, point_table
 from ._objective import (  # noqa: F401  (re-exported: the modules that import them here)
     _coefficient_rows,
     _integrand,
@@ -55,6 +54,7 @@ from ._objective import (  # noqa: F401  (re-exported: the modules that import t
 )
 from ._robot import Actuators, Robot
 from ._sample_sums import sample_sums
+from ._ssp_kernel import sample_table
 from ._terms import (  # noqa: F401  (re-exported: the modules that import them here)
     DEFAULT_SAMPLES,
     K_PENALTY,
@@ -114,7 +114,7 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
         s = jnp.asarray(lobatto_nodes(n_samples)[0])
         grid = jnp.concatenate([s, jnp.linspace(0.0, 1.0, n_u)]) if dense else s
         qa, dqa, ddqa = sample_coefficients(step.a, step.b, inv_T, grid)
-        psi_all, wrench = _sample_traces(robot, cons, point_table(robot), knee_weights(robot),
+        psi_all, wrench = _sample_traces(robot, cons, *sample_table(robot),
                                          qa, dqa, ddqa, grid)  # fmt: skip
         n = n_samples
         q, dq, ddq, psi = qa[:n], dqa[:n], ddqa[:n], psi_all[:n]

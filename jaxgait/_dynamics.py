@@ -2,12 +2,14 @@
 
 Formulation (docs/model.md §5): the generalised force of the free robot
     tau(X, dX, ddX) = D(X) ddX + H(X, dX) + Q(X)
-is computed as  sum_b J_b^T m_b (a_b + g e_z) + I_b ddq_b  from the closed-form
-accelerations of the bodies' centres of mass (`_kinematics`), never forming D. The SSP
-inverse dynamics then needs no linear solve: tau = B Gamma + A^T F is back-substituted
-along the chain (Fx, Fz from the hip rows, the swing-leg torques from the foot up, the
-support-leg torques, My last). The slow autodiff-of-the-Lagrangian version lives in the
-tests as an oracle; docs/dynamics.md gives the measured throughput of both.
+is computed as  sum_b J_b^T m_b (a_b + g e_z) + I_b ddq_b  from the accelerations of
+the bodies' centres of mass, all of them one product of the kinematic table with the
+angles' frames (`_kinematics`), never forming D. The SSP inverse dynamics then needs no
+linear solve: tau = B Gamma + A^T F is triangular along the chain, so Gamma and the
+support wrench are constant linear maps of tau and of the support Jacobian's rows
+(`_BACK_TAU`, `_BACK_F`). The impact solves the 6 x 6 mass matrix of the chain pivoting
+on the landing sole by a Gauss-Jordan elimination over arrays. The autodiff-of-the-
+Lagrangian version lives in the tests as an oracle, Pinocchio in benchmarks/.
 """
 
 from __future__ import annotations
@@ -18,23 +20,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._checks import check_finite
-from ._fusion import materialize
-from ._kinematics import (
-    BODY_ANGLE,
-    COMS,
-    _angles,
-    _jacobian_rows,
-    _kin_point,
-    _to_q,
-    _trig,
-    _unit,
-    knee_weights,
-    point_table,
-    relative_kinematics,
-)
+from ._kinematics import COMS, Tables, frames, jacobian, joint_force, tables
 from ._robot import Robot, check_single
 
 # theta = S X (docs/model.md §1): [q1-q0, q2-q1, q6-q2, q6-q3, q3-q4, q4-q5]
@@ -110,54 +100,42 @@ def _vec(name: str, x, n: int) -> Array:
 
 
 def _masses(robot: Robot):
+    """Masses (7,) and inertias about the CoM (7,) of the bodies, in `COMS` order."""
     r = robot
-    m = jnp.stack(
-        [
-            r.foot_mass,
-            r.tibia_mass,
-            r.thigh_mass,
-            r.thigh_mass,
-            r.tibia_mass,
-            r.foot_mass,
-            r.trunk_mass,
-        ]
-    )
-    i = jnp.stack(
-        [
-            r.foot_inertia,
-            r.tibia_inertia,
-            r.thigh_inertia,
-            r.thigh_inertia,
-            r.tibia_inertia,
-            r.foot_inertia,
-            r.trunk_inertia,
-        ]
-    )
+    m = jnp.stack([r.foot_mass, r.tibia_mass, r.thigh_mass, r.thigh_mass, r.tibia_mass,
+                   r.foot_mass, r.trunk_mass])  # fmt: skip
+    i = jnp.stack([r.foot_inertia, r.tibia_inertia, r.thigh_inertia, r.thigh_inertia,
+                   r.tibia_inertia, r.foot_inertia, r.trunk_inertia])  # fmt: skip
     return m, i
 
 
-def _generalized_forces(robot, table, G, trig, dang, ddang, ddq, ddhip):
-    """tau = D ddX + H + Q (9,) from the bodies' CoM accelerations, unrolled:
-    tau_ang_k = sum_b m_b (a_b + g e_z) . d(CoM_b)/d ang_k, then the chain rule to q."""
-    m, inertia = _masses(robot)
-    tau_ang = [None] * 9
-    fx_tot = fz_tot = 0.0
-    for b, name in enumerate(COMS):
-        _, _, (ax, az) = _kin_point(table[name], trig, dang, ddang, pos=False, vel=False)
-        fx = m[b] * (ax + ddhip[0])
-        fz = m[b] * (az + ddhip[1] + robot.gravity)
-        fx_tot, fz_tot = fx_tot + fx, fz_tot + fz
-        for k, kind, coef in table[name]:
-            _, (dx, dz) = _unit(trig, k, kind)
-            t = coef * (dx * fx + dz * fz)
-            tau_ang[k] = t if tau_ang[k] is None else tau_ang[k] + t
-    tau_q = [t + inertia[i] * ddq[i] for i, t in enumerate(_to_q(G, tau_ang))]
-    return tau_q + [fx_tot, fz_tot]
+class Bodies(NamedTuple):
+    """What the dynamics reads of a robot: the kinematic table of the bodies' CoMs then
+    of `extra` points, the masses and inertias (7,) and gravity."""
+
+    tab: Tables
+    mass: Array
+    inertia: Array
+    gravity: Array
 
 
-def _kin(G, q, dq, ddq):
-    trig = _trig(_angles(G, q))
-    return trig, _angles(G, dq), _angles(G, ddq)
+def bodies(robot: Robot, extra=()) -> Bodies:
+    """`Bodies` of `robot`, the table's rows the 7 CoMs followed by the points `extra`."""
+    m, i = _masses(robot)
+    return Bodies(tables(robot, COMS + tuple(extra)), m, i, robot.gravity)
+
+
+def _gravity_load(model: Bodies, com_acc, ddhip):
+    """m_b (a_b + ddhip + g e_z) (7, 2) for the CoM accelerations relative to the hip."""
+    g = jnp.stack([jnp.zeros_like(model.gravity), model.gravity])
+    return model.mass[:, None] * (com_acc + ddhip + g)
+
+
+def _tau(model: Bodies, fr, com_acc, ddq, ddhip):
+    """tau = D ddX + H + Q (9,) from the CoM accelerations (7, 2) relative to the hip."""
+    f = _gravity_load(model, com_acc, ddhip)
+    tau_q = joint_force(model.tab.coef[:7], model.tab.basis, fr, f) + model.inertia * ddq
+    return jnp.concatenate([tau_q, jnp.sum(f, axis=0)])
 
 
 @_checked
@@ -165,36 +143,23 @@ def generalized_forces(robot: Robot, X, dX, ddX) -> Float[Array, "9"]:
     """D(X) ddX + H(X, dX) + Q(X) of the free robot [N m for angles, N for xH, zH]."""
     check_single(robot)
     X, dX, ddX = _vec("X", X, 9), _vec("dX", dX, 9), _vec("ddX", ddX, 9)
-    table, G = point_table(robot), knee_weights(robot)
-    trig, dang, ddang = _kin(G, X[:7], dX[:7], ddX[:7])
-    tau = _generalized_forces(robot, table, G, trig, dang, ddang, ddX[:7], ddX[7:9])
-    z = jnp.zeros_like(X[0])
-    return jnp.stack([t + z for t in tau])
+    model = bodies(robot)
+    fr = frames(model.tab.basis, X[:7], dX[:7], ddX[:7])
+    return _tau(model, fr, model.tab.coef @ fr.acc, ddX[:7], ddX[7:9])
 
 
-def _mass_entries(robot, table, G, trig):
-    """D(X) as 9 x 9 nested lists of scalars: sum_b m_b J_b^T J_b + I_b e_b e_b^T, J_b the
-    CoM Jacobian over [q0..q6, xH, zH] (its xH, zH columns are the identity)."""
-    m, inertia = _masses(robot)
-    D = [[0.0] * 9 for _ in range(9)]
-    for b, name in enumerate(COMS):
-        jx, jz = _jacobian_rows(table[name], trig, G)
-        jx, jz = list(jx) + [1.0, None], list(jz) + [None, 1.0]
-        for i in range(9):
-            for j in range(i, 9):
-                t = None
-                if jx[i] is not None and jx[j] is not None:
-                    t = jx[i] * jx[j]
-                if jz[i] is not None and jz[j] is not None:
-                    t = jz[i] * jz[j] if t is None else t + jz[i] * jz[j]
-                if t is not None:
-                    D[i][j] = D[i][j] + m[b] * t
-    for i, k in enumerate(BODY_ANGLE):
-        D[k][k] = D[k][k] + inertia[i]
-    for i in range(9):
-        for j in range(i):
-            D[i][j] = D[j][i]
-    return D
+def _com_jacobians(model: Bodies, fr):
+    """d(CoM_b)/dX (7, 2, 9): the angle columns, then the identity for xH, zH."""
+    j = jacobian(model.tab.coef[:7], model.tab.basis, fr)
+    eye = jnp.broadcast_to(jnp.eye(2, dtype=j.dtype), (7, 2, 2))
+    return jnp.concatenate([j, eye], axis=-1)
+
+
+def _mass_matrix(model: Bodies, fr):
+    """D = sum_b m_b J_b^T J_b + I_b e_b e_b^T (9, 9)."""
+    j = _com_jacobians(model, fr)
+    rot = jnp.pad(model.inertia, (0, 2))
+    return jnp.einsum("b,bci,bcj->ij", model.mass, j, j) + jnp.diag(rot)
 
 
 @_checked
@@ -202,11 +167,8 @@ def mass_matrix(robot: Robot, X) -> Float[Array, "9 9"]:
     """D(X) = sum_b m_b J_b^T J_b + I_b e_b e_b^T of the free robot (symmetric, > 0)."""
     check_single(robot)
     X = _vec("X", X, 9)
-    table, G = point_table(robot), knee_weights(robot)
-    trig = _trig(_angles(G, X[:7]))
-    z = jnp.zeros_like(X[0])
-    rows = _mass_entries(robot, table, G, trig)
-    return jnp.stack([jnp.stack([z + e for e in row]) for row in rows])
+    model = bodies(robot)
+    return _mass_matrix(model, frames(model.tab.basis, X[:7]))
 
 
 @_checked
@@ -230,15 +192,14 @@ def energy(robot: Robot, X, dX) -> tuple[Array, Array]:
     """(kinetic, potential) energy [J] of the 7 bodies; potential is zero at z = 0."""
     check_single(robot)
     X, dX = _vec("X", X, 9), _vec("dX", dX, 9)
-    table, G = point_table(robot), knee_weights(robot)
-    m, inertia = _masses(robot)
-    rel = relative_kinematics(table, G, X[:7], dX[:7], dX[:7] * 0, COMS)
-    v = rel.vel + dX[7:9]
-    z = rel.pos[:, 1] + X[8]
-    kin = 0.5 * jnp.sum(m * jnp.sum(v**2, axis=-1)) + 0.5 * jnp.sum(
-        inertia * dX[jnp.array(BODY_ANGLE)] ** 2
+    model = bodies(robot)
+    fr = frames(model.tab.basis, X[:7], dX[:7])
+    v = model.tab.coef @ fr.vel + dX[7:9]
+    z = (model.tab.coef @ fr.pos)[:, 1] + X[8]
+    kin = 0.5 * jnp.sum(model.mass * jnp.sum(v**2, axis=-1)) + 0.5 * jnp.sum(
+        model.inertia * dX[:7] ** 2
     )
-    return kin, jnp.sum(m * robot.gravity * z)
+    return kin, jnp.sum(model.mass * model.gravity * z)
 
 
 class SSPWrench(NamedTuple):
@@ -251,28 +212,55 @@ class SSPWrench(NamedTuple):
     zmp: Float[Array, ""]
 
 
-def _back_substitute(tau, jac_sole):
-    """Solve tau = S^T Gamma + A^T F for Gamma (6) and F (3), A the support-foot Jacobian.
+def _back_substitution():
+    """tau = S^T Gamma + A^T F solved for [Gamma (6), My]: S^T is bidiagonal along each
+    leg and A's columns for xH, zH are the identity, so (Fx, Fz) are the hip rows of tau
+    and the rest is triangular: [Gamma, My] = _BACK_TAU tau_q + _BACK_F (A^T F)_q0..q2,
+    constant matrices, found here by running the substitution on unit vectors."""
 
-    NOTE: S^T is bidiagonal along each leg and A's columns for xH, zH are the identity,
-    so the 9 x 9 system is triangular after a permutation: no solve is needed.
-    `jac_sole` = (x row, z row) of d(O0 - H)/dq (lists of scalars).
-    """
-    fx, fz = tau[7], tau[8]
-    jx, jz = jac_sole
-    fg = [fx * a + fz * b for a, b in zip(jx[:3], jz[:3], strict=True)]  # (A^T F)_q0..2
-    g5 = -tau[5]
-    g4 = g5 - tau[4]
-    g3 = g4 - tau[3]
-    g2 = tau[6] - g3
-    g1 = tau[2] + g2 - fg[2]
-    g0 = tau[1] + g1 - fg[1]
-    my = tau[0] + g0 - fg[0]
-    return [g0, g1, g2, g3, g4, g5], [fx, fz, my]
+    def solve(t, fg):
+        g5 = -t[5]
+        g4 = g5 - t[4]
+        g3 = g4 - t[3]
+        g2 = t[6] - g3
+        g1 = t[2] + g2 - fg[2]
+        g0 = t[1] + g1 - fg[1]
+        return np.array([g0, g1, g2, g3, g4, g5, t[0] + g0 - fg[0]])
+
+    by_tau = np.stack([solve(e, np.zeros(3)) for e in np.eye(7)], axis=1)
+    by_f = np.stack([solve(np.zeros(7), e) for e in np.eye(3)], axis=1)
+    return by_tau, by_f
+
+
+_BACK_TAU, _BACK_F = _back_substitution()
 
 
 def _safe_div(a, b, tiny=1e-12):
     return a / jnp.where(jnp.abs(b) > tiny, b, jnp.where(b < 0, -tiny, tiny))
+
+
+SSP_POINTS = ("sole0", "heel5", "toe5")  # rows 7, 8, 9 of the SSP model's table
+
+
+def ssp_model(robot: Robot) -> Bodies:
+    """The bodies with the points the single support reads (`SSP_POINTS`)."""
+    return bodies(robot, SSP_POINTS)
+
+
+def ssp_point(model: Bodies, q, dq, ddq):
+    """SSP inverse dynamics at one sample (support sole O0 fixed at the origin): torques
+    (6,), [Fx, Fz, My] (3,) and the swing heel's and toe's heights (2,), for a model from
+    `ssp_model` and q, dq, ddq (7,)."""
+    tab = model.tab
+    fr = frames(tab.basis, q, dq, ddq)
+    pos, acc = tab.coef @ fr.pos, tab.coef @ fr.acc
+    hip, ddhip = -pos[7], -acc[7]  # O0 is fixed at the origin
+    tau = _tau(model, fr, acc[:7], ddq, ddhip)
+    j_sole = jacobian(tab.coef[7:8], tab.basis, fr)[0, :, :3]  # (2, 3)
+    fg = tau[7:9] @ j_sole  # (A^T F) over q0..q2
+    sol = _BACK_TAU @ tau[:7] + _BACK_F @ fg
+    force = jnp.concatenate([tau[7:9], sol[6:]])
+    return sol[:6], force, hip[1] + pos[8:10, 1]
 
 
 @_checked
@@ -284,32 +272,8 @@ def ssp_inverse_dynamics(robot: Robot, q, dq, ddq) -> SSPWrench:
     """
     check_single(robot)
     q, dq, ddq = _vec("q", q, 7), _vec("dq", dq, 7), _vec("ddq", ddq, 7)
-    wrench, _ = ssp_sample(robot, point_table(robot), knee_weights(robot), q, dq, ddq)
-    return wrench
-
-
-def ssp_point(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
-    """SSP inverse dynamics as plain lists of scalars: torques (6), [Fx, Fz, My] (3), and
-    the absolute (x, z) of the named points. Nothing is stacked, so that a caller's
-    arithmetic on the results fuses with them (the criterion's sample loop)."""
-    trig, dang, ddang = _kin(G, q, dq, ddq)
-    (px, pz), _, (ax, az) = _kin_point(table["sole0"], trig, dang, ddang, vel=False)
-    hip, ddhip = (-px, -pz), (-ax, -az)  # O0 is fixed at the origin
-    tau = _generalized_forces(robot, table, G, trig, dang, ddang, ddq, ddhip)
-    jx, jz = _jacobian_rows(table["sole0"], trig, G)
-    torque, force = _back_substitute(tau, (jx, jz))
-    pos = [_kin_point(table[n], trig, dang, ddang, vel=False, acc=False)[0] for n in names]
-    return torque, force, [(hip[0] + x, hip[1] + y) for x, y in pos]
-
-
-def ssp_sample(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
-    """SSP inverse dynamics and the absolute positions (len(names), 2) of the named points,
-    for callers that precomputed the robot's table and G (the gait criterion)."""
-    torque, force, pos = ssp_point(robot, table, G, q, dq, ddq, names)
-    torque, force = jnp.stack(torque), jnp.stack(force)
-    wrench = SSPWrench(torque=torque, force=force, zmp=_safe_div(force[2], force[1]))
-    z = jnp.zeros_like(q[0])
-    return wrench, jnp.stack([jnp.stack([x + z, y + z]) for x, y in pos])
+    torque, force, _ = ssp_point(ssp_model(robot), q, dq, ddq)
+    return SSPWrench(torque=torque, force=force, zmp=_safe_div(force[2], force[1]))
 
 
 class Impact(NamedTuple):
@@ -331,136 +295,78 @@ def impact(robot: Robot, q, dq) -> Impact:
     q, dq (7,): the SSP state just before landing (support foot at rest, O0 at the
     origin). NOTE: perfectly inelastic, no slip, the old support foot leaves with no
     impulse: D (dX+ - dX-) = A^T I, A dX+ = 0, A = d[x, z of O5, q5]/dX (3 x 9), solved
-    in the 6 angles left free (a 6 x 6 L D L^T solve; the 12 x 12 KKT form gives the
-    derivatives).
+    in the 6 angles left free (a 6 x 6 symmetric positive definite solve).
     """
     check_single(robot)
     q, dq = _vec("q", q, 7), _vec("dq", dq, 7)
     return _impact(robot, q, dq)
 
 
-def _landing_system(robot, q, dq):
-    """The impact's mass matrix D (9 x 9), the rows A (3 x 9) of the landing foot's
-    constraint d[x, z of O5, q5]/dX, and the pre-impact velocities dX- (9), as nested
-    lists of scalars."""
-    table, G = point_table(robot), knee_weights(robot)
-    trig, dang, ddang = _kin(G, q, dq, dq * 0)
-    _, (vx, vz), _ = _kin_point(table["sole0"], trig, dang, ddang, pos=False, acc=False)
-    dXm = [dq[i] for i in range(7)] + [-vx, -vz]
-    jx, jz = _jacobian_rows(table["sole5"], trig, G)
-    rows = [list(jx) + [1.0, None], list(jz) + [None, 1.0], [None] * 5 + [1.0] + [None] * 3]
-    A = [[0.0 if e is None else e for e in r] for r in rows]
-    return _mass_entries(robot, table, G, trig), A, dXm
+_FREE = np.array([0, 1, 2, 3, 4, 6])  # the angles left free once the landing foot 5 is at rest
+_SPREAD = np.eye(7)[:, _FREE]  # (7, 6): dq = _SPREAD @ nu
 
 
-_FREE = (0, 1, 2, 3, 4, 6)  # the angles left free once the landing foot 5 is at rest
-
-
-def _ldl_solve(M, b):
-    """Solve M x = b for a symmetric positive definite M (nested lists of scalars) by
-    L D L^T with one reciprocal per pivot (no square roots)."""
-    n = len(M)
-    L = [[None] * n for _ in range(n)]
-    d, inv = [None] * n, [None] * n
+def spd_solve(M, b):
+    """M x = b for a symmetric positive definite M (n, n), by Gauss-Jordan elimination
+    without pivoting (stable for such M): one array update per pivot."""
+    n = M.shape[-1]
+    A = jnp.concatenate([M, b[:, None]], axis=1)
     for j in range(n):
-        d[j] = M[j][j] - sum((L[j][k] * L[j][k] * d[k] for k in range(j)), 0.0)
-        inv[j] = 1.0 / jnp.maximum(d[j], 1e-300)
-        for i in range(j + 1, n):
-            L[i][j] = (M[i][j] - sum((L[i][k] * L[j][k] * d[k] for k in range(j)), 0.0)) * inv[j]
-    y = [None] * n
-    for i in range(n):
-        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), 0.0)
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = y[i] * inv[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), 0.0)
-    return x
+        row = A[j] / A[j, j]
+        A = jnp.where((jnp.arange(n) == j)[:, None], row, A - A[:, j : j + 1] * row)
+    return A[:, n]
 
 
-def _row(r):
-    return [0.0 if e is None else e for e in r]
-
-
-@jax.custom_jvp
 def _impact(robot, q, dq):
-    # NOTE: reduced to the 6 free angles (benchmarks/NOTES.md). After landing, foot 5 is
-    # at rest: dq5+ = 0 and the hip moves with vH+ = -J5 dq+ (J5 = d(O5 - H)/dq), so
-    # dX+ = N nu for the free rates nu. N^T A^T = 0, hence N^T D N nu = N^T D dX-: a 6 x 6
-    # system whose matrix is the mass matrix of the chain pivoting on O5 (CoM Jacobians
-    # relative to O5) and whose right side is the pre-impact momentum about it. The
-    # impulse is read off rows xH, zH and q5 of D (dX+ - dX-) = A^T I (A's columns for
-    # xH, zH are the identity), with no further solve. `_impact_kkt` is the 12 x 12 form.
-    table, G = point_table(robot), knee_weights(robot)
-    m, inertia = _masses(robot)
-    trig = _trig(_angles(G, q))
-    trig = type(trig)([materialize(x) for x in trig.s], [materialize(x) for x in trig.c])
-    j5 = [_row(r) for r in _jacobian_rows(table["sole5"], trig, G)]
-    j0 = [_row(r) for r in _jacobian_rows(table["sole0"], trig, G)]
-    nq = len(_FREE)
-    jac = [[_row(r) for r in _jacobian_rows(table[name], trig, G)] for name in COMS]
-    rel, v_minus = [], []
-    for jb in jac:
-        rel.append([[jb[a][k] - j5[a][k] for k in _FREE] for a in range(2)])
-        # pre-impact CoM velocity: the support sole O0 is at rest
-        v_minus.append([sum((jb[a][k] - j0[a][k]) * dq[k] for k in range(7)) for a in range(2)])
-    M = [[None] * nq for _ in range(nq)]
-    for i in range(nq):
-        for j in range(i, nq):
-            e = sum(m[b] * (rel[b][0][i] * rel[b][0][j] + rel[b][1][i] * rel[b][1][j])
-                    for b in range(7))  # fmt: skip
-            if i == j:
-                e = e + inertia[_FREE[i]]  # body k turns with q_k (BODY_ANGLE)
-            M[i][j] = M[j][i] = e
-    rhs = [
-        sum(m[b] * (rel[b][0][i] * v_minus[b][0] + rel[b][1][i] * v_minus[b][1]) for b in range(7))
-        + inertia[_FREE[i]] * dq[_FREE[i]]
-        for i in range(nq)
-    ]
-    nu = [materialize(x) for x in _ldl_solve(M, rhs)]
-    z = jnp.zeros_like(q[0])
-    dq_plus = [z] * 7
-    for i, k in enumerate(_FREE):
-        dq_plus[k] = nu[i]
-    v_plus = [[sum(rel[b][a][i] * nu[i] for i in range(nq)) for a in range(2)] for b in range(7)]
-    ix = sum(m[b] * (v_plus[b][0] - v_minus[b][0]) for b in range(7))
-    iz = sum(m[b] * (v_plus[b][1] - v_minus[b][1]) for b in range(7))
+    # After landing, foot 5 is at rest: dq5+ = 0 and the hip moves with vH+ = -J5 dq+
+    # (J5 = d(O5 - H)/dq), so dX+ = N nu for the free rates nu. N^T A^T = 0, hence
+    # N^T D N nu = N^T D dX-: a 6 x 6 system whose matrix is the mass matrix of the chain
+    # pivoting on O5 (CoM Jacobians relative to O5) and whose right side is the
+    # pre-impact momentum about it. The impulse is read off rows xH, zH and q5 of
+    # D (dX+ - dX-) = A^T I (A's columns for xH, zH are the identity), with no further
+    # solve. `_impact_kkt` is the 12 x 12 form.
+    model = bodies(robot, ("sole0", "sole5"))
+    m, inertia = model.mass, model.inertia
+    fr = frames(model.tab.basis, q)
+    jac = jacobian(model.tab.coef, model.tab.basis, fr)  # (9, 2, 7)
+    j_com, j0, j5 = jac[:7], jac[7], jac[8]
+    rel = (j_com - j5) @ _SPREAD  # (7, 2, 6): CoM Jacobians relative to O5, free rates
+    v_minus = (j_com - j0) @ dq  # (7, 2): pre-impact CoM velocities (O0 at rest)
+    i_free = inertia[_FREE]
+    M = jnp.einsum("b,bci,bcj->ij", m, rel, rel) + jnp.diag(i_free)
+    rhs = jnp.einsum("b,bci,bc->i", m, rel, v_minus) + i_free * dq[_FREE]
+    nu = spd_solve(M, rhs)
+    dq_plus = _SPREAD @ nu
+    v_plus = rel @ nu  # (7, 2)
+    dp = m[:, None] * (v_plus - v_minus)  # the change of each body's momentum
+    ix_iz = jnp.sum(dp, axis=0)
     # row q5 of D (dX+ - dX-): only foot 5's CoM moves with q5
-    jf5 = jac[5]
-    row5 = m[5] * (jf5[0][5] * (v_plus[5][0] - v_minus[5][0])
-                   + jf5[1][5] * (v_plus[5][1] - v_minus[5][1])) - inertia[5] * dq[5]  # fmt: skip
-    my = row5 - j5[0][5] * ix - j5[1][5] * iz
-    ke_minus = sum(m[b] * (v_minus[b][0] ** 2 + v_minus[b][1] ** 2) + inertia[b] * dq[b] ** 2
-                   for b in range(7))  # fmt: skip
-    ke_plus = sum(m[b] * (v_plus[b][0] ** 2 + v_plus[b][1] ** 2) for b in range(7)) + sum(
-        inertia[k] * dq_plus[k] ** 2 for k in _FREE
-    )
-    # the hip's velocity after landing: vH+ = -J5 dq+
-    vh = [-sum(j5[a][k] * dq_plus[k] for k in range(7)) for a in range(2)]
+    row5 = dp[5] @ j_com[5, :, 5] - inertia[5] * dq[5]
+    my = row5 - j5[:, 5] @ ix_iz
+    ke_minus = jnp.sum(m * jnp.sum(v_minus**2, axis=-1)) + jnp.sum(inertia * dq**2)
+    ke_plus = jnp.sum(m * jnp.sum(v_plus**2, axis=-1)) + jnp.sum(inertia * dq_plus**2)
+    vh = -(j5 @ dq_plus)  # the hip's velocity after landing
     return Impact(
-        dX=jnp.stack([z + e for e in dq_plus + vh]),
-        impulse=jnp.stack([ix, iz, my]),
+        dX=jnp.concatenate([dq_plus, vh]),
+        impulse=jnp.concatenate([ix_iz, my[None]]),
         kinetic_energy_loss=0.5 * (ke_minus - ke_plus),
     )
 
 
 def _impact_kkt(robot, q, dq):
-    """The same impact from the 12 x 12 KKT system (jnp.linalg.solve): the derivatives of
-    `_impact`, and a second implementation for the tests (reverse mode through the
-    unrolled factorisation made XLA emit kernels that recompute it per output: 80x
-    slower than this, benchmarks/NOTES.md)."""
-    z = jnp.zeros_like(q[0])
-    D, A, dXm = _landing_system(robot, q, dq)
-    D = jnp.stack([jnp.stack([z + e for e in row]) for row in D])
-    A = jnp.stack([jnp.stack([z + e for e in row]) for row in A])
-    dXm = jnp.stack([z + e for e in dXm])
+    """The same impact from the 12 x 12 KKT system of the free robot (jnp.linalg.solve):
+    a second implementation, for the tests."""
+    model = bodies(robot, ("sole0", "sole5"))
+    fr = frames(model.tab.basis, q)
+    D = _mass_matrix(model, fr)
+    jac = jacobian(model.tab.coef[7:], model.tab.basis, fr)
+    v0 = jac[0] @ dq
+    dXm = jnp.concatenate([dq, -v0])
+    eye = jnp.eye(2, dtype=D.dtype)
+    A = jnp.concatenate([jnp.concatenate([jac[1], eye], axis=1), jnp.eye(9, dtype=D.dtype)[5:6]])
     kkt = jnp.block([[D, -A.T], [A, jnp.zeros((3, 3), dtype=D.dtype)]])
     rhs = jnp.concatenate([D @ dXm, jnp.zeros(3, dtype=D.dtype)])
     sol = jnp.linalg.solve(kkt, rhs)
     dXp = sol[:9].at[5].set(0.0)
     loss = 0.5 * (dXm @ D @ dXm - dXp @ D @ dXp)
     return Impact(dX=dXp, impulse=sol[9:], kinetic_energy_loss=loss)
-
-
-@_impact.defjvp
-def _impact_jvp(primals, tangents):
-    _, tan = jax.jvp(_impact_kkt, primals, tangents)
-    return _impact(*primals), tan

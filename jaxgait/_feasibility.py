@@ -15,9 +15,9 @@ from ._constraints import FEAS_TOL, N_SSP, SSP_ROWS, SSP_SCALE, constraint_set, 
 from ._fusion import materialize
 from ._gait import lobatto_nodes, sample, sample_coefficients
 from ._jit import one_gait_or_batch, one_gait_program
-from ._kinematics import knee_weights, point_table
 from ._objective import _coefficient_rows, _sample_state
 from ._sample_sums import reference_derivative
+from ._ssp_kernel import sample_table
 from ._terms import DEFAULT_SAMPLES, T_MIN, check_inputs, gait_penalties, point_terms, prepare
 from ._terms import traces as sample_traces
 
@@ -49,7 +49,7 @@ def grid_min(a, b, inv_T, robot, cons, grid):
     `grid_points` segments): (len(grid), 11), from the spline coefficients a, b (7, 4)
     and 1/T. One loop over all the segments' points, nothing stored per point."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
-    table, G = point_table(robot), knee_weights(robot)
+    table, G = sample_table(robot)
     parts = [grid_points(g) for g in grid]
     pts = jnp.asarray(np.concatenate(parts))
     ends = np.cumsum([len(x) for x in parts])
@@ -78,7 +78,7 @@ def reference_grid_min(a, b, inv_T, robot, cons, grid):
     parts = [grid_points(g) for g in grid]
     s = jnp.asarray(np.concatenate(parts))
     q, dq, ddq = sample_coefficients(a, b, inv_T, s)
-    psi, _ = sample_traces(robot, cons, point_table(robot), knee_weights(robot), q, dq, ddq, s)
+    psi, _ = sample_traces(robot, cons, *sample_table(robot), q, dq, ddq, s)
     ends = np.cumsum([0] + [len(x) for x in parts])
     pairs = zip(ends[:-1], ends[1:], strict=True)
     return jnp.stack([jnp.min(psi[lo:hi], axis=0) for lo, hi in pairs])
@@ -94,7 +94,7 @@ grid_min.defjvp(_grid_min_jvp, symbolic_zeros=True)
 def grid_traces(robot, cons, step, s):
     """The SSP traces (len(s), 11) [SI] at normalised times s (vectorised)."""
     q, dq, ddq = sample(step, s)
-    psi, _ = sample_traces(robot, cons, point_table(robot), knee_weights(robot), q, dq, ddq, s)
+    psi, _ = sample_traces(robot, cons, *sample_table(robot), q, dq, ddq, s)
     return psi
 
 
@@ -116,7 +116,7 @@ def grid_worst(a, b, inv_T, robot, cons, grid):
     falls as the value grows). One output, so that XLA's CPU backend computes each point's
     dynamics once (`_fusion.py`, benchmarks/NOTES.md 22)."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
-    table, G = point_table(robot), knee_weights(robot)
+    table, G = sample_table(robot)
     pts = jnp.asarray(np.concatenate([grid_points(g) for g in grid]))
 
     def body(i, worst):

@@ -16,9 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._dynamics import impact, joint_matrix, relabel
+from ._dynamics import joint_matrix, relabel
+from ._form import array_form
 from ._kinematics import leg_inverse_geometry
 from ._robot import Robot
+from ._ssp_kernel import step_impact
 
 N_PARAMS = 16
 PARAM_NAMES = (
@@ -82,10 +84,12 @@ def start_posture(robot: Robot, hip, step_length):
     """q(0) from the hip position, both feet flat: support sole at x = 0, swing at -L."""
     hp = robot.ankle_height
     z = 0.0 * hp
-    # NOTE: one call per leg: vmapped over the pair, the legs' arrays had a minor axis of
-    # 2 under the batch's vmap, and the inverse geometry ran 2.3x slower
-    sup = leg_inverse_geometry(robot, hip - jnp.stack([z, hp]))
-    sw = leg_inverse_geometry(robot, hip - jnp.stack([-step_length, hp]))
+    ankles = jnp.stack([jnp.stack([z, hp]), jnp.stack([-step_length + z, hp])])
+    if array_form():  # both legs in one call
+        legs = leg_inverse_geometry(robot, hip - ankles)
+        sup, sw = (jax.tree.map(lambda x, i=i: x[i], legs) for i in range(2))
+    else:  # NOTE: one call per leg: the pair as an axis of 2 ran 2.3x slower in a batch
+        sup, sw = (leg_inverse_geometry(robot, hip - ankles[i]) for i in range(2))
     q = jnp.stack([z, sup.tibia, sup.thigh, sw.thigh, sw.tibia, z, z])
     return q, sup.out_of_reach + sw.out_of_reach, jnp.stack([sup.slack, sw.slack])
 
@@ -118,7 +122,7 @@ def step_from_posture(robot: Robot, q0, p, speed, err=0.0, slack=None) -> Step:
     # dq(T-) = -b1 / T; guard T <= 0 (C_E penalises it; values must stay finite)
     T_safe = jnp.where(T > 1e-3, T, 1e-3)
     dq_end = -b1 / T_safe
-    imp = impact(robot, b0, dq_end)
+    imp = step_impact(robot, b0, dq_end)
     a1 = T_safe * relabel(imp.dX[:7])
     a3, b2, b3 = close_splines(q0, a1, a2, b0, b1)
     a = jnp.stack([q0, a1, a2, a3], axis=-1)
@@ -179,9 +183,8 @@ def _tv_cubic_half(c):
 
 
 def _tv_cubic(c0, c1, c2, c3, with_grad=False):
-    """`_tv_cubic_half` with the four coefficients as separate (broadcasting) arrays, so
-    that the search objective's scalar form stacks nothing. `with_grad`: also the
-    derivatives w.r.t. c1, c2, c3 (that w.r.t. c0 is 0).
+    """`_tv_cubic_half` with the four coefficients as separate (broadcasting) arrays.
+    `with_grad`: also the derivatives w.r.t. c1, c2, c3 (that w.r.t. c0 is 0).
 
     NOTE: the variation is summed between the interval ends and the real roots of the
     derivative (clipped into the interval; a spurious point on a monotone piece adds
@@ -216,22 +219,44 @@ def joint_total_variation(step: Step, S7: Float[Array, "6 7"]) -> Float[Array, "
     return _tv_cubic_half(S7 @ step.a) + _tv_cubic_half(S7 @ step.b)
 
 
-# theta_j = q[_PLUS[j]] - q[_MINUS[j]]: the rows of joint_matrix() over q0..q6
-_S7 = np.asarray(joint_matrix())[:, :7]
-_PLUS = tuple(int(i) for i in np.argmax(_S7 == 1.0, axis=1))
-_MINUS = tuple(int(i) for i in np.argmax(_S7 == -1.0, axis=1))
+_S7 = np.asarray(joint_matrix())[:, :7]  # theta = S7 q
 
 
 @jax.custom_jvp
 def coulomb_total_variation(a, b, coulomb):
     """sum_j coulomb_j x (total variation of theta_j over the step): the same as
-    `coulomb @ joint_total_variation(step, S7)`, written as scalar arithmetic per joint
-    for the search objective (one output, so that XLA computes it in one kernel)."""
+    `coulomb @ joint_total_variation(step, S7)`, with its closed-form derivative."""
     return _coulomb_tv(a, b, coulomb, False)
 
 
 def _coulomb_tv(a, b, coulomb, with_grad):
-    """coulomb_total_variation and (with_grad) its gradient w.r.t. a, b, coulomb."""
+    """coulomb_total_variation and (with_grad) its gradient w.r.t. a, b, coulomb, in the
+    form being traced (`_form`)."""
+    fn = _coulomb_tv_array if array_form() else _coulomb_tv_scalar
+    return fn(a, b, coulomb, with_grad)
+
+
+def _coulomb_tv_array(a, b, coulomb, with_grad):
+    """`_coulomb_tv` with the 12 cubics (6 joints, 2 half-steps) as one array."""
+    c = jnp.concatenate([_S7 @ a, _S7 @ b])  # (12, 4)
+    out = _tv_cubic(c[:, 0], c[:, 1], c[:, 2], c[:, 3], with_grad=with_grad)
+    tv, dtv = out if with_grad else (out, None)
+    weight = jnp.concatenate([coulomb, coulomb])
+    total = jnp.sum(weight * tv)
+    if not with_grad:
+        return total
+    g = weight[:, None] * jnp.stack([jnp.zeros_like(tv), *dtv], axis=-1)  # (12, 4)
+    return total, (_S7.T @ g[:6], _S7.T @ g[6:], tv[:6] + tv[6:])
+
+
+# theta_j = q[_PLUS[j]] - q[_MINUS[j]]: the rows of joint_matrix() over q0..q6
+_PLUS = tuple(int(i) for i in np.argmax(_S7 == 1.0, axis=1))
+_MINUS = tuple(int(i) for i in np.argmax(_S7 == -1.0, axis=1))
+
+
+def _coulomb_tv_scalar(a, b, coulomb, with_grad):
+    """`_coulomb_tv` joint by joint in scalars (one elementwise kernel over a batch: the
+    array form ran the batched objective's step 1.8x slower)."""
     total = 0.0
     grads, g_coulomb = [], []
     for c in (a, b):
@@ -257,17 +282,15 @@ def _coulomb_tv(a, b, coulomb, with_grad):
 
 
 def coefficient_lists(c):
-    """c (7, 4) as 7 lists of 4 scalars. NOTE: by jnp.unstack, whose reverse-mode
-    derivative is one stack; indexing each entry made 28 scatters into zeros of
-    c's shape, and the gradient of C_E took 6 s longer to compile."""
+    """c (7, 4) as 7 lists of 4 scalars (by jnp.unstack, whose reverse-mode derivative is
+    one stack), for the scalar loops over a step's samples."""
     return [jnp.unstack(row) for row in jnp.unstack(c)]
 
 
 @coulomb_total_variation.defjvp
 def _coulomb_tv_jvp(primals, tangents):
-    """NOTE: the closed-form gradient (`_tv_cubic`) dotted with the tangents: reverse
-    mode through the scalar form made the gradient of C_E compile 3-5 s longer, and
-    forward mode through the vectorised one cost ~2.2 ms per 1,024 gaits (NOTES.md 18)."""
+    """The closed-form gradient (`_tv_cubic`) dotted with the tangents (linear in them, so
+    that jax.grad transposes it)."""
     total, grads = _coulomb_tv(*primals, True)
     tan = sum(jnp.sum(g * t) for g, t in zip(grads, tangents, strict=True))
     return total, tan

@@ -16,6 +16,7 @@ from __future__ import annotations
 import jax
 
 from ._env import ONE_GAIT_OPTIONS
+from ._form import traced_in_array_form
 from ._trace_cache import trace_cached
 
 OPTIONS = {"xla_cpu_use_fusion_emitters": False} if ONE_GAIT_OPTIONS else None
@@ -24,14 +25,15 @@ OPTIONS = {"xla_cpu_use_fusion_emitters": False} if ONE_GAIT_OPTIONS else None
 def one_gait_jit(fn=None, **kwargs):
     """`jax.jit(fn, **kwargs)` compiled with `OPTIONS` (usable as a decorator)."""
     if fn is None:
-        return lambda f: jax.jit(f, compiler_options=OPTIONS, **kwargs)
-    return jax.jit(fn, compiler_options=OPTIONS, **kwargs)
+        return lambda f: one_gait_jit(f, **kwargs)
+    return jax.jit(traced_in_array_form(fn), compiler_options=OPTIONS, **kwargs)
 
 
 def one_gait_program(fn, *, name: str, static_argnames=()):
     """`one_gait_jit(fn, static_argnames=...)` whose traced programs are kept on disk
     beside the compilation cache (jaxgait/_trace_cache.py); `name` names them."""
-    return trace_cached(fn, name=name, static_argnames=static_argnames, compiler_options=OPTIONS)
+    return trace_cached(traced_in_array_form(fn), name=name, static_argnames=static_argnames,
+                        compiler_options=OPTIONS)  # fmt: skip
 
 
 def one_gait_or_batch(one, batch, *args):

@@ -16,7 +16,7 @@ from ._constraints import Constraints, constraint_set, sample_penalty
 from ._fusion import materialize
 from ._gait import coefficient_lists, coulomb_total_variation, lobatto_nodes
 from ._jit import one_gait_or_batch, one_gait_program
-from ._kinematics import knee_weights, point_table
+from ._ssp_kernel import sample_table
 from ._terms import (
     DEFAULT_SAMPLES,
     K_PENALTY,
@@ -59,7 +59,7 @@ def _sample_value(q, dq, ddq, i, robot, act, cons, n_samples, joule_on_motor, ke
     the torques, so that they and their cotangents are computed once."""
     s_np, w_np = lobatto_nodes(n_samples)
     s, w = jnp.asarray(s_np)[i], jnp.asarray(w_np)[i]
-    table, G = point_table(robot), knee_weights(robot)
+    table, G = sample_table(robot)
     psi, torque, _ = point_terms(robot, cons, table, G, q, dq, ddq, s)
     if keep is not None:
         psi, torque = [keep(x) for x in psi], [keep(x) for x in torque]

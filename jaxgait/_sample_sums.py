@@ -19,8 +19,8 @@ from jax.custom_derivatives import SymbolicZero
 
 from ._constraints import sample_penalty
 from ._gait import lobatto_nodes
-from ._kinematics import knee_weights, point_table
 from ._objective import _coefficient_rows, _sample_state
+from ._ssp_kernel import sample_table
 from ._terms import K_PENALTY, point_terms, power_terms, sample_terms
 
 
@@ -67,7 +67,7 @@ def sample_sums(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     recompute the sample's dynamics; under jit only the outputs a caller uses are
     computed (benchmarks/NOTES.md 22)."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
-    table, G = point_table(robot), knee_weights(robot)
+    table, G = sample_table(robot)
     s_np, w_np = lobatto_nodes(n_samples)
     nodes, weights = jnp.asarray(s_np), jnp.asarray(w_np)
 

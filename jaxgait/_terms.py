@@ -23,10 +23,12 @@ from ._constraints import (
     penalty,
     values,
 )
-from ._dynamics import SSPWrench, _safe_div, ssp_point
-from ._gait import N_PARAMS, build_step, coefficient_lists, lobatto_nodes, sample_coefficients
-from ._kinematics import _angles, _kin_point, _trig, knee_weights, point_table
+from ._dynamics import SSPWrench, _safe_div
+from ._form import array_form
+from ._gait import N_PARAMS, build_step, lobatto_nodes, sample_coefficients
+from ._kinematics import frames, tables
 from ._robot import Actuators, Robot, check_single
+from ._ssp_kernel import end_velocities_scalar, sample_dynamics, sample_table
 from ._trig import ANGLE_MAX
 
 K_PENALTY = 1e6
@@ -41,7 +43,8 @@ def point_terms(robot, cons, table, G, q, dq, ddq, s, keep=None):
     [Fx, Fz, My] at one sample (q, dq, ddq: 7 angles each; s = t/T). `keep`
     (`_fusion.materialize`, for loops with many outputs) is applied to the wrench and the
     swing foot's heights, which every constraint reads."""
-    torque, (fx, fz, my), ((_, heel), (_, toe)) = ssp_point(robot, table, G, q, dq, ddq)
+    torque, force, (heel, toe) = sample_dynamics(robot, table, G, q, dq, ddq)
+    torque, (fx, fz, my) = [torque[j] for j in range(6)], [force[j] for j in range(3)]
     if keep is not None:
         fx, fz, my, heel, toe = (keep(x) for x in (fx, fz, my, heel, toe))
     fz_safe = jnp.where(jnp.abs(fz) > 1e-12, fz, jnp.where(fz < 0, -1e-12, 1e-12))
@@ -108,23 +111,19 @@ def angle_excess(step):
 
 def end_velocities(robot, step) -> EndVars:
     """The swing heel's and toe's vertical velocities [m/s] at t = 0+ and t = T- (from the
-    splines' values and slopes at s = 0 and s = 1; the support sole point is fixed).
-    Unrolled scalar kinematics (`_kin_point`), so that the search objective's few extra
-    operations fuse with the rest of its per-gait work."""
-    table, G = point_table(robot), knee_weights(robot)
+    splines' values and slopes at s = 0 and s = 1; the support sole point is fixed)."""
     inv_T = 1.0 / step.period
-    a, b = coefficient_lists(step.a), coefficient_lists(step.b)
-    out = []
-    for q, dq in (([r[0] for r in a], [r[1] * inv_T for r in a]),
-                  ([r[0] for r in b], [-r[1] * inv_T for r in b])):  # fmt: skip
-        trig, dang = _trig(_angles(G, q)), _angles(G, dq)
-        zero = [0.0] * len(dang)
-        vz = {
-            n: _kin_point(table[n], trig, dang, zero, pos=False, acc=False)[1][1]
-            for n in ("sole0", "heel5", "toe5")
-        }
-        out += [vz["heel5"] - vz["sole0"], vz["toe5"] - vz["sole0"]]
-    return EndVars(*out)
+    if not array_form():
+        return EndVars(*end_velocities_scalar(robot, step.a, step.b, inv_T))
+    tab = tables(robot, ("sole0", "heel5", "toe5"))
+
+    def vz(q, dq):
+        vel = tab.coef @ frames(tab.basis, q, dq).vel
+        return vel[1:, 1] - vel[0, 1]
+
+    start = vz(step.a[:, 0], step.a[:, 1] * inv_T)
+    end = vz(step.b[:, 0], -step.b[:, 1] * inv_T)
+    return EndVars(start[0], start[1], end[0], end[1])
 
 
 def step_constraints(robot, cons, step):
@@ -162,7 +161,7 @@ def finish(C, pen, p_finite):
 def sample_terms(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     """Every sample at once (vectorised): q, dq, ddq, the traces psi (n, 11), the wrench,
     and the Joule, viscous and (enforced, margin-shifted) penalty integrands (n,)."""
-    table, G = point_table(robot), knee_weights(robot)
+    table, G = sample_table(robot)
     s = jnp.asarray(lobatto_nodes(n_samples)[0])
     q, dq, ddq = sample_coefficients(a, b, inv_T, s)
     psi, wrench = traces(robot, cons, table, G, q, dq, ddq, s)

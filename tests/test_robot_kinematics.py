@@ -184,39 +184,3 @@ def test_leg_inverse_geometry_converges_on_the_whole_knee_range(robot):
         np.testing.assert_allclose(sol.tibia[m], 0.2, atol=1e-11)
     few = IK_MANY(robot, tg, 1)
     assert float(jnp.max(jnp.abs(few.knee - knee))) > 1e-9  # the test can tell
-
-
-def test_a_point_kinematics_part_alone_is_the_same_number():
-    """`_kin_point` traces only the parts a caller asks for (the dynamics asks for the
-    accelerations alone, the landing for velocities): each part alone is bit for bit the
-    same part of the whole, on moving points."""
-    from jaxgait._kinematics import (
-        POINTS,
-        _angles,
-        _kin_point,
-        _trig,
-        knee_weights,
-        point_table,
-    )
-
-    robot = jg.hydroid("rk", r1=0.03, r2=0.07)
-    rng = np.random.default_rng(4)
-    q, dq, ddq = (jnp.asarray(rng.normal(0, s, 7)) for s in (0.4, 2.0, 20.0))
-
-    @jax.jit
-    def parts(q, dq, ddq):
-        table, G = point_table(robot), knee_weights(robot)
-        trig, dang, ddang = _trig(_angles(G, q)), _angles(G, dq), _angles(G, ddq)
-        out = []
-        for name in POINTS:
-            whole = _kin_point(table[name], trig, dang, ddang)
-            alone = [_kin_point(table[name], trig, dang, ddang, *(j == i for j in range(3)))[i]
-                     for i in range(3)]  # fmt: skip
-            out.append(jnp.stack([jnp.stack([x + 0 * q[0] for x in p]) for p in whole]))
-            out.append(jnp.stack([jnp.stack([x + 0 * q[0] for x in p]) for p in alone]))
-        return jnp.stack(out)
-
-    got = np.asarray(parts(q, dq, ddq)).reshape(len(POINTS), 2, 3, 2)
-    np.testing.assert_array_equal(got[:, 0], got[:, 1])
-    moving = [i for i, name in enumerate(POINTS) if name != "hip"]  # the hip is the origin
-    assert np.all(np.abs(got[moving, 0, 1:]).max(axis=-1) > 1e-3)  # real numbers compared

@@ -1,0 +1,44 @@
+"""Which form of the per-sample dynamics a program is traced in.
+
+The model has two forms of one computation (docs/dynamics.md): arrays (`_kinematics`,
+`_dynamics`: small programs, quick to compile) and scalars (`_ssp_kernel`: a loop body
+XLA's CPU backend fuses into one kernel per sample, several times faster over a batch).
+A program that evaluates one gait is traced in array form (`one_gait_jit`,
+`one_gait_program` in `_jit.py` trace under `traced_in_array_form`); everything else,
+batched by the caller's `jax.vmap` or jitted in the caller's program, in scalar form.
+Both give the same numbers to rounding (tests/test_ssp_kernel.py).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import functools
+
+_ARRAY = contextvars.ContextVar("jaxgait_array_form", default=False)
+
+
+def array_form() -> bool:
+    """True while a program is traced in array form."""
+    return _ARRAY.get()
+
+
+@contextlib.contextmanager
+def array_form_tracing(on: bool = True):
+    """Trace what runs inside in array form (`on`) or in scalar form."""
+    token = _ARRAY.set(on)
+    try:
+        yield
+    finally:
+        _ARRAY.reset(token)
+
+
+def traced_in_array_form(fn):
+    """`fn` whose body is traced in array form (for `jax.jit(traced_in_array_form(fn))`)."""
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        with array_form_tracing():
+            return fn(*args, **kwargs)
+
+    return wrapped

@@ -1,0 +1,105 @@
+"""The two forms of the per-sample model (docs/dynamics.md): the scalar kernel of the
+batched loops (jaxgait/_ssp_kernel.py) against the array form (jaxgait/_kinematics.py,
+jaxgait/_dynamics.py), to rounding, for CK and RK knees and random states; and the
+programs that pick a form (`_form`): a one-gait `jg.evaluate` (array form) equals the
+same gaits batched by `jax.vmap` (scalar form)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgait as jg
+from jaxgait import _dynamics, _ssp_kernel
+from jaxgait._form import array_form, array_form_tracing
+from jaxgait._gait import _coulomb_tv_array, _coulomb_tv_scalar, build_step
+from jaxgait._terms import end_velocities
+
+ROBOTS = {"ck": jg.hydroid("ck"), "rk": jg.hydroid("rk", 0.03, 0.08)}
+
+
+def states(n, seed):
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-1.2, 1.2, (n, 7))
+    q[:, 0] = 0.0
+    return q, rng.normal(0, 2, (n, 7)), rng.normal(0, 20, (n, 7))
+
+
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+def test_scalar_kernel_equals_the_array_form(knee):
+    robot = ROBOTS[knee]
+    q, dq, ddq = states(40, seed=1 if knee == "ck" else 2)
+
+    def scalar(q, dq, ddq):
+        table, G = _ssp_kernel.point_table(robot), _ssp_kernel.knee_weights(robot)
+        torque, force, pos = _ssp_kernel.ssp_point(robot, table, G, list(q), list(dq), list(ddq))
+        return jnp.stack(torque), jnp.stack(force), jnp.stack([pos[0][1], pos[1][1]])
+
+    def array(q, dq, ddq):
+        return _dynamics.ssp_point(_dynamics.ssp_model(robot), q, dq, ddq)
+
+    for a, b in zip(jax.vmap(scalar)(q, dq, ddq), jax.vmap(array)(q, dq, ddq), strict=True):
+        scale = np.max(np.abs(np.asarray(b)))
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * scale)
+    # the scalar kernel reads the same table: a change of one length moves both
+    moved = robot.replace(thigh_com=0.2)
+    t_old = jax.vmap(array)(q, dq, ddq)[0]
+    robot = moved
+    np.testing.assert_allclose(jax.vmap(scalar)(q, dq, ddq)[0], jax.vmap(array)(q, dq, ddq)[0],
+                               rtol=1e-11, atol=1e-9)  # fmt: skip
+    assert float(jnp.max(jnp.abs(jax.vmap(array)(q, dq, ddq)[0] - t_old))) > 1e-3
+
+
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+def test_scalar_impact_and_end_velocities_equal_the_array_form(knee):
+    robot = ROBOTS[knee]
+    p = jnp.asarray(jg.initial_params(robot, 0.9))
+    q, dq, _ = states(20, seed=3)
+    with array_form_tracing(False):
+        scalar = jax.vmap(lambda q, dq: _ssp_kernel.impact_scalar(robot, q, dq))(q, dq)
+    array = jax.vmap(lambda q, dq: _dynamics._impact(robot, q, dq))(q, dq)
+    kkt = jax.vmap(lambda q, dq: _dynamics._impact_kkt(robot, q, dq))(q, dq)
+    for name in ("dX", "impulse", "kinetic_energy_loss"):
+        a, b, c = (np.asarray(getattr(x, name)) for x in (scalar, array, kkt))
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10, err_msg=name)
+        np.testing.assert_allclose(b, c, rtol=1e-9, atol=1e-9, err_msg=name)
+    assert np.all(np.asarray(array.kinetic_energy_loss) >= 0)
+    step = build_step(robot, p, 0.9)
+    with array_form_tracing(False):
+        v_scalar = end_velocities(robot, step)
+    with array_form_tracing(True):
+        assert array_form()
+        v_array = end_velocities(robot, step)
+    np.testing.assert_allclose(v_scalar, v_array, rtol=1e-12, atol=1e-13)
+
+
+def test_coulomb_total_variation_forms_agree_with_their_gradients():
+    rng = np.random.default_rng(4)
+    a, b = jnp.asarray(rng.normal(size=(7, 4))), jnp.asarray(rng.normal(size=(7, 4)))
+    cs = jnp.asarray(rng.uniform(0.5, 2.0, 6))
+    (v1, g1), (v2, g2) = (f(a, b, cs, True) for f in (_coulomb_tv_scalar, _coulomb_tv_array))
+    np.testing.assert_allclose(v1, v2, rtol=1e-13)
+    for x, y in zip(g1, g2, strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-13)
+    # the closed-form gradient against central differences of the array form
+    h, k = 1e-6, (3, 2)
+    d = jnp.zeros((7, 4)).at[k].set(h)
+    fd = (_coulomb_tv_array(a + d, b, cs, False) - _coulomb_tv_array(a - d, b, cs, False)) / 2 / h
+    np.testing.assert_allclose(g2[0][k], fd, rtol=1e-6)
+
+
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+def test_one_gait_evaluate_equals_the_batched_one(knee):
+    """`jg.evaluate` on one concrete gait compiles the array form; under `jax.vmap` it is
+    the scalar form: the same numbers to rounding (the start posture's straight-leg
+    derivative amplifies rounding, hence 1e-8 on the criterion)."""
+    robot, act = ROBOTS[knee], jg.hydroid_actuators(True)
+    speeds = np.array([0.5, 0.9, 1.3])
+    P = jnp.stack([jnp.asarray(jg.initial_params(robot, v)) for v in speeds])
+    batched = jax.vmap(lambda p, v: jg.evaluate(robot, act, p, v, traces=False))(P, speeds)
+    for i, v in enumerate(speeds):
+        one = jg.evaluate(robot, act, P[i], float(v), traces=False)
+        for name in ("criterion", "penalized", "joule", "coulomb", "viscous"):
+            np.testing.assert_allclose(getattr(one, name), getattr(batched, name)[i],
+                                       rtol=1e-8, err_msg=name)  # fmt: skip
+        assert bool(one.feasible) == bool(batched.feasible[i])
