@@ -9,10 +9,12 @@ persistent compilation cache: this checkout's jaxgait/ and the package as it was
 worktree`). For each of `jg.evaluate` (its criterion, CK, 1 m/s), the search objective,
 its gradient and the exact solve's value-and-Jacobian program it reports the jaxpr's
 equations (nested jaxprs counted), the optimised HLO's size in lines, the time to trace
-and lower, and the time XLA takes to compile; then the first `jg.evaluate` and the first
+and lower, and the time XLA takes to compile (one gait's programs, `jg.evaluate` and the
+exact solve's, in the array form they are compiled in; the search's in its scalar form); then the first `jg.evaluate` and the first
 `jg.solve_exact` of a new process (compilation included), and the throughput of the
 batched public `evaluate` and of the search objective at 1,024 and 8,192 gaits, with the
-gradient's cost in evaluations. The ratios new / old are printed beside each pair.
+gradient's cost in evaluations. The ratios new / old are printed beside each pair. The
+last row times jaxgait's polynomial sin/cos against XLA's (the reason it is kept).
 """
 
 from __future__ import annotations
@@ -35,6 +37,11 @@ import json, time
 import jax, jax.numpy as jnp, numpy as np
 import jaxgait as jg
 from jaxgait import _kkt
+from jaxgait._criterion import _evaluate
+try:  # the one-gait programs are traced in array form (jaxgait/_form.py)
+    from jaxgait._form import traced_in_array_form as one_gait
+except ImportError:  # the baseline has one form
+    one_gait = lambda fn: fn
 
 def count(jaxpr):
     n = 0
@@ -66,10 +73,11 @@ def exact_both(x):
     return primal[0], primal[1], tangents[0], tangents[1].T
 
 programs = {
-    "evaluate": (lambda x: jg.evaluate(R, A, x, 1.0).criterion, p),
+    "evaluate": (one_gait(lambda x: _evaluate(R, A, cons, x, 1.0, jg.DEFAULT_SAMPLES, True,
+                                               False, False).criterion), p),
     "objective": (lambda x: f(x, R, A, cons, 1.0), p),
     "gradient": (jax.grad(lambda x: f(x, R, A, cons, 1.0)), p),
-    "exact_value_jacobian": (exact_both, u),
+    "exact_value_jacobian": (one_gait(exact_both), u),
 }
 out = {}
 for name, (fn, x) in programs.items():
@@ -133,6 +141,26 @@ for batch in (1024, 8192):
     out[f"objective_{batch}"] = rate(objective, P, V)
     if batch == 1024:
         out["gradient_1024"] = rate(gradient, P, V)
+print("RESULT " + json.dumps(out), flush=True)
+"""
+
+
+CHILD_TRIG = r"""
+import json, time
+import jax, jax.numpy as jnp
+import jaxgait as jg
+from jaxgait._trig import sincos
+x = jax.random.uniform(jax.random.key(0), (1024 * 33, 9), minval=-2.0, maxval=2.0)
+fns = {"sincos_polynomial": jax.jit(lambda x: (lambda sc: jnp.sum(sc[0] + 1.3 * sc[1]))(sincos(x))),
+       "jnp_sin_cos": jax.jit(lambda x: jnp.sum(jnp.sin(x) + 1.3 * jnp.cos(x)))}
+out = {}
+for name, fn in fns.items():
+    fn(x).block_until_ready()
+    best = 0.0
+    for _ in range(5):
+        t = time.perf_counter(); fn(x).block_until_ready()
+        best = max(best, x.size / (time.perf_counter() - t))
+    out[name] = best
 print("RESULT " + json.dumps(out), flush=True)
 """
 
@@ -221,7 +249,15 @@ def main():
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(old_tree)], cwd=cm.ROOT,
                            capture_output=True)  # fmt: skip
+    trig = run_child(cm.ROOT, CHILD_TRIG)
     table = rows(old, new)
+    table.append(
+        (
+            "sin+cos of angles per s: jnp.sin, jnp.cos | jaxgait._trig.sincos",
+            trig["jnp_sin_cos"],
+            trig["sincos_polynomial"],
+        )
+    )
     print(f"\nbaseline {args.baseline} (old) against this checkout (new); load before "
           f"{load[0]:.2f}, {time.perf_counter() - t0:.0f} s in all")  # fmt: skip
     print(f"{'figure':58s} {'old':>12s} {'new':>12s} {'new/old':>8s}")
@@ -231,7 +267,7 @@ def main():
         print(f"{key}: old {old[key]!r}, new {new[key]!r}")
     print(f"first solve_exact: old C {old['criterion']!r} certified {old['certified']}, "
           f"new C {new['criterion']!r} certified {new['certified']}")  # fmt: skip
-    result = {"baseline": args.baseline, "old": old, "new": new, "rows": table,
+    result = {"baseline": args.baseline, "old": old, "new": new, "rows": table, "trig": trig,
               "load_before": load, "machine": cm.cpu_info()}  # fmt: skip
     print("written", cm.write_json("bench_program.json", result))
 

@@ -84,12 +84,10 @@ def start_posture(robot: Robot, hip, step_length):
     """q(0) from the hip position, both feet flat: support sole at x = 0, swing at -L."""
     hp = robot.ankle_height
     z = 0.0 * hp
-    ankles = jnp.stack([jnp.stack([z, hp]), jnp.stack([-step_length + z, hp])])
-    if array_form():  # both legs in one call
-        legs = leg_inverse_geometry(robot, hip - ankles)
-        sup, sw = (jax.tree.map(lambda x, i=i: x[i], legs) for i in range(2))
-    else:  # NOTE: one call per leg: the pair as an axis of 2 ran 2.3x slower in a batch
-        sup, sw = (leg_inverse_geometry(robot, hip - ankles[i]) for i in range(2))
+    # NOTE: one call per leg: the pair as an axis of 2 ran 2.3x slower in a batch, and
+    # the two forms must round alike (a straight leg's angle amplifies rounding ~1e7x)
+    sup = leg_inverse_geometry(robot, hip - jnp.stack([z, hp]))
+    sw = leg_inverse_geometry(robot, hip - jnp.stack([-step_length, hp]))
     q = jnp.stack([z, sup.tibia, sup.thigh, sw.thigh, sw.tibia, z, z])
     return q, sup.out_of_reach + sw.out_of_reach, jnp.stack([sup.slack, sw.slack])
 

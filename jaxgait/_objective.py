@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from ._constraints import Constraints, constraint_set, sample_penalty
+from ._form import array_form
 from ._fusion import materialize
 from ._gait import coefficient_lists, coulomb_total_variation, lobatto_nodes
 from ._jit import one_gait_or_batch, one_gait_program
@@ -33,17 +34,28 @@ from ._trace_cache import trace_cached
 
 def _coefficient_rows(c):
     """Rows 1..6 of spline coefficients c (7, 4) as lists of 4 scalars; row 0 (q0, zero
-    in single support) as Python zeros, so that its terms drop out of the traced code."""
+    in single support) as Python zeros, so that its terms drop out of the traced code.
+    In array form (`_form`), c itself."""
+    if array_form():
+        return c
     return [[0.0] * 4] + coefficient_lists(c)[1:]
 
 
 def _sample_state(first, second, inv_T, s):
-    """q, dq, ddq (lists of 7; q0's entries Python zeros) at node s from the coefficient
-    rows (`_coefficient_rows`) of the two half-steps: `first` (cubics in s, for s <= 1/2)
-    and `second` (cubics in 1 - s); also x (the cubics' variable) and ds/dt x dx/ds."""
+    """q, dq, ddq (7 entries; lists whose q0 entries are Python zeros, or arrays in array
+    form) at node s from the coefficient rows (`_coefficient_rows`) of the two half-steps:
+    `first` (cubics in s, for s <= 1/2) and `second` (cubics in 1 - s); also x (the
+    cubics' variable) and ds/dt x dx/ds."""
     in_first = s <= 0.5
     x = jnp.where(in_first, s, 1.0 - s)
     sg = jnp.where(in_first, inv_T, -inv_T)
+    if array_form():
+        c = jnp.where(in_first, first, second)
+        c0, c1, c2, c3 = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
+        q = c0 + x * (c1 + x * (c2 + x * c3))
+        dq = sg * (c1 + x * (2 * c2 + 3 * x * c3))
+        ddq = (2 * c2 + 6 * x * c3) * inv_T**2
+        return q, dq, ddq, x, sg
     q, dq, ddq = [0.0] * 7, [0.0] * 7, [0.0] * 7
     for j in range(1, 7):
         c = [jnp.where(in_first, u, v) for u, v in zip(first[j], second[j], strict=True)]

@@ -296,7 +296,8 @@ def sample_dynamics(robot, table, G, q, dq, ddq):
     position; q, dq, ddq: 7 scalars each (Python zeros allowed), `table, G` from
     `sample_table`."""
     if array_form():
-        q, dq, ddq = (jnp.stack([jnp.asarray(x, dtype=float) for x in v]) for v in (q, dq, ddq))
+        q, dq, ddq = (v if isinstance(v, jax.Array) else
+                      jnp.stack([jnp.asarray(x, dtype=float) for x in v]) for v in (q, dq, ddq))  # fmt: skip
         return _dynamics.ssp_point(table, q, dq, ddq)
     torque, force, ((_, heel), (_, toe)) = ssp_point(robot, table, G, q, dq, ddq)
     return torque, force, (heel, toe)

@@ -154,11 +154,14 @@ def test_a_jitted_caller_computes_what_it_uses():
     def field(name):
         return jax.vmap(lambda p, v: getattr(jg.evaluate(CK, ON, p, v), name))
 
-    assert _while_loops(field("criterion"), p, v) == 1
-    assert _while_loops(field("penalized"), p, v) == 1
-    assert _while_loops(field("feasible"), p, v) == 1
+    # the step's own loops (the legs' inverse geometry: Newton's iterations)
+    step = _while_loops(jax.vmap(lambda p, v: prepare(CK, p, v)[0].a), p, v)
+    assert step >= 1
+    assert _while_loops(field("criterion"), p, v) == step + 1
+    assert _while_loops(field("penalized"), p, v) == step + 1
+    assert _while_loops(field("feasible"), p, v) == step + 1
     every = jax.vmap(lambda p, v: jg.evaluate(CK, ON, p, v))
-    assert _while_loops(every, p, v) == 3  # the sums, the grid's worst, the grid's minima
+    assert _while_loops(every, p, v) == step + 3  # the sums, the grid's worst and minima
 
 
 def test_check_feasible_equals_the_vectorised_grid():

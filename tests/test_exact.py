@@ -162,7 +162,9 @@ def test_a_start_at_an_optimum_is_certified_with_its_touching_dips():
               == ("rk", False, "paper", 0.8)]  # fmt: skip
     out = jg.solve_exact(jg.hydroid("rk"), jg.hydroid_actuators(False), np.asarray(rec["p"]),
                          0.8, "paper", N)  # fmt: skip
-    assert out.feasible and out.criterion == pytest.approx(rec["criterion"], rel=1e-9)
+    # (the committed figure comes from the scalar-form program: the array form rounds
+    # differently, and the solve ends 7e-9 away)
+    assert out.feasible and out.criterion == pytest.approx(rec["criterion"], rel=1e-8)
     assert out.kkt_residual < 1e-4
     # the study's quick solve: one round, no certificate, the same point
     quick = jg.solve_exact(jg.hydroid("rk"), jg.hydroid_actuators(False), np.asarray(rec["p"]),

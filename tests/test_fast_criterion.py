@@ -186,9 +186,9 @@ def test_import_sets_the_vector_width_unless_told_not_to():
 
 
 def test_one_gait_options_compute_the_same_batch():
-    """jaxgait compiles its one-gait programs with XLA's classic CPU emitters
-    (`one_gait_jit`) and its batched ones with XLA's defaults (the fusion emitters): the
-    same batch of C_E compiled both ways agrees to rounding (6.7e-14 when measured). The
+    """jaxgait compiles its one-gait programs in array form with XLA's classic CPU
+    emitters (`one_gait_jit`) and its batched ones in scalar form with XLA's defaults
+    (the fusion emitters): the same batch of C_E compiled both ways agrees to rounding. The
     session's XLA_FLAGS ask for the classic emitters (tests/conftest.py), so the defaults
     are asked for per program here (a program's options take precedence)."""
     from jaxgait._jit import one_gait_jit
@@ -201,9 +201,13 @@ def test_one_gait_options_compute_the_same_batch():
     p = jnp.asarray(p0 * (1 + scale * np.random.default_rng(5).normal(size=(32, 16))))
     f = jax.vmap(jg.objective(jg.DEFAULT_SAMPLES), (0, None, None, None, 0))
     c = jg.constraint_set("physical")
-    out = [np.asarray(jit(f)(p, RK, ON, c, jnp.asarray(v))) for jit in (fusion, one_gait_jit)]
-    np.testing.assert_allclose(out[0], out[1], rtol=1e-12)
-    assert not np.array_equal(out[0], out[1])  # two programs, compiled two ways
+    args = (p, RK, ON, c, jnp.asarray(v))
+    out = [np.asarray(jit(f)(*args)) for jit in (fusion, one_gait_jit)]
+    # 1e-10: a penalty of ~1e258 (exp of ~600) turns the exponent's rounding into 4e-12
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-10)
+    # two programs: the scalar form (fusion emitters) and the array form (classic ones)
+    texts = [jit(f).lower(*args).as_text() for jit in (fusion, one_gait_jit)]
+    assert texts[0] != texts[1]
     assert np.all(np.isfinite(out[0])) and np.ptp(np.log10(out[0])) > 2  # far-apart values
 
 
