@@ -1,6 +1,6 @@
 """`make bench`: every product benchmark, one after the other, then ONE summary table.
 
-    .venv/bin/python benchmarks/run_all.py                  (about 23 minutes on 2 cores)
+    .venv/bin/python benchmarks/run_all.py                  (about 30 minutes on 2 cores)
     .venv/bin/python benchmarks/run_all.py --summary-only   (re-read the JSON files)
     .venv/bin/python benchmarks/run_all.py --only study     (run some, re-read the rest)
     .venv/bin/python benchmarks/run_all.py --summary-only --results benchmarks/results
@@ -11,7 +11,8 @@ cores), prints its own table and writes its JSON to results/bench/ (git-ignored;
 --results / $JAXGAIT_BENCH_RESULTS): bench_dynamics.py, bench_criterion.py (float64),
 bench_criterion.py --float32 (with JAXGAIT_X64=0 set before jaxgait is imported),
 bench_nelder_mead.py, bench_nm_efficiency.py, bench_study.py, bench_compile.py,
-bench_warm_start.py. This
+bench_warm_start.py, bench_program.py (program sizes and compile times against the
+scalar-unrolled model's commit). This
 script then prints
 one table of the figures side by side, each benchmark's rows from its own
 `summary_rows(result)`, and writes it, with the per-script results, to bench.json in the
@@ -54,6 +55,7 @@ RUNS = (  # (name, script, arguments, extra environment, JSON it writes)
     ("study", "bench_study.py", [], {}, "bench_study.json"),
     ("compile", "bench_compile.py", [], {}, "bench_compile.json"),
     ("warm_start", "bench_warm_start.py", [], {}, "bench_warm_start.json"),
+    ("program", "bench_program.py", [], {}, "bench_program.json"),
 )
 
 

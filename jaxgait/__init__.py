@@ -40,7 +40,6 @@ from ._dynamics import joint_angles as joint_angles
 from ._dynamics import joint_matrix as joint_matrix
 from ._dynamics import mass_matrix as mass_matrix
 from ._dynamics import relabel as relabel
-from ._dynamics import ssp_inverse_dynamics as ssp_inverse_dynamics
 from ._kinematics import POINTS as POINTS
 from ._kinematics import LegIK as LegIK
 from ._kinematics import leg_inverse_geometry as leg_inverse_geometry
@@ -52,6 +51,7 @@ from ._robot import Robot as Robot
 from ._robot import hydroid as hydroid
 from ._robot import hydroid_actuators as hydroid_actuators
 from ._robot import stack as stack
+from ._ssp_kernel import ssp_inverse_dynamics as ssp_inverse_dynamics
 
 __version__ = "0.1.0"
 from ._cache import enable_compilation_cache as enable_compilation_cache

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._form import array_form
 from ._robot import Robot, check_single
 from ._trig import sincos
 
@@ -257,12 +258,21 @@ _SERIES = np.stack([_COS_SERIES, _SIN_SERIES], axis=-1)  # (n, 2)
 
 def _cos_sqrt(y):
     """(cos sqrt(y), sin sqrt(y) / sqrt(y)) for 0 <= y <= pi^2, elementwise, by Horner
-    over both series at once."""
+    over both series at once (a last axis of 2)."""
     y = y[..., None]
     acc = _SERIES[-1] + 0.0 * y
     for coefs in _SERIES[-2::-1]:
         acc = coefs + y * acc
     return acc[..., 0], acc[..., 1]
+
+
+def _cos_sqrt_scalar(y):
+    """`_cos_sqrt` with no added axis: under a batch's vmap, a last axis of 2 would be
+    a small axis inside every batch element (the form batched programs avoid)."""
+    c, s = _COS_SERIES[-1], _SIN_SERIES[-1]
+    for a, b in zip(_COS_SERIES[-2::-1], _SIN_SERIES[-2::-1], strict=True):
+        c, s = a + y * c, b + y * s
+    return c, s
 
 
 def _leg_terms(l1p, l2p, R, w1, w2, u):
@@ -272,12 +282,15 @@ def _leg_terms(l1p, l2p, R, w1, w2, u):
     x = -(R sin(w2 phi) + l2' sin(phi)),  z = l1' + R cos(w2 phi) + l2' cos(phi),
     |(x, z)|^2 = l1'^2 + R^2 + l2'^2 + 2 l1' R cos(w2 phi) + 2 l1' l2' cos(phi)
                  + 2 R l2' cos(w1 phi).
-    The three series are evaluated as one array (last axis: phi, w2 phi, w1 phi).
+    In array form the three series are one array (last axis: phi, w2 phi, w1 phi).
     """
-    scale = jnp.stack([jnp.ones_like(w1), w2 * w2, w1 * w1], axis=-1)
-    c3, s3 = _cos_sqrt(u[..., None] * scale)
-    c, c2, c1 = c3[..., 0], c3[..., 1], c3[..., 2]
-    s, s2, s1 = s3[..., 0], s3[..., 1], s3[..., 2]
+    if array_form():
+        scale = jnp.stack([jnp.ones_like(w1), w2 * w2, w1 * w1], axis=-1)
+        c3, s3 = _cos_sqrt(u[..., None] * scale)
+        c, c2, c1 = c3[..., 0], c3[..., 1], c3[..., 2]
+        s, s2, s1 = s3[..., 0], s3[..., 1], s3[..., 2]
+    else:  # the batched programs' scalar form (`_form`)
+        (c, s), (c2, s2), (c1, s1) = (_cos_sqrt_scalar(w * w * u) for w in (1.0, w2, w1))
     x_over_phi = -(R * w2 * s2 + l2p * s)
     z = l1p + R * c2 + l2p * c
     f = l1p**2 + R**2 + l2p**2 + 2 * (l1p * R * c2 + l1p * l2p * c + R * l2p * c1)

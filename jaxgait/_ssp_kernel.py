@@ -326,3 +326,24 @@ def end_velocities_scalar(robot, a, b, inv_T):
             vz[name] = v
         out += [vz["heel5"] - vz["sole0"], vz["toe5"] - vz["sole0"]]
     return out
+
+
+@jax.jit
+def _ssp_inverse_dynamics_scalar(robot, q, dq, ddq):
+    torque, force, _ = ssp_point(robot, point_table(robot), knee_weights(robot), q, dq, ddq)
+    force = jnp.stack(force)
+    return _dynamics.SSPWrench(jnp.stack(torque), force, _dynamics._safe_div(force[2], force[1]))
+
+
+def ssp_inverse_dynamics(robot: Robot, q, dq, ddq) -> _dynamics.SSPWrench:
+    """Joint torques and ground wrench in the single-support phase (docs/model.md §5).
+
+    q, dq, ddq (7,): absolute angles [rad] and their time derivatives, with the support
+    foot flat and at rest (q[0] = dq[0] = ddq[0] = 0) and its sole point O0 at the origin.
+    One state (vmap for batches: batched, it runs the scalar kernel, docs/dynamics.md)."""
+    args = (q, dq, ddq)
+    if array_form() or not any(isinstance(x, jax.core.Tracer) for x in args):
+        return _dynamics.ssp_inverse_dynamics(robot, q, dq, ddq)
+    _dynamics.check_single(robot)
+    q, dq, ddq = (_dynamics._vec(n, x, 7) for n, x in zip(("q", "dq", "ddq"), args, strict=True))
+    return _ssp_inverse_dynamics_scalar(robot, q, dq, ddq)

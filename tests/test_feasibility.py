@@ -196,8 +196,9 @@ def test_objective_is_one_cached_function():
     cons = jg.constraint_set("physical", margin=0.05)
     p = generic_params(RK, 0.7)  # the penalty's rounding is smooth here (helpers)
     ref = jg.penalized(RK, ON, p, 0.7, constraints=cons)
-    # the same function; the two calls are compiled apart, so XLA may fuse differently
-    np.testing.assert_allclose(f(p, RK, ON, cons, 0.7), ref, rtol=1e-13)
+    # the same function: f called eagerly runs the scalar form, jg.penalized on one gait
+    # the array form (docs/dynamics.md), which round differently
+    np.testing.assert_allclose(f(p, RK, ON, cons, 0.7), ref, rtol=1e-11)
     with pytest.raises(ValueError, match="n_samples"):
         jg.objective(32)
     with pytest.raises(ValueError, match="electrical"):
