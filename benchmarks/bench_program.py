@@ -10,11 +10,12 @@ worktree`). For each of `jg.evaluate` (its criterion, CK, 1 m/s), the search obj
 its gradient and the exact solve's value-and-Jacobian program it reports the jaxpr's
 equations (nested jaxprs counted), the optimised HLO's size in lines, the time to trace
 and lower, and the time XLA takes to compile (one gait's programs, `jg.evaluate` and the
-exact solve's, in the array form they are compiled in; the search's in its scalar form); then the first `jg.evaluate` and the first
-`jg.solve_exact` of a new process (compilation included), and the throughput of the
-batched public `evaluate` and of the search objective at 1,024 and 8,192 gaits, with the
-gradient's cost in evaluations. The ratios new / old are printed beside each pair. The
-last row times jaxgait's polynomial sin/cos against XLA's (the reason it is kept).
+exact solve's, in the array form they are compiled in; the search's in its scalar form);
+then the first `jg.evaluate` and the first `jg.solve_exact` of a new process
+(compilation included), and the throughput of the batched public `evaluate` and of the
+search objective at 1,024 and 8,192 gaits, with the gradient's cost in evaluations.
+The ratios new / old are printed beside each pair. The last row times jaxgait's
+polynomial sin/cos against XLA's (the reason it is kept).
 """
 
 from __future__ import annotations

@@ -319,7 +319,11 @@ def _knee_u(l1p, l2p, R, w1, w2, l1, l2, dc2, newton_steps):
         _, _, f, df = _leg_terms(l1p, l2p, R, w1, w2, u)
         return jnp.clip(u - (f - dc2) / jnp.minimum(df, -1e-12), 0.0, u_max)
 
-    return jax.lax.fori_loop(0, newton_steps, newton, u)
+    if array_form():  # one traced step
+        return jax.lax.fori_loop(0, newton_steps, newton, u)
+    for i in range(newton_steps):  # unrolled: a batch's step stays one elementwise kernel
+        u = newton(i, u)
+    return u
 
 
 @_knee_u.defjvp

@@ -273,11 +273,61 @@ def impact_scalar(robot, q, dq):
     )
 
 
+def _mass_entries(robot, table, G, trig):
+    """D(X) as 9 x 9 nested lists of scalars: sum_b m_b J_b^T J_b + I_b e_b e_b^T, J_b the
+    CoM Jacobian over [q0..q6, xH, zH] (its xH, zH columns are the identity)."""
+    m, inertia = _masses(robot)
+    D = [[0.0] * 9 for _ in range(9)]
+    for b, name in enumerate(COMS):
+        jx, jz = _jacobian_rows(table[name], trig, G)
+        jx, jz = list(jx) + [1.0, None], list(jz) + [None, 1.0]
+        for i in range(9):
+            for j in range(i, 9):
+                t = None
+                if jx[i] is not None and jx[j] is not None:
+                    t = jx[i] * jx[j]
+                if jz[i] is not None and jz[j] is not None:
+                    t = jz[i] * jz[j] if t is None else t + jz[i] * jz[j]
+                if t is not None:
+                    D[i][j] = D[i][j] + m[b] * t
+    for b in range(7):  # body b turns with q_b
+        D[b][b] = D[b][b] + inertia[b]
+    for i in range(9):
+        for j in range(i):
+            D[i][j] = D[j][i]
+    return D
+
+
+def _impact_kkt_scalar(robot, q, dq):
+    """`_dynamics._impact_kkt` with D, A and dX- assembled from scalars (the derivative
+    of `impact_scalar`; assembled from arrays, the batched gradient ran slower)."""
+    table, G = point_table(robot), knee_weights(robot)
+    qs, dqs = [q[i] for i in range(7)], [dq[i] for i in range(7)]
+    trig, dang = _Trig(_angles(G, qs)), _angles(G, dqs)
+    vx = vz = 0.0
+    for k, kind, coef in table["sole0"]:
+        _, (dx, dz) = _unit(trig, k, kind)
+        vx, vz = vx + coef * dang[k] * dx, vz + coef * dang[k] * dz
+    jx, jz = _jacobian_rows(table["sole5"], trig, G)
+    rows = [list(jx) + [1.0, None], list(jz) + [None, 1.0], [None] * 5 + [1.0] + [None] * 3]
+    z = jnp.zeros_like(q[0])
+    D = jnp.stack([jnp.stack([z + e for e in row])
+                   for row in _mass_entries(robot, table, G, trig)])  # fmt: skip
+    A = jnp.stack([jnp.stack([z + (0.0 if e is None else e) for e in r]) for r in rows])
+    dXm = jnp.stack([z + e for e in dqs + [-vx, -vz]])
+    kkt = jnp.block([[D, -A.T], [A, jnp.zeros((3, 3), dtype=D.dtype)]])
+    rhs = jnp.concatenate([D @ dXm, jnp.zeros(3, dtype=D.dtype)])
+    sol = jnp.linalg.solve(kkt, rhs)
+    dXp = sol[:9].at[5].set(0.0)
+    loss = 0.5 * (dXm @ D @ dXm - dXp @ D @ dXp)
+    return _dynamics.Impact(dX=dXp, impulse=sol[9:], kinetic_energy_loss=loss)
+
+
 @impact_scalar.defjvp
 def _impact_scalar_jvp(primals, tangents):
-    """The derivative from the 12 x 12 KKT form (`_dynamics._impact_kkt`, arrays):
-    reverse mode through the unrolled factorisation made XLA recompute it per output."""
-    _, tan = jax.jvp(_dynamics._impact_kkt, primals, tangents)
+    """The derivative from the 12 x 12 KKT form: reverse mode through the unrolled
+    factorisation made XLA recompute it per output."""
+    _, tan = jax.jvp(_impact_kkt_scalar, primals, tangents)
     return impact_scalar(*primals), tan
 
 
@@ -290,14 +340,18 @@ def sample_table(robot: Robot):
     return point_table(robot), knee_weights(robot)
 
 
+def _as_array(v):
+    """7 scalars (a list, Python zeros allowed) as an array (7,); an array as it is."""
+    return v if isinstance(v, jax.Array) else jnp.stack([jnp.asarray(x, float) for x in v])
+
+
 def sample_dynamics(robot, table, G, q, dq, ddq):
     """SSP inverse dynamics at one sample in the form being traced: torques (6), the
     wrench [Fx, Fz, My] (3) and the swing heel's and toe's heights (2), each indexable by
     position; q, dq, ddq: 7 scalars each (Python zeros allowed), `table, G` from
     `sample_table`."""
     if array_form():
-        q, dq, ddq = (v if isinstance(v, jax.Array) else
-                      jnp.stack([jnp.asarray(x, dtype=float) for x in v]) for v in (q, dq, ddq))  # fmt: skip
+        q, dq, ddq = (_as_array(v) for v in (q, dq, ddq))
         return _dynamics.ssp_point(table, q, dq, ddq)
     torque, force, ((_, heel), (_, toe)) = ssp_point(robot, table, G, q, dq, ddq)
     return torque, force, (heel, toe)
