@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stamp
 
-.PHONY: install test lint format bench clean friction-study radius-study codesign
+.PHONY: install test test-slow test-all lint format bench clean friction-study radius-study codesign
 
 # `make friction-study QUICK=1` runs the tiny variant (sweeps/quick.toml), `DEEP=1` the
 # deep one (sweeps/friction_study_deep.toml: longer searches, the electrical criterion).
@@ -19,8 +19,19 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# The fast tier: every module's behaviour, the model against its oracles, gradients and
+# errors. The slow tier (tests marked slow: the study and the CLI run in subprocesses,
+# the installed package, notebooks, the documentation's examples, long derivative
+# checks) runs in `make test-all`, which runs both, as CI does.
+PYTEST := $(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder --durations=15
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder --durations=15
+	$(PYTEST) -m "not slow"
+
+test-slow: $(STAMP)
+	$(PYTEST) -m slow
+
+test-all: test test-slow
 
 lint: $(STAMP)
 	$(BIN)/ruff check jaxgait jaxgait_cli tests benchmarks dev sweeps

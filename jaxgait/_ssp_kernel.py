@@ -401,3 +401,6 @@ def ssp_inverse_dynamics(robot: Robot, q, dq, ddq) -> _dynamics.SSPWrench:
     _dynamics.check_single(robot)
     q, dq, ddq = (_dynamics._vec(n, x, 7) for n, x in zip(("q", "dq", "ddq"), args, strict=True))
     return _ssp_inverse_dynamics_scalar(robot, q, dq, ddq)
+
+
+ssp_inverse_dynamics._cache_size = _dynamics.ssp_inverse_dynamics._cache_size

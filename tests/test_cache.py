@@ -21,6 +21,8 @@ import pytest
 import jaxgait as jg
 from jaxgait import _cache
 
+pytestmark = pytest.mark.slow  # the slow tier (make test-all)
+
 ROOT = Path(__file__).resolve().parent.parent
 CACHE_ENV = ("JAXGAIT_CACHE", "JAX_COMPILATION_CACHE_DIR",
              "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS")  # fmt: skip

@@ -439,6 +439,7 @@ def test_signal_inside_a_long_c_call_still_ends_in_one_line(tmp_path):
 # optimize, end to end (the one test that runs a search: about a minute of compilation)
 
 
+@pytest.mark.slow
 def test_optimize_writes_one_gait_and_says_not_converged(tmp_path):
     search = tmp_path / "tiny.toml"
     search.write_text(TINY_SEARCH)

@@ -243,6 +243,7 @@ def test_bad_args_and_f():
         cma_es(lambda x: x, np.zeros((1, 3)), 1.0, max_evals=10)
 
 
+@pytest.mark.slow
 def test_smoke_on_the_study_objective():
     """One problem of the study (RK, Coulomb on, "physical" with the search margin, 1 m/s)
     from the CK "paper" gait: 6000 evaluations end inside the bounds, below f(x0)."""

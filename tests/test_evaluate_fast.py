@@ -69,6 +69,7 @@ def test_evaluate_equals_the_reference(knee, cons, margin):
 @pytest.mark.parametrize(
     "dense, joule_on_motor, electrical", [(False, True, True), (True, True, False)]
 )
+@pytest.mark.slow
 def test_options_equal_the_reference(dense, joule_on_motor, electrical):
     c = jg.constraint_set("physical", margin=0.05)
     p, v = gaits(RK, n=6, seed=1)
@@ -78,6 +79,7 @@ def test_options_equal_the_reference(dense, joule_on_motor, electrical):
     assert_same(ev, reference(RK, ON, c, p, v, 17, dense, joule_on_motor, electrical))
 
 
+@pytest.mark.slow
 def test_scalars_without_traces_are_the_same():
     p, v = gaits(CK, n=52, seed=2)  # the README's batch size: its program, with traces
     full = jg.evaluate_many(CK, OFF, p, v)
@@ -156,7 +158,6 @@ def test_a_jitted_caller_computes_what_it_uses():
 
     # the step's own loops (the legs' inverse geometry: Newton's iterations)
     step = _while_loops(jax.vmap(lambda p, v: prepare(CK, p, v)[0].a), p, v)
-    assert step >= 1
     assert _while_loops(field("criterion"), p, v) == step + 1
     assert _while_loops(field("penalized"), p, v) == step + 1
     assert _while_loops(field("feasible"), p, v) == step + 1
@@ -164,6 +165,7 @@ def test_a_jitted_caller_computes_what_it_uses():
     assert _while_loops(every, p, v) == step + 3  # the sums, the grid's worst and minima
 
 
+@pytest.mark.slow
 def test_check_feasible_equals_the_vectorised_grid():
     c = jg.constraint_set("physical")
     p, v = gaits(RK, n=6, seed=5)

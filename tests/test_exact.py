@@ -255,6 +255,7 @@ def test_sensitivities_refuse_a_result_that_is_not_certified(solved):
         jg.sensitivities(robot, act, res._replace(feasible=False), V, N)
 
 
+@pytest.mark.slow
 def test_precompile_compiles_what_a_solve_and_its_sensitivities_run(solved):
     """`jg.precompile_exact` (both parts, as the study's two workers take them) runs the
     very programs a solve and its sensitivities run: after those, it adds no compiled

@@ -98,6 +98,7 @@ def test_penalized_equals_evaluate(knee, cons, margin):
     assert float(fast[2]) > K_PENALTY and not bool(feasible[2])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("joule_on_motor", [False, True])
 @pytest.mark.parametrize("electrical", [False, True])
 def test_penalized_options_equal_evaluate(joule_on_motor, electrical):
@@ -162,6 +163,7 @@ def test_materialize_is_the_identity():
     assert float(jax.grad(lambda t: materialize(t) ** 2)(3.0)) == 6.0
 
 
+@pytest.mark.slow
 def test_import_sets_the_vector_width_unless_told_not_to():
     """`import jaxgait` appends the 512-bit flag to XLA_FLAGS, keeps a width the user
     set, and leaves XLA_FLAGS alone with JAXGAIT_XLA_FLAGS=0 (jaxgait/_env.py)."""
@@ -185,6 +187,7 @@ def test_import_sets_the_vector_width_unless_told_not_to():
         assert out.stdout.strip() == expected, (extra, out.stdout)
 
 
+@pytest.mark.slow
 def test_one_gait_options_compute_the_same_batch():
     """jaxgait compiles its one-gait programs in array form with XLA's classic CPU
     emitters (`one_gait_jit`) and its batched ones in scalar form with XLA's defaults
@@ -203,8 +206,11 @@ def test_one_gait_options_compute_the_same_batch():
     c = jg.constraint_set("physical")
     args = (p, RK, ON, c, jnp.asarray(v))
     out = [np.asarray(jit(f)(*args)) for jit in (fusion, one_gait_jit)]
-    # 1e-10: a penalty of ~1e258 (exp of ~600) turns the exponent's rounding into 4e-12
-    np.testing.assert_allclose(out[0], out[1], rtol=1e-10)
+    # 1e-6: a straight leg's knee angle is sqrt(u) with u ~ 0 (docs/dynamics.md: known to
+    # ~2e-8 rad), so the two forms' rounding moves the start posture of the penalised,
+    # out-of-reach gaits here by that much (2e-7 of C_E measured); the feasible ones agree
+    # to 1e-8 (tests/test_ssp_kernel.py)
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-6)
     # two programs: the scalar form (fusion emitters) and the array form (classic ones)
     texts = [jit(f).lower(*args).as_text() for jit in (fusion, one_gait_jit)]
     assert texts[0] != texts[1]

@@ -176,6 +176,7 @@ def test_materialize_derivatives_are_the_identity():
     np.testing.assert_array_equal(jax.hessian(f)(x), jax.hessian(ref)(x))
 
 
+@pytest.mark.slow
 def test_float32_mode():
     """JAXGAIT_X64=0: float32 throughout, close to float64 on a feasible gait, and finite
     (capped below float32's range) on a badly infeasible one."""

@@ -146,6 +146,7 @@ _check_all = jax.jit(jax.vmap(lambda r, c, p, v: jg.check_feasible(r, ON, p, v, 
                               (0, None, 0, 0)))  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cons", ["paper", "physical"])
 def test_check_grid_agrees_with_2001_uniform_samples(cons):
     """feasible (the 8x grid + END_POINTS) equals check_feasible on 2,001 uniform samples

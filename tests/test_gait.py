@@ -151,6 +151,7 @@ def test_gradients_wrt_robot_and_actuators():
         assert abs(g - fd) < 1e-6 * abs(fd), (i, g, fd)
 
 
+@pytest.mark.slow
 def test_batch_of_52_equals_single_calls():
     robots = jg.stack([CK, RK])
     acts = jg.stack([OFF, ON])
@@ -179,7 +180,9 @@ def test_constraint_sets_mix_in_one_batch():
     out = jax.vmap(lambda c: jg.evaluate(CK, ON, p, 1.0, constraints=c))(cons)
     for i, name in enumerate(("paper", "physical")):
         ev = jg.evaluate(CK, ON, p, 1.0, constraints=name)
-        np.testing.assert_allclose(out.penalized[i], ev.penalized, rtol=1e-12)
+        # one gait runs the array form, the batch the scalar one; this optimum's straight
+        # support leg turns their rounding into ~3e-9 (tests/test_ssp_kernel.py)
+        np.testing.assert_allclose(out.penalized[i], ev.penalized, rtol=1e-8)
         np.testing.assert_array_equal(out.active[i], ev.active)
     assert int(out.active[0].sum()) == 7 and int(out.active[1].sum()) == 11
 

@@ -39,6 +39,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # the slow tier (make test-all)
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # Run in the fresh environment: import each module of the named packages and each

@@ -15,6 +15,8 @@ from nbclient import NotebookClient  # noqa: E402
 
 from jaxgait.study import report  # noqa: E402
 
+pytestmark = pytest.mark.slow  # the slow tier (make test-all)
+
 NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 SPEEDS = (0.6, 1.0, 1.4)

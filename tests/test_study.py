@@ -16,6 +16,8 @@ from jaxgait.cli import main
 from jaxgait.study.config import ConfigError, load_config, parse_config
 from jaxgait.study.run import build_problems
 
+pytestmark = pytest.mark.slow  # the slow tier (make test-all)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # refine = false: the exact stage (on by default) is left to tests/test_exact.py and to

@@ -17,6 +17,8 @@ import pytest
 import jaxgait as jg
 from jaxgait import _trace_cache as tc
 
+pytestmark = pytest.mark.slow  # the slow tier (make test-all)
+
 ROOT = Path(__file__).resolve().parents[1]
 TRACED = []  # one entry per trace of `_scaled`
 
