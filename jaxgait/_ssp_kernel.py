@@ -153,19 +153,20 @@ def _generalized_forces(robot, table, G, trig, dang, ddang, ddq, ddhip):
 
 
 def _back_substitute(tau, jac_sole):
-    """Solve tau = S^T Gamma + A^T F for Gamma (6) and F (3), A the support-foot Jacobian
-    (the triangular order of `_dynamics._back_substitution`)."""
+    """Solve tau = S^T Gamma + A^T F for Gamma (6) and F (3), A the support-foot Jacobian:
+    the constant maps `_dynamics._BACK_TAU`, `_BACK_F` (entries 0 and +-1) applied term
+    by term."""
     fx, fz = tau[7], tau[8]
     jx, jz = jac_sole
     fg = [fx * a + fz * b for a, b in zip(jx[:3], jz[:3], strict=True)]  # (A^T F)_q0..2
-    g5 = -tau[5]
-    g4 = g5 - tau[4]
-    g3 = g4 - tau[3]
-    g2 = tau[6] - g3
-    g1 = tau[2] + g2 - fg[2]
-    g0 = tau[1] + g1 - fg[1]
-    my = tau[0] + g0 - fg[0]
-    return [g0, g1, g2, g3, g4, g5], [fx, fz, my]
+    out = []
+    for row_t, row_f in zip(_dynamics._BACK_TAU, _dynamics._BACK_F, strict=True):
+        v = 0.0
+        for coef, x in zip(np.concatenate([row_t, row_f]), list(tau[:7]) + fg, strict=True):
+            if coef:
+                v = v + x if coef > 0 else v - x
+        out.append(v)
+    return out[:6], [fx, fz, out[6]]
 
 
 def ssp_point(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
