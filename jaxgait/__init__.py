@@ -14,8 +14,9 @@ there is kept.
 
 The programs that evaluate one gait at a time (`evaluate`, `penalized` and
 `check_feasible` called on concrete values, the exact solve's values and Jacobians,
-`sensitivities`) are compiled without XLA's CPU fusion emitters, per program
-(jaxgait/_jit.py): they compile in less time (a first exact solve 1.3x sooner,
+`sensitivities`) run the model in array form (jaxgait/_form.py: a quarter of the
+program, docs/dynamics.md) and are compiled without XLA's CPU fusion emitters, per
+program (jaxgait/_jit.py): they compile in less time (a first exact solve 1.3x sooner,
 benchmarks/bench_compile.py). Batched programs (under `jax.vmap` or the caller's
 `jax.jit`, and the search's) keep XLA's defaults, which run a batch 1.7-2x as fast.
 ``JAXGAIT_ONE_GAIT_OPTIONS=0`` compiles everything with XLA's defaults.

@@ -1,6 +1,7 @@
 """The single support's inverse dynamics at one sample, as scalar arithmetic: the kernel
-of the loops over a step's samples (the search objective, `evaluate`'s sums and check
-grid, the exact stage's traces).
+of the batched programs' loops over a step's samples (the search objective and its
+gradient, a batched `evaluate`'s sums, check grid and traces), with the step's landing
+impact, swing-foot end velocities and the pieces `_form` routes here.
 
 It computes what `_dynamics.ssp_point` computes from the same kinematic table
 (`_kinematics._TERMS`), but term by term: each point's position and acceleration is the
@@ -9,9 +10,9 @@ each scalar is an array over the batch, so a loop's body becomes one elementwise
 that XLA's CPU backend keeps in registers; the same arithmetic on small arrays (the
 array form of `_kinematics`/`_dynamics`) stores each intermediate array and ran the
 batched objective several times slower (benchmarks/bench_program.py measures both). The
-program grows with the number of table entries (about 1,300 equations a sample), not
-with the number of calls: the angle basis's sines and cosines are one array.
-tests/test_ssp_kernel.py holds it equal to the array form to rounding.
+price is program size: a sample is about 1,760 jaxpr equations (`_objective._integrand`)
+against about 480 in array form. tests/test_ssp_kernel.py holds it equal to the array
+form to rounding.
 """
 
 from __future__ import annotations
