@@ -2,8 +2,9 @@
 replaced, in one run (float64, batch 1,024, best of 5 rounds of >= 0.2 s each):
 
 * sin and cos of 33 x 9 angles per gait: `jaxgait._trig.sincos` vs jnp.sin + jnp.cos;
-* the flat-foot impact: the 6 x 6 L D L^T form (`_impact`) vs the 12 x 12 KKT solve (`_impact_kkt`,
-  which now only supplies the derivatives), and the gradient of each;
+* the flat-foot impact: the batched programs' 6 x 6 L D L^T form in scalars
+  (`_ssp_kernel.impact_scalar`) vs the 12 x 12 KKT solve (`_dynamics._impact_kkt`), and the
+  gradient of each;
 * C_E: the sample loop (`jg.penalized`) vs the vectorised reference
   (`jg.evaluate(..., dense=False).penalized`), and their gradients.
 
@@ -21,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxgait as jg
-from jaxgait._dynamics import _impact, _impact_kkt
+from jaxgait._dynamics import _impact_kkt
+from jaxgait._ssp_kernel import impact_scalar as _impact
 from jaxgait._trig import sincos
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
