@@ -38,7 +38,6 @@ import json, time
 import jax, jax.numpy as jnp, numpy as np
 import jaxgait as jg
 from jaxgait import _kkt
-from jaxgait._criterion import _evaluate
 try:  # the one-gait programs are traced in array form (jaxgait/_form.py)
     from jaxgait._form import traced_in_array_form as one_gait
 except ImportError:  # the baseline has one form
@@ -74,8 +73,8 @@ def exact_both(x):
     return primal[0], primal[1], tangents[0], tangents[1].T
 
 programs = {
-    "evaluate": (one_gait(lambda x: _evaluate(R, A, cons, x, 1.0, jg.DEFAULT_SAMPLES, True,
-                                               False, False).criterion), p),
+    # as the issue counts it: jax.make_jaxpr of the public call's criterion
+    "evaluate": (lambda x: jg.evaluate(R, A, x, 1.0).criterion, p),
     "objective": (lambda x: f(x, R, A, cons, 1.0), p),
     "gradient": (jax.grad(lambda x: f(x, R, A, cons, 1.0)), p),
     "exact_value_jacobian": (one_gait(exact_both), u),

@@ -1,4 +1,4 @@
-"""The constraints of a gait as one table of rows (MODEL.md 7, 7b), and the sets of them.
+"""The constraints of a gait as one table of rows (docs/model.md §7, 7b), and the sets of them.
 
 Each row says what a constraint is — its name, where it is evaluated (at every SSP
 sample, once at the impact, or once at an end of the step), the unit in which its margin
@@ -105,7 +105,7 @@ ROWS = (
     Row("impact_no_slip_backward", "impact", 1.0, False, True, lambda v: v.mu * v.iz + v.ix),
     Row("impact_cop_heel", "impact", 0.05, False, True, lambda v: v.my + v.lp * v.iz),
     Row("impact_cop_toe", "impact", 0.05, False, True, lambda v: (v.Lp - v.lp) * v.iz - v.my),
-    # end conditions of Psi6/Psi7 (MODEL.md 7): the foot leaves and lands without
+    # end conditions of Psi6/Psi7 (docs/model.md §7): the foot leaves and lands without
     # passing through the ground in an interval that shrinks to the end point
     Row("liftoff_heel_vz", "end", 0.01, False, False, lambda v: v.heel_0),  # dz/dt(0+) >= 0
     Row("liftoff_toe_vz", "end", 0.01, False, False, lambda v: v.toe_0),
@@ -128,7 +128,7 @@ if any(r.zero_at_ends for r in ROWS if r.where != "ssp"):
 
 
 class Constraints(eqx.Module):
-    """A constraint set as data, so one batch can mix sets (MODEL.md 7 and 7b).
+    """A constraint set as data, so one batch can mix sets (docs/model.md §7 and 7b).
 
     `physical` = 1 adds swing-foot clearance (envelope `clearance` (4 s (1-s))^2, m), no
     slip with friction coefficient `mu`, and a possible impact; 0 is the study's "paper"

@@ -42,7 +42,7 @@ from ._feasibility import (  # noqa: F401  (re-exported: the modules that import
 from ._feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
 from ._feasibility import judge as _judge  # noqa: F401
 from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
-from ._jit import one_gait_or_batch, one_gait_program
+from ._jit import array_jit, one_gait_or_batch, one_gait_program
 from ._objective import (  # noqa: F401  (re-exported: the modules that import them here)
     _coefficient_rows,
     _integrand,
@@ -158,6 +158,8 @@ _STATIC = ("n_samples", "dense", "joule_on_motor", "electrical", "traces")
 _evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
 # a concrete gait (its traced programs kept on disk, jaxgait/_trace_cache.py)
 _evaluate_one = one_gait_program(_evaluate, name="evaluate", static_argnames=_STATIC)
+# inside a caller's jit or grad (not batched): one gait, inlined
+_evaluate_inline = array_jit(_evaluate, static_argnames=_STATIC)
 
 
 def _flag(name, x):
@@ -201,7 +203,9 @@ def evaluate(
              ("traces", traces))  # fmt: skip
     flags = {k: _flag(k, v) for k, v in named}
     cons = constraint_set(constraints)
-    fn = one_gait_or_batch(_evaluate_one, _evaluate_jit, robot, actuators, cons, p, speed)
+    fn = one_gait_or_batch(
+        _evaluate_one, _evaluate_inline, _evaluate_jit, robot, actuators, cons, p, speed
+    )
     return fn(robot, actuators, cons, p, speed, n_samples=int(n_samples), **flags)
 
 

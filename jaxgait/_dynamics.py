@@ -353,20 +353,25 @@ def _impact(robot, q, dq):
     )
 
 
-def _impact_kkt(robot, q, dq):
-    """The same impact from the 12 x 12 KKT system of the free robot (jnp.linalg.solve):
-    a second implementation, for the tests."""
-    model = bodies(robot, ("sole0", "sole5"))
-    fr = frames(model.tab.basis, q)
-    D = _mass_matrix(model, fr)
-    jac = jacobian(model.tab.coef[7:], model.tab.basis, fr)
-    v0 = jac[0] @ dq
-    dXm = jnp.concatenate([dq, -v0])
-    eye = jnp.eye(2, dtype=D.dtype)
-    A = jnp.concatenate([jnp.concatenate([jac[1], eye], axis=1), jnp.eye(9, dtype=D.dtype)[5:6]])
+def impact_from_kkt(D, A, dXm) -> Impact:
+    """The impact from the 12 x 12 KKT system D (dX+ - dX-) = A^T I, A dX+ = 0 of the free
+    robot (D (9, 9), A (3, 9), dX- (9,)), by jnp.linalg.solve."""
     kkt = jnp.block([[D, -A.T], [A, jnp.zeros((3, 3), dtype=D.dtype)]])
     rhs = jnp.concatenate([D @ dXm, jnp.zeros(3, dtype=D.dtype)])
     sol = jnp.linalg.solve(kkt, rhs)
     dXp = sol[:9].at[5].set(0.0)
     loss = 0.5 * (dXm @ D @ dXm - dXp @ D @ dXp)
     return Impact(dX=dXp, impulse=sol[9:], kinetic_energy_loss=loss)
+
+
+def _impact_kkt(robot, q, dq):
+    """`_impact` from the KKT system, D, A and dX- from the array form: a second
+    implementation, for the tests."""
+    model = bodies(robot, ("sole0", "sole5"))
+    fr = frames(model.tab.basis, q)
+    D = _mass_matrix(model, fr)
+    jac = jacobian(model.tab.coef[7:], model.tab.basis, fr)
+    dXm = jnp.concatenate([dq, -(jac[0] @ dq)])
+    eye = jnp.eye(2, dtype=D.dtype)
+    A = jnp.concatenate([jnp.concatenate([jac[1], eye], axis=1), jnp.eye(9, dtype=D.dtype)[5:6]])
+    return impact_from_kkt(D, A, dXm)

@@ -14,7 +14,7 @@ import numpy as np
 from ._constraints import FEAS_TOL, N_SSP, SSP_ROWS, SSP_SCALE, constraint_set, violation
 from ._fusion import materialize
 from ._gait import lobatto_nodes, sample, sample_coefficients
-from ._jit import one_gait_or_batch, one_gait_program
+from ._jit import array_jit, one_gait_or_batch, one_gait_program
 from ._objective import _coefficient_rows, _sample_state
 from ._sample_sums import reference_derivative
 from ._ssp_kernel import sample_table
@@ -158,6 +158,8 @@ _check_feasible_jit = jax.jit(_check_feasible, static_argnames=("n_uniform",))
 _check_feasible_one = one_gait_program(
     _check_feasible, name="check_feasible", static_argnames=("n_uniform",)
 )
+# inside a caller's jit or grad (not batched): one gait, inlined
+_check_feasible_inline = array_jit(_check_feasible, static_argnames=("n_uniform",))
 
 
 def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform: int = 2001):
@@ -171,5 +173,7 @@ def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform
     if isinstance(n_uniform, bool) or not isinstance(n_uniform, int | np.integer) or n_uniform < 2:
         raise ValueError(f"n_uniform must be an integer >= 2, got {n_uniform!r}")
     cons = constraint_set(constraints)
-    fn = one_gait_or_batch(_check_feasible_one, _check_feasible_jit, robot, cons, p, speed)
+    fn = one_gait_or_batch(
+        _check_feasible_one, _check_feasible_inline, _check_feasible_jit, robot, cons, p, speed
+    )
     return fn(robot, cons, p, speed, n_uniform=int(n_uniform))

@@ -1,6 +1,6 @@
 """One walking step from the 16 gait parameters: splines, start posture, cyclic closure.
 
-MODEL.md section 6. Each angle q_i, i = 1..6, is a cubic f_i(s) = sum_j a_ij s^j on
+docs/model.md §6. Each angle q_i, i = 1..6, is a cubic f_i(s) = sum_j a_ij s^j on
 s = t/T in [0, 1/2] and a cubic g_i(s) = sum_j b_ij (1 - s)^j on [1/2, 1]; q_0 = 0.
 
 p = [xH(0), zH(0), a_60, b_11..b_61, a_12..a_62, T]  (16 numbers)

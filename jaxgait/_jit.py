@@ -14,6 +14,7 @@ JAXGAIT_ONE_GAIT_OPTIONS=0 turns it off.
 from __future__ import annotations
 
 import jax
+from jax._src.interpreters import batching
 
 from ._env import ONE_GAIT_OPTIONS
 from ._form import traced_in_array_form
@@ -36,9 +37,30 @@ def one_gait_program(fn, *, name: str, static_argnames=()):
                         compiler_options=OPTIONS)  # fmt: skip
 
 
-def one_gait_or_batch(one, batch, *args):
-    """`one` (compiled by `one_gait_jit`) when every array leaf of `args` is concrete,
-    `batch` (XLA's defaults) when one is traced: under `jax.vmap` the call becomes a
-    batched program, under the caller's `jax.jit` it is inlined into theirs."""
-    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args))
-    return batch if traced else one
+def _batched(x) -> bool:
+    """x is (or a derivative tracer wraps) a value batched by `jax.vmap`."""
+    while isinstance(x, jax.core.Tracer):
+        if isinstance(x, batching.BatchTracer):
+            return True
+        x = getattr(x, "primal", None)  # JVPTracer, LinearizeTracer
+    return False
+
+
+def array_jit(fn, **kwargs):
+    """`jax.jit` of `fn` traced in array form, with XLA's defaults: one gait's program
+    inlined into a caller's traced program (which cannot take `OPTIONS`)."""
+    return jax.jit(traced_in_array_form(fn), **kwargs)
+
+
+def one_gait_or_batch(one, inline, batch, *args):
+    """The program for `args`: `one` (`one_gait_program`: array form, `OPTIONS`) when every
+    array leaf is concrete; `batch` (scalar form, XLA's defaults), which a batch runs
+    several times faster, when a leaf is batched by `jax.vmap`; otherwise `inline`
+    (`array_jit`): under the caller's `jax.jit`, `jax.grad` or `jax.make_jaxpr` alone the
+    gait is still one. NOTE: a `jax.vmap` applied outside the caller's `jax.jit` is not
+    seen (the jit traces one gait first): batch inside the jit (`jax.jit(jax.vmap(...))`)
+    to get the scalar form."""
+    leaves = jax.tree.leaves(args)
+    if any(_batched(x) for x in leaves):
+        return batch
+    return inline if any(isinstance(x, jax.core.Tracer) for x in leaves) else one

@@ -151,7 +151,7 @@ class Frames(NamedTuple):
     """The unit vectors of the angle basis stacked as (18, 2) (u rows, then v rows) and
     their first and second time derivatives: a point's position, velocity and
     acceleration relative to the hip are `coef @ pos`, `coef @ vel`, `coef @ acc`.
-    `jac` (9, 2, 2): d u_k / d ang_k and d v_k / d ang_k (u' = -v, v' = u)."""
+    `du`, `dv` (9, 2): d u_k / d ang_k = -v_k and d v_k / d ang_k = u_k."""
 
     pos: Array
     vel: Array
@@ -193,21 +193,6 @@ def joint_force(coef, basis, fr: Frames, force) -> Float[Array, "7"]:
     g = coef.T @ force  # (18, 2)
     tau_ang = jnp.sum(g[:N_ANG] * fr.du + g[N_ANG:] * fr.dv, axis=-1)
     return tau_ang @ basis
-
-
-class PointKinematics(NamedTuple):
-    """Positions, velocities and accelerations of points, each (P, 2) as (x, z) [m, m/s, m/s^2]."""
-
-    pos: Float[Array, "P 2"]
-    vel: Float[Array, "P 2"]
-    acc: Float[Array, "P 2"]
-
-
-def relative_kinematics(tab: Tables, q, dq, ddq) -> PointKinematics:
-    """Kinematics of the table's points relative to the hip (the hip's own motion
-    excluded); q, dq, ddq are the 7 angles."""
-    fr = frames(tab.basis, q, dq, ddq)
-    return PointKinematics(tab.coef @ fr.pos, tab.coef @ fr.vel, tab.coef @ fr.acc)
 
 
 def points(robot: Robot, X: Float[Array, "9"]) -> dict[str, Float[Array, "2"]]:

@@ -16,7 +16,7 @@ from ._constraints import Constraints, constraint_set, sample_penalty
 from ._form import array_form
 from ._fusion import materialize
 from ._gait import coefficient_lists, coulomb_total_variation, lobatto_nodes
-from ._jit import one_gait_or_batch, one_gait_program
+from ._jit import array_jit, one_gait_or_batch, one_gait_program
 from ._ssp_kernel import sample_table
 from ._terms import (
     DEFAULT_SAMPLES,
@@ -207,6 +207,8 @@ _STATIC = ("n_samples", "joule_on_motor", "electrical")
 _penalized_jit = jax.jit(_penalized, static_argnames=_STATIC)
 # a concrete gait (its traced programs kept on disk, jaxgait/_trace_cache.py)
 _penalized_one = one_gait_program(_penalized, name="penalized", static_argnames=_STATIC)
+# inside a caller's jit or grad (not batched): one gait, inlined
+_penalized_inline = array_jit(_penalized, static_argnames=_STATIC)
 
 
 def penalized(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints="physical"):
@@ -216,7 +218,9 @@ def penalized(robot, actuators, p, speed, n_samples=DEFAULT_SAMPLES, constraints
     code path for the samples, benchmarks/NOTES.md). One gait; vmap for batches."""
     check_inputs(robot, actuators, p, speed, n_samples)
     cons = constraint_set(constraints)
-    fn = one_gait_or_batch(_penalized_one, _penalized_jit, robot, actuators, cons, p, speed)
+    fn = one_gait_or_batch(
+        _penalized_one, _penalized_inline, _penalized_jit, robot, actuators, cons, p, speed
+    )
     return fn(robot, actuators, cons, p, speed, n_samples=int(n_samples))
 
 

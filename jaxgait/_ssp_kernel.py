@@ -24,11 +24,9 @@ import numpy as np
 from . import _dynamics
 from ._form import array_form
 from ._fusion import materialize
-from ._kinematics import _TERMS, G1, G2, LENGTHS, N_ANG, knee_weights
+from ._kinematics import _TERMS, COMS, G1, G2, LENGTHS, N_ANG, knee_weights
 from ._robot import Robot
 from ._trig import sincos
-
-COMS = tuple(name for name, _ in _TERMS[:7])
 
 
 def point_table(robot: Robot) -> dict:
@@ -300,16 +298,22 @@ def _mass_entries(robot, table, G, trig):
     return D
 
 
+def _velocity(terms, trig, dang):
+    """(x, z) velocity of one point relative to the hip, term by term."""
+    vx = vz = 0.0
+    for k, kind, coef in terms:
+        _, (dx, dz) = _unit(trig, k, kind)
+        vx, vz = vx + coef * dang[k] * dx, vz + coef * dang[k] * dz
+    return vx, vz
+
+
 def _impact_kkt_scalar(robot, q, dq):
     """`_dynamics._impact_kkt` with D, A and dX- assembled from scalars (the derivative
     of `impact_scalar`; assembled from arrays, the batched gradient ran slower)."""
     table, G = point_table(robot), knee_weights(robot)
     qs, dqs = [q[i] for i in range(7)], [dq[i] for i in range(7)]
     trig, dang = _Trig(_angles(G, qs)), _angles(G, dqs)
-    vx = vz = 0.0
-    for k, kind, coef in table["sole0"]:
-        _, (dx, dz) = _unit(trig, k, kind)
-        vx, vz = vx + coef * dang[k] * dx, vz + coef * dang[k] * dz
+    vx, vz = _velocity(table["sole0"], trig, dang)
     jx, jz = _jacobian_rows(table["sole5"], trig, G)
     rows = [list(jx) + [1.0, None], list(jz) + [None, 1.0], [None] * 5 + [1.0] + [None] * 3]
     z = jnp.zeros_like(q[0])
@@ -317,12 +321,7 @@ def _impact_kkt_scalar(robot, q, dq):
                    for row in _mass_entries(robot, table, G, trig)])  # fmt: skip
     A = jnp.stack([jnp.stack([z + (0.0 if e is None else e) for e in r]) for r in rows])
     dXm = jnp.stack([z + e for e in dqs + [-vx, -vz]])
-    kkt = jnp.block([[D, -A.T], [A, jnp.zeros((3, 3), dtype=D.dtype)]])
-    rhs = jnp.concatenate([D @ dXm, jnp.zeros(3, dtype=D.dtype)])
-    sol = jnp.linalg.solve(kkt, rhs)
-    dXp = sol[:9].at[5].set(0.0)
-    loss = 0.5 * (dXm @ D @ dXm - dXp @ D @ dXp)
-    return _dynamics.Impact(dX=dXp, impulse=sol[9:], kinetic_energy_loss=loss)
+    return _dynamics.impact_from_kkt(D, A, dXm)
 
 
 @impact_scalar.defjvp
@@ -374,12 +373,7 @@ def end_velocities_scalar(robot, a, b, inv_T):
         rows = [jnp.unstack(r) for r in jnp.unstack(c)]
         q, dq = [r[0] for r in rows], [sign * r[1] * inv_T for r in rows]
         trig, dang = _Trig(_angles(G, q)), _angles(G, dq)
-        vz = {}
-        for name in ("sole0", "heel5", "toe5"):
-            v = 0.0
-            for k, kind, coef in table[name]:
-                v = v + coef * dang[k] * _unit(trig, k, kind)[1][1]
-            vz[name] = v
+        vz = {n: _velocity(table[n], trig, dang)[1] for n in ("sole0", "heel5", "toe5")}
         out += [vz["heel5"] - vz["sole0"], vz["toe5"] - vz["sole0"]]
     return out
 

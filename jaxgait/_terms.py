@@ -1,7 +1,7 @@
 """The pieces of one step's criterion that the reference path (`_criterion.py`) and the
 search objective's sample loop (`_objective.py`) share: checked inputs and the step, the
 constraint variables at a sample, the power integrands, the once-per-step constraints
-(impact, end conditions) and penalties, and the final clamping of C_E (MODEL.md 7, 7b).
+(impact, end conditions) and penalties, and the final clamping of C_E (docs/model.md §7, 7b).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def traces(robot, cons, table, G, q, dq, ddq, s):
 
 
 def _joint_rates(dq):
-    """dtheta (6 entries of dq's shape minus its last axis): theta = S q (MODEL.md 1)."""
+    """dtheta (6 entries of dq's shape minus its last axis): theta = S q (docs/model.md §1)."""
     d = list(dq) if isinstance(dq, list | tuple) else [dq[..., i] for i in range(7)]
     return [d[1] - d[0], d[2] - d[1], d[6] - d[2], d[6] - d[3], d[3] - d[4], d[4] - d[5]]
 
@@ -77,7 +77,7 @@ def power_terms(act, torque, dq, joule_on_motor):
     joule = viscous = 0.0
     for j in range(6):
         gamma = torque[j]
-        if joule_on_motor:  # Joule losses on the motor torque Gamma_m (MODEL.md 4)
+        if joule_on_motor:  # Joule losses on the motor torque Gamma_m (docs/model.md §4)
             gamma = gamma + act.viscous[j] * dtheta[j] + act.coulomb[j] * jnp.sign(dtheta[j])
         joule = joule + act.joule[j] * gamma**2
         viscous = viscous + act.viscous[j] * dtheta[j] ** 2

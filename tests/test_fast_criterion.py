@@ -13,6 +13,7 @@ from oracles.evaluate_reference import _evaluate  # the readable form
 
 import jaxgait as jg
 from jaxgait._criterion import K_PENALTY, _penalized
+from jaxgait._terms import prepare
 from jaxgait._trig import ANGLE_MAX, sincos
 
 
@@ -206,11 +207,14 @@ def test_one_gait_options_compute_the_same_batch():
     c = jg.constraint_set("physical")
     args = (p, RK, ON, c, jnp.asarray(v))
     out = [np.asarray(jit(f)(*args)) for jit in (fusion, one_gait_jit)]
-    # 1e-6: a straight leg's knee angle is sqrt(u) with u ~ 0 (docs/dynamics.md: known to
-    # ~2e-8 rad), so the two forms' rounding moves the start posture of the penalised,
-    # out-of-reach gaits here by that much (2e-7 of C_E measured); the feasible ones agree
-    # to 1e-8 (tests/test_ssp_kernel.py)
-    np.testing.assert_allclose(out[0], out[1], rtol=1e-6)
+    # the gaits within reach agree to rounding (5e-12 measured); the penalised ones whose
+    # hip is out of reach have a leg clamped straight, whose knee angle is sqrt(u) at u ~ 0
+    # (known to ~2e-8 rad, docs/dynamics.md): the forms' rounding moves C_E by ~2e-7
+    reach = np.asarray(jax.vmap(lambda q, s: prepare(RK, q, s)[0].out_of_reach)(p, args[4]))
+    inside = reach == 0
+    assert 4 <= inside.sum() <= 28  # both kinds are in the batch
+    np.testing.assert_allclose(out[0][inside], out[1][inside], rtol=1e-10)
+    np.testing.assert_allclose(out[0][~inside], out[1][~inside], rtol=1e-6)
     # two programs: the scalar form (fusion emitters) and the array form (classic ones)
     texts = [jit(f).lower(*args).as_text() for jit in (fusion, one_gait_jit)]
     assert texts[0] != texts[1]
@@ -218,8 +222,9 @@ def test_one_gait_options_compute_the_same_batch():
 
 
 def test_one_gait_programs_are_told_apart_from_batches():
-    """`one_gait_or_batch` picks the one-gait program for concrete inputs and XLA's
-    defaults for traced ones (under vmap, grad or the caller's jit); the options are
+    """`one_gait_or_batch` picks the one-gait program for concrete inputs, the batch
+    (scalar form) for inputs batched by vmap (also under grad or jit), and the inlined
+    one-gait program (array form) under grad or the caller's jit alone; the options are
     XLA's fusion emitters off, and none with JAXGAIT_ONE_GAIT_OPTIONS=0."""
     import os
     import subprocess
@@ -228,17 +233,23 @@ def test_one_gait_programs_are_told_apart_from_batches():
     from jaxgait._jit import OPTIONS, one_gait_or_batch
 
     p = jnp.asarray(jg.initial_params(CK, 0.8))
-    assert one_gait_or_batch("one", "batch", CK, ON, p, 0.8) == "one"
+    assert one_gait_or_batch("one", "inline", "batch", CK, ON, p, 0.8) == "one"
     seen = []
 
     def pick(q):
-        seen.append(one_gait_or_batch("one", "batch", CK, ON, q, 0.8))
+        seen.append(one_gait_or_batch("one", "inline", "batch", CK, ON, q, 0.8))
         return jnp.sum(q)
 
     jax.vmap(pick)(p[None])
+    jax.vmap(jax.grad(pick))(p[None])
+    jax.jit(jax.vmap(pick))(p[None])
+    jax.grad(lambda q: jnp.sum(jax.vmap(pick)(q[None])))(p)
+    assert seen == ["batch"] * 4
+    seen.clear()
     jax.grad(pick)(p)
     jax.jit(pick)(p)
-    assert seen == ["batch"] * 3
+    jax.jacfwd(pick)(p)
+    assert seen == ["inline"] * 3
     assert OPTIONS == {"xla_cpu_use_fusion_emitters": False}
     code = "import jaxgait._jit as j; print(j.OPTIONS)"
     env = os.environ | {"JAXGAIT_ONE_GAIT_OPTIONS": "0"}

@@ -25,29 +25,30 @@ def states(n, seed):
     return q, rng.normal(0, 2, (n, 7)), rng.normal(0, 20, (n, 7))
 
 
+def _scalar(robot, q, dq, ddq):
+    table, G = _ssp_kernel.point_table(robot), _ssp_kernel.knee_weights(robot)
+    torque, force, pos = _ssp_kernel.ssp_point(robot, table, G, list(q), list(dq), list(ddq))
+    return jnp.stack(torque), jnp.stack(force), jnp.stack([pos[0][1], pos[1][1]])
+
+
+def _array(robot, q, dq, ddq):
+    return _dynamics.ssp_point(_dynamics.ssp_model(robot), q, dq, ddq)
+
+
 @pytest.mark.parametrize("knee", ["ck", "rk"])
 def test_scalar_kernel_equals_the_array_form(knee):
-    robot = ROBOTS[knee]
     q, dq, ddq = states(40, seed=1 if knee == "ck" else 2)
-
-    def scalar(q, dq, ddq):
-        table, G = _ssp_kernel.point_table(robot), _ssp_kernel.knee_weights(robot)
-        torque, force, pos = _ssp_kernel.ssp_point(robot, table, G, list(q), list(dq), list(ddq))
-        return jnp.stack(torque), jnp.stack(force), jnp.stack([pos[0][1], pos[1][1]])
-
-    def array(q, dq, ddq):
-        return _dynamics.ssp_point(_dynamics.ssp_model(robot), q, dq, ddq)
-
-    for a, b in zip(jax.vmap(scalar)(q, dq, ddq), jax.vmap(array)(q, dq, ddq), strict=True):
-        scale = np.max(np.abs(np.asarray(b)))
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * scale)
-    # the scalar kernel reads the same table: a change of one length moves both
-    moved = robot.replace(thigh_com=0.2)
-    t_old = jax.vmap(array)(q, dq, ddq)[0]
-    robot = moved
-    np.testing.assert_allclose(jax.vmap(scalar)(q, dq, ddq)[0], jax.vmap(array)(q, dq, ddq)[0],
-                               rtol=1e-11, atol=1e-9)  # fmt: skip
-    assert float(jnp.max(jnp.abs(jax.vmap(array)(q, dq, ddq)[0] - t_old))) > 1e-3
+    # the robot's own table, and one with a moved thigh CoM (both forms read the table)
+    for robot in (ROBOTS[knee], ROBOTS[knee].replace(thigh_com=0.2)):
+        a = jax.vmap(lambda *x, r=robot: _scalar(r, *x))(q, dq, ddq)
+        b = jax.vmap(lambda *x, r=robot: _array(r, *x))(q, dq, ddq)
+        for x, y in zip(a, b, strict=True):
+            scale = np.max(np.abs(np.asarray(y)))
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-12 * scale)
+    moved = jax.vmap(lambda *x: _array(ROBOTS[knee].replace(thigh_com=0.2), *x))(q, dq, ddq)
+    assert float(jnp.max(jnp.abs(moved[0] - b[0]))) == 0.0  # the second robot was the moved one
+    first = jax.vmap(lambda *x: _array(ROBOTS[knee], *x))(q, dq, ddq)
+    assert float(jnp.max(jnp.abs(first[0] - b[0]))) > 1e-3  # and the move changes the torques
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])
