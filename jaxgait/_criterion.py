@@ -42,7 +42,7 @@ from ._feasibility import (  # noqa: F401  (re-exported: the modules that import
 from ._feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
 from ._feasibility import judge as _judge  # noqa: F401
 from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
-from ._jit import array_jit, one_gait_or_batch, one_gait_program
+from ._jit import SMALL_BATCH, array_jit, batch_programs, one_gait_or_batch, one_gait_program
 from ._objective import (  # noqa: F401  (re-exported: the modules that import them here)
     _coefficient_rows,
     _integrand,
@@ -66,7 +66,6 @@ from ._terms import (  # noqa: F401  (re-exported: the modules that import them 
     sample_terms,
 )
 from ._terms import traces as _sample_traces
-from ._trace_cache import trace_cached
 
 _prepare, _sample_terms = prepare, sample_terms  # the names other modules import
 _check_inputs = check_inputs
@@ -259,7 +258,8 @@ def evaluate_many(
     r = jax.tree.map(flat, robot)
     a = jax.tree.map(lambda x: flat(x, (6,)), actuators)
     c = jax.tree.map(flat, cons)
-    out = _evaluate_many_jit(r, a, c, flat(p, (N_PARAMS,)), flat(speed), n_samples=int(n_samples),
+    fn = _evaluate_many_small if size <= SMALL_BATCH else _evaluate_many_large
+    out = fn(r, a, c, flat(p, (N_PARAMS,)), flat(speed), n_samples=int(n_samples),
                              **flags)  # fmt: skip
     return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
@@ -270,4 +270,6 @@ def _evaluate_batch(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical,
     return jax.vmap(fn)(r, a, c, p, v)
 
 
-_evaluate_many_jit = trace_cached(_evaluate_batch, name="evaluate_many", static_argnames=_STATIC)
+_evaluate_many_small, _evaluate_many_large = batch_programs(
+    _evaluate_batch, name="evaluate_many", static_argnames=_STATIC
+)

@@ -37,6 +37,25 @@ def one_gait_program(fn, *, name: str, static_argnames=()):
                         compiler_options=OPTIONS)  # fmt: skip
 
 
+# A batch entry point (`evaluate_many`, `objective(...).batched`) of at most this many
+# gaits compiles the array form with `OPTIONS`: measured at batch 1,024 (RK, Coulomb on,
+# evaluate with its check grid, a new process): the first call 3.6 s against 11.7 s for the
+# scalar form, each later call 0.35 s against 0.033 s, so the array form wins up to about
+# 25 calls of a shape, as the study's final check and cross-seeding make
+# (docs/benchmarks.md, "Batches that run a few times"). Larger batches take the scalar form.
+SMALL_BATCH = 1024
+
+
+def batch_programs(fn, *, name: str, static_argnames=(), filter: bool = False):
+    """(small, large): `fn`, a function of a batch, kept on disk (`trace_cached`) in array
+    form with `OPTIONS` (for at most `SMALL_BATCH` gaits) and in scalar form with XLA's
+    defaults (for more)."""
+    small = trace_cached(traced_in_array_form(fn), name=f"{name}_array", compiler_options=OPTIONS,
+                         static_argnames=static_argnames, filter=filter)  # fmt: skip
+    large = trace_cached(fn, name=name, static_argnames=static_argnames, filter=filter)
+    return small, large
+
+
 def _batched(x) -> bool:
     """x is (or a derivative tracer wraps) a value batched by `jax.vmap`."""
     while isinstance(x, jax.core.Tracer):

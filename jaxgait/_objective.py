@@ -16,7 +16,7 @@ from ._constraints import Constraints, constraint_set, sample_penalty
 from ._form import array_form
 from ._fusion import materialize
 from ._gait import coefficient_lists, coulomb_total_variation, lobatto_nodes
-from ._jit import array_jit, one_gait_or_batch, one_gait_program
+from ._jit import SMALL_BATCH, array_jit, batch_programs, one_gait_or_batch, one_gait_program
 from ._ssp_kernel import sample_table
 from ._terms import (
     DEFAULT_SAMPLES,
@@ -29,7 +29,6 @@ from ._terms import (
     prepare,
     sample_terms,
 )
-from ._trace_cache import trace_cached
 
 
 def _coefficient_rows(c):
@@ -246,10 +245,14 @@ class Objective:
 
     def batched(self, p, robot, actuators, constraints: Constraints, speed):
         """f over a batch of B gaits in one compiled call: p (B, 16) and every other
-        argument batched along a leading axis of size B (`jax.vmap` of f, jitted). Its
-        traced program is kept beside the compilation cache (jaxgait/_trace_cache.py), so
-        a later process that evaluates the same shapes skips tracing it."""
-        return _batched(self, p, robot, actuators, constraints, speed)
+        argument batched along a leading axis of size B (`jax.vmap` of f, jitted). Up to
+        `SMALL_BATCH` gaits it runs the array form (quick to compile, slower per gait),
+        beyond it the scalar form (jaxgait/_jit.py). Its traced program is kept beside the
+        compilation cache (jaxgait/_trace_cache.py), so a later process that evaluates the
+        same shapes skips tracing it."""
+        small = jnp.shape(p)[0] <= SMALL_BATCH
+        fn = _batched_small if small else _batched_large
+        return fn(self, p, robot, actuators, constraints, speed)
 
     def __hash__(self):
         return hash(self._key())
@@ -263,9 +266,11 @@ class Objective:
         )
 
 
-@functools.partial(trace_cached, name="objective_batch", filter=True)
-def _batched(f, p, robot, actuators, constraints, speed):
+def _batch(f, p, robot, actuators, constraints, speed):
     return jax.vmap(f)(p, robot, actuators, constraints, speed)
+
+
+_batched_small, _batched_large = batch_programs(_batch, name="objective_batch", filter=True)
 
 
 @functools.cache

@@ -104,3 +104,28 @@ def test_one_gait_evaluate_equals_the_batched_one(knee):
             np.testing.assert_allclose(getattr(one, name), getattr(batched, name)[i],
                                        rtol=1e-8, err_msg=name)  # fmt: skip
         assert bool(one.feasible) == bool(batched.feasible[i])
+
+
+def test_batch_entry_points_pick_the_form_by_size(monkeypatch):
+    """`evaluate_many` and `objective(...).batched` run a batch of at most SMALL_BATCH gaits
+    in array form and a larger one in scalar form (jaxgait/_jit.py): forced either way
+    (SMALL_BATCH patched), the same numbers to rounding (1e-8: the start postures'
+    straight legs, as above) and the same verdicts."""
+    from jaxgait import _criterion, _objective
+
+    robot, act = ROBOTS["rk"], jg.hydroid_actuators(True)
+    speeds = np.array([0.5, 0.9, 1.3])
+    P = jnp.stack([jnp.asarray(jg.initial_params(robot, v)) for v in speeds])
+    f = jg.objective(9)
+    cons = jax.tree.map(lambda x: jnp.broadcast_to(x, (3,)), jg.constraint_set("physical"))
+    rb = jax.tree.map(lambda x: jnp.broadcast_to(x, (3,)), robot)
+    ab = jax.tree.map(lambda x: jnp.broadcast_to(x, (3,) + x.shape), act)
+    out = {}
+    for name, limit in (("array", 3), ("scalar", 2)):
+        monkeypatch.setattr(_criterion, "SMALL_BATCH", limit)
+        monkeypatch.setattr(_objective, "SMALL_BATCH", limit)
+        ev = jg.evaluate_many(robot, act, P, speeds, 9, traces=False)
+        out[name] = (ev.criterion, ev.feasible, f.batched(P, rb, ab, cons, jnp.asarray(speeds)))
+    np.testing.assert_allclose(out["array"][0], out["scalar"][0], rtol=1e-8)
+    np.testing.assert_array_equal(out["array"][1], out["scalar"][1])
+    np.testing.assert_allclose(out["array"][2], out["scalar"][2], rtol=1e-8)
