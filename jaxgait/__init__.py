@@ -61,6 +61,7 @@ from ._cma_es import cma_es as cma_es
 from ._constraints import END_CONSTRAINTS as END_CONSTRAINTS
 from ._constraints import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS
 from ._constraints import SSP_CONSTRAINTS as SSP_CONSTRAINTS
+from ._constraints import STEP_TOL as STEP_TOL
 from ._constraints import Constraints as Constraints
 from ._constraints import constraint_set as constraint_set
 from ._criterion import END_POINTS as END_POINTS

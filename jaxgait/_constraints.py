@@ -24,6 +24,11 @@ from jaxtyping import Array, Bool, Float
 EXP_CLIP = 600.0  # float64; float32 (JAXGAIT_X64=0) clips at EXP_CLIP_32
 EXP_CLIP_32 = 50.0
 FEAS_TOL = -1e-9  # a constraint holds when its value is >= FEAS_TOL (in its SI unit)
+# A prescribed step length L0 is met within +-STEP_TOL [m]: two rows, L >= L0 - STEP_TOL
+# and L <= L0 + STEP_TOL, in units of STEP_SCALE, so that the search's margin (0.05 units,
+# 5e-8 m) leaves the band open (an equality as two rows with a margin would be empty).
+STEP_TOL = 1e-7
+STEP_SCALE = 1e-6
 
 
 class SSPVars(NamedTuple):
@@ -57,12 +62,14 @@ class ImpactVars(NamedTuple):
 
 class EndVars(NamedTuple):
     """The swing heel's and toe's vertical velocities [m/s] at lift-off (t = 0+) and at
-    touch-down (t = T-)."""
+    touch-down (t = T-); the step length L = v T [m] and the prescribed one [m] (0: free)."""
 
     heel_0: Array
     toe_0: Array
     heel_T: Array
     toe_T: Array
+    step_length: Array = 0.0
+    target: Array = 0.0
 
 
 class Row(NamedTuple):
@@ -71,7 +78,9 @@ class Row(NamedTuple):
     where: "ssp" (every sample of the single support), "impact" or "end" (once per step);
     scale: the unit [SI] of its margin and of `Evaluation.max_violation`; zero_at_ends:
     identically 0 at s = 0 and s = 1 (no margin there, the samples at the ends excluded
-    from the refinement's dense rows); physical: enforced by the "physical" set only."""
+    from the refinement's dense rows); physical: enforced by the "physical" set only;
+    option: the `Constraints` field that switches the row on when it is > 0 ("": the row
+    belongs to the set itself)."""
 
     name: str
     where: str
@@ -79,6 +88,7 @@ class Row(NamedTuple):
     zero_at_ends: bool
     physical: bool
     value: Callable
+    option: str = ""
 
 
 # NOTE: the two ZMP rows divide by Fz each, not one x_zmp used twice: XLA does not
@@ -111,6 +121,11 @@ ROWS = (
     Row("liftoff_toe_vz", "end", 0.01, False, False, lambda v: v.toe_0),
     Row("touchdown_heel_vz", "end", 0.01, False, False, lambda v: -v.heel_T),  # dz/dt(T-) <= 0
     Row("touchdown_toe_vz", "end", 0.01, False, False, lambda v: -v.toe_T),
+    # a prescribed step length (Constraints.step_length > 0), in a band of +-STEP_TOL
+    Row("step_length_min", "end", STEP_SCALE, False, False,
+        lambda v: v.step_length - (v.target - STEP_TOL), "step_length"),
+    Row("step_length_max", "end", STEP_SCALE, False, False,
+        lambda v: (v.target + STEP_TOL) - v.step_length, "step_length"),
 )  # fmt: skip
 WHERE = ("ssp", "impact", "end")
 _by_where = {w: tuple(r for r in ROWS if r.where == w) for w in WHERE}
@@ -121,6 +136,11 @@ SSP_CONSTRAINTS, IMPACT_CONSTRAINTS, END_CONSTRAINTS = (
 N_SSP = len(SSP_ROWS)
 SCALE = {w: np.array([r.scale for r in _by_where[w]]) for w in WHERE}
 PHYSICAL_ONLY = {w: np.array([r.physical for r in _by_where[w]]) for w in WHERE}
+OPTIONS = ("step_length",)  # the Constraints fields that switch rows on
+OPTION_ROWS = {o: {w: np.array([r.option == o for r in _by_where[w]]) for w in WHERE}
+               for o in OPTIONS}  # fmt: skip
+if any(r.option not in ("", *OPTIONS) for r in ROWS):
+    raise AssertionError("a row's option must be a Constraints field named in OPTIONS")
 SSP_SCALE, IMPACT_SCALE, END_SCALE = (SCALE[w] for w in WHERE)
 END_ZERO = np.array([r.zero_at_ends for r in SSP_ROWS])  # identically 0 at s = 0, 1
 if any(r.zero_at_ends for r in ROWS if r.where != "ssp"):
@@ -137,22 +157,25 @@ class Constraints(eqx.Module):
     (default 0) tightens the constraints *inside the penalty only* by margin x each row's
     scale: an exterior penalty's minimiser sits slightly outside its constraints, and a
     search on C_E with a small margin ends inside them, where the feasibility check
-    (always at margin 0) passes.
+    (always at margin 0) passes. `step_length` > 0 [m] prescribes the step length
+    L = v T to within +-STEP_TOL (two once-per-step rows, in both sets); 0 leaves it free.
     """
 
     physical: Float[Array, "*batch"]
     clearance: Float[Array, "*batch"]
     mu: Float[Array, "*batch"]
     margin: Float[Array, "*batch"]
+    step_length: Float[Array, "*batch"]
 
-    def __init__(self, physical, clearance=0.02, mu=0.8, margin=0.0):
+    def __init__(self, physical, clearance=0.02, mu=0.8, margin=0.0, step_length=0.0):
         self.physical = jnp.asarray(physical, dtype=float)
         self.clearance = jnp.asarray(clearance, dtype=float)
         self.mu = jnp.asarray(mu, dtype=float)
         self.margin = jnp.asarray(margin, dtype=float)
+        self.step_length = jnp.asarray(step_length, dtype=float)
 
     def __check_init__(self):
-        for n in ("physical", "clearance", "mu", "margin"):
+        for n in ("physical", "clearance", "mu", "margin", "step_length"):
             v = getattr(self, n)
             if isinstance(v, jax.core.Tracer):
                 continue
@@ -167,7 +190,11 @@ class Constraints(eqx.Module):
         """Which rows of `where` ("ssp", "impact" or "end", in table order) this set
         enforces."""
         on = (self.physical > 0.5)[..., None]
-        return jnp.where(jnp.asarray(PHYSICAL_ONLY[where]), on, True)
+        mask = jnp.where(jnp.asarray(PHYSICAL_ONLY[where]), on, True)
+        for o in OPTIONS:
+            mask = jnp.where(jnp.asarray(OPTION_ROWS[o][where]), (getattr(self, o) > 0)[..., None],
+                             mask)  # fmt: skip
+        return mask
 
     @property
     def active(self) -> Bool[Array, "*batch 11"]:
@@ -180,16 +207,31 @@ class Constraints(eqx.Module):
 
 
 def constraint_set(
-    name="physical", clearance: float = 0.02, mu: float = 0.8, margin: float = 0.0
+    name="physical",
+    clearance: float = 0.02,
+    mu: float = 0.8,
+    margin: float = 0.0,
+    step_length: float = 0.0,
 ) -> Constraints:
     """ "paper" (the study's Psi1..Psi7 and the end conditions) or "physical" (the
-    default: + 7b's conditions); a `Constraints` is returned as it is."""
+    default: + 7b's conditions), with a prescribed step length [m] when `step_length` > 0;
+    a `Constraints` is returned as it is."""
     if isinstance(name, Constraints):
         return name
     if name not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {name!r}")
     return Constraints(physical=float(name == "physical"), clearance=clearance, mu=mu,
-                       margin=margin)  # fmt: skip
+                       margin=margin, step_length=step_length)  # fmt: skip
+
+
+def check_step_length(step_length) -> float:
+    """A prescribed step length as a float [m] (0: free); a ValueError naming the value
+    when it is not a finite number >= 0."""
+    ok = isinstance(step_length, int | float | np.integer | np.floating)
+    if isinstance(step_length, bool) or not ok or not np.isfinite(step_length) or step_length < 0:
+        raise ValueError(f"step_length must be a finite number >= 0 [m] (0: free), "
+                         f"got {step_length!r}")  # fmt: skip
+    return float(step_length)
 
 
 def values(rows, v) -> list:

@@ -37,7 +37,9 @@ class Evaluation(NamedTuple):
     - ``psi_min_ends``: (11,) its minimum over `END_POINTS` (``psi_min`` when
       ``dense=False``) [SI].
     - ``impact_psi``: (5,) the impact conditions (`jg.IMPACT_CONSTRAINTS`) [N s, N m s].
-    - ``end_psi``: (4,) the end conditions (`jg.END_CONSTRAINTS`) [m/s].
+    - ``end_psi``: (6,) the end rows (`jg.END_CONSTRAINTS`): the four end conditions
+      [m/s] and the prescribed step length's band [m] (off unless
+      `Constraints.step_length` > 0).
     - ``impulse``: (3,) the landing impulse [Ix N s, Iz N s, My N m s about the landing
       sole point].
     - ``impact_loss_per_m``: the kinetic energy lost at landing over L [J/m].

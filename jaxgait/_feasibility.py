@@ -130,7 +130,7 @@ def grid_worst(a, b, inv_T, robot, cons, grid):
 
 def judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi):
     """(feasible, max_violation) from the largest SSP violation over a check grid
-    (`grid_worst`), the impact (5,) and end (4,) conditions and the gait's own limits:
+    (`grid_worst`), the impact (5,) and end (6,) rows and the gait's own limits:
     reach, period, angle range (docs/model.md §7, 7b)."""
     viol = jnp.concatenate([
         jnp.reshape(ssp_worst, (1,)),

@@ -38,6 +38,7 @@ from ._constraints import (
     IMPACT_ROWS,
     SCALE,
     SSP_ROWS,
+    check_step_length,
     constraint_set,
 )
 from ._criterion import END_POINTS, _grid_traces
@@ -257,6 +258,7 @@ class ExactResult(NamedTuple):
     solve_feasible: bool
     mu: float
     clearance: float
+    step_length: float = 0.0
 
     @property
     def certified(self) -> bool:
@@ -449,6 +451,7 @@ def solve_exact(
     polish: bool = True,
     certify: bool = True,
     verbose: bool = False,
+    step_length: float = 0.0,
 ) -> ExactResult:
     """Minimise C subject to the exact constraints of the set, from p0, and certify it.
 
@@ -460,13 +463,15 @@ def solve_exact(
     steps on the active set's KKT equations after the last solve (`_Solve.polish`), kept
     when they lower the residual and the gait stays feasible and no worse. `certify=False`
     skips the certificate (kkt_residual NaN, no active constraints): for a solve whose
-    point alone is wanted, such as the study's quick solves.
+    point alone is wanted, such as the study's quick solves. `step_length` > 0 [m]
+    prescribes the step length L = v T (within `STEP_TOL`); p0 need not meet it.
     """
     from ._criterion import check_feasible, evaluate
 
     if constraints not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
-    cons = constraint_set(constraints, clearance=clearance, mu=mu)
+    step_length = check_step_length(step_length)
+    cons = constraint_set(constraints, clearance=clearance, mu=mu, step_length=step_length)
     speed = float(speed)
     t0 = time.perf_counter()
     sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
@@ -537,7 +542,7 @@ def solve_exact(
         active_index=act, grid_added=sv.s_extra.copy(), grid_added_on=sv.extra_on.copy(),
         constraints=constraints, electrical=bool(electrical), solve_criterion=float(solve_c),
         solve_feasible=bool(np.min(solve_g) >= -SOLVE_MARGIN - QUICK_TOL), mu=float(mu),
-        clearance=float(clearance),
+        clearance=float(clearance), step_length=step_length,
     )  # fmt: skip
 
 

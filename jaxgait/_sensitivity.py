@@ -49,7 +49,8 @@ class Sensitivities(NamedTuple):
     rolling knee with one radius 0 is a revolute knee); R [per m]: both radii grown
     together, r1 = r2 = R / 2 (defined at the revolute knee too); mu: the friction
     coefficient; h_clear [per m]: the swing foot's clearance height (mu and h_clear enter
-    the "physical" set only; 0 for "paper").
+    the "physical" set only; 0 for "paper"); step_length [per m]: the prescribed step
+    length, dC*/dL0 (NaN when the solve left the step length free).
     """
 
     Cs: np.ndarray
@@ -62,6 +63,7 @@ class Sensitivities(NamedTuple):
     R: float
     mu: float
     h_clear: float
+    step_length: float = float("nan")
 
     def as_dict(self) -> dict:
         """Plain floats and lists (gaits.json's `sensitivities`; NaN as None)."""
@@ -85,10 +87,11 @@ _LAGRANGE: dict = {}
 
 
 def _theta(robot, act, cons):
-    """The parameters of `Sensitivities`, as one vector (26,)."""
+    """The parameters of `Sensitivities`, as one vector (27,)."""
     return jnp.concatenate([act.coulomb, act.viscous, act.joule,
                             jnp.stack([getattr(robot, f) for f in MASS_FIELDS]),
-                            jnp.stack([robot.r1, robot.r2, cons.mu, cons.clearance])])  # fmt: skip
+                            jnp.stack([robot.r1, robot.r2, cons.mu, cons.clearance,
+                                       cons.step_length])])  # fmt: skip
 
 
 def _with_theta(robot, act, cons, th):
@@ -98,7 +101,8 @@ def _with_theta(robot, act, cons, th):
     names = MASS_FIELDS + ("r1", "r2")
     robot = eqx.tree_at(lambda r: tuple(getattr(r, f) for f in names), robot,
                         tuple(th[18 + k] for k in range(6)))  # fmt: skip
-    cons = eqx.tree_at(lambda c: (c.mu, c.clearance), cons, (th[24], th[25]))
+    cons = eqx.tree_at(lambda c: (c.mu, c.clearance, c.step_length), cons,
+                       (th[24], th[25], th[26]))  # fmt: skip
     return robot, act, cons
 
 
@@ -117,7 +121,8 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
             f"this one has feasible = {result.feasible}, kkt_residual = "
             f"{result.kkt_residual:.3g}: solve again from its gait or another start"
         )
-    cons = constraint_set(result.constraints, clearance=result.clearance, mu=result.mu)
+    cons = constraint_set(result.constraints, clearance=result.clearance, mu=result.mu,
+                          step_length=result.step_length)  # fmt: skip
     d = _lagrangian_derivative(robot, actuators, cons, result.u, speed, result.grid_added,
                                result.grid_added_on, result.active_index, result.multipliers,
                                n_samples, result.electrical)  # fmt: skip
@@ -134,6 +139,7 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
         R=0.5 * float(d[22] + d[23]),
         mu=float(d[24]) if phys else 0.0,
         h_clear=float(d[25]) if phys else 0.0,
+        step_length=float(d[26]) if result.step_length > 0 else float("nan"),
     )
 
 

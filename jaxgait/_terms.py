@@ -127,15 +127,17 @@ def end_velocities(robot, step) -> EndVars:
 
 
 def step_constraints(robot, cons, step):
-    """The once-per-step constraint values: impact (5,) and end conditions (4,) [SI]."""
+    """The once-per-step constraint values: impact (5,) and end rows (6,: the end
+    conditions [m/s], the step-length band [m]) [SI]."""
     ix, iz, my = step.impulse
     imp = ImpactVars(ix, iz, my, robot.heel_to_ankle, robot.foot_length, cons.mu)
-    return (jnp.stack(values(IMPACT_ROWS, imp)),
-            jnp.stack(values(END_ROWS, end_velocities(robot, step))))  # fmt: skip
+    end = end_velocities(robot, step)._replace(step_length=step.step_length,
+                                               target=cons.step_length)  # fmt: skip
+    return jnp.stack(values(IMPACT_ROWS, imp)), jnp.stack(values(END_ROWS, end))
 
 
 def gait_penalties(robot, cons, step, T_raw):
-    """The once-per-step constraints (impact (5,), end conditions (4,)) and the penalty
+    """The once-per-step constraints (impact (5,), end rows (6,)) and the penalty
     terms that do not depend on the samples: K (exp(|c| - c) - 1) T / L of each enforced
     once-per-step condition c (margin-shifted), and the out-of-reach, too-short-period
     and angle-range terms. Returns (imp_psi, end_psi, penalty, angle excess)."""

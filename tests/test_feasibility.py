@@ -64,11 +64,14 @@ def test_the_table_defines_the_public_lists():
     assert jg.IMPACT_CONSTRAINTS == tuple(r.name for r in ROWS if r.where == "impact")
     assert jg.END_CONSTRAINTS == tuple(r.name for r in ROWS if r.where == "end")
     assert (len(jg.SSP_CONSTRAINTS), len(jg.IMPACT_CONSTRAINTS), len(jg.END_CONSTRAINTS)) == (
-        11, 5, 4)  # fmt: skip
+        11, 5, 6)  # fmt: skip
     paper, phys = jg.constraint_set("paper"), jg.constraint_set("physical")
-    for where, n_paper in (("ssp", 7), ("impact", 0), ("end", 4)):
+    for where, n_paper, n_phys in (("ssp", 7, 11), ("impact", 0, 5), ("end", 4, 4)):
         assert int(paper.mask(where).sum()) == n_paper
-        assert bool(phys.mask(where).all())
+        assert int(phys.mask(where).sum()) == n_phys
+    # the step-length rows: on where a step length is prescribed, in either set
+    for name in ("paper", "physical"):
+        assert int(jg.constraint_set(name, step_length=0.4).mask("end").sum()) == 6
     both = jg.stack([paper, phys])
     np.testing.assert_array_equal(both.mask("ssp"), np.stack([paper.active, phys.active]))
     np.testing.assert_allclose(jg.constraint_set("paper", margin=0.5).shift("end"),
@@ -91,7 +94,7 @@ def test_end_conditions_are_the_foot_velocities(knee):
         d = lambda z: (-3 * z[0] + 4 * z[1] - z[2]) / (2 * h * T)  # noqa: E731
         (h0, t0), (h1, t1) = foot_heights(robot, p, v, s0), foot_heights(robot, p, v, s1)
         fd = np.array([d(h0), d(t0), d(h1), d(t1)])  # d/dt at 0+, and -d/dt at T-
-        np.testing.assert_allclose(ev.end_psi, fd, atol=1e-6 * max(1, np.abs(fd).max()))
+        np.testing.assert_allclose(ev.end_psi[:4], fd, atol=1e-6 * max(1, np.abs(fd).max()))
 
 
 def test_dip_between_samples_is_rejected():

@@ -162,3 +162,21 @@ def test_total_variation_is_exact():
     th = np.array([nc.S_JOINT @ nc.sample(step, x)[0] for x in s])
     tv = np.abs(np.diff(th, axis=0)).sum(0)
     assert np.allclose(nc.total_variation(step), tv, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("knee", list(ROBOTS))
+def test_prescribed_step_length_matches_numpy(knee):
+    """The step-length rows (Constraints.step_length) against the oracle's own: met,
+    too short and too long, in both sets."""
+    robot, act = ROBOTS[knee], jg.hydroid_actuators(True)
+    m = nc.Model(robot, act)
+    p, v = gaits(knee)[0]
+    L = v * p[15]
+    for cons in ("paper", "physical"):
+        for L0 in (L, L - 2e-3, L + 5e-4):
+            ev = jg.evaluate(robot, act, p, v, N, jg.constraint_set(cons, step_length=L0),
+                             dense=False)  # fmt: skip
+            mine = nc.evaluate(m, p, v, N, cons, dense=False, step_length=L0)
+            np.testing.assert_allclose(ev.end_psi, mine["end_psi"], rtol=RTOL, atol=1e-12)
+            np.testing.assert_allclose(float(ev.penalized), mine["penalized"], rtol=RTOL)
+            assert bool(ev.feasible) == mine["feasible"]

@@ -53,7 +53,8 @@ MU = 0.8  # friction coefficient of the "physical" set
 SSP_SCALE = np.array([100.0, 0.01, 0.01, 0.1, 0.1, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0])
 IMPACT_SCALE = np.array([1.0, 1.0, 1.0, 0.05, 0.05])
 END_ZERO = np.array([False] * 5 + [True] * 4 + [False] * 2)
-END_SCALE = np.array([0.01] * 4)  # m/s: the end conditions' margin unit
+END_SCALE = np.array([0.01] * 4 + [1e-6] * 2)  # m/s, m: the end rows' margin units
+STEP_BAND = 1e-7  # m: a prescribed step length holds within +-STEP_BAND
 END_POINTS = [10.0**-k for k in range(2, 7)] + [1.0 - 10.0**-k for k in range(2, 7)]
 RELABEL = np.array([5, 4, 3, 2, 1, 0, 6])  # new q_i = old q_RELABEL[i]
 # theta = S q: [support ankle, support knee, support hip, swing hip, swing knee, swing ankle]
@@ -404,11 +405,14 @@ def end_conditions(m, step):
     return np.array(out)
 
 
-def evaluate(m, p, speed, n_samples=33, constraints="physical", dense=True, margin=0.0):
+def evaluate(
+    m, p, speed, n_samples=33, constraints="physical", dense=True, margin=0.0, step_length=0.0
+):
     """One gait's criterion, penalised criterion, traces and impact, like jaxgait.evaluate.
 
     m: a `Model`; p (16,); speed [m/s]; constraints "paper" or "physical"; margin >= 0
-    tightens the constraints in the penalty only (SSP_SCALE, IMPACT_SCALE). Returns a dict
+    tightens the constraints in the penalty only (SSP_SCALE, IMPACT_SCALE); step_length > 0
+    [m] prescribes L = v T within +-STEP_BAND (two more end rows). Returns a dict
     with the fields of `jaxgait.Evaluation` (criterion, penalized, cost_of_transport [-],
     joule/coulomb/viscous/impact_loss_per_m [J/m], t [s], q/dq/ddq, torque [N m], force
     [N, N, N m], zmp [m], psi (N, 11), active (11,), psi_min, psi_min_dense, impact_psi (5,),
@@ -441,8 +445,11 @@ def evaluate(m, p, speed, n_samples=33, constraints="physical", dense=True, marg
     pen = T * float(w @ penalty((psi - shift)[:, active]).sum(axis=1)) / L
     if physical:
         pen += float(penalty(impact_psi - margin * IMPACT_SCALE).sum()) * T / L
-    end_psi = end_conditions(m, step)
-    pen += float(penalty(end_psi - margin * END_SCALE).sum()) * T / L
+    end_psi = np.concatenate(
+        [end_conditions(m, step), [L - (step_length - STEP_BAND), step_length + STEP_BAND - L]]
+    )
+    end_on = np.array([True] * 4 + [step_length > 0] * 2)
+    pen += float(penalty(end_psi - margin * END_SCALE)[end_on].sum()) * T / L
     ce = crit + K_PENALTY * pen
     oor = step["out_of_reach"]
     if oor > 0:
@@ -460,7 +467,7 @@ def evaluate(m, p, speed, n_samples=33, constraints="physical", dense=True, marg
         psi_min_ends = psi_min
     feasible = bool(
         np.all(np.minimum(psi_min_dense, psi_min_ends)[active] >= FEAS_TOL)
-        and np.all(end_psi >= FEAS_TOL)
+        and np.all(end_psi[end_on] >= FEAS_TOL)
         and oor == 0.0
     )
     if physical:
