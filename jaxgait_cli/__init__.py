@@ -159,6 +159,9 @@ def _optimize_parser(sub) -> None:
     op.add_argument("--constraints", choices=("paper", "physical"), default="physical",
                     help="paper: the published study's constraints; physical: also foot "
                     "clearance, no slip and a landing impact (default: physical)")  # fmt: skip
+    op.add_argument("--step-length", type=_positive, default=None, metavar="M",
+                    help="prescribe the step length in m (> 0, at most 1.5), met to "
+                    "1e-7 m (default: free)")  # fmt: skip
     op.add_argument("--starts", type=_count(1), default=48, metavar="N",
                     help="starting gaits: the stored ones (this configuration, the others "
                     "at this speed, the neighbouring speeds) and a seeded Latin hypercube "
@@ -292,6 +295,8 @@ def optimize_document(args) -> dict:
     study = {"name": "optimize", "seed": args.seed, "knees": [args.knee],
              "coulomb": [args.coulomb], "constraints": [args.constraints],
              "speeds": [args.speed], "starts": args.starts}  # fmt: skip
+    if args.step_length is not None:
+        study["step_lengths"] = [args.step_length]
     if args.knee == "rk":
         study["r1"] = _DEFAULT_RADIUS if args.r1 is None else args.r1
         study["r2"] = _DEFAULT_RADIUS if args.r2 is None else args.r2
@@ -317,7 +322,8 @@ def _search_table(path: str) -> dict:
 
 
 _OPTIONS = {"study.speeds": "--speed", "study.r1": "--r1", "study.r2": "--r2",
-            "study.starts": "--starts", "study.seed": "--seed"}  # fmt: skip
+            "study.starts": "--starts", "study.seed": "--seed",
+            "study.step_lengths": "--step-length"}  # fmt: skip
 
 
 def option_message(message: str, args) -> str:
@@ -338,8 +344,9 @@ def default_output(args) -> str:
         r1 = _DEFAULT_RADIUS if args.r1 is None else args.r1
         r2 = _DEFAULT_RADIUS if args.r2 is None else args.r2
         knee = f"rk{r1:g}-{r2:g}"
+    step = "" if args.step_length is None else f"_L{args.step_length:g}"
     return (f"results/optimize_{knee}_{args.speed:g}_{'on' if args.coulomb else 'off'}"
-            f"_{args.constraints}")  # fmt: skip
+            f"_{args.constraints}{step}")  # fmt: skip
 
 
 def _optimize(args) -> int:
@@ -357,7 +364,8 @@ def _optimize(args) -> int:
                          "choose another folder")  # fmt: skip
     r = "" if args.knee == "ck" else f" (r1 {doc['study']['r1']:g} m, r2 {doc['study']['r2']:g} m)"
     say(args, f"{args.knee.upper()}{r} at {args.speed:g} m/s, Coulomb "
-        f"{'on' if args.coulomb else 'off'}, {args.constraints} constraints -> {out}; "
+        f"{'on' if args.coulomb else 'off'}, {args.constraints} constraints"
+        f"{'' if args.step_length is None else f', step length {args.step_length:g} m'} -> {out}; "
         f"{_compiling(1, args.starts)}")  # fmt: skip
     from ._commands import optimize
 

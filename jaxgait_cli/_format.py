@@ -33,8 +33,11 @@ def problem_name(rec: dict) -> str:
     knee = str(rec["knee"]).upper()
     if knee == "RK":
         knee += f" (r1 {float(rec['r1']):g} m, r2 {float(rec['r2']):g} m)"
-    return (f"{knee} at {float(rec['speed']):g} m/s, Coulomb "
-            f"{'on' if rec['coulomb'] else 'off'}, {rec['constraints']} constraints")  # fmt: skip
+    step = float(rec.get("prescribed_step") or 0.0)
+    step = f", step length {step:g} m (prescribed)" if step > 0 else ""
+    friction = f"Coulomb {'on' if rec['coulomb'] else 'off'}"
+    cons = f"{rec['constraints']} constraints"
+    return f"{knee} at {float(rec['speed']):g} m/s, {friction}, {cons}{step}"
 
 
 def _agreement(rec: dict) -> str:

@@ -36,6 +36,7 @@ class StudyConfig:
     coulomb: tuple[bool, ...] = (False, True)
     constraints: tuple[str, ...] = ("paper", "physical")
     speeds: tuple[float, ...] = tuple(round(0.2 + 0.1 * i, 10) for i in range(13))
+    step_lengths: tuple[float, ...] = ()  # prescribed step lengths [m]; empty: free
     starts: int = 48
     start_spread: float = 1.0
     n_samples: int = 33
@@ -67,7 +68,7 @@ class StudyConfig:
 
 _SECTIONS = {
     "study": ("name", "output", "seed", "knees", "r1", "r2", "radii", "coulomb", "constraints",
-              "speeds", "starts", "start_spread"),
+              "speeds", "step_lengths", "starts", "start_spread"),
     "search": ("n_samples", "max_evals", "restart_evals", "lineages", "restart_rounds",
                "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
                "cmaes_evals",
@@ -115,6 +116,22 @@ def _speeds(value):
         _num(key, v, 0, 5.0, strict_lo=True)
     if len(set(value)) != len(value):
         _fail(key, value, "speeds must be distinct")
+    return tuple(sorted(float(v) for v in value))
+
+
+# A step longer than this cannot be walked by HYDROID's legs (hip to ankle 0.784 m: two
+# straight legs span at most 1.57 m between the ankles, with the hip on the ground).
+MAX_STEP_LENGTH = 1.5
+
+
+def _step_lengths(value):
+    key = "study.step_lengths"
+    if not isinstance(value, list):
+        _fail(key, value, "must be a list of step lengths [m] (empty: free)")
+    for v in value:
+        _num(key, v, 0, MAX_STEP_LENGTH, strict_lo=True)
+    if len(set(value)) != len(value):
+        _fail(key, value, "step lengths must be distinct")
     return tuple(sorted(float(v) for v in value))
 
 
@@ -191,6 +208,8 @@ def _value(key: str, full: str, value: Any) -> Any:
         return _choices(full, value, (False, True), kind=bool)
     if key == "speeds":
         return _speeds(value)
+    if key == "step_lengths":
+        return _step_lengths(value)
     if key in _COUNTS:
         lo = 0 if key in ("restart_rounds", "cross_rounds") else 1
         return _num(full, value, lo, 10**7, integer=True)

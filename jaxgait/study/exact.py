@@ -110,7 +110,7 @@ def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
     act = jg.hydroid_actuators(pr.coulomb)
     res = jg.solve_exact(robot, act, p0, pr.speed, pr.constraints, n_samples,
                          maxiter=maxiter, outer=1 if quick else 6, electrical=electrical,
-                         certify=not quick)  # fmt: skip
+                         certify=not quick, step_length=pr.prescribed_step)  # fmt: skip
     out = _summary(res)
     if sens and res.certified:
         out["sensitivities"] = jg.sensitivities(robot, act, res, pr.speed, n_samples).as_dict()
@@ -320,7 +320,11 @@ def _cross_electrical(problems, records, stage: ExactStage, cfg, say, status) ->
     for n, i in enumerate(todo):
         status(f"electrical criterion, cross round: problem {n + 1}/{len(todo)}")
         pr, old = problems[i], records[i]["electrical"]
-        others = [j for j, q in enumerate(problems) if j != i and q.speed == pr.speed]
+        others = [
+            j
+            for j, q in enumerate(problems)
+            if j != i and (q.speed, q.prescribed_step) == (pr.speed, pr.prescribed_step)
+        ]
         quick = [stage.solve(f"E{i}/x{j}", i, records[j]["electrical"]["p"], quick=True,
                              electrical=True) for j in others]  # fmt: skip
         vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
@@ -378,8 +382,8 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
     loss per metre of that gait (C_E = C + impact), its certificate and agreement."""
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
     act = jg.hydroid_actuators(pr.coulomb)
-    ev = jg.evaluate(robot, act, np.asarray(full["p"]), pr.speed, cfg.n_samples,
-                     pr.constraints, dense=False)  # fmt: skip
+    ev = jg.evaluate(robot, act, np.asarray(full["p"]), pr.speed, cfg.n_samples, pr.cons(),
+                     dense=False)  # fmt: skip
     best = float(full["criterion"]) if full["feasible"] else float("inf")
     agree = _agreeing(quick_vals, best, cfg.agree_tol)
     certified = bool(full["feasible"] and full["kkt_residual"] <= CERTIFIED_KKT)

@@ -368,10 +368,12 @@ def evaluate_record(
         raise ValueError("the record has no gait parameters p")
     robot = jg.hydroid(r.knee, r1=r.r1, r2=r.r2)
     act = jg.hydroid_actuators(coulomb=r.coulomb)
+    step = float(r.extra.get("prescribed_step") or 0.0)  # [m]; 0: free
     ev = jg.evaluate(
         robot, act, jnp.asarray(np.asarray(r.p, dtype=float)), r.speed,
         n_samples=int(n_samples or jg.DEFAULT_SAMPLES),
-        constraints=constraints or r.constraints, dense=dense,
+        constraints=jg.constraint_set(constraints or r.constraints, step_length=step),
+        dense=dense,
     )  # fmt: skip
     return robot, ev
 

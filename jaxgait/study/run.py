@@ -49,23 +49,37 @@ class Problem:
     coulomb: bool
     constraints: str
     speed: float
+    prescribed_step: float = 0.0  # [m]; 0: the step length is free
 
     def key(self) -> tuple:
-        return (self.knee, self.r1, self.r2, self.coulomb, self.constraints)
+        return (self.knee, self.r1, self.r2, self.coulomb, self.constraints, self.prescribed_step)
+
+    def cons(self, margin: float = 0.0):
+        """Its `jg.Constraints` (the set, the prescribed step length), with `margin`."""
+        return jg.constraint_set(self.constraints, margin=margin, step_length=self.prescribed_step)
+
+    def fit(self, x: np.ndarray) -> np.ndarray:
+        """Gaits x (..., 16) with the period of the prescribed step (T = L0 / v), if any."""
+        x = np.array(x, dtype=float, copy=True)
+        if self.prescribed_step > 0:
+            x[..., 15] = self.prescribed_step / self.speed
+        return x
 
 
 def build_problems(cfg: StudyConfig) -> list[Problem]:
-    """All problems of a config, in a fixed order (radii/knees, Coulomb, set, speed)."""
+    """All problems of a config, in a fixed order (radii/knees, Coulomb, set, speed,
+    prescribed step length)."""
     if cfg.radii:
         legs = [("ck" if r1 == 0 and r2 == 0 else "rk", r1, r2) for r1, r2 in cfg.radii]
     else:
         legs = [(k, 0.0, 0.0) if k == "ck" else (k, cfg.r1, cfg.r2) for k in cfg.knees]
     return [
-        Problem(knee, r1, r2, c, s, v)
+        Problem(knee, r1, r2, c, s, v, L)
         for knee, r1, r2 in legs
         for c in cfg.coulomb
         for s in cfg.constraints
         for v in cfg.speeds
+        for L in (cfg.step_lengths or (0.0,))
     ]
 
 
@@ -78,7 +92,7 @@ def problem_batch(problems: list[Problem], margin: float = 0.0):
     `margin` tightens the constraints inside the search's penalty (jg.Constraints)."""
     robots = jg.stack([_robot(p) for p in problems])
     acts = jg.stack([jg.hydroid_actuators(p.coulomb) for p in problems])
-    cons = jg.stack([jg.constraint_set(p.constraints, margin=margin) for p in problems])
+    cons = jg.stack([p.cons(margin) for p in problems])
     speeds = jnp.asarray([p.speed for p in problems])
     return robots, acts, cons, speeds
 
@@ -93,8 +107,9 @@ def fingerprint(cfg: StudyConfig) -> str:
     d = cfg.to_dict()
     for k in ("output", "name") + EXACT_KEYS:
         d.pop(k, None)
-    if not d.get("cmaes_evals"):  # off: the fingerprint of the studies made before it
-        d.pop("cmaes_evals", None)
+    for key in ("cmaes_evals", "step_lengths"):  # off: the fingerprint of earlier studies
+        if not d.get(key):
+            d.pop(key, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -120,7 +135,7 @@ def start_design(problems: list[Problem], cfg: StudyConfig) -> tuple[np.ndarray,
                 stored.append(q)
         stored = stored[: max(1, (cfg.starts + 1) // 2)]
         lhs = design_starts(p0, cfg.starts - len(stored) + 1, cfg.start_spread, rng)[1:]
-        out.append(np.concatenate([np.asarray(stored), lhs.reshape(-1, 16)]))
+        out.append(p.fit(np.concatenate([np.asarray(stored), lhs.reshape(-1, 16)])))
         kinds.append([0] + [3] * (len(stored) - 1) + [1] * len(lhs))
     return np.stack(out), np.asarray(kinds)
 
@@ -196,11 +211,13 @@ def dense_eval(problems, idx, xs, n_samples: int, size: int) -> dict[str, np.nda
 
 
 def _same_speed(problems) -> list[list[int]]:
-    """For each problem, the other problems at its speed (their gaits are candidates)."""
+    """For each problem, the other problems at its speed and prescribed step length (their
+    gaits are candidates)."""
     by_speed: dict = {}
+    at = lambda p: (round(p.speed, 9), p.prescribed_step)  # noqa: E731
     for i, p in enumerate(problems):
-        by_speed.setdefault(round(p.speed, 9), []).append(i)
-    return [[j for j in by_speed[round(p.speed, 9)] if j != i] for i, p in enumerate(problems)]
+        by_speed.setdefault(at(p), []).append(i)
+    return [[j for j in by_speed[at(p)] if j != i] for i, p in enumerate(problems)]
 
 
 def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> list[dict]:
@@ -225,6 +242,7 @@ def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> li
     fi, fsrc = np.asarray(fi), np.asarray(fsrc)
     v = np.array([p.speed for p in problems])
     fx = move_to_speed(np.asarray(fx), v[np.where(fsrc >= 0, fsrc, fi)], v[fi])
+    fx = np.stack([problems[i].fit(x) for i, x in zip(fi, fx, strict=True)])
     evf = dense_eval(problems, fi, fx, cfg.n_samples, size)
     crit_f = np.where(evf["feasible"], evf["criterion"], np.inf)
 
@@ -286,19 +304,25 @@ def _record(problem, x, pick, source, crit_i, i, outcome, starts, cfg) -> dict:
 
 def dominance_violations(records, rel: float = 1e-3) -> list[tuple[dict, dict]]:
     """Pairs (cheaper, dearer) that contradict optimality: Coulomb on cheaper than off
-    (same legs, set, speed), or "physical" cheaper than "paper" (same legs, friction,
-    speed), by more than `rel`. Infeasible records count as +inf."""
+    (same legs, set, speed, prescribed step), or "physical" cheaper than "paper" (same
+    legs, friction, speed, prescribed step), by more than `rel`; and, at one speed, a
+    prescribed step cheaper than the free one. Infeasible records count as +inf."""
     val = lambda r: float(r["criterion"]) if r.get("feasible") else float("inf")
     by = {(r["knee"], r["r1"], r["r2"], bool(r["coulomb"]), r["constraints"],
-           round(float(r["speed"]), 9)): r for r in records}  # fmt: skip
+           round(float(r["speed"]), 9), float(r.get("prescribed_step", 0.0))): r
+          for r in records}  # fmt: skip
     bad = []
-    for (k, a, b, c, s, v), r in by.items():
+    for (k, a, b, c, s, v, L), r in by.items():
+        if L > 0:
+            free = by.get((k, a, b, c, s, v, 0.0))
+            if free is not None and val(free) > val(r) * (1 + rel):
+                bad.append((r, free))
         if c:
-            off = by.get((k, a, b, False, s, v))
+            off = by.get((k, a, b, False, s, v, L))
             if off is not None and val(off) > val(r) * (1 + rel):
                 bad.append((r, off))
         if s == "physical":
-            pap = by.get((k, a, b, c, "paper", v))
+            pap = by.get((k, a, b, c, "paper", v, L))
             if pap is not None and val(pap) > val(r) * (1 + rel):
                 bad.append((r, pap))
     return bad

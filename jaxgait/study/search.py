@@ -164,7 +164,12 @@ class Solver:
             Q, L = SMALL_BATCH, min(L, SMALL_LANES)
         n_calls = max(1, -(-n // Q))
         pad = n_calls * Q - n
-        sim = simplex_at(x0, scale)
+        # a prescribed step length fixes T = L0 / v: every vertex has that period, so
+        # every point the search makes has it too (its moves are affine combinations)
+        x0 = np.stack([self.problems[i].fit(x) for i, x in zip(idx, x0, strict=True)])
+        sim = np.array(simplex_at(x0, scale))
+        fixed = np.array([self.problems[i].prescribed_step > 0 for i in idx])
+        sim[fixed, :, 15] = x0[fixed, None, 15]
         # padding: degenerate simplices (all vertices equal) stop after their first
         # n + 1 evaluations (both tolerances hold at once)
         sim = np.concatenate([sim, np.repeat(sim[:1, :1], pad, axis=0).repeat(17, axis=1)])
@@ -295,11 +300,13 @@ def restart_rounds(solver: Solver, lin: Lineages, active: np.ndarray, tag: str):
 
 
 def cross_candidates(problems, lin: Lineages) -> tuple[np.ndarray, np.ndarray]:
-    """Every problem's best gait moved to every problem's speed: (P, P, 16), source j."""
+    """Every problem's best gait moved to every problem's speed (and prescribed step
+    length): (P, P, 16), source j."""
     v = np.array([p.speed for p in problems])
     best = lin.best_x  # (P, 16)
     cand = np.repeat(best[None], len(problems), axis=0)  # cand[i, j] = best of j
     cand = move_to_speed(cand, v[None, :, None][..., 0], v[:, None])
+    cand = np.stack([pr.fit(c) for pr, c in zip(problems, cand, strict=True)])
     return cand, np.arange(len(problems))
 
 
