@@ -1,25 +1,21 @@
 """The published study's own procedure, replayed: one Nelder-Mead search per problem from a
 normal walking gait, with the settings the study states (seed text, section IV: its
-criterion (41) with K = 1e6, Nelder-Mead after its reference [11]).
+criterion (41) with K = 1e6, the simplex method of its reference [11]).
 
-Two parts, each a plain function of one problem:
-
-* `human_like_start(robot, actuators, speed)`: a walking gait built from human walking
-  scaled to the robot's leg, with no reference to the energy criterion (docs/model.md,
-  "Why the published numbers are higher"): the step length of dynamically similar human
-  walking (Alexander's relative stride, stride / leg = 2.3 Fr^0.3 with the Froude number
-  Fr = v^2 / (g leg)), the hip mid-way between the feet at the height of nearly straight
-  legs (KNEE_FLEX of the straight-leg height), the trunk upright, and the swing chosen as
-  the smoothest motion (least mean squared joint acceleration) that meets the physical
-  constraint set (2 cm swing-foot clearance, no slip): the start a designer would try.
+* `human_like_start(robot, speed)`: a walking gait built from human walking scaled to
+  the robot's leg, chosen without the energy criterion: the step length of dynamically
+  similar human walking (Alexander's relative stride, stride / leg = 2.3 Fr^0.3, with
+  the Froude number Fr = v^2 / (g leg)), the hip mid-way between the feet at KNEE_FLEX
+  of the straight-leg height, the trunk upright, and a swing that meets the physical
+  constraint set (2 cm of foot clearance, no slip, a landing impact) — docs/model.md,
+  "Why the published numbers are higher", gives the construction step by step.
 * `replay(...)`: scipy's Nelder-Mead with its default options, which are those of
   MATLAB's fminsearch (Lagarias et al., the study's reference [11]): at most 200 n
-  evaluations and iterations (3,200 for the 16 parameters), tolerances 1e-4 on x and f,
-  an initial simplex of 5 % of each non-zero coordinate. Its objective is the study's
-  C_E (`jg.penalized`: margin 0, K = 1e6) on 33 samples.
-
-The replay is scipy's own search, decision for decision: this module only supplies the
-objective and the start and reads off where it stopped.
+  evaluations and iterations (3,200 for the 16 parameters), tolerances 1e-4 on x and
+  on f, an initial simplex of 5 % of each non-zero coordinate (0.00025 for a zero one).
+  Its objective is the study's C_E (`jg.penalized`: K = 1e6, no margin) on 33 samples.
+  The replay is scipy's own search, decision for decision; this module supplies the
+  objective and the start and reads off where the search stopped.
 """
 
 from __future__ import annotations
@@ -33,12 +29,20 @@ import numpy as np
 from scipy.optimize import minimize
 
 import jaxgait as jg
+from jaxgait._constraints import END_SCALE, END_ZERO, IMPACT_SCALE, SSP_SCALE
 
 GRAVITY = 9.81  # m/s^2
 STRIDE_COEF, STRIDE_EXP = 2.3, 0.3  # stride / leg = 2.3 Fr^0.3 (Alexander 1984)
 KNEE_FLEX = 0.98  # the start's hip height: this fraction of the straight-leg height
-SMOOTH_EVALS = 6000  # Nelder-Mead evaluations that shape the start's swing
 N_SAMPLES = 33  # the study's samples per step
+START_MARGIN = 0.05  # scaled units: the start meets its constraints with this margin
+START_SAMPLES = 129  # the start's constraints are judged on this many samples (no dips)
+SMOOTH_WEIGHT = 1e-6  # weight of the mean squared joint acceleration [(rad/s^2)^2]
+STAGES = 5  # continuation stages from the stored gait's posture to the human one
+# the last stage may move the hip (+-5 cm forward, -2 / +0.5 cm in height) and the trunk
+# (+-0.1 rad) to make the start feasible: a human-like posture, not an exact one
+POSTURE_ROOM = ((-0.05, 0.05), (-0.02, 0.005), (-0.1, 0.1))
+POLISH_ROUNDS = 6
 
 
 def leg_length(robot) -> float:
@@ -49,14 +53,24 @@ def leg_length(robot) -> float:
 def human_step_length(robot, speed: float) -> float:
     """Half of the stride of dynamically similar human walking [m]."""
     leg = leg_length(robot)
-    froude = speed**2 / (GRAVITY * leg)
-    return 0.5 * STRIDE_COEF * leg * froude**STRIDE_EXP
+    return 0.5 * STRIDE_COEF * leg * (speed**2 / (GRAVITY * leg)) ** STRIDE_EXP
+
+
+def human_posture(robot, speed: float) -> np.ndarray:
+    """[xH(0), zH(0), a60, T] of the human-like start (module doc)."""
+    L = human_step_length(robot, speed)
+    upper = float(robot.tibia_length + robot.thigh_length)
+    if L / 2 >= upper:
+        raise ValueError(f"speed = {speed!r} m/s: the human-like step of {L:.3f} m is "
+                         "beyond the legs' reach")  # fmt: skip
+    z = float(robot.ankle_height) + KNEE_FLEX * np.sqrt(upper**2 - (L / 2) ** 2)
+    return np.array([-L / 2, z, 0.0, L / speed])
 
 
 @dataclasses.dataclass(frozen=True)
 class Start:
-    """A human-like start: p (16,), its step length [m], and whether it meets the
-    physical constraint set on `jg.check_feasible`'s grid (max_violation in scaled units)."""
+    """A human-like start: p (16,), its step length [m], whether it meets the physical
+    constraint set on `jg.check_feasible`'s grid, and its worst violation (scaled)."""
 
     p: np.ndarray
     step_length: float
@@ -64,42 +78,69 @@ class Start:
     max_violation: float
 
 
-def human_like_start(robot, actuators, speed: float, n_samples: int = N_SAMPLES) -> Start:
-    """The human-like start at `speed` [m/s] (module doc). Deterministic."""
-    if not np.isfinite(speed) or speed <= 0:
+def _start_cost(robot, speed):
+    """(cost(z12, posture, w), cost15(x15, T)): the squared shortfalls of the physical
+    set's constraints below START_MARGIN (scaled units) plus w x the mean squared joint
+    acceleration, as a function of the 12 free parameters at a posture [xH, zH, a60, T],
+    and (w = 0) of [xH, zH, a60] and those 12 at a fixed T."""
+    act = jg.hydroid_actuators(False)  # (the constraints do not depend on the actuators)
+    cons = jg.constraint_set("physical")
+    ends = np.zeros((START_SAMPLES, len(SSP_SCALE)), bool)
+    ends[0] = ends[-1] = END_ZERO  # identically 0 there
+
+    def cost(z12, post, w):
+        p = jnp.concatenate([post[:3], z12, post[3:]])
+        ev = jg.evaluate(robot, act, p, speed, START_SAMPLES, cons, dense=False)
+        short = lambda c, s: jax.nn.relu(START_MARGIN - c / s) ** 2  # noqa: E731
+        ssp = jnp.where(jnp.asarray(ends), 0.0, short(ev.psi, SSP_SCALE))
+        feas = (jnp.mean(jnp.sum(ssp, axis=1)) + jnp.sum(short(ev.impact_psi, IMPACT_SCALE))
+                + jnp.sum(short(ev.end_psi[:4], END_SCALE[:4])) + 1e3 * ev.out_of_reach)
+        return feas + w * jnp.mean(jnp.sum(ev.ddq[:, 1:] ** 2, axis=-1))
+
+    value_grad = jax.jit(jax.value_and_grad(cost))
+    cost15 = jax.jit(lambda x, T: cost(x[3:], jnp.concatenate([x[:3], T[None]]), 0.0))
+    return value_grad, cost15
+
+
+def human_like_start(robot, speed: float) -> Start:
+    """The human-like start at `speed` [m/s] (module doc). Deterministic: a continuation
+    from the stored gait's posture (`jg.initial_params`, Coulomb off, physical set) to
+    the human one in STAGES L-BFGS-B solves of the 12 free parameters, then a
+    Nelder-Mead solve with POSTURE_ROOM that drives the shortfalls to 0."""
+    if not (isinstance(speed, int | float) and np.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be a finite number > 0 m/s, got {speed!r}")
-    L = human_step_length(robot, speed)
-    upper = float(robot.tibia_length + robot.thigh_length)
-    if L / 2 >= upper:
-        raise ValueError(f"speed = {speed!r} m/s: the human-like step of {L:.3f} m is beyond "
-                         "the legs' reach")  # fmt: skip
-    z = float(robot.ankle_height) + KNEE_FLEX * np.sqrt(upper**2 - (L / 2) ** 2)
-    fixed = np.array([-L / 2, z, 0.0])
-    T = L / speed
-    cons = jg.constraint_set("physical", margin=0.05)
-
-    def full(z12):
-        return jnp.concatenate([jnp.asarray(fixed), z12, jnp.asarray([T])])
-
-    @jax.jit
-    def cost(z12):
-        ev = jg.evaluate(robot, actuators, full(z12), speed, n_samples, cons, dense=False)
-        smooth = jnp.mean(jnp.sum(ev.ddq[:, 1:] ** 2, axis=-1))  # (rad/s^2)^2
-        return 1e-3 * smooth + (ev.penalized - ev.criterion)
-
-    res = minimize(lambda x: float(cost(jnp.asarray(x))), np.zeros(12), method="Nelder-Mead",
-                   options={"maxfev": SMOOTH_EVALS, "maxiter": SMOOTH_EVALS, "xatol": 1e-6,
-                            "fatol": 1e-9, "adaptive": True})  # fmt: skip
-    p = np.asarray(full(jnp.asarray(res.x)))
-    ok, viol = jg.check_feasible(robot, actuators, p, speed, "physical")
-    return Start(p, L, bool(ok), float(viol))
+    target = human_posture(robot, speed)
+    p0 = np.asarray(jg.initial_params(robot, speed, False, "physical"), float)
+    here = p0[[0, 1, 2, 15]]
+    value_grad, cost15 = _start_cost(robot, speed)
+    z12 = p0[3:15]
+    for lam in np.linspace(0.0, 1.0, STAGES):
+        post = jnp.asarray((1 - lam) * here + lam * target)
+        fg = lambda x: tuple(np.asarray(t, float) for t in value_grad(jnp.asarray(x), post,  # noqa: B023
+                                                                      SMOOTH_WEIGHT))  # fmt: skip
+        z12 = minimize(fg, z12, jac=True, method="L-BFGS-B", options={"maxiter": 500}).x
+    x15 = np.concatenate([target[:3], z12])
+    bounds = [(t + lo, t + hi) for t, (lo, hi) in zip(target[:3], POSTURE_ROOM, strict=True)]
+    bounds += [(None, None)] * 12
+    T = jnp.asarray(target[3])
+    act = jg.hydroid_actuators(False)
+    for _ in range(POLISH_ROUNDS):  # Nelder-Mead restarted until every margin is met
+        res = minimize(lambda x: float(cost15(jnp.asarray(x), T)), x15, method="Nelder-Mead",
+                       bounds=bounds, options={"maxfev": 4000, "adaptive": True,
+                                               "fatol": 1e-14, "xatol": 1e-10})  # fmt: skip
+        x15 = res.x
+        p = np.concatenate([x15, target[3:]])
+        ok, viol = jg.check_feasible(robot, act, p, speed, "physical")
+        if res.fun == 0.0 and bool(ok):
+            break
+    return Start(p, float(speed * target[3]), bool(ok), float(viol))
 
 
 @dataclasses.dataclass(frozen=True)
 class Replay:
     """Where the study's procedure stops: the gait p, its criterion C [J/m], cost of
-    transport, feasibility (on `jg.check_feasible`'s grid, the replay's constraint set),
-    step length [m], scipy's counts and message, and the start's criterion."""
+    transport, feasibility (`jg.check_feasible`'s grid, the replay's constraint set),
+    step length [m], scipy's counts and message, the start's criterion [J/m], seconds."""
 
     p: np.ndarray
     criterion: float
@@ -112,22 +153,30 @@ class Replay:
     start_criterion: float
     wall_time: float
 
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["p"] = [float(x) for x in self.p]
+        return d
+
 
 def replay(robot, actuators, speed: float, start, constraints: str = "paper",
-           n_samples: int = N_SAMPLES) -> Replay:  # fmt: skip
-    """scipy's Nelder-Mead, default options, on the study's C_E from `start` (16,)."""
+           n_samples: int = N_SAMPLES, margin: float = 0.0) -> Replay:  # fmt: skip
+    """scipy's Nelder-Mead, default options, on the study's C_E from `start` (16,);
+    `margin` > 0 tightens the constraints inside the penalty (jaxgait's search's reading;
+    the study's is 0)."""
     start = np.asarray(start, dtype=float)
     if start.shape != (16,) or not np.all(np.isfinite(start)):
         raise ValueError(f"start must be 16 finite gait parameters, got shape {start.shape}")
-    cons = jg.constraint_set(constraints)
+    cons = jg.constraint_set(constraints, margin=margin)
     f = jax.jit(lambda p: jg.penalized(robot, actuators, p, speed, n_samples, cons))
     t0 = time.perf_counter()
     res = minimize(lambda x: float(f(jnp.asarray(x))), start, method="Nelder-Mead")
     wall = time.perf_counter() - t0
     p = np.asarray(res.x)
-    ev = jg.evaluate(robot, actuators, p, speed, n_samples, cons, traces=False)
-    ev0 = jg.evaluate(robot, actuators, start, speed, n_samples, cons, traces=False)
-    ok, _ = jg.check_feasible(robot, actuators, p, speed, cons)
-    return Replay(p, float(ev.criterion), float(ev.cost_of_transport), bool(ok) and bool(ev.feasible),
-                  float(ev.step_length), int(res.nfev), int(res.nit), str(res.message),
-                  float(ev0.criterion), wall)  # fmt: skip
+    judge = jg.constraint_set(constraints)
+    ev = jg.evaluate(robot, actuators, p, speed, n_samples, judge, traces=False)
+    ev0 = jg.evaluate(robot, actuators, start, speed, n_samples, judge, traces=False)
+    ok, _ = jg.check_feasible(robot, actuators, p, speed, judge)
+    return Replay(p, float(ev.criterion), float(ev.cost_of_transport),
+                  bool(ok) and bool(ev.feasible), float(ev.step_length), int(res.nfev),
+                  int(res.nit), str(res.message), float(ev0.criterion), wall)  # fmt: skip
