@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stamp
 
-.PHONY: install test test-slow test-all lint format bench clean friction-study radius-study codesign
+.PHONY: install test test-slow test-all lint format bench clean friction-study radius-study codesign published
 
 # `make friction-study QUICK=1` runs the tiny variant (sweeps/quick.toml), `DEEP=1` the
 # deep one (sweeps/friction_study_deep.toml: longer searches, the electrical criterion).
@@ -23,7 +23,7 @@ install: $(STAMP)
 # errors. The slow tier (tests marked slow: the study and the CLI run in subprocesses,
 # the installed package, notebooks, the documentation's examples, long derivative
 # checks) runs in `make test-all`, which runs both, as CI does.
-PYTEST := $(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder --durations=15
+PYTEST := $(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=15
 
 test: $(STAMP)
 	$(PYTEST) -m "not slow"
@@ -59,6 +59,11 @@ radius-study: $(STAMP)
 # knee radii by gradient, jointly with the gaits of 0.5, 1.0, 1.4 m/s (docs/exact.md)
 codesign: $(STAMP)
 	$(BIN)/python -m jaxgait.study.codesign --output results/codesign
+
+# why the published numbers are higher (docs/model.md §8b): the study's procedure replayed,
+# the optimum against the step length, the interpretive choices; run again to resume
+published: $(STAMP)
+	$(BIN)/python -m jaxgait.study.published_run --output docs/results/published
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

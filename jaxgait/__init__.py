@@ -59,8 +59,12 @@ from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._cma_es import CMAESResult as CMAESResult
 from ._cma_es import cma_es as cma_es
 from ._constraints import END_CONSTRAINTS as END_CONSTRAINTS
+from ._constraints import END_SCALE as END_SCALE
 from ._constraints import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS
+from ._constraints import IMPACT_SCALE as IMPACT_SCALE
 from ._constraints import SSP_CONSTRAINTS as SSP_CONSTRAINTS
+from ._constraints import SSP_SCALE as SSP_SCALE
+from ._constraints import SSP_ZERO_AT_ENDS as SSP_ZERO_AT_ENDS
 from ._constraints import STEP_TOL as STEP_TOL
 from ._constraints import Constraints as Constraints
 from ._constraints import constraint_set as constraint_set

@@ -143,6 +143,7 @@ if any(r.option not in ("", *OPTIONS) for r in ROWS):
     raise AssertionError("a row's option must be a Constraints field named in OPTIONS")
 SSP_SCALE, IMPACT_SCALE, END_SCALE = (SCALE[w] for w in WHERE)
 END_ZERO = np.array([r.zero_at_ends for r in SSP_ROWS])  # identically 0 at s = 0, 1
+SSP_ZERO_AT_ENDS = END_ZERO  # (its public name)
 if any(r.zero_at_ends for r in ROWS if r.where != "ssp"):
     raise AssertionError("only SSP traces can be identically zero at the step's ends")
 

@@ -36,7 +36,7 @@ class StudyConfig:
     coulomb: tuple[bool, ...] = (False, True)
     constraints: tuple[str, ...] = ("paper", "physical")
     speeds: tuple[float, ...] = tuple(round(0.2 + 0.1 * i, 10) for i in range(13))
-    step_lengths: tuple[float, ...] = ()  # prescribed step lengths [m]; empty: free
+    step_lengths: tuple[float, ...] = ()  # prescribed step lengths [m], 0: free; empty: free
     starts: int = 48
     start_spread: float = 1.0
     n_samples: int = 33
@@ -127,9 +127,9 @@ MAX_STEP_LENGTH = 1.5
 def _step_lengths(value):
     key = "study.step_lengths"
     if not isinstance(value, list):
-        _fail(key, value, "must be a list of step lengths [m] (empty: free)")
+        _fail(key, value, "must be a list of step lengths [m] (0 or an empty list: free)")
     for v in value:
-        _num(key, v, 0, MAX_STEP_LENGTH, strict_lo=True)
+        _num(key, v, 0, MAX_STEP_LENGTH)
     if len(set(value)) != len(value):
         _fail(key, value, "step lengths must be distinct")
     return tuple(sorted(float(v) for v in value))

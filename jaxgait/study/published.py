@@ -29,9 +29,9 @@ import numpy as np
 from scipy.optimize import minimize
 
 import jaxgait as jg
-from jaxgait._constraints import END_SCALE, END_ZERO, IMPACT_SCALE, SSP_SCALE
+from jaxgait import END_SCALE, IMPACT_SCALE, SSP_SCALE
+from jaxgait import SSP_ZERO_AT_ENDS as END_ZERO
 
-GRAVITY = 9.81  # m/s^2
 STRIDE_COEF, STRIDE_EXP = 2.3, 0.3  # stride / leg = 2.3 Fr^0.3 (Alexander 1984)
 KNEE_FLEX = 0.98  # the start's hip height: this fraction of the straight-leg height
 N_SAMPLES = 33  # the study's samples per step
@@ -45,6 +45,39 @@ POSTURE_ROOM = ((-0.05, 0.05), (-0.02, 0.005), (-0.1, 0.1))
 POLISH_ROUNDS = 6
 
 
+MASS, G = 45.052, 9.81  # kg (the bodies of docs/model.md §3), m/s^2: CoT = C / (M g)
+SPEEDS = tuple(round(0.2 + 0.1 * i, 10) for i in range(13))  # the study's speeds [m/s]
+SERIES = tuple((k, c, s) for k in ("ck", "rk") for c in (False, True)
+               for s in ("paper", "physical"))  # fmt: skip
+
+
+def replay_key(knee, coulomb, cset, speed) -> str:
+    """The name of a replay in replays.json."""
+    return f"{knee}/{'on' if coulomb else 'off'}/{cset}/{speed:g}"
+
+
+def curve(records, knee, coulomb, cset, speed):
+    """(L [m], C* [J/m], certified) of the prescribed steps, and the free record."""
+    rows = [r for r in records if (r["knee"], bool(r["coulomb"]), r["constraints"]) ==
+            (knee, coulomb, cset) and abs(r["speed"] - speed) < 1e-9]  # fmt: skip
+    free = next((r for r in rows if not r.get("prescribed_step")), None)
+    fixed = sorted(
+        (r for r in rows if r.get("prescribed_step")), key=lambda r: r["prescribed_step"]
+    )
+    L = np.array([r["prescribed_step"] for r in fixed])
+    C = np.array([r["criterion"] if r["feasible"] else np.nan for r in fixed])
+    ok = np.array([bool(r.get("converged")) for r in fixed])
+    return L, C, ok, free
+
+
+def matched_length(L, C, target) -> float | None:
+    """The first step length at which C*(L) reaches `target` (linear between points)."""
+    for k in range(1, len(L)):
+        if np.isfinite(C[k - 1]) and np.isfinite(C[k]) and C[k - 1] < target <= C[k]:
+            return float(L[k - 1] + (target - C[k - 1]) * (L[k] - L[k - 1]) / (C[k] - C[k - 1]))
+    return None
+
+
 def leg_length(robot) -> float:
     """Hip to ground with the leg straight [m]: ankle height + tibia + thigh."""
     return float(robot.ankle_height + robot.tibia_length + robot.thigh_length)
@@ -53,7 +86,7 @@ def leg_length(robot) -> float:
 def human_step_length(robot, speed: float) -> float:
     """Half of the stride of dynamically similar human walking [m]."""
     leg = leg_length(robot)
-    return 0.5 * STRIDE_COEF * leg * (speed**2 / (GRAVITY * leg)) ** STRIDE_EXP
+    return 0.5 * STRIDE_COEF * leg * (speed**2 / (G * leg)) ** STRIDE_EXP
 
 
 def human_posture(robot, speed: float) -> np.ndarray:
@@ -93,8 +126,12 @@ def _start_cost(robot, speed):
         ev = jg.evaluate(robot, act, p, speed, START_SAMPLES, cons, dense=False)
         short = lambda c, s: jax.nn.relu(START_MARGIN - c / s) ** 2  # noqa: E731
         ssp = jnp.where(jnp.asarray(ends), 0.0, short(ev.psi, SSP_SCALE))
-        feas = (jnp.mean(jnp.sum(ssp, axis=1)) + jnp.sum(short(ev.impact_psi, IMPACT_SCALE))
-                + jnp.sum(short(ev.end_psi[:4], END_SCALE[:4])) + 1e3 * ev.out_of_reach)
+        feas = (
+            jnp.mean(jnp.sum(ssp, axis=1))
+            + jnp.sum(short(ev.impact_psi, IMPACT_SCALE))
+            + jnp.sum(short(ev.end_psi[:4], END_SCALE[:4]))
+            + 1e3 * ev.out_of_reach
+        )
         return feas + w * jnp.mean(jnp.sum(ev.ddq[:, 1:] ** 2, axis=-1))
 
     value_grad = jax.jit(jax.value_and_grad(cost))
