@@ -81,34 +81,42 @@ def fixed_at(records, knee, coulomb, cset, L):
                                        r["speed"], r.get("prescribed_step")) == want)  # fmt: skip
 
 
-def _trends(replays) -> dict:
-    """The RK saving (mean over speeds, %) and the Coulomb ratio at 0.2 and 1.4 m/s of the
-    replays ("paper" set)."""
-    c = lambda k, on, v: replays[replay_key(k, on, "paper", v)]["criterion"]  # noqa: E731
+def _trends_of(c) -> dict:
+    """The RK saving (mean over the speeds, %) and the Coulomb ratio at 0.2 and 1.4 m/s
+    of the criteria c(knee, coulomb, speed)."""
     out = {}
     for on in (False, True):
-        out[f"rk_saving_{'on' if on else 'off'}"] = 100 * float(np.mean(
-            [(c("ck", on, v) - c("rk", on, v)) / c("ck", on, v) for v in SPEEDS]))  # fmt: skip
+        saving = [(c("ck", on, v) - c("rk", on, v)) / c("ck", on, v) for v in SPEEDS]
+        out[f"rk_saving_{'on' if on else 'off'}"] = 100 * float(np.mean(saving))
     for k in ("ck", "rk"):
         for v in (SPEEDS[0], SPEEDS[-1]):
             out[f"ratio_{k}_{v:g}"] = c(k, True, v) / c(k, False, v)
     return out
+
+
+def _trends(replays) -> dict:
+    """`_trends_of` the replays ("paper" set)."""
+    return _trends_of(lambda k, on, v: replays[replay_key(k, on, "paper", v)]["criterion"])
 
 
 def _friction_trends() -> dict:
-    """The same numbers from jaxgait's committed friction study ("paper" set)."""
+    """`_trends_of` jaxgait's committed friction study ("paper" set)."""
     recs = json.loads(FRICTION_STUDY.read_text())["records"]
     by = {(r["knee"], bool(r["coulomb"]), round(r["speed"], 9)): r["criterion"]
           for r in recs if r["constraints"] == "paper"}  # fmt: skip
-    c = lambda k, on, v: by[(k, on, round(v, 9))]  # noqa: E731
-    out = {}
-    for on in (False, True):
-        out[f"rk_saving_{'on' if on else 'off'}"] = 100 * float(np.mean(
-            [(c("ck", on, v) - c("rk", on, v)) / c("ck", on, v) for v in SPEEDS]))  # fmt: skip
-    for k in ("ck", "rk"):
-        for v in (SPEEDS[0], SPEEDS[-1]):
-            out[f"ratio_{k}_{v:g}"] = c(k, True, v) / c(k, False, v)
-    return out
+    return _trends_of(lambda k, on, v: by[(k, on, round(v, 9))])
+
+
+def _on_samples(replays) -> None:
+    """Each replay's feasibility on its own 33 samples (the study's check), beside the
+    2,001-sample one (in place: `feasible_on_samples`)."""
+    for key, r in replays.items():
+        if key.startswith("start/") or "feasible_on_samples" in r:
+            continue
+        knee, on, cset, v = key.split("/")[:4]
+        ev = jg.evaluate(jg.hydroid(knee), jg.hydroid_actuators(on == "on"), np.asarray(r["p"]),
+                         float(v), 33, cset, dense=False, traces=False)  # fmt: skip
+        r["feasible_on_samples"] = bool(ev.feasible)
 
 
 def write_report(out: Path, replays: dict, sweeps: dict, choices: list) -> None:
@@ -117,5 +125,6 @@ def write_report(out: Path, replays: dict, sweeps: dict, choices: list) -> None:
     for v in (0.6, 1.4):
         _fig_curves(out, sweeps["step_length_speeds"], v, f"c_star_vs_step_length_{v:g}.png")
     _fig_sticks(out, recs, replays)
+    _on_samples(replays)
     text = report_text(replays, sweeps, choices, _trends(replays), _friction_trends())
     (out / "report.md").write_text(text)

@@ -27,6 +27,7 @@ def _f(x, nd=1):
 
 def _main_table(replays, recs) -> list[str]:
     lines = ["| series (1 m/s) | published C (CoT) | replayed procedure: C (CoT), L, feasible "
+             "on its samples / on 2,001 "
              "| C*(L) reaches the published C at L = | jaxgait's optimum: C* (CoT), L |",
              "|---|---:|---:|---:|---:|"]  # fmt: skip
     for knee, c, cset in SERIES:
@@ -38,14 +39,12 @@ def _main_table(replays, recs) -> list[str]:
         reach = (
             f"{Lm:.2f} m" if Lm is not None else f"not by {L.max():.2f} m (C* {_f(np.nanmax(C))})"
         )
-        r = (
-            (
-                f"{_f(rep['criterion'])} ({_f(rep['cost_of_transport'], 3)}), "
-                f"{rep['step_length']:.2f} m, {'yes' if rep['feasible'] else 'no'}"
-            )
-            if rep
-            else "-"
-        )
+        yes = lambda b: "yes" if b else "no"  # noqa: E731
+        r = "-"
+        if rep:
+            r = (f"{_f(rep['criterion'])} ({_f(rep['cost_of_transport'], 3)}), "
+                 f"{rep['step_length']:.2f} m, {yes(rep.get('feasible_on_samples'))} / "
+                 f"{yes(rep['feasible'])}")  # fmt: skip
         fr = (
             (
                 f"{_f(free['criterion'])} ({_f(free['criterion'] / (MASS * G), 3)}), "
@@ -133,7 +132,8 @@ def report_text(replays, sweeps, choices, trends, ours) -> str:
         f"gait: the step of dynamically similar human walking (stride / leg = {STRIDE_COEF} "
         f"Fr^{STRIDE_EXP}), the hip mid-way between the feet at {KNEE_FLEX:.0%} of the "
         "straight-leg height, the trunk upright, a swing that meets the physical set. "
-        "*feasible*: on 2,001 samples. *C*(L)*: the optimum with the step length "
+        "*feasible*: on the replay's own 33 samples (the study's check) and on 2,001. "
+        "*C*(L)*: the optimum with the step length "
         "prescribed (to 1e-7 m), solved and certified as the friction study's optima are "
         f"({n_conv} of {n_all} problems of the two step-length studies converged).",
         "",
