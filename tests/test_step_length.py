@@ -52,11 +52,11 @@ def test_bad_step_lengths_are_named(bad):
             jg.constraint_set("paper", step_length=bad)
 
 
-def test_exact_solve_meets_the_step_length_and_its_sensitivity_matches_differences():
+def test_exact_solve_meets_the_step_length_and_never_beats_the_free_optimum():
     p = _start()
     free = jg.solve_exact(CK, OFF, p, V, "paper")
     assert free.certified
-    L0, h = 0.45, 0.005
+    L0 = 0.45
     q = p.copy()
     q[15] = L0 / V
     res = jg.solve_exact(CK, OFF, q, V, "paper", step_length=L0)
@@ -67,8 +67,17 @@ def test_exact_solve_meets_the_step_length_and_its_sensitivity_matches_differenc
     L_free = V * free.p[15]
     again = jg.solve_exact(CK, OFF, free.p, V, "paper", step_length=L_free)
     np.testing.assert_allclose(again.criterion, free.criterion, rtol=1e-6)
+    assert np.isnan(jg.sensitivities(CK, OFF, free, V).step_length)
+
+
+@pytest.mark.slow
+def test_the_step_length_sensitivity_matches_re_solved_differences():
+    p = _start()
+    L0, h = 0.45, 0.005
+    q = p.copy()
+    q[15] = L0 / V
+    res = jg.solve_exact(CK, OFF, q, V, "paper", step_length=L0)
     dC = jg.sensitivities(CK, OFF, res, V).step_length
     c = [jg.solve_exact(CK, OFF, res.p, V, "paper", step_length=L0 + s * h).criterion
          for s in (-1, 1)]  # fmt: skip
     np.testing.assert_allclose(dC, (c[1] - c[0]) / (2 * h), rtol=2e-3)
-    assert np.isnan(jg.sensitivities(CK, OFF, free, V).step_length)
