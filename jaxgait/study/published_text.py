@@ -91,7 +91,7 @@ def _choice_table(choices) -> list[str]:
         "|---|---|---|---:|---|---:|",
     ]
     for r in choices:
-        nd = 3 if r["unit"] == "CoT" else 2
+        nd = 3 if r["unit"] == "CoT" else 6 if r["choice"].startswith("samples") else 2
         lines.append(f"| {r['choice']} ({r['unit']}) | {r['series']} | {r['model']} | "
                      f"{_f(r['model_value'], nd)} | {r['alternative']} | "
                      f"{_f(r['alternative_value'], nd)} |")  # fmt: skip
@@ -108,6 +108,23 @@ def _starts_line(replays) -> str:
         f"{len(starts) - len(bad)} of {len(starts)} human-like starts meet the physical "
         f"constraint set; {', '.join(bad)} miss it by at most {worst:.3g} scaled units "
         "(their replays are reported all the same)."
+    )
+
+
+def _trend_words(trends, ours) -> str:
+    """The trends in words, from the numbers of `_trend_table`."""
+    return (
+        f"The trends: the replayed procedure's RK saving is {_f(trends['rk_saving_off'])} % "
+        f"(Coulomb off) and {_f(trends['rk_saving_on'])} % (on), and its Coulomb ratio "
+        f"{_f(trends['ratio_ck_0.2'], 2)} (CK) and {_f(trends['ratio_rk_0.2'], 2)} (RK) at "
+        f"0.2 m/s, {_f(trends['ratio_ck_1.4'], 2)} and {_f(trends['ratio_rk_1.4'], 2)} at "
+        "1.4 m/s: they follow where each search ran out of evaluations (a ratio below 1, "
+        "friction making a gait cheaper, is no optimum). The converged optima give a "
+        f"saving of {_f(ours['rk_saving_off'])} % and {_f(ours['rk_saving_on'])} % and a "
+        f"Coulomb ratio of {_f(ours['ratio_ck_0.2'], 2)} at 0.2 m/s and "
+        f"{_f(ours['ratio_ck_1.4'], 2)} at 1.4 m/s (CK): the published trend of the ratio "
+        "(about 6 falling to 2) is that of converged optima, its level that of a stopped "
+        "search."
     )
 
 
@@ -161,6 +178,8 @@ def report_text(replays, sweeps, choices, trends, ours) -> str:
         "## What this shows",
         "",
         CONCLUSION,
+        "",
+        _trend_words(trends, ours),
         "",
     ]
     return "\n".join(out)
