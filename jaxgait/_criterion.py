@@ -259,8 +259,7 @@ def evaluate_many(
     a = jax.tree.map(lambda x: flat(x, (6,)), actuators)
     c = jax.tree.map(flat, cons)
     fn = _evaluate_many_small if size <= SMALL_BATCH else _evaluate_many_large
-    out = fn(r, a, c, flat(p, (N_PARAMS,)), flat(speed), n_samples=int(n_samples),
-                             **flags)  # fmt: skip
+    out = fn(r, a, c, flat(p, (N_PARAMS,)), flat(speed), n_samples=int(n_samples), **flags)
     return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
 

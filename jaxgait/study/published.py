@@ -176,13 +176,16 @@ def human_like_start(robot, speed: float) -> Start:
 @dataclasses.dataclass(frozen=True)
 class Replay:
     """Where the study's procedure stops: the gait p, its criterion C [J/m], cost of
-    transport, feasibility (`jg.check_feasible`'s grid, the replay's constraint set),
-    step length [m], scipy's counts and message, the start's criterion [J/m], seconds."""
+    transport, feasibility with the replay's constraint set on `jg.check_feasible`'s
+    2,001 samples (`feasible`) and on the search's own samples (`feasible_on_samples`, the
+    study's check), step length [m], scipy's counts and message, the start's criterion
+    [J/m], seconds."""
 
     p: np.ndarray
     criterion: float
     cost_of_transport: float
     feasible: bool
+    feasible_on_samples: bool
     step_length: float
     n_evals: int
     n_iter: int
@@ -211,9 +214,10 @@ def replay(robot, actuators, speed: float, start, constraints: str = "paper",
     wall = time.perf_counter() - t0
     p = np.asarray(res.x)
     judge = jg.constraint_set(constraints)
-    ev = jg.evaluate(robot, actuators, p, speed, n_samples, judge, traces=False)
-    ev0 = jg.evaluate(robot, actuators, start, speed, n_samples, judge, traces=False)
+    ev = jg.evaluate(robot, actuators, p, speed, n_samples, judge, dense=False, traces=False)
+    ev0 = jg.evaluate(robot, actuators, start, speed, n_samples, judge, dense=False,
+                      traces=False)  # fmt: skip
     ok, _ = jg.check_feasible(robot, actuators, p, speed, judge)
-    return Replay(p, float(ev.criterion), float(ev.cost_of_transport),
-                  bool(ok) and bool(ev.feasible), float(ev.step_length), int(res.nfev),
-                  int(res.nit), str(res.message), float(ev0.criterion), wall)  # fmt: skip
+    return Replay(p, float(ev.criterion), float(ev.cost_of_transport), bool(ok),
+                  bool(ev.feasible), float(ev.step_length), int(res.nfev), int(res.nit),
+                  str(res.message), float(ev0.criterion), wall)  # fmt: skip

@@ -107,24 +107,11 @@ def _friction_trends() -> dict:
     return _trends_of(lambda k, on, v: by[(k, on, round(v, 9))])
 
 
-def _on_samples(replays) -> None:
-    """Each replay's feasibility on its own 33 samples (the study's check), beside the
-    2,001-sample one (in place: `feasible_on_samples`)."""
-    for key, r in replays.items():
-        if key.startswith("start/") or "feasible_on_samples" in r:
-            continue
-        knee, on, cset, v = key.split("/")[:4]
-        ev = jg.evaluate(jg.hydroid(knee), jg.hydroid_actuators(on == "on"), np.asarray(r["p"]),
-                         float(v), 33, cset, dense=False, traces=False)  # fmt: skip
-        r["feasible_on_samples"] = bool(ev.feasible)
-
-
 def write_report(out: Path, replays: dict, sweeps: dict, choices: list) -> None:
     recs = sweeps["step_length_1ms"]
     _fig_curves(out, recs, 1.0, "c_star_vs_step_length_1.0.png")
     for v in (0.6, 1.4):
         _fig_curves(out, sweeps["step_length_speeds"], v, f"c_star_vs_step_length_{v:g}.png")
     _fig_sticks(out, recs, replays)
-    _on_samples(replays)
     text = report_text(replays, sweeps, choices, _trends(replays), _friction_trends())
     (out / "report.md").write_text(text)

@@ -28,7 +28,7 @@ from jaxgait.files import atomic_write
 
 from . import published as pb
 from ._workers import Workers, usable_cores
-from .published import SERIES, SPEEDS, replay_key
+from .published import MASS, SERIES, SPEEDS, G, replay_key
 
 SWEEPS = {"step_length_1ms": "sweeps/published_1ms.toml",
           "step_length_speeds": "sweeps/published_speeds.toml"}  # fmt: skip
@@ -116,9 +116,8 @@ def run_choices(out: Path, records: list, replays: dict, say) -> list[dict]:
     }
     for (knee, c), r in sorted(free.items()):
         C, name = float(r["criterion"]), f"{knee.upper()} Coulomb {'on' if c else 'off'}"
-        g = 9.81
-        rows.append(_row("mass in the cost of transport", name, "45.052 kg (sum of Table II)",
-                         C / (45.052 * g), f"{QUOTED_MASS} kg (quoted)", C / (QUOTED_MASS * g),
+        rows.append(_row("mass in the cost of transport", name, f"{MASS} kg (sum of Table II)",
+                         C / (MASS * G), f"{QUOTED_MASS} kg (quoted)", C / (QUOTED_MASS * G),
                          "CoT"))  # fmt: skip
         rows.append(_row("distance d in (2/d) integral", name, "d = stride (2 steps)", C,
                          "d = one step", 2.0 * C, "C* [J/m]"))  # fmt: skip

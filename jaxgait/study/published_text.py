@@ -43,7 +43,7 @@ def _main_table(replays, recs) -> list[str]:
         r = "-"
         if rep:
             r = (f"{_f(rep['criterion'])} ({_f(rep['cost_of_transport'], 3)}), "
-                 f"{rep['step_length']:.2f} m, {yes(rep.get('feasible_on_samples'))} / "
+                 f"{rep['step_length']:.2f} m, {yes(rep['feasible_on_samples'])} / "
                  f"{yes(rep['feasible'])}")  # fmt: skip
         fr = (
             (
