@@ -29,12 +29,21 @@ FEAS_TOL = -1e-9  # a constraint holds when its value is >= FEAS_TOL (in its SI 
 # 5e-8 m) leaves the band open (an equality as two rows with a margin would be empty).
 STEP_TOL = 1e-7
 STEP_SCALE = 1e-6
+CLEARANCE_POWER = 2.0  # the envelope's exponent p in e(s) = h (4 s (1 - s))^p
+# p >= 1 keeps e(s) below the foot's height near the ends, whose slope there is finite
+# (the foot lifts and lands with a finite vertical speed): with p < 1 e would rise faster
+# than any foot at s = 0 and 1 and make every gait infeasible.
+MIN_CLEARANCE_POWER = 1.0
+FIELDS = ("physical", "clearance", "mu", "margin", "step_length", "hip_min", "hip_max",
+          "clearance_power")  # the fields of `Constraints`  # fmt: skip
 
 
 class SSPVars(NamedTuple):
     """What the SSP constraints read at one sample: the ground wrench [Fx, Fz, My] at O0
     (fz_safe: Fz kept away from 0 for the ZMP quotients), the 7 angles, the swing heel's
-    and toe's heights [m], the clearance envelope e(s) [m], the foot's lp, Lp [m], mu."""
+    and toe's heights [m], the clearance envelope e(s) [m], the foot's lp, Lp [m], mu; the
+    hip's height above the support sole [m] and its bounds (`Constraints.hip_min`,
+    `hip_max`; 0: no bound)."""
 
     fx: Array
     fz: Array
@@ -47,6 +56,9 @@ class SSPVars(NamedTuple):
     lp: Array
     Lp: Array
     mu: Array
+    hip: Array = 0.0
+    hip_min: Array = 0.0
+    hip_max: Array = 0.0
 
 
 class ImpactVars(NamedTuple):
@@ -110,6 +122,9 @@ ROWS = (
     Row("toe_clearance", "ssp", 0.002, True, True, lambda v: v.toe - v.env),  # Psi8'
     Row("no_slip_forward", "ssp", 20.0, False, True, lambda v: v.mu * v.fz - v.fx),  # Psi9
     Row("no_slip_backward", "ssp", 20.0, False, True, lambda v: v.mu * v.fz + v.fx),  # Psi9'
+    # bounds on the hip's height (Constraints.hip_min, hip_max > 0), in units of 1 cm
+    Row("hip_height_min", "ssp", 0.01, False, False, lambda v: v.hip - v.hip_min, "hip_min"),
+    Row("hip_height_max", "ssp", 0.01, False, False, lambda v: v.hip_max - v.hip, "hip_max"),
     Row("impact_Iz", "impact", 1.0, False, True, lambda v: v.iz),
     Row("impact_no_slip_forward", "impact", 1.0, False, True, lambda v: v.mu * v.iz - v.ix),
     Row("impact_no_slip_backward", "impact", 1.0, False, True, lambda v: v.mu * v.iz + v.ix),
@@ -136,7 +151,7 @@ SSP_CONSTRAINTS, IMPACT_CONSTRAINTS, END_CONSTRAINTS = (
 N_SSP = len(SSP_ROWS)
 SCALE = {w: np.array([r.scale for r in _by_where[w]]) for w in WHERE}
 PHYSICAL_ONLY = {w: np.array([r.physical for r in _by_where[w]]) for w in WHERE}
-OPTIONS = ("step_length",)  # the Constraints fields that switch rows on
+OPTIONS = ("step_length", "hip_min", "hip_max")  # the Constraints fields that switch rows on
 OPTION_ROWS = {o: {w: np.array([r.option == o for r in _by_where[w]]) for w in WHERE}
                for o in OPTIONS}  # fmt: skip
 if any(r.option not in ("", *OPTIONS) for r in ROWS):
@@ -151,15 +166,17 @@ if any(r.zero_at_ends for r in ROWS if r.where != "ssp"):
 class Constraints(eqx.Module):
     """A constraint set as data, so one batch can mix sets (docs/model.md §7 and 7b).
 
-    `physical` = 1 adds swing-foot clearance (envelope `clearance` (4 s (1-s))^2, m), no
-    slip with friction coefficient `mu`, and a possible impact; 0 is the study's "paper"
-    set (the rows of `ROWS` marked physical are then off). The traces are always
-    computed; `physical` switches their penalties and their part in `feasible`. `margin`
-    (default 0) tightens the constraints *inside the penalty only* by margin x each row's
-    scale: an exterior penalty's minimiser sits slightly outside its constraints, and a
-    search on C_E with a small margin ends inside them, where the feasibility check
-    (always at margin 0) passes. `step_length` > 0 [m] prescribes the step length
-    L = v T to within +-STEP_TOL (two once-per-step rows, in both sets); 0 leaves it free.
+    `physical` = 1 adds swing-foot clearance (the envelope e(s) = `clearance` (4 s (1-s))
+    ^ `clearance_power`, m), no slip with friction coefficient `mu`, and a possible
+    impact; 0 is the study's "paper" set (the rows of `ROWS` marked physical are then
+    off). The traces are always computed; `physical` switches their penalties and their
+    part in `feasible`. `margin` (default 0) tightens the constraints *inside the penalty
+    only* by margin x each row's scale: an exterior penalty's minimiser sits slightly
+    outside its constraints, and a search on C_E with a small margin ends inside them,
+    where the feasibility check (always at margin 0) passes. In both sets, each of these
+    switches on rows when > 0 (0, the default, leaves the gait free): `step_length` [m]
+    prescribes L = v T to within +-STEP_TOL (two once-per-step rows); `hip_min`,
+    `hip_max` [m] bound the hip's height above the support sole at every sample.
     """
 
     physical: Float[Array, "*batch"]
@@ -167,16 +184,23 @@ class Constraints(eqx.Module):
     mu: Float[Array, "*batch"]
     margin: Float[Array, "*batch"]
     step_length: Float[Array, "*batch"]
+    hip_min: Float[Array, "*batch"]
+    hip_max: Float[Array, "*batch"]
+    clearance_power: Float[Array, "*batch"]
 
-    def __init__(self, physical, clearance=0.02, mu=0.8, margin=0.0, step_length=0.0):
+    def __init__(self, physical, clearance=0.02, mu=0.8, margin=0.0, step_length=0.0,
+                 hip_min=0.0, hip_max=0.0, clearance_power=CLEARANCE_POWER):  # fmt: skip
         self.physical = jnp.asarray(physical, dtype=float)
         self.clearance = jnp.asarray(clearance, dtype=float)
         self.mu = jnp.asarray(mu, dtype=float)
         self.margin = jnp.asarray(margin, dtype=float)
         self.step_length = jnp.asarray(step_length, dtype=float)
+        self.hip_min = jnp.asarray(hip_min, dtype=float)
+        self.hip_max = jnp.asarray(hip_max, dtype=float)
+        self.clearance_power = jnp.asarray(clearance_power, dtype=float)
 
     def __check_init__(self):
-        for n in ("physical", "clearance", "mu", "margin", "step_length"):
+        for n in FIELDS:
             v = getattr(self, n)
             if isinstance(v, jax.core.Tracer):
                 continue
@@ -186,6 +210,15 @@ class Constraints(eqx.Module):
         if not isinstance(self.physical, jax.core.Tracer):
             if not np.all(np.isin(np.asarray(self.physical), (0.0, 1.0))):
                 raise ValueError(f"Constraints.physical must be 0 or 1, got {self.physical}")
+        if not any(isinstance(getattr(self, n), jax.core.Tracer)
+                   for n in ("hip_min", "hip_max", "clearance_power")):  # fmt: skip
+            lo, hi = np.asarray(self.hip_min), np.asarray(self.hip_max)
+            if np.any((lo > 0) & (hi > 0) & (hi <= lo)):
+                raise ValueError(f"Constraints.hip_max ({hi}) must exceed hip_min ({lo}) "
+                                 "where both bound the hip's height")  # fmt: skip
+            if np.any(np.asarray(self.clearance_power) < MIN_CLEARANCE_POWER):
+                raise ValueError(f"Constraints.clearance_power must be >= "
+                                 f"{MIN_CLEARANCE_POWER}, got {self.clearance_power}")  # fmt: skip
 
     def mask(self, where: str) -> Bool[Array, "*batch k"]:
         """Which rows of `where` ("ssp", "impact" or "end", in table order) this set
@@ -213,16 +246,22 @@ def constraint_set(
     mu: float = 0.8,
     margin: float = 0.0,
     step_length: float = 0.0,
+    hip_min: float = 0.0,
+    hip_max: float = 0.0,
+    clearance_power: float = CLEARANCE_POWER,
 ) -> Constraints:
     """ "paper" (the study's Psi1..Psi7 and the end conditions) or "physical" (the
-    default: + 7b's conditions), with a prescribed step length [m] when `step_length` > 0;
-    a `Constraints` is returned as it is."""
+    default: + 7b's conditions, with the clearance envelope `clearance` (4 s (1 - s)) ^
+    `clearance_power` [m]), with a prescribed step length [m] when `step_length` > 0 and
+    bounds on the hip's height [m] when `hip_min`, `hip_max` > 0; a `Constraints` is
+    returned as it is."""
     if isinstance(name, Constraints):
         return name
     if name not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {name!r}")
     return Constraints(physical=float(name == "physical"), clearance=clearance, mu=mu,
-                       margin=margin, step_length=step_length)  # fmt: skip
+                       margin=margin, step_length=step_length, hip_min=hip_min,
+                       hip_max=hip_max, clearance_power=clearance_power)  # fmt: skip
 
 
 def check_step_length(step_length) -> float:
@@ -252,13 +291,23 @@ def sample_penalty(cons: Constraints, psi: list, at_end) -> Array:
     rows the set does not enforce add 0. Unrolled over the rows (fuses with the sample's
     arithmetic)."""
     shift = cons.margin * jnp.asarray(SSP_SCALE)
-    phys = cons.physical > 0.5
     pen = 0.0
     for k, row in enumerate(SSP_ROWS):
         sh = jnp.where(at_end, 0.0, shift[k]) if row.zero_at_ends else shift[k]
-        term = penalty(psi[k] - sh)
-        pen = pen + (jnp.where(phys, term, 0.0) if row.physical else term)
+        pen = pen + enforced(cons, row, penalty(psi[k] - sh))
     return pen
+
+
+def enforced(cons: Constraints, row: Row, x):
+    """x where `cons` enforces `row` (its set and its option), else 0: one row of
+    `Constraints.mask` applied to a scalar, unrolled code's form of it."""
+    on = None
+    if row.physical:
+        on = cons.physical > 0.5
+    if row.option:
+        opt = getattr(cons, row.option) > 0
+        on = opt if on is None else on & opt
+    return x if on is None else jnp.where(on, x, 0.0)
 
 
 def once_penalty(cons: Constraints, where: str, c) -> Array:

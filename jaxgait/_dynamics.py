@@ -249,8 +249,8 @@ def ssp_model(robot: Robot) -> Bodies:
 
 def ssp_point(model: Bodies, q, dq, ddq):
     """SSP inverse dynamics at one sample (support sole O0 fixed at the origin): torques
-    (6,), [Fx, Fz, My] (3,) and the swing heel's and toe's heights (2,), for a model from
-    `ssp_model` and q, dq, ddq (7,)."""
+    (6,), [Fx, Fz, My] (3,) and the heights of the swing heel, the swing toe and the hip
+    (3,), for a model from `ssp_model` and q, dq, ddq (7,)."""
     tab = model.tab
     fr = frames(tab.basis, q, dq, ddq)
     pos, acc = tab.coef @ fr.pos, tab.coef @ fr.acc
@@ -260,7 +260,7 @@ def ssp_point(model: Bodies, q, dq, ddq):
     fg = tau[7:9] @ j_sole  # (A^T F) over q0..q2
     sol = _BACK_TAU @ tau[:7] + _BACK_F @ fg
     force = jnp.concatenate([tau[7:9], sol[6:]])
-    return sol[:6], force, hip[1] + pos[8:10, 1]
+    return sol[:6], force, jnp.concatenate([hip[1] + pos[8:10, 1], hip[1:2]])
 
 
 @_checked

@@ -11,7 +11,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._constraints import FEAS_TOL, N_SSP, SSP_ROWS, SSP_SCALE, constraint_set, violation
+from ._constraints import (
+    FEAS_TOL,
+    N_SSP,
+    SSP_ROWS,
+    SSP_SCALE,
+    constraint_set,
+    enforced,
+    violation,
+)
 from ._fusion import materialize
 from ._gait import lobatto_nodes, sample, sample_coefficients
 from ._jit import array_jit, one_gait_or_batch, one_gait_program
@@ -46,7 +54,7 @@ def grid_points(segment) -> np.ndarray:
 @functools.partial(jax.custom_jvp, nondiff_argnums=(5,))
 def grid_min(a, b, inv_T, robot, cons, grid):
     """Each SSP constraint's minimum [SI] over each segment of `grid` (a tuple of
-    `grid_points` segments): (len(grid), 11), from the spline coefficients a, b (7, 4)
+    `grid_points` segments): (len(grid), N_SSP), from the spline coefficients a, b (7, 4)
     and 1/T. One loop over all the segments' points, nothing stored per point."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
     table, G = sample_table(robot)
@@ -92,7 +100,7 @@ grid_min.defjvp(_grid_min_jvp, symbolic_zeros=True)
 
 
 def grid_traces(robot, cons, step, s):
-    """The SSP traces (len(s), 11) [SI] at normalised times s (vectorised)."""
+    """The SSP traces (len(s), N_SSP) [SI] at normalised times s (vectorised)."""
     q, dq, ddq = sample(step, s)
     psi, _ = sample_traces(robot, cons, *sample_table(robot), q, dq, ddq, s)
     return psi
@@ -100,12 +108,11 @@ def grid_traces(robot, cons, step, s):
 
 def ssp_violation(cons, psi):
     """The largest violation among the enforced SSP constraints at one point, in each
-    row's scale (`violation`; 0 when all hold): psi, the 11 values (a list)."""
-    phys = cons.physical > 0.5
+    row's scale (`violation`; 0 when all hold): psi, the N_SSP values (a list)."""
     worst = 0.0
     for k, row in enumerate(SSP_ROWS):
         v = jnp.where(psi[k] >= FEAS_TOL, 0.0, -psi[k] / SSP_SCALE[k])
-        worst = jnp.maximum(worst, jnp.where(phys, v, 0.0) if row.physical else v)
+        worst = jnp.maximum(worst, enforced(cons, row, v))
     return worst
 
 

@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._constraints import (
+    CLEARANCE_POWER,
     END_ROWS,
     END_ZERO,
     IMPACT_ROWS,
@@ -229,8 +230,9 @@ class ExactResult(NamedTuple):
     solve_criterion, solve_feasible: C at the last solve's point and whether it meets
     every constraint of the solve's grid (what a quick solve, `outer=1`, is judged by).
     the certificate (kkt_residual, active, multipliers) is of the point returned, the
-    start included when no solve improved on it; mu,
-    clearance: the friction coefficient and clearance height the physical set used.
+    start included when no solve improved on it; mu, clearance, clearance_power: the
+    friction coefficient and clearance envelope the physical set used; step_length,
+    hip_min, hip_max: the gait's prescribed step length and hip-height bounds (0: free).
     """
 
     p: np.ndarray
@@ -259,6 +261,9 @@ class ExactResult(NamedTuple):
     mu: float
     clearance: float
     step_length: float = 0.0
+    hip_min: float = 0.0
+    hip_max: float = 0.0
+    clearance_power: float = CLEARANCE_POWER
 
     @property
     def certified(self) -> bool:
@@ -452,6 +457,9 @@ def solve_exact(
     certify: bool = True,
     verbose: bool = False,
     step_length: float = 0.0,
+    hip_min: float = 0.0,
+    hip_max: float = 0.0,
+    clearance_power: float = CLEARANCE_POWER,
 ) -> ExactResult:
     """Minimise C subject to the exact constraints of the set, from p0, and certify it.
 
@@ -465,13 +473,17 @@ def solve_exact(
     skips the certificate (kkt_residual NaN, no active constraints): for a solve whose
     point alone is wanted, such as the study's quick solves. `step_length` > 0 [m]
     prescribes the step length L = v T (within `STEP_TOL`); p0 need not meet it.
+    `hip_min`, `hip_max` > 0 [m] bound the hip's height (0: no bound), `clearance` [m] and
+    `clearance_power` shape the "physical" set's envelope (`jg.constraint_set`).
     """
     from ._criterion import check_feasible, evaluate
 
     if constraints not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
     step_length = check_step_length(step_length)
-    cons = constraint_set(constraints, clearance=clearance, mu=mu, step_length=step_length)
+    cons = constraint_set(constraints, clearance=clearance, mu=mu, step_length=step_length,
+                          hip_min=hip_min, hip_max=hip_max,
+                          clearance_power=clearance_power)  # fmt: skip
     speed = float(speed)
     t0 = time.perf_counter()
     sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
@@ -542,7 +554,8 @@ def solve_exact(
         active_index=act, grid_added=sv.s_extra.copy(), grid_added_on=sv.extra_on.copy(),
         constraints=constraints, electrical=bool(electrical), solve_criterion=float(solve_c),
         solve_feasible=bool(np.min(solve_g) >= -SOLVE_MARGIN - QUICK_TOL), mu=float(mu),
-        clearance=float(clearance), step_length=step_length,
+        clearance=float(clearance), step_length=step_length, hip_min=float(hip_min),
+        hip_max=float(hip_max), clearance_power=float(clearance_power),
     )  # fmt: skip
 
 

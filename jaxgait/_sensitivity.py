@@ -50,7 +50,8 @@ class Sensitivities(NamedTuple):
     together, r1 = r2 = R / 2 (defined at the revolute knee too); mu: the friction
     coefficient; h_clear [per m]: the swing foot's clearance height (mu and h_clear enter
     the "physical" set only; 0 for "paper"); step_length [per m]: the prescribed step
-    length, dC*/dL0 (NaN when the solve left the step length free).
+    length, dC*/dL0 (NaN when the solve left the step length free); hip_min, hip_max
+    [per m]: the bounds on the hip's height (NaN where the solve had no such bound).
     """
 
     Cs: np.ndarray
@@ -64,6 +65,8 @@ class Sensitivities(NamedTuple):
     mu: float
     h_clear: float
     step_length: float = float("nan")
+    hip_min: float = float("nan")
+    hip_max: float = float("nan")
 
     def as_dict(self) -> dict:
         """Plain floats and lists (gaits.json's `sensitivities`; NaN as None)."""
@@ -73,6 +76,7 @@ class Sensitivities(NamedTuple):
 
 
 MASS_FIELDS = ("foot_mass", "tibia_mass", "thigh_mass", "trunk_mass")
+CONS_FIELDS = ("mu", "clearance", "step_length", "hip_min", "hip_max")  # of `Constraints`
 
 
 def body_masses(pairs):
@@ -87,11 +91,11 @@ _LAGRANGE: dict = {}
 
 
 def _theta(robot, act, cons):
-    """The parameters of `Sensitivities`, as one vector (27,)."""
+    """The parameters of `Sensitivities`, as one vector (29,)."""
     return jnp.concatenate([act.coulomb, act.viscous, act.joule,
                             jnp.stack([getattr(robot, f) for f in MASS_FIELDS]),
-                            jnp.stack([robot.r1, robot.r2, cons.mu, cons.clearance,
-                                       cons.step_length])])  # fmt: skip
+                            jnp.stack([robot.r1, robot.r2] + [getattr(cons, f)
+                                                              for f in CONS_FIELDS])])  # fmt: skip
 
 
 def _with_theta(robot, act, cons, th):
@@ -101,8 +105,8 @@ def _with_theta(robot, act, cons, th):
     names = MASS_FIELDS + ("r1", "r2")
     robot = eqx.tree_at(lambda r: tuple(getattr(r, f) for f in names), robot,
                         tuple(th[18 + k] for k in range(6)))  # fmt: skip
-    cons = eqx.tree_at(lambda c: (c.mu, c.clearance, c.step_length), cons,
-                       (th[24], th[25], th[26]))  # fmt: skip
+    cons = eqx.tree_at(lambda c: tuple(getattr(c, f) for f in CONS_FIELDS), cons,
+                       tuple(th[24 + k] for k in range(len(CONS_FIELDS))))  # fmt: skip
     return robot, act, cons
 
 
@@ -122,7 +126,9 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
             f"{result.kkt_residual:.3g}: solve again from its gait or another start"
         )
     cons = constraint_set(result.constraints, clearance=result.clearance, mu=result.mu,
-                          step_length=result.step_length)  # fmt: skip
+                          step_length=result.step_length, hip_min=result.hip_min,
+                          hip_max=result.hip_max,
+                          clearance_power=result.clearance_power)  # fmt: skip
     d = _lagrangian_derivative(robot, actuators, cons, result.u, speed, result.grid_added,
                                result.grid_added_on, result.active_index, result.multipliers,
                                n_samples, result.electrical)  # fmt: skip
@@ -140,6 +146,8 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
         mu=float(d[24]) if phys else 0.0,
         h_clear=float(d[25]) if phys else 0.0,
         step_length=float(d[26]) if result.step_length > 0 else float("nan"),
+        hip_min=float(d[27]) if result.hip_min > 0 else float("nan"),
+        hip_max=float(d[28]) if result.hip_max > 0 else float("nan"),
     )
 
 

@@ -170,8 +170,9 @@ def _back_substitute(tau, jac_sole):
 
 def ssp_point(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
     """SSP inverse dynamics as lists of scalars: torques (6), [Fx, Fz, My] (3), and the
-    absolute (x, z) of the named points; `table` = point_table(robot), G = its knee
-    weights; q, dq, ddq: 7 scalars each (q0's may be Python zeros)."""
+    absolute (x, z) of the named points ("hip": the hip joint H); `table` =
+    point_table(robot), G = its knee weights; q, dq, ddq: 7 scalars each (q0's may be
+    Python zeros)."""
     trig = _Trig(_angles(G, q))
     dang, ddang = _angles(G, dq), _angles(G, ddq)
     (px, pz), (ax, az) = _kin_point(table["sole0"], trig, dang, ddang)
@@ -179,7 +180,8 @@ def ssp_point(robot, table, G, q, dq, ddq, names=("heel5", "toe5")):
     tau = _generalized_forces(robot, table, G, trig, dang, ddang, ddq, ddhip)
     jx, jz = _jacobian_rows(table["sole0"], trig, G)
     torque, force = _back_substitute(tau, (jx, jz))
-    pos = [_kin_point(table[n], trig, dang, ddang, acc=False)[0] for n in names]
+    pos = [(0.0, 0.0) if n == "hip" else _kin_point(table[n], trig, dang, ddang, acc=False)[0]
+           for n in names]  # fmt: skip
     return torque, force, [(hip[0] + x, hip[1] + y) for x, y in pos]
 
 
@@ -348,14 +350,15 @@ def _as_array(v):
 
 def sample_dynamics(robot, table, G, q, dq, ddq):
     """SSP inverse dynamics at one sample in the form being traced: torques (6), the
-    wrench [Fx, Fz, My] (3) and the swing heel's and toe's heights (2), each indexable by
-    position; q, dq, ddq: 7 scalars each (Python zeros allowed), `table, G` from
-    `sample_table`."""
+    wrench [Fx, Fz, My] (3) and the heights of the swing heel, the swing toe and the hip
+    (3), each indexable by position; q, dq, ddq: 7 scalars each (Python zeros allowed),
+    `table, G` from `sample_table`."""
     if array_form():
         q, dq, ddq = (_as_array(v) for v in (q, dq, ddq))
         return _dynamics.ssp_point(table, q, dq, ddq)
-    torque, force, ((_, heel), (_, toe)) = ssp_point(robot, table, G, q, dq, ddq)
-    return torque, force, (heel, toe)
+    names = ("heel5", "toe5", "hip")
+    torque, force, ((_, heel), (_, toe), (_, hip)) = ssp_point(robot, table, G, q, dq, ddq, names)
+    return torque, force, (heel, toe, hip)
 
 
 def step_impact(robot, q, dq):

@@ -43,19 +43,27 @@ def point_terms(robot, cons, table, G, q, dq, ddq, s, keep=None):
     [Fx, Fz, My] at one sample (q, dq, ddq: 7 angles each; s = t/T). `keep`
     (`_fusion.materialize`, for loops with many outputs) is applied to the wrench and the
     swing foot's heights, which every constraint reads."""
-    torque, force, (heel, toe) = sample_dynamics(robot, table, G, q, dq, ddq)
+    torque, force, heights = sample_dynamics(robot, table, G, q, dq, ddq)
     torque, (fx, fz, my) = [torque[j] for j in range(6)], [force[j] for j in range(3)]
+    heel, toe, hip = (heights[j] for j in range(3))
     if keep is not None:
-        fx, fz, my, heel, toe = (keep(x) for x in (fx, fz, my, heel, toe))
+        fx, fz, my, heel, toe, hip = (keep(x) for x in (fx, fz, my, heel, toe, hip))
     fz_safe = jnp.where(jnp.abs(fz) > 1e-12, fz, jnp.where(fz < 0, -1e-12, 1e-12))
-    env = cons.clearance * (4 * s * (1 - s)) ** 2
+    env = cons.clearance * envelope(s, cons.clearance_power)
     v = SSPVars(fx, fz, my, fz_safe, q, heel, toe, env, robot.heel_to_ankle,
-                robot.foot_length, cons.mu)  # fmt: skip
+                robot.foot_length, cons.mu, hip, cons.hip_min, cons.hip_max)  # fmt: skip
     return values(SSP_ROWS, v), torque, [fx, fz, my]
 
 
+def envelope(s, power):
+    """The clearance envelope's shape (4 s (1 - s))^power at s = t/T (1 at mid-step, 0 at
+    the ends); the default power 2 as a product (XLA's pow is exp(p log x))."""
+    base = 4 * s * (1 - s)
+    return jnp.where(power == 2.0, base * base, jnp.power(jnp.maximum(base, 0.0), power))
+
+
 def traces(robot, cons, table, G, q, dq, ddq, s):
-    """SSP constraint traces (n, 11) and the wrench at the samples (q, dq, ddq: (n, 7))."""
+    """SSP constraint traces (n, N_SSP) and the wrench at the samples (q, dq, ddq: (n, 7))."""
     psi, torque, force = jax.vmap(
         lambda a, b, c, t: point_terms(robot, cons, table, G, a, b, c, t)
     )(q, dq, ddq, s)
@@ -161,7 +169,7 @@ def finish(C, pen, p_finite):
 
 
 def sample_terms(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
-    """Every sample at once (vectorised): q, dq, ddq, the traces psi (n, 11), the wrench,
+    """Every sample at once (vectorised): q, dq, ddq, the traces psi (n, N_SSP), the wrench,
     and the Joule, viscous and (enforced, margin-shifted) penalty integrands (n,)."""
     table, G = sample_table(robot)
     s = jnp.asarray(lobatto_nodes(n_samples)[0])

@@ -64,14 +64,18 @@ def test_the_table_defines_the_public_lists():
     assert jg.IMPACT_CONSTRAINTS == tuple(r.name for r in ROWS if r.where == "impact")
     assert jg.END_CONSTRAINTS == tuple(r.name for r in ROWS if r.where == "end")
     assert (len(jg.SSP_CONSTRAINTS), len(jg.IMPACT_CONSTRAINTS), len(jg.END_CONSTRAINTS)) == (
-        11, 5, 6)  # fmt: skip
+        13, 5, 6)  # fmt: skip
     paper, phys = jg.constraint_set("paper"), jg.constraint_set("physical")
     for where, n_paper, n_phys in (("ssp", 7, 11), ("impact", 0, 5), ("end", 4, 4)):
         assert int(paper.mask(where).sum()) == n_paper
         assert int(phys.mask(where).sum()) == n_phys
-    # the step-length rows: on where a step length is prescribed, in either set
+    # the step-length and hip-height rows: on where prescribed, in either set, each alone
     for name in ("paper", "physical"):
         assert int(jg.constraint_set(name, step_length=0.4).mask("end").sum()) == 6
+        n = 7 if name == "paper" else 11
+        for kw, k in ((dict(hip_min=0.7), 1), (dict(hip_max=0.9), 1),
+                      (dict(hip_min=0.7, hip_max=0.9), 2)):  # fmt: skip
+            assert int(jg.constraint_set(name, **kw).mask("ssp").sum()) == n + k
     both = jg.stack([paper, phys])
     np.testing.assert_array_equal(both.mask("ssp"), np.stack([paper.active, phys.active]))
     np.testing.assert_allclose(jg.constraint_set("paper", margin=0.5).shift("end"),

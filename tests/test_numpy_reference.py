@@ -180,3 +180,36 @@ def test_prescribed_step_length_matches_numpy(knee):
             np.testing.assert_allclose(ev.end_psi, mine["end_psi"], rtol=RTOL, atol=1e-12)
             np.testing.assert_allclose(float(ev.penalized), mine["penalized"], rtol=RTOL)
             assert bool(ev.feasible) == mine["feasible"]
+
+
+@pytest.mark.parametrize("knee", list(ROBOTS))
+def test_hip_height_and_clearance_profile_match_numpy(knee):
+    """The hip-height rows (Constraints.hip_min, hip_max) and the clearance envelope's
+    height and power against the oracle's own: bounds that hold, that cut the hip's
+    range from below and from above, a wider and a narrower envelope, in both sets."""
+    robot, act = ROBOTS[knee], jg.hydroid_actuators(True)
+    m = nc.Model(robot, act)
+    p, v = gaits(knee)[0]
+    hip = np.array([nc.ssp_hip(m, *nc.sample(nc.build_step(m, p, v), s)[:2])[0][1]
+                    for s in nc.lobatto(N)[0]])  # fmt: skip
+    lo, hi = float(hip.min()), float(hip.max())
+    cases = [  # (hip_min, hip_max, clearance, power): bounds that hold, one that cuts below
+        (lo - 0.01, hi + 0.01, 0.02, 2.0),  # and one above
+        (lo + 0.3 * (hi - lo), 0.0, 0.03, 1.5),
+        (0.0, hi - 0.3 * (hi - lo), 0.01, 4.0),
+    ]
+    seen = set()
+    for hmin, hmax, h, power in cases:
+        for cons in ("paper", "physical"):
+            c = jg.constraint_set(cons, hip_min=hmin, hip_max=hmax, clearance=h,
+                                  clearance_power=power)  # fmt: skip
+            ev = jg.evaluate(robot, act, p, v, N, c)
+            mine = nc.evaluate(m, p, v, N, cons, hip_min=hmin, hip_max=hmax, clearance=h,
+                               clearance_power=power)  # fmt: skip
+            _compare(ev, mine, RTOL, dense=True)
+            pe = float(ev.penalized)
+            assert abs(pe - mine["penalized"]) <= RTOL * abs(pe)
+            seen.add((cons, bool(ev.feasible)))
+    assert ("paper", True) in seen and ("paper", False) in seen  # the bounds bite
+    i = list(jg.SSP_CONSTRAINTS).index("hip_height_min")
+    np.testing.assert_allclose(np.asarray(ev.psi)[:, i], hip - 0.0, rtol=0, atol=1e-12)

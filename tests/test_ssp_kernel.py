@@ -27,8 +27,9 @@ def states(n, seed):
 
 def _scalar(robot, q, dq, ddq):
     table, G = _ssp_kernel.point_table(robot), _ssp_kernel.knee_weights(robot)
-    torque, force, pos = _ssp_kernel.ssp_point(robot, table, G, list(q), list(dq), list(ddq))
-    return jnp.stack(torque), jnp.stack(force), jnp.stack([pos[0][1], pos[1][1]])
+    names = ("heel5", "toe5", "hip")
+    torque, force, pos = _ssp_kernel.ssp_point(robot, table, G, list(q), list(dq), list(ddq), names)
+    return jnp.stack(torque), jnp.stack(force), jnp.stack([x[1] for x in pos])
 
 
 def _array(robot, q, dq, ddq):

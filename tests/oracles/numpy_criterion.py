@@ -34,6 +34,8 @@ SSP_NAMES = (
     "toe_clearance",
     "no_slip_forward",
     "no_slip_backward",
+    "hip_height_min",
+    "hip_height_max",
 )
 IMPACT_NAMES = ("Iz", "mu Iz - Ix", "mu Iz + Ix", "My + lp Iz", "(Lp - lp) Iz - My")
 K_PENALTY = 1e6  # weight of the penalties [J/m per unit penalty]
@@ -50,9 +52,11 @@ MU = 0.8  # friction coefficient of the "physical" set
 # (docs/model.md §7 marks it a choice): taken from jaxgait's `Constraints` docstring and its
 # rule that the foot heights and clearances (identically 0 at both ends of the step) are not
 # tightened at the first and last node.
-SSP_SCALE = np.array([100.0, 0.01, 0.01, 0.1, 0.1, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0])
+SSP_SCALE = np.array(
+    [100.0, 0.01, 0.01, 0.1, 0.1, 0.002, 0.002, 0.002, 0.002, 20.0, 20.0, 0.01, 0.01]
+)
 IMPACT_SCALE = np.array([1.0, 1.0, 1.0, 0.05, 0.05])
-END_ZERO = np.array([False] * 5 + [True] * 4 + [False] * 2)
+END_ZERO = np.array([False] * 5 + [True] * 4 + [False] * 4)
 END_SCALE = np.array([0.01] * 4 + [1e-6] * 2)  # m/s, m: the end rows' margin units
 STEP_BAND = 1e-7  # m: a prescribed step length holds within +-STEP_BAND
 END_POINTS = [10.0**-k for k in range(2, 7)] + [1.0 - 10.0**-k for k in range(2, 7)]
@@ -364,8 +368,9 @@ def penalty(x):
     return np.exp(np.minimum(np.abs(x) - x, EXP_CLIP)) - 1.0
 
 
-def _traces(m, step, s, mu, clearance):
-    """At normalised time s: constraint traces (11,), torque (6,), wrench (3,), q, dq, ddq."""
+def _traces(m, step, s, mu, clearance, limits=(0.0, 0.0, 2.0)):
+    """At normalised time s: constraint traces (13,), torque (6,), wrench (3,), q, dq, ddq;
+    limits = (hip_min, hip_max, the clearance envelope's power)."""
     q, dq, ddq = sample(step, s)
     tau, f = ssp_inverse_dynamics(m.r, q, dq, ddq)
     fx, fz, my = f
@@ -373,7 +378,8 @@ def _traces(m, step, s, mu, clearance):
     hip, _ = ssp_hip(m, q, dq)
     heel = hip[1] + _rel(m.heel5, q)[0][1]
     toe = hip[1] + _rel(m.toe5, q)[0][1]
-    env = clearance * (4 * s * (1 - s)) ** 2
+    hip_min, hip_max, power = limits
+    env = clearance * (4 * s * (1 - s)) ** power
     psi = np.array(
         [
             fz,
@@ -387,6 +393,8 @@ def _traces(m, step, s, mu, clearance):
             toe - env,
             mu * fz - fx,
             mu * fz + fx,
+            hip[1] - hip_min,
+            hip_max - hip[1],
         ]
     )
     return psi, tau, f, q, dq, ddq
@@ -406,16 +414,29 @@ def end_conditions(m, step):
 
 
 def evaluate(
-    m, p, speed, n_samples=33, constraints="physical", dense=True, margin=0.0, step_length=0.0
+    m,
+    p,
+    speed,
+    n_samples=33,
+    constraints="physical",
+    dense=True,
+    margin=0.0,
+    step_length=0.0,
+    hip_min=0.0,
+    hip_max=0.0,
+    clearance=CLEARANCE,
+    clearance_power=2.0,
 ):
     """One gait's criterion, penalised criterion, traces and impact, like jaxgait.evaluate.
 
     m: a `Model`; p (16,); speed [m/s]; constraints "paper" or "physical"; margin >= 0
     tightens the constraints in the penalty only (SSP_SCALE, IMPACT_SCALE); step_length > 0
-    [m] prescribes L = v T within +-STEP_BAND (two more end rows). Returns a dict
+    [m] prescribes L = v T within +-STEP_BAND (two more end rows); hip_min, hip_max > 0
+    [m] bound the hip's height (two SSP rows); clearance [m] and clearance_power shape
+    the "physical" set's envelope clearance (4 s (1 - s))^power. Returns a dict
     with the fields of `jaxgait.Evaluation` (criterion, penalized, cost_of_transport [-],
     joule/coulomb/viscous/impact_loss_per_m [J/m], t [s], q/dq/ddq, torque [N m], force
-    [N, N, N m], zmp [m], psi (N, 11), active (11,), psi_min, psi_min_dense, impact_psi (5,),
+    [N, N, N m], zmp [m], psi (N, 13), active (13,), psi_min, psi_min_dense, impact_psi (5,),
     impulse (3,), out_of_reach [m], step_length [m], period [s], feasible).
     """
     if constraints not in ("paper", "physical"):
@@ -425,18 +446,21 @@ def evaluate(
     T, L = step["T"], step["L"]
     s_nodes, w = lobatto(n_samples)
     n = len(s_nodes)
-    psi = np.zeros((n, 11))
+    psi = np.zeros((n, len(SSP_NAMES)))
+    lim = (hip_min, hip_max, clearance_power)
     torque = np.zeros((n, 6))
     force = np.zeros((n, 3))
     qs, dqs, ddqs = np.zeros((n, 7)), np.zeros((n, 7)), np.zeros((n, 7))
     for k, s in enumerate(s_nodes):
-        psi[k], torque[k], force[k], qs[k], dqs[k], ddqs[k] = _traces(m, step, s, MU, CLEARANCE)
+        psi[k], torque[k], force[k], qs[k], dqs[k], ddqs[k] = _traces(
+            m, step, s, MU, clearance, lim
+        )
     dtheta = dqs @ S_JOINT.T
     joule = T * float(w @ (torque**2 @ m.kj)) / L
     viscous = T * float(w @ (dtheta**2 @ m.fv)) / L
     coulomb = float(m.cs @ total_variation(step)) / L
     crit = joule + viscous + coulomb
-    active = np.array([True] * 7 + [physical] * 4)
+    active = np.array([True] * 7 + [physical] * 4 + [hip_min > 0, hip_max > 0])
     xp, imp, loss = step["impact"]
     ix, iz, my = imp
     impact_psi = np.array([iz, MU * iz - ix, MU * iz + ix, my + m.lp * iz, (m.Lp - m.lp) * iz - my])
@@ -461,8 +485,8 @@ def evaluate(
     psi_min_dense = psi_min.copy()
     if dense:
         for s in np.linspace(0.0, 1.0, 8 * (n - 1) + 1):
-            psi_min_dense = np.minimum(psi_min_dense, _traces(m, step, s, MU, CLEARANCE)[0])
-        psi_min_ends = np.min([_traces(m, step, s, MU, CLEARANCE)[0] for s in END_POINTS], 0)
+            psi_min_dense = np.minimum(psi_min_dense, _traces(m, step, s, MU, clearance, lim)[0])
+        psi_min_ends = np.min([_traces(m, step, s, MU, clearance, lim)[0] for s in END_POINTS], 0)
     else:
         psi_min_ends = psi_min
     feasible = bool(

@@ -1,0 +1,121 @@
+"""Bounds on the hip's height (`Constraints.hip_min`, `hip_max`) and the clearance
+envelope's height and power (`clearance`, `clearance_power`): rows of the constraint
+table, off by default; the exact solve meets them on the 2,001-sample check and
+certifies the optimum; an optimum under a bound is never below the free one and equals it
+where the bound does not bite; a wider envelope never helps; the envelope sensitivity
+dC*/dhip_min against re-solved central differences. (The rows' values against the
+NumPy oracle: tests/test_numpy_reference.py.)"""
+
+import functools
+
+import numpy as np
+import pytest
+
+import jaxgait as jg
+
+CK, OFF = jg.hydroid("ck"), jg.hydroid_actuators(False)
+V = 1.0
+HIP = list(jg.SSP_CONSTRAINTS).index("hip_height_min")  # its value is the hip's height
+
+
+def _start():
+    return np.asarray(jg.initial_params(CK, V, False, "paper"))
+
+
+@functools.cache
+def _free():
+    res = jg.solve_exact(CK, OFF, _start(), V, "paper")
+    assert res.certified
+    return res
+
+
+def _hip(p, cons="paper"):
+    """The hip's height on the evaluation's check grid [m] (hip_min off: the row's value)."""
+    ev = jg.evaluate(CK, OFF, p, V, 33, cons)
+    return np.asarray(ev.psi_dense)[:, HIP]
+
+
+def test_rows_are_off_by_default_and_bounds_that_hold_change_nothing():
+    p = _start()
+    h = _hip(p)
+    free = jg.evaluate(CK, OFF, p, V, 33, "paper", traces=False)
+    held = jg.evaluate(CK, OFF, p, V, 33,
+                       jg.constraint_set("paper", hip_min=h.min() - 0.01, hip_max=h.max() + 0.01),
+                       traces=False)  # fmt: skip
+    off = np.asarray(free.active)[[HIP, HIP + 1]]
+    assert not off.any() and np.asarray(held.active)[[HIP, HIP + 1]].all()
+    assert bool(held.feasible) and bool(free.feasible)
+    assert float(held.criterion) == float(free.criterion)
+    # rows that hold add exactly 0 to C_E (exp(|c| - c) - 1 = 0 for c >= 0)
+    assert float(held.penalized) == float(free.penalized)
+    assert 0.6 < h.min() < h.max() < 1.0  # a hip height, in m
+
+
+def test_a_bound_that_cuts_the_hip_range_is_infeasible_by_its_excess():
+    p = _start()
+    h = _hip(p)
+    cut = h.min() + 0.004
+    ev = jg.evaluate(CK, OFF, p, V, 33, jg.constraint_set("paper", hip_min=cut))
+    assert not bool(ev.feasible)
+    np.testing.assert_allclose(float(ev.max_violation), (cut - h.min()) / 0.01, rtol=1e-9)
+    ev = jg.evaluate(CK, OFF, p, V, 33, jg.constraint_set("paper", hip_max=h.max() - 0.002))
+    assert not bool(ev.feasible)
+    np.testing.assert_allclose(float(ev.max_violation), 0.2, rtol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kw, field",
+    [(dict(hip_min=-0.1), "hip_min"), (dict(hip_max=float("nan")), "hip_max"),
+     (dict(hip_min=0.8, hip_max=0.7), "hip_max"), (dict(clearance_power=0.5), "clearance_power"),
+     (dict(clearance=-0.01), "clearance"), (dict(clearance_power=float("inf")), "clearance_power")],
+)  # fmt: skip
+def test_bad_limits_are_named(kw, field):
+    with pytest.raises(ValueError, match=field):
+        jg.constraint_set("physical", **kw)
+    with pytest.raises(ValueError, match=field):
+        jg.solve_exact(CK, OFF, _start(), V, "physical", **kw)
+
+
+def test_exact_solve_meets_a_hip_bound_and_never_beats_the_free_optimum():
+    free = _free()
+    h = _hip(free.p)
+    lo = h.min() + 0.01  # 1 cm above the free optimum's lowest hip
+    res = jg.solve_exact(CK, OFF, free.p, V, "paper", hip_min=lo)
+    assert res.certified and res.hip_min == lo
+    assert _hip(res.p).min() >= lo - 1e-9  # on the check grid (and the solve's 2,001 samples)
+    assert res.criterion >= free.criterion * (1 - 1e-9)  # a constraint more never helps
+    assert any(name == "hip_height_min" for name, _, _ in res.active)
+    sens = jg.sensitivities(CK, OFF, res, V)
+    assert sens.hip_min > 0 and np.isnan(sens.hip_max)  # raising the floor costs
+    # a bound that does not bite: the free optimum, its sensitivity 0
+    loose = jg.solve_exact(CK, OFF, free.p, V, "paper", hip_min=h.min() - 0.01)
+    np.testing.assert_allclose(loose.criterion, free.criterion, rtol=1e-8)
+    assert jg.sensitivities(CK, OFF, loose, V).hip_min == 0.0
+
+
+@pytest.mark.slow
+def test_a_higher_and_wider_clearance_envelope_never_helps():
+    """h (4 s (1 - s))^p with h >= 0.02 m and p <= 2 lies above the default envelope at
+    every s: its optimum can be no cheaper."""
+    start = np.asarray(jg.initial_params(CK, V, False, "physical"))
+    base = jg.solve_exact(CK, OFF, start, V, "physical")
+    wide = jg.solve_exact(CK, OFF, base.p, V, "physical", clearance=0.04, clearance_power=1.5)
+    assert base.certified and wide.certified and wide.clearance_power == 1.5
+    assert wide.criterion >= base.criterion * (1 - 1e-9)
+    cons = jg.constraint_set("physical", clearance=0.04, clearance_power=1.5)
+    ev = jg.evaluate(CK, OFF, wide.p, V, 33, cons)
+    assert bool(ev.feasible)
+    s = np.linspace(0.0, 1.0, np.asarray(ev.psi_dense).shape[0])
+    heel = np.asarray(ev.psi_dense)[:, list(jg.SSP_CONSTRAINTS).index("swing_heel_z")]
+    assert np.all(heel >= 0.04 * (4 * s * (1 - s)) ** 1.5 - 1e-9)  # the envelope, held
+
+
+@pytest.mark.slow
+def test_the_hip_bound_sensitivity_matches_re_solved_differences():
+    free = _free()
+    lo, h = _hip(free.p).min() + 0.01, 1e-4  # C*(hip_min) curves fast: 2,115 at h = 1 mm
+    res = jg.solve_exact(CK, OFF, free.p, V, "paper", hip_min=lo)
+    dC = jg.sensitivities(CK, OFF, res, V).hip_min
+    c = [jg.solve_exact(CK, OFF, res.p, V, "paper", hip_min=lo + s * h).criterion
+         for s in (-1, 1)]  # fmt: skip
+    np.testing.assert_allclose(dC, (c[1] - c[0]) / (2 * h), rtol=1e-3)
