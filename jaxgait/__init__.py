@@ -102,5 +102,6 @@ from ._sensitivity import body_masses as body_masses
 from ._sensitivity import precompile_exact as precompile_exact
 from ._sensitivity import sensitivities as sensitivities
 from ._sharding import batch_mesh as batch_mesh
+from ._sharding import gather_batch as gather_batch
 from ._sharding import shard_batch as shard_batch
 from ._terms import DEFAULT_SAMPLES as DEFAULT_SAMPLES
