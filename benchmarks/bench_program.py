@@ -73,7 +73,7 @@ def exact_both(x):
     return primal[0], primal[1], tangents[0], tangents[1].T
 
 programs = {
-    # as the issue counts it: jax.make_jaxpr of the public call's criterion
+    # what a user's jax.make_jaxpr of the public call's criterion sees
     "evaluate": (lambda x: jg.evaluate(R, A, x, 1.0).criterion, p),
     "objective": (lambda x: f(x, R, A, cons, 1.0), p),
     "gradient": (jax.grad(lambda x: f(x, R, A, cons, 1.0)), p),

@@ -17,10 +17,10 @@ it) and a second call of the same gives the run time to subtract.
 scipy: `scipy.optimize.minimize(method="Nelder-Mead", options=dict(adaptive=True, xatol,
 fatol, maxfev=MAX_EVALS, initial_simplex=<the same simplex>))` on `numpy_criterion.
 penalized` with each problem's robot, actuators, constraint set and margin, for a subset
-of the searches spread over knees, friction, constraint sets, speeds and starts (~12 ms
-per evaluation); its mean time per search is extrapolated to all 312 (said in the
-output). Final criteria of the subset are compared at each method's best vertex, and
-cross-evaluated with the other implementation.
+of the searches spread over knees, friction, constraint sets, speeds and starts (the
+NumPy criterion, one gait at a time, is too slow to run all of them); its mean time per
+search is extrapolated to all 312 (said in the output). Final criteria of the subset are
+compared at each method's best vertex, and cross-evaluated with the other implementation.
 Writes benchmarks/results/bench_study.json.
 """
 

@@ -77,8 +77,8 @@ def run_benchmarks(only=None, base_env=None):
             continue
         print(f"\n===== {script} {' '.join(args)} =====", flush=True)
         t0 = time.perf_counter()
-        # NOTE: base_env (the snapshot's PYTHONPATH) was once dropped here, and every
-        # benchmark imported the working copy (the editable install) instead
+        # NOTE: base_env (the snapshot's PYTHONPATH) must reach the child: without it a
+        # benchmark imports the working copy (the editable install), not the snapshot
         subprocess.run(
             [sys.executable, str(HERE / script), *args],
             check=True,

@@ -1,4 +1,5 @@
-"""Envelope-theorem sensitivities dC*/dtheta against re-optimised differences (issue 14).
+"""Envelope-theorem sensitivities dC*/dtheta against re-optimised differences, to check
+`jg.sensitivities` (docs/exact_solvers.md).
 
     .venv/bin/python dev/check_sensitivities.py [--problems rk-on-physical-1.0 ...] [--rel 5e-3]
 

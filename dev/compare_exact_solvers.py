@@ -1,4 +1,5 @@
-"""IPOPT (through casadi) against SLSQP (scipy) on the exact-constraint solve (issue 14).
+"""IPOPT (through casadi) against SLSQP (scipy) on the exact-constraint solve: which
+solver `jg.solve_exact` should use (docs/exact_solvers.md).
 
     .venv/bin/python dev/compare_exact_solvers.py [--speeds 1.0] [--maxiter 300]
 

@@ -1,5 +1,6 @@
 """Nelder-Mead alone vs Nelder-Mead + SLSQP refinement vs SLSQP alone, at 1 m/s, CK and
-RK, Coulomb on and off, "physical" constraints, from the same 16 starts (issue 3).
+RK, Coulomb on and off, "physical" constraints, from the same 16 starts: does a gradient
+refinement after the search find lower feasible gaits (docs/gait.md)?
 
     .venv/bin/python dev/compare_refine.py [--starts 16] [--max-evals 3000]
 

@@ -26,8 +26,9 @@ from jax.experimental.compilation_cache import compilation_cache as _jax_cache
 DEFAULT_DIR = "~/.cache/jaxgait/xla"
 ENV_VAR = "JAXGAIT_CACHE"
 # Store every program, however quick its compilation: the first evaluation of a gait
-# also compiles ~30 small helper programs (0.02-0.2 s each), and reading one back costs
-# milliseconds (docs/benchmarks.md, "Time to first result").
+# also compiles ~30 small helper programs, each quick alone but together a noticeable part
+# of a first call, and reading one back is far cheaper than compiling it
+# (docs/benchmarks.md, "Time to first result").
 MIN_COMPILE_TIME_S = 0.0
 
 

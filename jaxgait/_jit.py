@@ -38,11 +38,11 @@ def one_gait_program(fn, *, name: str, static_argnames=()):
 
 
 # A batch entry point (`evaluate_many`, `objective(...).batched`) of at most this many
-# gaits compiles the array form with `OPTIONS`: measured at batch 1,024 (RK, Coulomb on,
-# evaluate with its check grid, a new process): the first call 3.6 s against 11.7 s for the
-# scalar form, each later call 0.35 s against 0.033 s, so the array form wins up to about
-# 25 calls of a shape, as the study's final check and cross-seeding make
-# (docs/benchmarks.md, "Batches that run a few times"). Larger batches take the scalar form.
+# gaits compiles the array form with `OPTIONS`: up to this size it compiles in about a
+# third of the scalar form's time and runs each call up to about ten times slower, so it
+# wins for a shape called a few times (up to about 25 calls), as the study's final check
+# and cross-seeding and `optimize`'s scoring call theirs (measured: docs/benchmarks.md,
+# "Batches that run a few times"). Larger batches take the scalar form.
 SMALL_BATCH = 1024
 
 
