@@ -193,7 +193,9 @@ def check_inputs(robot, act, p, speed, n_samples):
         raise ValueError(f"n_samples must be an odd integer >= 5, got {n_samples!r}")
     lobatto_nodes(int(n_samples))
     for name, x in (("p", p), ("speed", speed)):
-        if isinstance(x, jax.core.Tracer):
+        # traced values, and arrays spread over several processes (jax.distributed: this
+        # process cannot read the others' rows), are checked where they are concrete
+        if isinstance(x, jax.core.Tracer) or not getattr(x, "is_fully_addressable", True):
             continue
         arr = np.asarray(x, dtype=float)
         if not np.all(np.isfinite(arr)):

@@ -101,10 +101,9 @@ def test_evaluations_agree(runs):
 
 def test_evaluate_many_on_global_arrays(runs):
     one, ranks = runs
-    if "global_error" in ranks[0]:
-        # evaluate_many checks its inputs on the host (jaxgait/_terms.py, check_inputs),
-        # which cannot read an array spread over several processes
-        pytest.xfail(f"evaluate_many of global arrays: {ranks[0]['global_error']}")
+    # evaluate_many checks its inputs on the host (jaxgait/_terms.py, check_inputs), which
+    # skips arrays spread over several processes: this process cannot read the others' rows
+    assert "global_error" not in ranks[0], ranks[0].get("global_error")
     ref = np.array(one["criterion_global"])
     for out in ranks:
         np.testing.assert_array_max_ulp(np.array(out["criterion_global"]), ref, maxulp=1)
