@@ -107,7 +107,7 @@ def from_knee_coordinates(robot, u, speed):
     return jnp.concatenate([hip, u[2:]])
 
 
-# the solve's own calls, compiled (eager, each took ~85 ms of small dispatches)
+# the solve's own calls, compiled: run eagerly, each is hundreds of small dispatches
 _to_u = one_gait_jit(to_knee_coordinates)
 _from_u = one_gait_jit(from_knee_coordinates)
 

@@ -110,11 +110,6 @@ QUOTED_SECTION = re.compile(
 # History (dated measurements, earlier sessions) may name files that have since gone.
 HISTORY = {"benchmarks/NOTES.md", "docs/benchmarks.md"}
 EVERYWHERE = SEARCHED + ("notebooks", "pyproject.toml", "Makefile")
-# Pointers in files that others are editing now, still to be changed there; each entry
-# must still be present (test_pending_pointers_are_still_there), so fixed ones are removed.
-PENDING = {
-    ("tests/test_feasibility.py", OLD_MODEL),
-}
 
 
 def _lines(names=EVERYWHERE):
@@ -149,7 +144,7 @@ def _normal(title: str) -> str:
 
 def test_no_file_cites_the_old_model_name():
     bad = [f"{name}:{i}: {line.strip()}"
-           for name, text in _lines() if (name, OLD_MODEL) not in PENDING
+           for name, text in _lines()
            for i, line in enumerate(text.splitlines(), 1) if OLD_MODEL in line]  # fmt: skip
     assert not bad, f"cite docs/model.md, not {OLD_MODEL}:\n" + "\n".join(bad)
 
@@ -160,7 +155,7 @@ def test_every_named_repository_file_exists():
         if name in HISTORY:
             continue
         for m in REPO_PATH.finditer(text):
-            if not (ROOT / m.group(1)).exists() and (name, m.group(1)) not in PENDING:
+            if not (ROOT / m.group(1)).exists():
                 bad.append(f"{name}:{_where(text, m)}: {m.group(1)}")
     assert not bad, "no such file in the repository:\n" + "\n".join(bad)
 
@@ -207,9 +202,3 @@ def test_every_quoted_section_exists():
             if not target.exists() or not any(s.startswith(title) for s in _labels(target)):
                 bad.append(f"{name}:{_where(text, m)}: {m.group(1)}, {m.group(2)!r}")
     assert not bad, "no such section:\n" + "\n".join(bad)
-
-
-def test_pending_pointers_are_still_there():
-    texts = dict(_lines())
-    gone = [f"{name}: {what}" for name, what in PENDING if what not in texts.get(name, "")]
-    assert not gone, "fixed: remove from PENDING:\n" + "\n".join(gone)

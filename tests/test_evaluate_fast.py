@@ -109,7 +109,7 @@ def test_flags_must_be_booleans():
         jg.evaluate_many(CK, ON, p[None], jnp.ones(1), traces=1)
 
 
-@pytest.mark.slow  # ~75 s in make test (NOTES 32): forward mode through the vectorised samples
+@pytest.mark.slow  # the slowest derivative check: forward mode through the vectorised samples
 def test_derivatives_equal_the_reference():
     """Derivatives of the loop kernels' results (their rules: forward mode through the
     vectorised samples) against forward mode through the reference: w.r.t. p (C, C_E

@@ -1,4 +1,4 @@
-"""Feasibility on any grid (MODEL.md 7): the end conditions of the swing heel and toe, the
+"""Feasibility on any grid (docs/model.md §7): the end conditions of the swing heel and toe, the
 check grid refined towards both ends, `max_violation`, and `jg.check_feasible`, against
 independent computations (foot heights from `jg.points`, finite differences)."""
 

@@ -95,8 +95,8 @@ def test_evaluate_matches_numpy(knee, coulomb, cons):
         mine = nc.evaluate(m, p, v, N, cons, dense=dense)
         _compare(ev, mine, RTOL, dense)
         n_feasible += bool(ev.feasible)
-        # jg.penalized is evaluate(dense=False).penalized: its own compile (~8 s) is not
-        # worth it here; nc.penalized is the search objective the benchmark times
+        # jg.penalized is evaluate(dense=False).penalized: a second program to compile
+        # buys nothing here; nc.penalized is the search objective the benchmark times
         pe = float(ev.penalized)
         assert abs(pe - nc.penalized(m, p, v, N, cons)) <= RTOL * abs(pe)
     assert n_feasible >= 3  # the unperturbed starting gaits
