@@ -162,6 +162,18 @@ def _optimize_parser(sub) -> None:
     op.add_argument("--step-length", type=_positive, default=None, metavar="M",
                     help="prescribe the step length in m (> 0, at most 1.5), met to "
                     "1e-7 m (default: free)")  # fmt: skip
+    op.add_argument("--hip-min", type=_positive, default=None, metavar="M",
+                    help="keep the hip at least this high above the support sole, in m, "
+                    "at every instant (default: no bound)")  # fmt: skip
+    op.add_argument("--hip-max", type=_positive, default=None, metavar="M",
+                    help="keep the hip at most this high, in m (default: no bound)")  # fmt: skip
+    op.add_argument("--clearance", type=_number, default=None, metavar="M",
+                    help="the swing foot's clearance at mid-step, in m, 0 to 0.3; physical "
+                    "constraints only (default: 0.02)")  # fmt: skip
+    op.add_argument("--clearance-power", type=_number, default=None, metavar="P",
+                    help="the clearance profile h (4 s (1 - s))^P over the step's time "
+                    "s = t/T, P >= 1: smaller is wider; physical constraints only "
+                    "(default: 2)")  # fmt: skip
     op.add_argument("--starts", type=_count(1), default=48, metavar="N",
                     help="starting gaits: the stored ones (this configuration, the others "
                     "at this speed, the neighbouring speeds) and a seeded Latin hypercube "
@@ -297,6 +309,9 @@ def optimize_document(args) -> dict:
              "speeds": [args.speed], "starts": args.starts}  # fmt: skip
     if args.step_length is not None:
         study["step_lengths"] = [args.step_length]
+    for name in LIMIT_OPTIONS:
+        if getattr(args, name) is not None:
+            study[name] = getattr(args, name)
     if args.knee == "rk":
         study["r1"] = _DEFAULT_RADIUS if args.r1 is None else args.r1
         study["r2"] = _DEFAULT_RADIUS if args.r2 is None else args.r2
@@ -321,9 +336,11 @@ def _search_table(path: str) -> dict:
     return search
 
 
+LIMIT_OPTIONS = ("hip_min", "hip_max", "clearance", "clearance_power")  # study keys too
 _OPTIONS = {"study.speeds": "--speed", "study.r1": "--r1", "study.r2": "--r2",
             "study.starts": "--starts", "study.seed": "--seed",
-            "study.step_lengths": "--step-length"}  # fmt: skip
+            "study.step_lengths": "--step-length",
+            **{f"study.{n}": "--" + n.replace("_", "-") for n in LIMIT_OPTIONS}}  # fmt: skip
 
 
 def option_message(message: str, args) -> str:
@@ -345,8 +362,23 @@ def default_output(args) -> str:
         r2 = _DEFAULT_RADIUS if args.r2 is None else args.r2
         knee = f"rk{r1:g}-{r2:g}"
     step = "" if args.step_length is None else f"_L{args.step_length:g}"
+    tags = {"hip_min": "hmin", "hip_max": "hmax", "clearance": "h", "clearance_power": "p"}
+    step += "".join(f"_{tags[n]}{getattr(args, n):g}" for n in LIMIT_OPTIONS
+                    if getattr(args, n) is not None)  # fmt: skip
     return (f"results/optimize_{knee}_{args.speed:g}_{'on' if args.coulomb else 'off'}"
             f"_{args.constraints}{step}")  # fmt: skip
+
+
+def _limits_text(args) -> str:
+    """The gait limits given, as the progress line names them."""
+    words = {
+        "hip_min": ("hip >=", " m"),
+        "hip_max": ("hip <=", " m"),
+        "clearance": ("clearance", " m"),
+        "clearance_power": ("clearance power", ""),
+    }
+    return "".join(f", {words[n][0]} {getattr(args, n):g}{words[n][1]}" for n in LIMIT_OPTIONS
+                   if getattr(args, n) is not None)  # fmt: skip
 
 
 def _optimize(args) -> int:
@@ -365,7 +397,8 @@ def _optimize(args) -> int:
     r = "" if args.knee == "ck" else f" (r1 {doc['study']['r1']:g} m, r2 {doc['study']['r2']:g} m)"
     say(args, f"{args.knee.upper()}{r} at {args.speed:g} m/s, Coulomb "
         f"{'on' if args.coulomb else 'off'}, {args.constraints} constraints"
-        f"{'' if args.step_length is None else f', step length {args.step_length:g} m'} -> {out}; "
+        f"{'' if args.step_length is None else f', step length {args.step_length:g} m'}"
+        f"{_limits_text(args)} -> {out}; "
         f"{_compiling(1, args.starts)}")  # fmt: skip
     from ._commands import optimize
 

@@ -35,6 +35,15 @@ def problem_name(rec: dict) -> str:
         knee += f" (r1 {float(rec['r1']):g} m, r2 {float(rec['r2']):g} m)"
     step = float(rec.get("prescribed_step") or 0.0)
     step = f", step length {step:g} m (prescribed)" if step > 0 else ""
+    words = {
+        "hip_min": "hip >= {:g} m",
+        "hip_max": "hip <= {:g} m",
+        "clearance": "clearance {:g} m",
+        "clearance_power": "clearance power {:g}",
+    }
+    step += "".join(
+        f", {w.format(float(rec[k]))}" for k, w in words.items() if rec.get(k) is not None
+    )  # (a record keeps the limits it was given)
     friction = f"Coulomb {'on' if rec['coulomb'] else 'off'}"
     cons = f"{rec['constraints']} constraints"
     return f"{knee} at {float(rec['speed']):g} m/s, {friction}, {cons}{step}"

@@ -119,3 +119,88 @@ def test_the_hip_bound_sensitivity_matches_re_solved_differences():
     c = [jg.solve_exact(CK, OFF, res.p, V, "paper", hip_min=lo + s * h).criterion
          for s in (-1, 1)]  # fmt: skip
     np.testing.assert_allclose(dC, (c[1] - c[0]) / (2 * h), rtol=1e-3)
+
+
+# ------------------------------------------------------------- the study and the CLI
+
+
+@pytest.mark.parametrize(
+    "study, key, why",
+    [({"hip_min": -0.1}, "study.hip_min", ">= 0"), ({"hip_max": 2.0}, "study.hip_max", "<= 1"),
+     ({"hip_min": 0.8, "hip_max": 0.7}, "study.hip_max", "must exceed"),
+     ({"clearance": 0.5}, "study.clearance", "<= 0.3"),
+     ({"clearance_power": 0.5}, "study.clearance_power", ">= 1"),
+     ({"clearance": 0.03, "constraints": ["paper"]}, "study.clearance", "physical"),
+     ({"hip_min": "0.7"}, "study.hip_min", "number")],
+)  # fmt: skip
+def test_bad_limits_in_a_config_name_the_key(study, key, why):
+    from jaxgait.study.config import ConfigError, parse_config
+
+    with pytest.raises(ConfigError, match=f"{key} = .*{why}"):
+        parse_config({"study": study})
+
+
+def test_problems_carry_the_limits_and_records_without_them_are_unchanged():
+    from jaxgait.study.config import parse_config
+    from jaxgait.study.run import build_problems, fingerprint
+
+    base = {"knees": ["ck"], "coulomb": [False], "constraints": ["physical"], "speeds": [1.0]}
+    plain = parse_config({"study": base})
+    lim = parse_config({"study": {**base, "hip_min": 0.7, "hip_max": 0.9, "clearance": 0.03,
+                                  "clearance_power": 1.5}})  # fmt: skip
+    (p,), (q,) = build_problems(plain), build_problems(lim)
+    c = q.cons(margin=0.05)
+    assert (float(c.hip_min), float(c.hip_max), float(c.clearance), float(c.clearance_power),
+            float(c.margin)) == (0.7, 0.9, 0.03, 1.5, 0.05)  # fmt: skip
+    assert q.limits()["hip_max"] == 0.9 and p.limits()["hip_min"] == 0.0
+    assert set(q.record_fields()) - set(p.record_fields()) == {
+        "hip_min", "hip_max", "clearance", "clearance_power"}  # fmt: skip
+    assert "hip_min" not in p.record_fields()  # a default study's records keep their fields
+    # the search's checkpoint: a default study's fingerprint does not change, a bound's does
+    explicit = parse_config({"study": {**base, "hip_min": 0.0, "clearance": 0.02}})
+    assert fingerprint(explicit) == fingerprint(plain) != fingerprint(lim)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [(["--constraints", "paper", "--clearance", "0.05"], "--clearance 0.05: the clearance"),
+     (["--hip-min", "0.8", "--hip-max", "0.7"], "--hip-max 0.7: must exceed"),
+     (["--clearance-power", "0.5"], "--clearance-power 0.5: must be >= 1"),
+     (["--hip-min", "-1"], "argument --hip-min: expected a number > 0, got '-1'")],
+)  # fmt: skip
+def test_the_cli_refuses_impossible_limits(capsys, args, message):
+    from jaxgait_cli import main
+
+    try:
+        code = main(["optimize", *args, "--output", "/nonexistent/x"])
+    except SystemExit as e:  # argparse's own refusals
+        code = e.code
+    assert code == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_study_with_a_hip_floor_meets_it_and_costs_no_less(tmp_path):
+    """A tiny study with the free gait and a floor 1 cm above its lowest hip: the floor's
+    gait holds it on the check grid, is certified, and costs no less than the free one."""
+    from jaxgait.study.config import parse_config
+    from jaxgait.study.records import evaluate_record
+    from jaxgait.study.run import run_study
+
+    search = {"max_evals": 600, "restart_evals": 400, "lineages": 3, "restart_rounds": 1,
+              "cross_rounds": 1, "lanes": 32, "batch": 64}  # fmt: skip
+    base = {"name": "t", "knees": ["ck"], "coulomb": [False], "constraints": ["paper"],
+            "speeds": [1.0], "starts": 8}  # fmt: skip
+    free = _free()
+    floor = round(float(_hip(free.p).min()) + 0.01, 4)
+    recs = {}
+    for name, extra in (("free", {}), ("floor", {"hip_min": floor})):
+        cfg = parse_config({"study": {**base, **extra}, "search": search})
+        (recs[name],) = run_study(cfg, output=tmp_path / name, progress=False,
+                                  report=False)["records"]  # fmt: skip
+    r = recs["floor"]
+    assert r["hip_min"] == floor and r["feasible"] and r["certified"]
+    assert r["criterion"] >= recs["free"]["criterion"] * (1 - 1e-9)
+    _, ev = evaluate_record(r)
+    assert bool(ev.feasible)  # judged with the record's own floor
+    assert float(np.min(np.asarray(ev.psi_dense)[:, HIP])) >= -1e-9  # hip - floor >= 0

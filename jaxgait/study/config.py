@@ -37,6 +37,10 @@ class StudyConfig:
     constraints: tuple[str, ...] = ("paper", "physical")
     speeds: tuple[float, ...] = tuple(round(0.2 + 0.1 * i, 10) for i in range(13))
     step_lengths: tuple[float, ...] = ()  # prescribed step lengths [m], 0: free; empty: free
+    hip_min: float = 0.0  # bounds on the hip's height [m], 0: none
+    hip_max: float = 0.0
+    clearance: float = 0.02  # the physical set's clearance envelope h (4 s (1 - s))^p [m]
+    clearance_power: float = 2.0
     starts: int = 48
     start_spread: float = 1.0
     n_samples: int = 33
@@ -68,7 +72,8 @@ class StudyConfig:
 
 _SECTIONS = {
     "study": ("name", "output", "seed", "knees", "r1", "r2", "radii", "coulomb", "constraints",
-              "speeds", "step_lengths", "starts", "start_spread"),
+              "speeds", "step_lengths", "hip_min", "hip_max", "clearance", "clearance_power",
+              "starts", "start_spread"),
     "search": ("n_samples", "max_evals", "restart_evals", "lineages", "restart_rounds",
                "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
                "cmaes_evals",
@@ -117,6 +122,17 @@ def _speeds(value):
     if len(set(value)) != len(value):
         _fail(key, value, "speeds must be distinct")
     return tuple(sorted(float(v) for v in value))
+
+
+# The gait limits' defaults (jg.constraint_set's): none, and the physical set's 2 cm bump.
+DEFAULT_CLEARANCE, DEFAULT_CLEARANCE_POWER = 0.02, 2.0
+LIMIT_DEFAULTS = {"hip_min": 0.0, "hip_max": 0.0, "clearance": DEFAULT_CLEARANCE,
+                  "clearance_power": DEFAULT_CLEARANCE_POWER}  # fmt: skip
+# HYDROID's hip stands at most 0.848 m above the sole (straight legs: ankle 0.064 m, tibia
+# and thigh 0.784 m; a rolling knee adds a few cm); a bound above 1 m leaves no gait.
+MAX_HIP_HEIGHT = 1.0
+MAX_CLEARANCE = 0.3  # [m]: a swing foot lifted 30 cm is no longer a clearance margin
+MAX_CLEARANCE_POWER = 20.0  # [-]: the envelope (4 s (1 - s))^p is 0 but at mid-step beyond
 
 
 # A step longer than this cannot be walked by HYDROID's legs (hip to ankle 0.784 m: two
@@ -210,6 +226,12 @@ def _value(key: str, full: str, value: Any) -> Any:
         return _speeds(value)
     if key == "step_lengths":
         return _step_lengths(value)
+    if key in ("hip_min", "hip_max"):  # 0: no bound
+        return float(_num(full, value, 0.0, MAX_HIP_HEIGHT))
+    if key == "clearance":
+        return float(_num(full, value, 0.0, MAX_CLEARANCE))
+    if key == "clearance_power":  # >= 1: see jaxgait/_constraints.py, MIN_CLEARANCE_POWER
+        return float(_num(full, value, 1.0, MAX_CLEARANCE_POWER))
     if key in _COUNTS:
         lo = 0 if key in ("restart_rounds", "cross_rounds") else 1
         return _num(full, value, lo, 10**7, integer=True)
@@ -244,6 +266,14 @@ def _check_consistent(data, out, given, source) -> None:
     if out.get("electrical") and out.get("refine") is False:
         _fail(given["electrical"], True, "the electrical criterion is solved by the exact "
               "stage; it needs search.refine = true")  # fmt: skip
+    lo, hi = out.get("hip_min", 0.0), out.get("hip_max", 0.0)
+    if lo > 0 and hi > 0 and hi <= lo:
+        _fail(given["hip_max"], hi, f"must exceed the lower bound hip_min = {lo} (0: no bound)")
+    if "physical" not in out.get("constraints", ("physical",)):
+        for key in ("clearance", "clearance_power"):
+            if key in out:
+                _fail(given[key], out[key], "the clearance envelope belongs to the physical "
+                      "constraint set, which is not chosen; choose it or drop this")  # fmt: skip
     if "radii" in out:
         why = "study.radii sets the knees and their radii; give one or the other"
         for key in ("knees", "r1", "r2"):

@@ -110,7 +110,7 @@ def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
     act = jg.hydroid_actuators(pr.coulomb)
     res = jg.solve_exact(robot, act, p0, pr.speed, pr.constraints, n_samples,
                          maxiter=maxiter, outer=1 if quick else 6, electrical=electrical,
-                         certify=not quick, step_length=pr.prescribed_step)  # fmt: skip
+                         certify=not quick, **pr.limits())  # fmt: skip
     out = _summary(res)
     if sens and res.certified:
         out["sensitivities"] = jg.sensitivities(robot, act, res, pr.speed, n_samples).as_dict()

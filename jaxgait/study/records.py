@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from .config import LIMIT_DEFAULTS
+
 __all__ = [
     "GaitRecord",
     "Spread",
@@ -369,10 +371,11 @@ def evaluate_record(
     robot = jg.hydroid(r.knee, r1=r.r1, r2=r.r2)
     act = jg.hydroid_actuators(coulomb=r.coulomb)
     step = float(r.extra.get("prescribed_step") or 0.0)  # [m]; 0: free
+    limits = {k: float(r.extra[k]) for k in LIMIT_DEFAULTS if r.extra.get(k) is not None}
     ev = jg.evaluate(
         robot, act, jnp.asarray(np.asarray(r.p, dtype=float)), r.speed,
         n_samples=int(n_samples or jg.DEFAULT_SAMPLES),
-        constraints=jg.constraint_set(constraints or r.constraints, step_length=step),
+        constraints=jg.constraint_set(constraints or r.constraints, step_length=step, **limits),
         dense=dense,
     )  # fmt: skip
     return robot, ev

@@ -27,7 +27,7 @@ import numpy as np
 import jaxgait as jg
 
 from .checkpoint import Checkpoint, StudyError
-from .config import StudyConfig
+from .config import DEFAULT_CLEARANCE, DEFAULT_CLEARANCE_POWER, LIMIT_DEFAULTS, StudyConfig
 from .search import ORIGINS, SearchOutcome, Solver, design_starts, global_search, move_to_speed
 
 __all__ = [
@@ -50,13 +50,35 @@ class Problem:
     constraints: str
     speed: float
     prescribed_step: float = 0.0  # [m]; 0: the step length is free
+    # the study's gait limits (StudyConfig): the hip's height bounds [m] (0: none) and the
+    # physical set's clearance envelope clearance (4 s (1 - s))^clearance_power [m]
+    hip_min: float = 0.0
+    hip_max: float = 0.0
+    clearance: float = DEFAULT_CLEARANCE
+    clearance_power: float = DEFAULT_CLEARANCE_POWER
 
     def key(self) -> tuple:
         return (self.knee, self.r1, self.r2, self.coulomb, self.constraints, self.prescribed_step)
 
+    def limits(self) -> dict:
+        """The keyword arguments of `jg.constraint_set` and `jg.solve_exact` that state its
+        gait limits (the prescribed step length, the hip bounds, the clearance envelope)."""
+        return {"step_length": self.prescribed_step, "hip_min": self.hip_min,
+                "hip_max": self.hip_max, "clearance": self.clearance,
+                "clearance_power": self.clearance_power}  # fmt: skip
+
     def cons(self, margin: float = 0.0):
-        """Its `jg.Constraints` (the set, the prescribed step length), with `margin`."""
-        return jg.constraint_set(self.constraints, margin=margin, step_length=self.prescribed_step)
+        """Its `jg.Constraints` (the set and its gait limits), with `margin`."""
+        return jg.constraint_set(self.constraints, margin=margin, **self.limits())
+
+    def record_fields(self) -> dict:
+        """Its fields as a record keeps them: the gait limits only where they differ from
+        the defaults (so that records of studies without them are unchanged)."""
+        d = dataclasses.asdict(self)
+        for name, default in LIMIT_DEFAULTS.items():
+            if d[name] == default:
+                del d[name]
+        return d
 
     def fit(self, x: np.ndarray) -> np.ndarray:
         """Gaits x (..., 16) with the period of the prescribed step (T = L0 / v), if any."""
@@ -73,8 +95,9 @@ def build_problems(cfg: StudyConfig) -> list[Problem]:
         legs = [("ck" if r1 == 0 and r2 == 0 else "rk", r1, r2) for r1, r2 in cfg.radii]
     else:
         legs = [(k, 0.0, 0.0) if k == "ck" else (k, cfg.r1, cfg.r2) for k in cfg.knees]
+    lim = {k: getattr(cfg, k) for k in LIMIT_DEFAULTS}
     return [
-        Problem(knee, r1, r2, c, s, v, L)
+        Problem(knee, r1, r2, c, s, v, L, **lim)
         for knee, r1, r2 in legs
         for c in cfg.coulomb
         for s in cfg.constraints
@@ -109,6 +132,9 @@ def fingerprint(cfg: StudyConfig) -> str:
         d.pop(k, None)
     for key in ("cmaes_evals", "step_lengths"):  # off: the fingerprint of earlier studies
         if not d.get(key):
+            d.pop(key, None)
+    for key, default in LIMIT_DEFAULTS.items():
+        if d.get(key) == default:
             d.pop(key, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -276,7 +302,7 @@ def _record(problem, x, pick, source, crit_i, i, outcome, starts, cfg) -> dict:
     gain = float(outcome.last_gain[i])
     ok = np.isfinite(crit_i)
     return {
-        **dataclasses.asdict(problem),
+        **problem.record_fields(),
         "p": [float(t) for t in x],
         **{k: (bool(pick[k]) if k == "feasible" else float(pick[k])) for k in FIELDS},
         "source": source,
