@@ -100,3 +100,19 @@ def test_a_prescribed_step_study_is_never_below_the_free_optimum(tmp_path):
     assert fixed["feasible"] and abs(fixed["step_length"] - 0.45) <= jg.STEP_TOL * (1 + 1e-6)
     assert fixed["criterion"] >= free["criterion"] * (1 - 1e-9)
     assert fixed["certified"]
+
+
+def test_the_quadrature_choice_reproduces_the_criterion_on_lobatto_nodes():
+    """`quadrature_criterion` on the Gauss-Lobatto nodes and weights is jg.evaluate's
+    criterion; on equally spaced samples with the trapezoid rule it converges to the same
+    integral as the samples grow (and differs at the study's 33)."""
+    act = jg.hydroid_actuators(True)
+    p = np.asarray(jg.initial_params(CK, 1.0, True, "paper"))
+    ev = jg.evaluate(CK, act, p, 1.0, 33, "paper", traces=False)
+    s, w = jg.lobatto_nodes(33)
+    c = pb.quadrature_criterion(CK, act, p, 1.0, np.asarray(s), np.asarray(w))
+    np.testing.assert_allclose(c, float(ev.criterion), rtol=1e-8)
+    fine = pb.quadrature_criterion(CK, act, p, 1.0, *pb.trapezoid(4001))
+    coarse = pb.quadrature_criterion(CK, act, p, 1.0, *pb.trapezoid(33))
+    np.testing.assert_allclose(fine, c, rtol=1e-6)
+    assert abs(coarse - c) > 10 * abs(fine - c)

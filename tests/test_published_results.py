@@ -11,6 +11,7 @@ import pytest
 
 import jaxgait as jg
 from jaxgait.study.published import SERIES
+from jaxgait.study.published_text import stick_figure
 
 ROOT = Path(__file__).resolve().parent.parent / "docs" / "results" / "published"
 SWEEPS = ("step_length_1ms", "step_length_speeds")
@@ -48,5 +49,6 @@ def test_the_replays_stay_within_scipys_budget_and_the_report_names_every_series
     text = (ROOT / "report.md").read_text()
     for knee, c, cset in SERIES:
         assert f"{knee.upper()}, Coulomb {'on' if c else 'off'}, {cset}" in text
-    for fig in ("c_star_vs_step_length_1.0.png", "fig4_sticks_ck_1.0.png"):
+    figs = ["c_star_vs_step_length_1.0.png"] + [stick_figure(*s) for s in SERIES]
+    for fig in figs:
         assert (ROOT / fig).exists() and f"({fig})" in text

@@ -221,3 +221,31 @@ def replay(robot, actuators, speed: float, start, constraints: str = "paper",
     return Replay(p, float(ev.criterion), float(ev.cost_of_transport), bool(ok),
                   bool(ev.feasible), float(ev.step_length), int(res.nfev), int(res.nit),
                   str(res.message), float(ev0.criterion), wall)  # fmt: skip
+
+
+def quadrature_criterion(robot, act, p, speed, s, w) -> float:
+    """C [J/m] of gait p with the Joule and viscous integrals taken on the nodes s (n,) in
+    [0, 1] with weights w (n,) summing to 1 (the Coulomb term is the exact total
+    variation, as in jg.evaluate): with jg.lobatto_nodes it is jg.evaluate's criterion;
+    with uniform nodes and trapezoid weights, the study's samples read as equally spaced
+    (an interpretive choice: the study names 33 samples, not their rule)."""
+    from jaxgait._gait import joint_total_variation, sample
+
+    step = jg.build_step(robot, jnp.asarray(p, float), speed)
+    q, dq, ddq = sample(step, jnp.asarray(s, float))
+    torque = jax.vmap(lambda a, b, c: jg.ssp_inverse_dynamics(robot, a, b, c).torque)(q, dq, ddq)
+    S7 = jg.joint_matrix()[:, :7]
+    dtheta = dq @ S7.T
+    integrand = torque**2 @ act.joule + dtheta**2 @ act.viscous
+    T, L = step.period, step.step_length
+    C = (T * jnp.sum(jnp.asarray(w) * integrand)
+         + jnp.sum(act.coulomb * joint_total_variation(step, S7))) / L  # fmt: skip
+    return float(C)
+
+
+def trapezoid(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """n equally spaced nodes on [0, 1] and the trapezoid rule's weights."""
+    s = np.linspace(0.0, 1.0, n)
+    w = np.full(n, 1.0 / (n - 1))
+    w[[0, -1]] *= 0.5
+    return s, w

@@ -9,8 +9,8 @@ import numpy as np
 
 import jaxgait as jg
 
-from .published import MASS, SPEEDS, G, curve, matched_length, replay_key
-from .published_text import report_text
+from .published import MASS, SERIES, SPEEDS, G, curve, matched_length, replay_key
+from .published_text import report_text, stick_figure
 
 FRICTION_STUDY = Path("docs/results/friction_study/gaits.json")
 
@@ -50,8 +50,9 @@ def _fig_curves(out: Path, records, speed: float, name: str):
     plt.close(fig)
 
 
-def _fig_sticks(out: Path, records, replays, knee="ck", coulomb=False, cset="paper"):
-    """The free optimum, the step-matched optimum and the replay's end (Fig. 4 form)."""
+def _fig_sticks(out: Path, records, replays, knee, coulomb, cset):
+    """The free optimum, the step-matched optimum (the longest step where C*(L) stays
+    below the published value) and the replay's end (Fig. 4 form) of one series."""
     from jaxgait import plots
 
     plt = plots._pyplot()
@@ -60,9 +61,12 @@ def _fig_sticks(out: Path, records, replays, knee="ck", coulomb=False, cset="pap
     pick = fixed_at(records, knee, coulomb, cset, L[np.nanargmin(np.abs(L - (Lm or L[-1])))])
     rep = replays.get(replay_key(knee, coulomb, cset, 1.0))
     robot, act = jg.hydroid(knee), jg.hydroid_actuators(coulomb)
-    gaits = [("jaxgait's optimum", free), (f"optimum at L = {pick['prescribed_step']:g} m", pick),
+    at = f"optimum at L = {pick['prescribed_step']:g} m"
+    at += "" if Lm else " (published not reached)"
+    gaits = [("jaxgait's optimum", free), (at, pick),
              ("the study's procedure, replayed", rep)]  # fmt: skip
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.8))
+    fig.subplots_adjust(top=0.8, wspace=0.3)  # room for the series' title above the panels
     for ax, (title, r) in zip(axes, gaits, strict=True):
         if r is None:
             ax.set_axis_off()
@@ -70,7 +74,9 @@ def _fig_sticks(out: Path, records, replays, knee="ck", coulomb=False, cset="pap
         ev = jg.evaluate(robot, act, np.asarray(r["p"]), 1.0, 65, cset)
         plots.stick_diagram(robot, ev, ax=ax, title=f"{title}\nC = {float(ev.criterion):.1f} J/m, "
                             f"L = {float(ev.step_length):.2f} m")  # fmt: skip
-    plots.save(fig, out / "fig4_sticks_ck_1.0.png")
+    fig.suptitle(f"{knee.upper()}, Coulomb {'on' if coulomb else 'off'}, {cset}, 1 m/s",
+                 y=0.98, fontweight="bold")  # fmt: skip
+    plots.save(fig, out / stick_figure(knee, coulomb, cset))
     plt.close(fig)
 
 
@@ -112,6 +118,7 @@ def write_report(out: Path, replays: dict, sweeps: dict, choices: list) -> None:
     _fig_curves(out, recs, 1.0, "c_star_vs_step_length_1.0.png")
     for v in (0.6, 1.4):
         _fig_curves(out, sweeps["step_length_speeds"], v, f"c_star_vs_step_length_{v:g}.png")
-    _fig_sticks(out, recs, replays)
+    for knee, c, cset in SERIES:
+        _fig_sticks(out, recs, replays, knee, c, cset)
     text = report_text(replays, sweeps, choices, _trends(replays), _friction_trends())
     (out / "report.md").write_text(text)

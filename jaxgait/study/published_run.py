@@ -28,7 +28,7 @@ from jaxgait.files import atomic_write
 
 from . import published as pb
 from ._workers import Workers, usable_cores
-from .published import MASS, SERIES, SPEEDS, G, replay_key
+from .published import MASS, SERIES, SPEEDS, G, quadrature_criterion, replay_key, trapezoid
 
 SWEEPS = {"step_length_1ms": "sweeps/published_1ms.toml",
           "step_length_speeds": "sweeps/published_speeds.toml"}  # fmt: skip
@@ -128,6 +128,11 @@ def run_choices(out: Path, records: list, replays: dict, say) -> list[dict]:
             c_n = res.criterion if res.certified else float("nan")
             rows.append(_row("samples per step (Gauss-Lobatto)", name, "33", C, str(n), c_n,
                              "C* [J/m]"))  # fmt: skip
+        s_t, w_t = trapezoid(33)
+        rows.append(_row("quadrature of the 33 samples", name, "Gauss-Lobatto nodes", C,
+                         "equally spaced, trapezoid rule (same gait: first order, envelope)",
+                         quadrature_criterion(robot, act, r["p"], 1.0, s_t, w_t),
+                         "C* [J/m]"))  # fmt: skip
         ev = jg.evaluate(robot, act, np.asarray(r["p"]), 1.0, 33, "paper", joule_on_motor=True)
         rows.append(_row("Joule losses on", name, "the joint torque", C,
                          "the motor torque (same gait: an upper bound)", float(ev.criterion),

@@ -91,11 +91,30 @@ def _choice_table(choices) -> list[str]:
         "|---|---|---|---:|---|---:|",
     ]
     for r in choices:
-        nd = 3 if r["unit"] == "CoT" else 6 if r["choice"].startswith("samples") else 2
+        nd = (3 if r["unit"] == "CoT" or r["choice"].startswith("quadrature")
+              else 6 if r["choice"].startswith("samples") else 2)  # fmt: skip
         lines.append(f"| {r['choice']} ({r['unit']}) | {r['series']} | {r['model']} | "
                      f"{_f(r['model_value'], nd)} | {r['alternative']} | "
                      f"{_f(r['alternative_value'], nd)} |")  # fmt: skip
     return lines
+
+
+def stick_figure(knee, coulomb, cset) -> str:
+    """The file name of a series' stick diagrams at 1 m/s (published_report.py draws them)."""
+    return f"fig4_sticks_{knee}_{'on' if coulomb else 'off'}_{cset}_1.0.png"
+
+
+def _stick_lines() -> list[str]:
+    lines = [
+        "Stick diagrams at 1 m/s (the seed's Fig. 4 form), per series: jaxgait's optimum, "
+        "the optimum at the step length where C*(L) reaches the published value (the "
+        "longest, 0.75 m, where it does not) and where the replayed procedure stops:",
+        "",
+    ]
+    for knee, c, cset in SERIES:
+        name = f"{knee.upper()}, Coulomb {'on' if c else 'off'}, {cset}"
+        lines += [f"![{name}]({stick_figure(knee, c, cset)})", ""]
+    return lines[:-1]
 
 
 def _starts_line(replays) -> str:
@@ -161,7 +180,7 @@ def report_text(replays, sweeps, choices, trends, ours) -> str:
         "The same at 0.6 and 1.4 m/s: ![0.6 m/s](c_star_vs_step_length_0.6.png) "
         "![1.4 m/s](c_star_vs_step_length_1.4.png)",
         "",
-        "![Stick diagrams](fig4_sticks_ck_1.0.png)",
+        *_stick_lines(),
         "",
         '## The replayed procedure across speeds ("paper" set)',
         "",
@@ -194,8 +213,9 @@ CONCLUSION = (
     "more: the optimum with the step length prescribed rises with L; where it reaches the "
     "published value the table says so, and where it does not, a longer step alone does "
     "not explain the gap. (3) The interpretive choices (the mass, the distance d, the "
-    "samples, the Joule term, the margin) move C* by a few per cent or by an exact factor "
-    "(d), far less than the 7-9x between the published numbers and jaxgait's optima. Not "
+    "samples and their quadrature, the Joule term, the margin) move C* by a few per cent "
+    "or by an exact factor (d), far less than the 7-9x between the published numbers and "
+    "jaxgait's optima. Not "
     "shown: the study's exact start, its own stopping point and its own grid, which its "
     "text does not give; the replay reads them as stated above, so its numbers are one "
     "reading of the procedure, not the study's runs."
