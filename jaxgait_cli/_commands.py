@@ -12,8 +12,6 @@ import os
 import sys
 from pathlib import Path
 
-import jax.numpy as jnp
-
 import jaxgait as jg
 from jaxgait.study.config import ConfigError, load_config, parse_config
 from jaxgait.study.lock import hold
@@ -76,15 +74,14 @@ def optimize(args, doc: dict, out: str) -> int:
         rec.update(seed=cfg.seed, n_samples=cfg.n_samples, jaxgait_version=jg.__version__,
                    wall_time_s=res["run_info"].get("wall_time_s"))  # fmt: skip
         say(args, "drawing gait.png")
-        robot = jg.hydroid(rec["knee"], r1=float(rec["r1"]), r2=float(rec["r2"]))
-        act = jg.hydroid_actuators(coulomb=bool(rec["coulomb"]))
         from jaxgait import plots
         from jaxgait.study.figures import FIGURE_SAMPLES
+        from jaxgait.study.records import evaluate_record
 
-        # the figure's curves on a fine resampling, not on the search's nodes
-        ev = jg.evaluate(robot, act, jnp.asarray(rec["p"], dtype=float), float(rec["speed"]),
-                         n_samples=FIGURE_SAMPLES, constraints=rec["constraints"])  # fmt: skip
-
+        # the figure's curves on a fine resampling, not on the search's nodes, under the
+        # record's own constraints (its set and gait limits); the verdict is the record's,
+        # so no dense feasibility grid
+        robot, ev = evaluate_record(rec, FIGURE_SAMPLES, dense=False)
         plots.gait_figure(robot, ev, path=folder / "gait.png")
         _write_json(folder / "gait.json", rec)
         # a fresh run's checkpoint is never resumed: the folder keeps the two results only
