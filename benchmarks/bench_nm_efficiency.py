@@ -1,18 +1,18 @@
 """Benchmark: how much of C_E's raw throughput the batched Nelder-Mead turns into search.
 
-Run: ``.venv/bin/python benchmarks/bench_nm_efficiency.py`` (about 22 minutes on 2 loaded
-CPU cores, half of it compiling and running the old solver; ``--quick``: about 3
-minutes). On the study's objective (``_penalized`` with 33 samples, the 104 problems
+Run: ``.venv/bin/python benchmarks/bench_nm_efficiency.py`` (``--quick``: B = 512,
+max_evals = 300). On the study's objective (``_penalized`` with 33 samples, the 104 problems
 of the friction study: CK/RK x Coulomb off/on x "paper"/"physical" with
 margin 0.05 x 13 speeds 0.2..1.4, starts ``jg.initial_params`` perturbed by 5 %), B searches
 with ``adaptive=True, xatol=fatol=1e-6, max_evals=3000`` run with
 
-- OLD: the lockstep solver this one replaced (benchmarks/_nm_lockstep.py): every pass
-  evaluates B reflections, B second points if any search needs one, B n shrink points if
-  any search shrinks;
-- NEW: ``jg.nelder_mead`` (one evaluation per lane per pass), with ``lanes = B`` and with a
-  queue (``lanes < B``);
+- ``jg.nelder_mead`` (one evaluation per lane per pass), with ``lanes = B`` ("new") and
+  with a queue (``lanes < B``, "new, lanes=B/4");
 - RAW: ``jit(vmap(objective))`` on a (L, 16) batch, evaluations/s.
+
+The lockstep solver that ``jg.nelder_mead`` replaced ("old" in benchmarks/results/ and
+docs/nelder_mead.md) was timed here too until it was removed: ``_nm_lockstep.py`` in
+this folder, added in commit 099b0ad and unchanged until its last commit, 16c312e.
 
 Useful evaluations/s = sum(n_evals) / wall (the evaluations scipy would make). Compile time
 is excluded: each solver is first called with max_evals = 40 (same program: the limits are
@@ -34,11 +34,9 @@ from jaxgait.study.run import Problem, problem_batch
 
 sys.path.insert(0, os.path.dirname(__file__))
 import _common as cm  # noqa: E402
-import _nm_lockstep as old  # noqa: E402
 
 N_SAMPLES = 33
 OPTS = dict(adaptive=True, xatol=1e-6, fatol=1e-6)
-OLD_EVALS = 300  # the lockstep solver is timed on shorter searches (it is ~10x slower)
 RAW_PASSES = 100
 
 
@@ -129,18 +127,15 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     ap.add_argument("--max-evals", type=int, default=3000)
-    ap.add_argument("--old-evals", type=int, default=OLD_EVALS)
     ap.add_argument("--quick", action="store_true", help="B = 512, max_evals = 300")
     a = ap.parse_args()
-    sizes, max_evals, old_evals = ([512], 300, 100) if a.quick else (a.sizes, a.max_evals,
-                                                                      a.old_evals)  # fmt: skip
-    print(f"C_E ({N_SAMPLES} samples), adaptive, xatol=fatol=1e-6, max_evals={max_evals} "
-          f"(old solver: {old_evals}), {jax.devices()[0]}; {cm.uptime()}")  # fmt: skip
+    sizes, max_evals = ([512], 300) if a.quick else (a.sizes, a.max_evals)
+    print(f"C_E ({N_SAMPLES} samples), adaptive, xatol=fatol=1e-6, max_evals={max_evals}, "
+          f"{jax.devices()[0]}; {cm.uptime()}")  # fmt: skip
     rows, same = [], {}
     for B in sizes:
         x0, args = batch(B)
         variants = [
-            ("old", old.nelder_mead, {}, B, old_evals),
             ("new", jg.nelder_mead, {}, B, max_evals),
             ("new, lanes=B/4", jg.nelder_mead, {"lanes": B // 4}, B // 4, max_evals),
         ]
@@ -173,14 +168,9 @@ def main():
             for k in ("simplex", "simplex_f", "n_evals", "n_iters"))  # fmt: skip
         print(f"B={B}: results with lanes=B/4 bit-identical to lanes=B: {same[B]}")
         get = lambda name, B=B: next(w for w in rows if w["B"] == B and w["solver"] == name)
-        n_new, n_q, n_old = get("new"), get("new, lanes=B/4"), get("old")
-        print(
-            f"B={B}: new/raw {n_new['eff']:.2f} (queue {n_q['eff']:.2f}), old/raw "
-            f"{n_old['eff']:.2f}, new/old {n_new['useful_per_s'] / n_old['useful_per_s']:.1f}"
-            f" (queue/old {n_q['useful_per_s'] / n_old['useful_per_s']:.1f})",
-            flush=True,
-        )
-    meta = {**cm.meta(), "max_evals": max_evals, "old_evals": old_evals, **OPTS,
+        n_new, n_q = get("new"), get("new, lanes=B/4")
+        print(f"B={B}: new/raw {n_new['eff']:.2f} (queue {n_q['eff']:.2f})", flush=True)
+    meta = {**cm.meta(), "max_evals": max_evals, **OPTS,
             "uptime_end": cm.uptime(), "identical_lanes": same}  # fmt: skip
     out = {"meta": meta, "rows": rows}
     print(f"wrote {os.path.relpath(cm.write_json('bench_nm_efficiency.json', out))}")

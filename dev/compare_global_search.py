@@ -4,7 +4,7 @@ does CMA-ES find basins that Nelder-Mead misses? (docs/global_search.md)
 
     PYTHONPATH=/tmp/evosax_pkgs .venv/bin/python dev/compare_global_search.py \
         [--budget 240000] [--seeds 3] [--pop 64] [--out results/global_search.json] \
-        [--exact] [--cache DIR] [--methods nm,cma_centre,cma_box,jg_cma_es]
+        [--exact] [--cache DIR] [--methods nm,cma_centre,cma_box]
 
 (About 8 minutes and 490 CPU-seconds on 2 shared cores with --exact, compiles included.)
 
@@ -38,12 +38,10 @@ space-filling box around it (search.BOX_HALF, spread 1).
   uniform random point of the box. Same evaluation budget per problem as A. Then
   ("+polish") two Nelder-Mead restarts (scale 0.2, 3000 evaluations each) from
   its best, counted apart.
-- Method C, jaxgait's own CMA-ES (`jg.cma_es`, "jg_cma_es"): B's protocol with box
-  restarts, in x with a per-coordinate sigma0 (sigma0 box units), bounds
-  jg.PARAM_LOWER/UPPER; problems batched by centre (speed); a run ends by jg.cma_es's
-  ftol/xtol/cond criteria or the round's budget cap, and restarts by calling it again
-  from a uniform random point of the box (class JGCMA). `--methods` picks a subset of
-  the methods; evosax is imported only for cma_centre/cma_box.
+- (Method C, jaxgait's own CMA-ES `jg.cma_es`, "jg_cma_es", was removed with it; its
+  numbers in docs/global_search.md came from this script at commit 16c312e.)
+  `--methods` picks a subset of the methods; evosax is imported only for
+  cma_centre/cma_box.
 
 Reported per method, problem and seed: best value, the best at 25 %, 50 %, 100 % of the
 budget, evaluations; per method: wall and process CPU seconds (compilation excluded and
@@ -104,7 +102,7 @@ LANES = 256
 CHUNK = 500  # multistart chunk (evaluations per search per call), for the anytime curve
 N_DIM = 16
 FRACTIONS = (0.25, 0.5, 1.0)
-METHODS = ("nm", "cma_centre", "cma_box", "jg_cma_es")
+METHODS = ("nm", "cma_centre", "cma_box")
 
 
 # ----------------------------------------------------------------------------------
@@ -443,121 +441,6 @@ class CMA:
         }
 
 
-# ----------------------------------------------------------------------------------
-# Method C: jaxgait's own CMA-ES (jg.cma_es), restarts by calling it again
-
-
-def _gated(f):
-    """f(x, *args) where a problem is active, 0 elsewhere: a problem whose budget is spent
-    sees a constant and stops (ftol) after 10 + 30 n / lambda generations, uncounted."""
-
-    def g(x, active, *a):
-        return jnp.where(active, f(x, *a), 0.0)
-
-    return g
-
-
-class JGCMA:
-    """`jg.cma_es` under Method B's protocol: the same sigma0 in box units (as a per-
-    coordinate sigma0 in x, the period's relative to T_c), popsize, budget and box restart
-    rule; bounds jg.PARAM_LOWER/UPPER. sigma0 is shared by a call's problems, so the
-    problems are batched by centre (= by speed): one call per group and restart round.
-    A run ends by jg.cma_es's own criteria (ftol, xtol, cond(C) > 1e14) or at the round's
-    cap (the least budget left among the group's active problems, whole generations);
-    then every active problem of the group restarts from a uniform random point of the
-    box, with a fresh key, within its remaining budget."""
-
-    FTOL, XTOL = 1e-6, 1e-9
-
-    def __init__(self, f, pop, sigma0, c0):
-        self.pop = pop
-        self.f = _gated(f)  # one object: jg.cma_es hashes f by identity
-        uniq = np.unique(c0, axis=0)
-        self.groups = [np.flatnonzero(np.all(c0 == u, axis=1)) for u in uniq]
-        self.sigma = []
-        for idx in self.groups:
-            scale = np.ones(N_DIM)
-            scale[15] = c0[idx[0], 15]  # T = T_c (1 + BOX_HALF_T z_T)
-            self.sigma.append(jnp.asarray(sigma0 * BOX_HALF * scale))
-        self.mid = 0.5 * (np.asarray(jg.PARAM_LOWER) + np.asarray(jg.PARAM_UPPER))
-
-    def _call(self, g, x0, active, args, cap, key):
-        idx = self.groups[g]
-        res = jg.cma_es(
-            self.f,
-            jnp.asarray(x0),
-            self.sigma[g],
-            jnp.asarray(active),
-            *take(args, idx),
-            lower=jg.PARAM_LOWER,
-            upper=jg.PARAM_UPPER,
-            popsize=self.pop,
-            max_evals=int(cap),
-            key=key,
-            ftol=self.FTOL,
-            xtol=self.XTOL,
-        )
-        res.f.block_until_ready()
-        return res
-
-    def compile(self, args, c0) -> float:
-        t0 = time.perf_counter()
-        for g, idx in enumerate(self.groups):
-            self._call(g, c0[idx], np.ones(len(idx), bool), args, self.pop, jax.random.key(0))
-        return time.perf_counter() - t0
-
-    def run(self, args, c0, budget, seed) -> dict:
-        P, lam = len(c0), self.pop
-        clock = Clock()
-        used = np.zeros(P, np.int64)
-        best_f, best_x = np.full(P, np.inf), c0.copy()
-        runs = np.zeros(P, np.int64)
-        converged = np.zeros(P, np.int64)
-        curve = []
-        rng = np.random.default_rng([seed, 7])
-        x_next = c0.copy()  # the first run of every problem starts at the centre
-        key = jax.random.key(seed)
-        n_call = 0
-        while True:
-            any_run = False
-            for g, idx in enumerate(self.groups):
-                left = budget - used[idx]
-                active = left >= lam
-                if not active.any():
-                    continue
-                any_run = True
-                cap = int(left[active].min() // lam * lam)
-                x0 = np.where(active[:, None], x_next[idx], self.mid)
-                with clock:
-                    res = self._call(g, x0, active, args, cap, jax.random.fold_in(key, n_call))
-                    fr = finite(res.f)
-                n_call += 1
-                n = np.where(active, np.asarray(res.n_evals), 0)
-                used[idx] += n
-                runs[idx] += active
-                converged[idx] += active & np.asarray(res.converged)
-                better = active & (fr < best_f[idx])
-                best_f[idx] = np.where(better, fr, best_f[idx])
-                best_x[idx] = np.where(better[:, None], np.asarray(res.x), best_x[idx])
-                # box rule: the next run from a uniform random point of the box
-                z = rng.uniform(-1.0, 1.0, (len(idx), N_DIM))
-                x_next[idx] = np.asarray(to_x(jnp.asarray(z), jnp.asarray(c0[idx])))
-                curve.append((used.copy(), best_f.copy(), clock.wall, clock.cpu))
-            if not any_run:
-                break
-        return {
-            "best_f": best_f.tolist(),
-            "best_x": best_x.tolist(),
-            "restarts": (runs - 1).tolist(),
-            "converged_runs": converged.tolist(),
-            "calls": n_call,
-            "evals": used.tolist(),
-            "wall_s": clock.wall,
-            "cpu_s": clock.cpu,
-            "curve": [(u.tolist(), b.tolist(), w, c) for u, b, w, c in curve],
-        }
-
-
 def polish(f, args, x, rounds=2) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Nelder-Mead restarts (scale 0.2, 3000 evaluations) from x (P, 16)."""
     P = len(x)
@@ -648,8 +531,8 @@ def main():
     ap.add_argument(
         "--exact",
         action="store_true",
-        help="also solve exactly (jg.solve_exact) from the seed-0 best of nm, cma_box and "
-        "jg_cma_es (those run)",
+        help="also solve exactly (jg.solve_exact) from the seed-0 best of nm and cma_box "
+        "(those run)",
     )
     ap.add_argument(
         "--methods",
@@ -685,9 +568,6 @@ def main():
     }
     for name, cma in cmas.items():
         compile_s[name] = cma.compile(cma.init(jax.random.key(0), P), args, c0)
-    if "jg_cma_es" in methods:
-        cmas["jg_cma_es"] = JGCMA(f, a.pop, a.sigma, c0)
-        compile_s["jg_cma_es"] = cmas["jg_cma_es"].compile(args, c0)
     if cmas:
         t0 = time.perf_counter()
         polish(f, args, c0, rounds=1)
@@ -724,7 +604,7 @@ def main():
                 r["polish"]["dense"] = {k: v[1].tolist() for k, v in chk.items()}
     print(f"dense checks: {time.perf_counter() - t0:.1f} s (with compilation)", flush=True)
     if a.exact:
-        for m in [m for m in ("nm", "cma_box", "jg_cma_es") if m in methods]:
+        for m in [m for m in ("nm", "cma_box") if m in methods]:
             r = runs[m][0]
             r["exact"] = exact_solves(
                 np.asarray(r["polish"]["x"] if "polish" in r else r["best_x"])
@@ -822,7 +702,6 @@ def main():
             "restart_scale": RESTART_SCALE,
             "chunk": CHUNK,
             "methods": methods,
-            "jg_cma_es_ftol_xtol": (JGCMA.FTOL, JGCMA.XTOL),
         },
         "machine": {
             "cpus": os.cpu_count(),

@@ -56,8 +56,6 @@ from ._ssp_kernel import ssp_inverse_dynamics as ssp_inverse_dynamics
 
 __version__ = "0.1.0"
 from ._cache import enable_compilation_cache as enable_compilation_cache
-from ._cma_es import CMAESResult as CMAESResult
-from ._cma_es import cma_es as cma_es
 from ._constraints import END_CONSTRAINTS as END_CONSTRAINTS
 from ._constraints import END_SCALE as END_SCALE
 from ._constraints import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS

@@ -51,7 +51,7 @@ def check_finite(**inputs) -> None:
 def args_axes(args: tuple, args_in_axes, B: int) -> tuple:
     """Each argument's vmap axis (0 or None) from `args_in_axes` (one for all, or a tuple
     of one per argument), checked: ValueError naming the argument whose batched leaf has
-    no leading axis of length B (jg.nelder_mead, jg.cma_es)."""
+    no leading axis of length B (jg.nelder_mead)."""
     multi = isinstance(args_in_axes, tuple)
     in_axes = args_in_axes if multi else (args_in_axes,) * len(args)
     if len(in_axes) != len(args) or any(a not in (0, None) for a in in_axes):

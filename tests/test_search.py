@@ -147,31 +147,21 @@ def test_dominance_violations_are_counted(records, n):
     assert len(dominance_violations(records)) == n
 
 
-def test_the_cmaes_stage_adds_its_best_point_as_one_more_start():
-    """cmaes_evals > 0: global_search asks the solver for one CMA-ES per problem from the
-    stored start (start 0) and searches from its best point too; a lineage that began
-    there says so (origin "cmaes"), and stage_best reports the stage."""
+def test_the_global_search_runs_multistart_restarts_and_cross_seeding_only():
+    """The stages are the multistart, the restarts and the cross-seeding (no CMA-ES stage:
+    it was removed): the multistart searches exactly the given starts, start 0 is the
+    stored one (origin "table"), and stage_best reports the three stages."""
     from jaxgait.study.search import ORIGINS, global_search
 
     problems = [Problem("ck", 0, 0, False, "paper", 1.0)] * 2
     solver = FakeSolver(problems, [0.0, 0.0], step=0.9)
     solver.cfg = types.SimpleNamespace(**vars(solver.cfg), lineages=2, max_evals=10,
-                                       cross_rounds=0, cmaes_evals=500, seed=3)  # fmt: skip
-    seen = []
-
-    def cma(tag, x0, max_evals, seed):
-        seen.append((tag, x0.copy(), max_evals, seed))
-        x = x0 * 1e-3  # far better than any start
-        return x, solver.values(np.arange(len(x)), x)
-
-    solver.cma = cma
+                                       cross_rounds=0, seed=3)  # fmt: skip
     solver.n_evals = np.zeros(2, np.int64)
     starts = np.ones((2, 3, 16)) * np.array([1.0, 2.0, 3.0])[None, :, None]
     out = global_search(solver, starts)
-    ((tag, x0, budget, seed),) = seen
-    np.testing.assert_array_equal(x0, starts[:, 0])
-    assert (tag, budget, seed) == ("cmaes", 500, 3)
-    assert solver.calls[0] == ("multistart", 2 * 4)  # 3 starts + the CMA-ES point each
+    assert solver.calls[0] == ("multistart", 2 * 3)
     best = np.argmin(out.lineages.f, axis=1)
-    assert [ORIGINS[o] for o in out.lineages.origin[[0, 1], best]] == ["cmaes", "cmaes"]
-    assert list(out.stage_best)[:2] == ["cmaes", "multistart"]
+    assert [ORIGINS[o] for o in out.lineages.origin[[0, 1], best]] == ["table", "table"]
+    assert list(out.stage_best) == ["multistart", "restarts", "cross"]
+    assert "cmaes" not in ORIGINS

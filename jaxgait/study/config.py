@@ -62,7 +62,6 @@ class StudyConfig:
     refine_starts: int = 3
     refine_maxiter: int = 200
     electrical: bool = False
-    cmaes_evals: int = 0
     exact_workers: int = 0  # worker processes of the exact stage; 0: one per core (<= 8)
 
     def to_dict(self) -> dict[str, Any]:
@@ -76,7 +75,6 @@ _SECTIONS = {
               "starts", "start_spread"),
     "search": ("n_samples", "max_evals", "restart_evals", "lineages", "restart_rounds",
                "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
-               "cmaes_evals",
                "xatol", "fatol", "adaptive", "margin", "refine", "refine_starts", "refine_maxiter",
                "electrical", "exact_workers"),
 }  # fmt: skip
@@ -235,8 +233,6 @@ def _value(key: str, full: str, value: Any) -> Any:
     if key in _COUNTS:
         lo = 0 if key in ("restart_rounds", "cross_rounds") else 1
         return _num(full, value, lo, 10**7, integer=True)
-    if key == "cmaes_evals":  # 0: no CMA-ES stage
-        return _num(full, value, 0, 10**8, integer=True)
     if key == "exact_workers":  # 0: one per usable core
         return _num(full, value, 0, 256, integer=True)
     if key == "n_samples":

@@ -130,9 +130,8 @@ def fingerprint(cfg: StudyConfig) -> str:
     d = cfg.to_dict()
     for k in ("output", "name") + EXACT_KEYS:
         d.pop(k, None)
-    for key in ("cmaes_evals", "step_lengths"):  # off: the fingerprint of earlier studies
-        if not d.get(key):
-            d.pop(key, None)
+    if not d.get("step_lengths"):  # free: the fingerprint of earlier studies
+        d.pop("step_lengths", None)
     for key, default in LIMIT_DEFAULTS.items():
         if d.get(key) == default:
             d.pop(key, None)

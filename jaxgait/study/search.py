@@ -9,8 +9,6 @@ its lineages: how many independent ones end within `agree_tol` of the best, and 
 much the last restart round improved the best.
 
 Stages (docs/study.md, "How the search works"):
-0. cmaes (when `cmaes_evals` > 0): one bounded CMA-ES per problem (`jg.cma_es`) from the
-   stored start; its best point is one more start of stage 1.
 1. multistart: `starts` searches per problem from a Latin hypercube in a box of
    plausible gaits around the stored start (the first is the stored start itself);
    the best `lineages` become the problem's lineages.
@@ -45,9 +43,9 @@ import jaxgait as jg
 #: Half-widths of the box of the space-filling design around the stored start
 #: (xH0, zH0 [m], a60 [rad], b_i1 [rad], a_i2 [rad], T relative), scaled by start_spread.
 BOX_HALF = np.array([0.08, 0.04, 0.15] + [0.6] * 6 + [1.5] * 6 + [0.25])
-ORIGINS = ("table", "design", "cross", "stored", "cmaes")  # where a lineage's start came from
-CMAES_POPSIZE = 64  # docs/global_search.md: the population measured
-CMAES_SIGMA = 0.5  # initial step, in units of the design box's half-widths
+# Where a lineage's start came from. (Records of studies run with the CMA-ES stage, since
+# removed, may name "cmaes" as their source: a record keeps the name, not the index.)
+ORIGINS = ("table", "design", "cross", "stored")
 # A solver call of at most SMALL_BATCH searches runs on SMALL_LANES lanes: every lane is
 # evaluated at every pass, so a round of a few restarts on the large shape's lanes would
 # cost as much as a full one.
@@ -204,28 +202,6 @@ class Solver:
         np.add.at(self.n_evals, idx, ne)
         return x, f, ne
 
-    def cma(self, tag: str, x0: np.ndarray, max_evals: int, seed: int):
-        """Best points (P, 16) and values (P,) of one bounded CMA-ES per problem
-        (`jg.cma_es`), all problems at once, from x0 (P, 16) with steps of CMAES_SIGMA
-        half-widths of the design box (BOX_HALF, whatever start_spread is), within
-        jg.PARAM_LOWER/UPPER; memoised like the solver calls."""
-        key = f"{tag}#0"
-        if key + "/x" not in self.ckpt.arrays:
-            self.report(tag, 1, 1, False)
-            sigma = CMAES_SIGMA * np.broadcast_to(BOX_HALF, x0.shape).copy()
-            sigma[:, 15] *= x0[:, 15]  # the period's half-width is relative to each start's
-            res = jg.cma_es(self.f, jnp.asarray(x0), jnp.asarray(sigma), *self.args,
-                            lower=jnp.asarray(jg.PARAM_LOWER), upper=jnp.asarray(jg.PARAM_UPPER),
-                            popsize=CMAES_POPSIZE, max_evals=max_evals,
-                            key=jax.random.PRNGKey(seed))  # fmt: skip
-            self.ckpt.arrays[key + "/x"] = np.asarray(res.x)
-            self.ckpt.arrays[key + "/f"] = _finite(np.asarray(res.f))
-            self.ckpt.arrays[key + "/n"] = np.asarray(res.n_evals, np.int64)
-            self.ckpt.save()
-        self.report(tag, 1, 1, True)
-        self.n_evals += self.ckpt.arrays[key + "/n"]
-        return self.ckpt.arrays[key + "/x"], self.ckpt.arrays[key + "/f"]
-
     def values(self, idx: np.ndarray, x: np.ndarray) -> np.ndarray:
         """The search objective at N points, in calls of `batch` (cheap: not memoised)."""
         n, Q = len(idx), self.cfg.batch
@@ -363,17 +339,9 @@ def global_search(solver: Solver, starts: np.ndarray, kinds=None) -> SearchOutco
     """Stages 1-3 (module doc). starts (P, S, 16); kinds (S,) as for `multistart`."""
     cfg = solver.cfg
     P = starts.shape[0]
-    if cfg.cmaes_evals:  # stage 0: a CMA-ES per problem, its best one more start
-        x_c, f_c = solver.cma("cmaes", starts[:, 0], cfg.cmaes_evals, cfg.seed)
-        starts = np.concatenate([starts, x_c[:, None]], axis=1)
-        S = starts.shape[1] - 1
-        kinds = np.where(np.arange(S) == 0, 0, 1) if kinds is None else np.asarray(kinds)
-        kinds = np.broadcast_to(kinds, (P, S))
-        kinds = np.concatenate([kinds, np.full((P, 1), ORIGINS.index("cmaes"))], axis=1)
     K = min(cfg.lineages, starts.shape[1])
     lin, f_multi = multistart(solver, starts, K, kinds)
-    stage_best = {"cmaes": f_c} if cfg.cmaes_evals else {}
-    stage_best["multistart"] = lin.best_f.copy()
+    stage_best = {"multistart": lin.best_f.copy()}
     last = restart_rounds(solver, lin, np.ones(P, bool), "restart0")
     stage_best["restarts"] = lin.best_f.copy()
     changes = []
