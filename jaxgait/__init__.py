@@ -75,6 +75,7 @@ from ._gait import N_PARAMS as N_PARAMS
 from ._gait import PARAM_NAMES as PARAM_NAMES
 from ._gait import build_step as build_step
 from ._gait import lobatto_nodes as lobatto_nodes
+from ._gait import sample_step as sample_step
 from ._initial import INITIAL_CONFIGS as INITIAL_CONFIGS
 from ._initial import INITIAL_SPEED_RANGE as INITIAL_SPEED_RANGE
 from ._initial import ExtrapolationWarning as ExtrapolationWarning

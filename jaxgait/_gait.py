@@ -143,6 +143,9 @@ def sample(step: Step, s: Float[Array, " n"]):
     return sample_coefficients(step.a, step.b, 1.0 / T, s)
 
 
+sample_step = sample  # its public name (jg.sample_step)
+
+
 def sample_coefficients(a, b, inv_T, s):
     """`sample` from the spline coefficients a, b (7, 4) and 1/T."""
     fa = _poly(a, s)

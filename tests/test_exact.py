@@ -123,8 +123,9 @@ def test_coulomb_sensitivity_is_total_variation(solved):
     # at the revolute knee one radius alone is no derivative (r1 = 0 or r2 = 0 is CK again)
     assert np.isnan(s.r1) and np.isnan(s.r2) and np.isfinite(s.R)
     assert set(s.as_dict()) == {"Cs", "Fv", "kJ", "mass", "mass_pairs", "r1", "r2", "R", "mu",
-                                "h_clear", "step_length"}  # fmt: skip
+                                "h_clear", "step_length", "hip_min", "hip_max"}  # fmt: skip
     assert s.as_dict()["step_length"] is None  # a free step length: no dC*/dL0
+    assert s.as_dict()["hip_min"] is None and s.as_dict()["hip_max"] is None  # no bounds
     # each leg body: half its pair's derivative (support one step, swing the next)
     np.testing.assert_allclose(s.mass, np.array(s.mass_pairs)[[0, 1, 2, 2, 1, 0, 3]]
                                / np.array([2, 2, 2, 2, 2, 2, 1]))  # fmt: skip

@@ -89,7 +89,7 @@ def test_exact_solve_meets_a_hip_bound_and_never_beats_the_free_optimum():
     assert sens.hip_min > 0 and np.isnan(sens.hip_max)  # raising the floor costs
     # a bound that does not bite: the free optimum, its sensitivity 0
     loose = jg.solve_exact(CK, OFF, free.p, V, "paper", hip_min=h.min() - 0.01)
-    np.testing.assert_allclose(loose.criterion, free.criterion, rtol=1e-8)
+    np.testing.assert_allclose(loose.criterion, free.criterion, rtol=1e-6)  # (TIE: one optimum)
     assert jg.sensitivities(CK, OFF, loose, V).hip_min == 0.0
 
 

@@ -155,8 +155,10 @@ def test_constraint_traces_feasible_and_paper(gaits):
     robot, ev = gaits["rk"]
     ax = plots.constraint_traces(ev)
     lines = labelled_lines(ax)
-    assert [ln.get_label() for ln in lines] == list(jg.SSP_CONSTRAINTS)
-    psi = np.asarray(ev.psi)
+    on = np.asarray(ev.active)  # (the hip-height rows are off: no bounds given)
+    assert [ln.get_label() for ln in lines] == list(np.array(jg.SSP_CONSTRAINTS)[on])
+    assert on.sum() == 11
+    psi = np.asarray(ev.psi)[:, on]
     for i, ln in enumerate(lines):
         assert np.max(np.abs(ln.get_ydata())) == pytest.approx(1.0)
         np.testing.assert_allclose(ln.get_ydata(), psi[:, i] / np.max(np.abs(psi[:, i])))

@@ -225,22 +225,18 @@ def replay(robot, actuators, speed: float, start, constraints: str = "paper",
 
 def quadrature_criterion(robot, act, p, speed, s, w) -> float:
     """C [J/m] of gait p with the Joule and viscous integrals taken on the nodes s (n,) in
-    [0, 1] with weights w (n,) summing to 1 (the Coulomb term is the exact total
-    variation, as in jg.evaluate): with jg.lobatto_nodes it is jg.evaluate's criterion;
-    with uniform nodes and trapezoid weights, the study's samples read as equally spaced
-    (an interpretive choice: the study names 33 samples, not their rule)."""
-    from jaxgait._gait import joint_total_variation, sample
-
-    step = jg.build_step(robot, jnp.asarray(p, float), speed)
-    q, dq, ddq = sample(step, jnp.asarray(s, float))
+    [0, 1] with weights w (n,) summing to 1 (the Coulomb term is jg.evaluate's, the exact
+    total variation): with jg.lobatto_nodes it is jg.evaluate's criterion; with uniform
+    nodes and trapezoid weights, the study's samples read as equally spaced (an
+    interpretive choice: the study names 33 samples, not their rule)."""
+    p = jnp.asarray(p, float)
+    step = jg.build_step(robot, p, speed)
+    q, dq, ddq = jg.sample_step(step, jnp.asarray(s, float))
     torque = jax.vmap(lambda a, b, c: jg.ssp_inverse_dynamics(robot, a, b, c).torque)(q, dq, ddq)
-    S7 = jg.joint_matrix()[:, :7]
-    dtheta = dq @ S7.T
+    dtheta = dq @ jg.joint_matrix()[:, :7].T
     integrand = torque**2 @ act.joule + dtheta**2 @ act.viscous
-    T, L = step.period, step.step_length
-    C = (T * jnp.sum(jnp.asarray(w) * integrand)
-         + jnp.sum(act.coulomb * joint_total_variation(step, S7))) / L  # fmt: skip
-    return float(C)
+    coulomb = jg.evaluate(robot, act, p, speed, 33, "paper", dense=False, traces=False).coulomb
+    return float(step.period * jnp.sum(jnp.asarray(w) * integrand) / step.step_length + coulomb)
 
 
 def trapezoid(n: int) -> tuple[np.ndarray, np.ndarray]:
