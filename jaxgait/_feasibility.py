@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._constraints import (
+    END_ZERO,
     FEAS_TOL,
     N_SSP,
     SSP_ROWS,
@@ -106,6 +107,106 @@ def grid_traces(robot, cons, step, s):
     return psi
 
 
+# Each row's minimum is refined around its lowest local minima on the grid (`grid_lows`):
+# the REFINE_LOCAL lowest local minima of each row (in s order, the ends included) are the
+# candidates, the REFINE_CANDIDATES lowest of them (scaled, enforced rows) are searched
+# again on REFINE_POINTS points over +-the grid's widest gap, then REFINE_LEVELS - 1 times
+# more over +-the last spacing: a minimum between the grid's points is found to (widest
+# gap) x (2 / (REFINE_POINTS - 1))^REFINE_LEVELS in s (2e-6 on check_feasible's 2,001
+# points), so that a verdict holds on any grid, not only on the one sampled.
+REFINE_LOCAL = 3
+REFINE_CANDIDATES = 16
+REFINE_POINTS = 17
+REFINE_LEVELS = 4
+
+
+def grid_lows(a, b, inv_T, robot, cons, grid):
+    """Each SSP row's minimum [SI] over [0, 1] and where it lies (s), from the points of
+    `grid` (a tuple of `grid_points` segments) refined around the lowest local minima
+    (the REFINE_* constants above): (low (N_SSP,), at (N_SSP,)). From the spline
+    coefficients a, b (7, 4) and 1/T; one loop over the grid's points in s order (and one
+    past the last, to close the last run) and the refinement's, nothing stored per point."""
+    first, second = _coefficient_rows(a), _coefficient_rows(b)
+    table, G = sample_table(robot)
+    coarse = np.unique(np.clip(np.concatenate([grid_points(g) for g in grid]), 0.0, 1.0))
+    n_c, B, K, m = len(coarse), REFINE_LOCAL, REFINE_CANDIDATES, REFINE_POINTS
+    pts = jnp.asarray(coarse)
+    gap = float(np.max(np.diff(coarse))) if n_c > 1 else 1.0
+    half = gap * (2.0 / (m - 1)) ** np.arange(REFINE_LEVELS)
+    offsets = jnp.asarray(half[:, None] * np.linspace(-1.0, 1.0, m)[None, :])  # (levels, m)
+    per_level, f0 = K * m, n_c + 1  # the refinement starts after the closing point
+    scale, on, rows = jnp.asarray(SSP_SCALE), cons.mask("ssp"), jnp.arange(N_SSP)
+    dt = inv_T.dtype
+    big = jnp.full(N_SSP, jnp.inf, dt)
+    ends = jnp.asarray(END_ZERO)
+    start = (
+        big,
+        big,
+        big,
+        jnp.zeros(N_SSP, dt),  # psi at i-1 (and normalised), i-2, s
+        jnp.full((N_SSP, B), jnp.inf, dt),
+        jnp.full((N_SSP, B), jnp.inf, dt),
+        jnp.zeros((N_SSP, B), dt),  # local minima: normalised, raw [SI], s
+        jnp.zeros(K, int),
+        jnp.zeros(K, dt),
+        jnp.full(K, jnp.inf, dt),
+        jnp.zeros(K, dt),
+    )  # candidates: row, level centre, lowest value, its s
+
+    def body(i, carry):
+        p1, n1, n2, s1, buf, buf_raw, buf_s, c_row, c_mid, c_low, c_at = carry
+        j = jnp.maximum(i - f0, 0)
+        level, k = j // per_level, j % per_level
+        c, o = k // m, k % m
+        fine = i >= f0
+        # the candidates, at the first refinement point: the K lowest local minima
+        # (scaled, enforced rows); each later level starts from the last level's best
+        pick = i == f0
+        flat = jnp.where(on[:, None], buf / scale[:, None], jnp.inf).ravel()
+        idx = jnp.argsort(flat)[:K]
+        c_row = jnp.where(pick, idx // B, c_row)
+        c_low = jnp.where(pick, buf_raw.ravel()[idx], c_low)
+        c_at = jnp.where(pick, buf_s.ravel()[idx], c_at)
+        c_mid = jnp.where(fine & (k == 0), c_at, c_mid)
+        s = jnp.where(fine, jnp.clip(c_mid[c] + offsets[level, o], 0.0, 1.0),
+                      pts[jnp.minimum(i, n_c - 1)])  # fmt: skip
+        q, dq, ddq, _, _ = _sample_state(first, second, inv_T, s)
+        psi, _, _ = point_terms(robot, cons, table, G, q, dq, ddq, s, materialize)
+        psi = jnp.stack([materialize(x) for x in psi])
+        # rows identically 0 at the ends (foot heights) are compared divided by 4 s (1 - s)
+        # (as the exact solve does): their values next to the ends, ~ speed x t, would
+        # otherwise outrank a mid-step touch; at s = 0 and 1 they are left out
+        near = 4.0 * s * (1.0 - s)
+        psi = jnp.where(ends & (near <= 0.0), jnp.inf, psi)
+        psi = jnp.where(i == n_c, jnp.inf, psi)  # the closing point: past the last
+        nrm = jnp.where(ends, psi / jnp.maximum(near, 1e-300), psi)
+        # the coarse phase: point i-1 is a local minimum of a row when no higher than its
+        # neighbours; it replaces the highest of the row's B kept when lower
+        is_min = (i >= 1) & (i <= n_c) & (n1 <= n2) & (n1 <= nrm)
+        worst = jnp.argmax(buf, axis=1)
+        put = (is_min & (n1 < buf[rows, worst]))[:, None] & (jnp.arange(B)[None, :] ==
+                                                            worst[:, None])  # fmt: skip
+        buf, buf_raw = jnp.where(put, n1[:, None], buf), jnp.where(put, p1[:, None], buf_raw)
+        buf_s = jnp.where(put, s1[:, None], buf_s)
+        keep = lambda new, old: jnp.where(fine, old, new)  # noqa: E731
+        p1, n1, n2, s1 = keep(psi, p1), keep(nrm, n1), keep(n1, n2), keep(s, s1)
+        # the refinement: candidate c's own row
+        v = psi[c_row[c]]
+        better = fine & (jnp.arange(K) == c) & (v < c_low)
+        c_low, c_at = jnp.where(better, v, c_low), jnp.where(better, s, c_at)
+        return p1, n1, n2, s1, buf, buf_raw, buf_s, c_row, c_mid, c_low, c_at
+
+    n = f0 + REFINE_LEVELS * per_level
+    out = jax.lax.fori_loop(0, n, body, start)
+    buf_raw, buf_s, c_row, c_low, c_at = out[5], out[6], out[7], out[9], out[10]
+    w = jnp.argmin(buf_raw, axis=1)
+    low_r, at_r = buf_raw[rows, w], buf_s[rows, w]
+    for c in range(K):  # (each candidate refines its own row: keep the lower)
+        here = (rows == c_row[c]) & (c_low[c] < low_r)
+        low_r, at_r = jnp.where(here, c_low[c], low_r), jnp.where(here, c_at[c], at_r)
+    return low_r, at_r
+
+
 def ssp_violation(cons, psi):
     """The largest violation among the enforced SSP constraints at one point, in each
     row's scale (`violation`; 0 when all hold): psi, the N_SSP values (a list)."""
@@ -117,11 +218,12 @@ def ssp_violation(cons, psi):
 
 
 def grid_worst(a, b, inv_T, robot, cons, grid):
-    """The largest SSP violation (`ssp_violation`) over all the points of `grid` (a tuple of
-    `grid_points` segments), from the spline coefficients a, b (7, 4) and 1/T: equal to
-    `violation` of each row's minimum over the grid, maximised over the rows (a violation
-    falls as the value grows). One output, so that XLA's CPU backend computes each point's
-    dynamics once (`_fusion.py`, benchmarks/NOTES.md 22)."""
+    """The largest SSP violation (`ssp_violation`) over the points of `grid` alone (a tuple
+    of `grid_points` segments; `evaluate`'s verdict on its grid, where `grid_lows` refines
+    between the points for `check_feasible`), from the spline coefficients a, b (7, 4)
+    and 1/T: equal to `violation` of each row's minimum over the grid, maximised over the
+    rows (a violation falls as the value grows). One output, so that XLA's CPU backend
+    computes each point's dynamics once (`_fusion.py`, benchmarks/NOTES.md 22)."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
     table, G = sample_table(robot)
     pts = jnp.asarray(np.concatenate([grid_points(g) for g in grid]))
@@ -133,6 +235,13 @@ def grid_worst(a, b, inv_T, robot, cons, grid):
         return jnp.maximum(worst, ssp_violation(cons, psi))
 
     return jax.lax.fori_loop(0, len(pts), body, jnp.zeros_like(inv_T))
+
+
+def lows_worst(cons, low):
+    """The largest violation among the enforced rows' minima `low` (N_SSP,) [SI], in
+    each row's scale: how far it falls below FEAS_TOL (0 when all hold)."""
+    v = jnp.where(low >= FEAS_TOL, 0.0, -low / jnp.asarray(SSP_SCALE))
+    return jnp.max(jnp.where(cons.mask("ssp"), v, 0.0))
 
 
 def judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi):
@@ -154,11 +263,14 @@ def judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi):
 
 
 def _check_feasible(robot, cons, p, speed, n_uniform):
+    """(feasible, max_violation, each SSP row's minimum [SI], where it lies): the check
+    and the refined minima it judged (`check_lows`), from one program."""
     step, T_raw, p_finite = prepare(robot, p, speed)
     inv_T = 1.0 / step.period
-    ssp_worst = grid_worst(step.a, step.b, inv_T, robot, cons, (("uniform", n_uniform), ("ends",)))
+    low, at = grid_lows(step.a, step.b, inv_T, robot, cons, (("uniform", n_uniform), ("ends",)))
     imp_psi, end_psi, _, ang = gait_penalties(robot, cons, step, T_raw)
-    return judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi)
+    ok, worst = judge(cons, step, T_raw, p_finite, ang, lows_worst(cons, low), imp_psi, end_psi)
+    return ok, worst, low, at
 
 
 _check_feasible_jit = jax.jit(_check_feasible, static_argnames=("n_uniform",))
@@ -170,12 +282,15 @@ _check_feasible_inline = array_jit(_check_feasible, static_argnames=("n_uniform"
 
 
 def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform: int = 2001):
-    """(feasible, max_violation) of one gait judged on its own grid: `n_uniform` uniform
-    samples of the step (0 and T included) plus `END_POINTS` (t/T = 10^-k, 1 - 10^-k,
-    k = 2..6), with the impact and end conditions and the reach — the same rules, and
-    the same units of max_violation, as `evaluate`'s `feasible` on its 8x grid; the two
-    must agree (tests/test_feasibility.py). `actuators` does not enter (it is taken so
-    that the call reads like `evaluate`'s). One gait; jit- and vmap-able."""
+    """(feasible, max_violation) of one gait: `n_uniform` uniform samples of the step (0
+    and T included) plus `END_POINTS` (t/T = 10^-k, 1 - 10^-k, k = 2..6), each SSP row's
+    minimum refined between them around its lowest local minima (`grid_lows`: found to
+    ~1e-7 in t/T, so that the verdict holds on any grid), with the impact and end
+    conditions and the reach — the same rules, and the same units of max_violation, as
+    `evaluate`'s `feasible` on its 8x grid (which judges its grid's points alone: a gait
+    feasible here is feasible there, not always the other way round). `actuators` does not
+    enter (it is taken so that the call reads like `evaluate`'s). One gait; jit- and
+    vmap-able."""
     check_inputs(robot, actuators, p, speed, DEFAULT_SAMPLES)
     if isinstance(n_uniform, bool) or not isinstance(n_uniform, int | np.integer) or n_uniform < 2:
         raise ValueError(f"n_uniform must be an integer >= 2, got {n_uniform!r}")
@@ -183,4 +298,12 @@ def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform
     fn = one_gait_or_batch(
         _check_feasible_one, _check_feasible_inline, _check_feasible_jit, robot, cons, p, speed
     )
-    return fn(robot, cons, p, speed, n_uniform=int(n_uniform))
+    return fn(robot, cons, p, speed, n_uniform=int(n_uniform))[:2]
+
+
+def check_lows(robot, cons, p, speed, n_uniform: int = 2001):
+    """`check_feasible`'s verdict with what it judged, for one gait (its one-gait
+    program): (feasible, max_violation, each SSP row's minimum over the step [SI] — the
+    grid's points refined around the lowest local minima, `grid_lows` — and the normalised
+    time where it lies)."""
+    return _check_feasible_one(robot, constraint_set(cons), p, speed, n_uniform=int(n_uniform))

@@ -476,7 +476,8 @@ def solve_exact(
     `hip_min`, `hip_max` > 0 [m] bound the hip's height (0: no bound), `clearance` [m] and
     `clearance_power` shape the "physical" set's envelope (`jg.constraint_set`).
     """
-    from ._criterion import check_feasible, evaluate
+    from ._criterion import evaluate
+    from ._feasibility import check_lows
 
     if constraints not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
@@ -488,10 +489,13 @@ def solve_exact(
     t0 = time.perf_counter()
     sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
 
+    lows = {}  # the last check's refined minima: where a trace comes closest (`_low_points`)
+
     def crit(p):
         ev = evaluate(robot, actuators, jnp.asarray(p), speed, n_samples, cons, dense=False,
                       electrical=electrical)  # fmt: skip
-        ok, viol = check_feasible(robot, actuators, jnp.asarray(p), speed, cons)
+        ok, viol, low, at = check_lows(robot, cons, jnp.asarray(p), speed)
+        lows["last"] = (np.asarray(low), np.asarray(at))
         return float(ev.criterion), bool(ok), float(viol)
 
     p0 = np.asarray(p0, dtype=float)
@@ -514,7 +518,10 @@ def solve_exact(
             best = (p, u, c, ok, v)
         if ok or n_outer == outer:  # (points added now would not be solved for)
             break
-        if not sv.add_points(_dips(robot, cons, p, speed, sv.rows)):
+        added = np.union1d(
+            _dips(robot, cons, p, speed, sv.rows), _low_points(cons, *lows["last"], sv)
+        )
+        if not sv.add_points(added):
             break
     solve_c, solve_g = sv.get(u, False)[:2]
     # polished from the point kept and from the last solve's (which may have been left
@@ -538,7 +545,9 @@ def solve_exact(
         # a trace touching 0 between the grid's points has no row to carry its multiplier
         # (a start that is already an optimum adds no points): certified again with the
         # lowest points of the traces that come within NEAR of 0 on the grid too
-        near = _dips(robot, cons, p, speed, sv.rows, below=NEAR)
+        crit(p)  # (the refined minima of the point returned)
+        near = np.union1d(_dips(robot, cons, p, speed, sv.rows, below=NEAR),
+                          _low_points(cons, *lows["last"], sv, below=NEAR))  # fmt: skip
         near = near[~np.isin(near, sv.s_extra[sv.extra_on])]
         if sv.add_points(near):
             again = sv.certificate(u_b)
@@ -557,6 +566,21 @@ def solve_exact(
         clearance=float(clearance), step_length=step_length, hip_min=float(hip_min),
         hip_max=float(hip_max), clearance_power=float(clearance_power),
     )  # fmt: skip
+
+
+def _low_points(cons, low, at, sv, below=0.5 * SOLVE_MARGIN):
+    """Normalised times of the enforced SSP rows' refined minima (`check_lows`: low [SI]
+    at s) that come within `below` of 0 (scaled, the rows identically 0 at the ends
+    divided by 4 s (1 - s) as in the solve) and are not points of the solve's grid yet: a
+    trace that dips between the grid's points below the solve's margin gets a point at
+    its lowest, so that the next solve holds it there."""
+    near = 4.0 * at * (1.0 - at)
+    g = low / SCALE["ssp"]
+    g = np.where(END_ZERO, g / np.maximum(near, 1e-300), g)
+    pick = np.asarray(cons.mask("ssp")) & (g < below) & (near > 0)
+    s = np.unique(at[pick])
+    known = np.concatenate([_grid(N_GRID), sv.s_extra[sv.extra_on]])
+    return s[[np.min(np.abs(known - x)) > 1e-12 for x in s]] if s.size else s
 
 
 def _dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):

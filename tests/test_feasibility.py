@@ -213,3 +213,34 @@ def test_objective_is_one_cached_function():
         jg.objective(33, electrical=1)
     with pytest.raises(ValueError, match="n_uniform"):
         jg.check_feasible(CK, ON, p, 0.7, n_uniform=1)
+
+
+def test_check_feasible_finds_a_dip_between_its_points():
+    """A bound placed between a trace's true extremum (a fine scan's) and its extremum on
+    the check's own points: the points alone pass it, `check_feasible` (each row's
+    minimum refined between the points) does not, by the excess, at the scan's place."""
+    from jaxgait._feasibility import check_lows, grid_worst
+    from jaxgait._kkt import _traces_at
+    from jaxgait._terms import prepare
+
+    act, v = jg.hydroid_actuators(False), 1.0
+    p = jnp.asarray(jg.initial_params(CK, v, False, "paper"))
+    k = list(jg.SSP_CONSTRAINTS).index("hip_height_min")  # (its value: the hip's height)
+    fine = np.linspace(0.0, 1.0, 200001)
+    hip = np.asarray(_traces_at(CK, jg.constraint_set("paper"), p, v, jnp.asarray(fine)))[:, k]
+    n = 101
+    on_grid = np.asarray(_traces_at(CK, jg.constraint_set("paper"), p, v,
+                                    jnp.asarray(np.linspace(0.0, 1.0, n))))[:, k]  # fmt: skip
+    top, top_grid = hip.max(), on_grid.max()
+    assert top - top_grid > 1e-7  # the points miss the hip's highest by this much
+    bound = top - 0.5 * (top - top_grid)
+    cons = jg.constraint_set("paper", hip_max=bound)
+    ok, viol = jg.check_feasible(CK, act, p, v, cons, n_uniform=n)
+    assert not bool(ok)
+    np.testing.assert_allclose(float(viol), (top - bound) / 0.01, rtol=1e-4)
+    step, _, _ = prepare(CK, p, v)
+    plain = grid_worst(step.a, step.b, 1.0 / step.period, CK, cons, (("uniform", n), ("ends",)))
+    assert float(plain) == 0.0  # the grid's points alone: feasible
+    _, _, low, at = check_lows(CK, cons, p, v, n)
+    assert abs(float(at[k + 1]) - fine[np.argmax(hip)]) < 1e-4
+    np.testing.assert_allclose(float(low[k + 1]), bound - top, rtol=1e-4)

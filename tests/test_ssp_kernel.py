@@ -129,4 +129,6 @@ def test_batch_entry_points_pick_the_form_by_size(monkeypatch):
         out[name] = (ev.criterion, ev.feasible, f.batched(P, rb, ab, cons, jnp.asarray(speeds)))
     np.testing.assert_allclose(out["array"][0], out["scalar"][0], rtol=1e-8)
     np.testing.assert_array_equal(out["array"][1], out["scalar"][1])
-    np.testing.assert_allclose(out["array"][2], out["scalar"][2], rtol=1e-8)
+    # C_E on 9 samples: the stored starts are optima on their constraints, where the
+    # penalty's exponential (K = 1e6) amplifies the two forms' rounding: 4.6e-8 measured
+    np.testing.assert_allclose(out["array"][2], out["scalar"][2], rtol=2e-7)

@@ -82,8 +82,9 @@ def _convergence_section(summary) -> list[str]:
     if summary.get("n_exact_records"):
         lines = [
             f"{k} of {n} problems converged: the exact-constraint solve's optimum is "
-            "certified (feasible on the 2,001-sample check, KKT residual <= 1e-6) and at "
-            "least 3 exact solves from distinct search results ended within 1 % of it. "
+            "certified (feasible on any grid: the 2,001-sample check refined between its "
+            "samples; KKT residual <= 1e-6) and at least 3 exact solves from distinct "
+            "search results ended within 1 % of it. "
             f"{summary['n_certified']} of {n} optima are certified. The stage that found "
             f"each best gait: {stages}.",
         ]
