@@ -109,7 +109,9 @@ def grid_traces(robot, cons, step, s):
 
 # Each row's minimum is refined around its lowest local minima on the grid (`grid_lows`):
 # the REFINE_LOCAL lowest local minima of each row (in s order, the ends included) are the
-# candidates, the REFINE_CANDIDATES lowest of them (scaled, enforced rows) are searched
+# candidates, the REFINE_CANDIDATES lowest of those that still hold (scaled, enforced rows;
+# a minimum already violated has decided the verdict: those rank after, deepest first,
+# and where none are refined their violation is the grid's) are searched
 # again on REFINE_POINTS points over +-the grid's widest gap, then REFINE_LEVELS - 1 times
 # more over +-the last spacing: a minimum between the grid's points is found to (widest
 # gap) x (2 / (REFINE_POINTS - 1))^REFINE_LEVELS in s (2e-6 on check_feasible's 2,001
@@ -159,10 +161,13 @@ def grid_lows(a, b, inv_T, robot, cons, grid):
         level, k = j // per_level, j % per_level
         c, o = k // m, k % m
         fine = i >= f0
-        # the candidates, at the first refinement point: the K lowest local minima
-        # (scaled, enforced rows); each later level starts from the last level's best
+        # the candidates, at the first refinement point: the K lowest local minima that
+        # still hold (scaled, enforced rows; one already below FEAS_TOL has decided the
+        # verdict, and ranks after them); each later level starts from the last one's best
         pick = i == f0
-        flat = jnp.where(on[:, None], buf / scale[:, None], jnp.inf).ravel()
+        v = buf / scale[:, None]
+        held = jnp.where(buf_raw >= FEAS_TOL, v, 1e30 + 1.0 / (1.0 + jnp.abs(v)))  # deepest next
+        flat = jnp.where(on[:, None], held, jnp.inf).ravel()
         idx = jnp.argsort(flat)[:K]
         c_row = jnp.where(pick, idx // B, c_row)
         c_low = jnp.where(pick, buf_raw.ravel()[idx], c_low)

@@ -52,6 +52,11 @@ from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
 
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
 N_EXTRA = 48  # slots for points added where a trace dips between samples
+# solves at most, each with the points added where the last one's traces dip between its
+# samples: a foot that follows the clearance envelope along an arc dips again beside each
+# point added, and a wide envelope (h = 4 cm, p = 1.5, CK, 1 m/s) needed 8 to be feasible
+# on any grid
+OUTER = 12
 SOLVE_MARGIN = 1e-6  # scaled: the solve asks g >= this, so dips between its points stay >= 0
 KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed to SLSQP
 ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
@@ -449,7 +454,7 @@ def solve_exact(
     n_samples: int = DEFAULT_SAMPLES,
     *,
     maxiter: int = 300,
-    outer: int = 6,
+    outer: int = OUTER,
     electrical: bool = False,
     clearance: float = 0.02,
     mu: float = 0.8,

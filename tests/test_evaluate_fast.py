@@ -180,5 +180,13 @@ def test_check_feasible_equals_the_vectorised_grid():
 
     fast = jax.vmap(lambda p, v: jg.check_feasible(RK, ON, p, v))(p, v)
     ref = jax.jit(jax.vmap(vectorised))(p, v)
-    np.testing.assert_array_equal(fast[0], ref[0])
-    np.testing.assert_allclose(fast[1], ref[1], rtol=1e-11)
+    # the check refines each row's minimum between its 2,001 samples where it still holds:
+    # never more lenient than those samples, the verdict of a 20x finer grid, and its
+    # violation to the 2,001 points' resolution (a violated minimum is not refined)
+    assert not np.any(np.asarray(fast[0]) & ~np.asarray(ref[0]))
+    assert np.all(np.asarray(fast[1]) >= np.asarray(ref[1]) * (1 - 1e-11))
+    fine = jax.jit(jax.vmap(lambda p, v: vectorised(p, v, 40001)))(p, v)
+    np.testing.assert_array_equal(fast[0], fine[0])
+    sane = np.asarray(fine[1]) < 100  # (beyond: the ZMP's 1/Fz where Fz crosses 0)
+    np.testing.assert_allclose(np.asarray(fast[1])[sane], np.asarray(fine[1])[sane], rtol=2e-2,
+                               atol=1e-6)  # fmt: skip

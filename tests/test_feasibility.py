@@ -156,9 +156,10 @@ _check_all = jax.jit(jax.vmap(lambda r, c, p, v: jg.check_feasible(r, ON, p, v, 
 @pytest.mark.slow
 @pytest.mark.parametrize("cons", ["paper", "physical"])
 def test_check_grid_agrees_with_2001_uniform_samples(cons):
-    """feasible (the 8x grid + END_POINTS) equals check_feasible on 2,001 uniform samples
-    + END_POINTS for every gait; max_violation is 0 exactly when feasible, and the two
-    grids' violations agree to the resolution of the coarser grid."""
+    """feasible (the 8x grid + END_POINTS, its points alone) never passes a gait that
+    check_feasible (2,001 uniform samples + END_POINTS, each row's minimum refined between
+    them) refuses; max_violation is 0 exactly when feasible, and positive in
+    check_feasible wherever it is in evaluate."""
     cases = gaits()
     robots = jg.stack([r for r, _, _ in cases])
     ps = jnp.asarray(np.stack([p for _, p, _ in cases]))
@@ -166,12 +167,16 @@ def test_check_grid_agrees_with_2001_uniform_samples(cons):
     c = jg.constraint_set(cons)
     ev = _evaluate_all(robots, c, ps, vs)
     ok, worst = _check_all(robots, c, ps, vs)
-    feas = np.asarray(ev.feasible)
-    np.testing.assert_array_equal(feas, np.asarray(ok))
-    assert 5 < feas.sum() < feas.size  # both verdicts occur
+    feas, ok = np.asarray(ev.feasible), np.asarray(ok)
+    assert not np.any(ok & ~feas)  # refined between the samples: never more lenient
+    assert 5 < ok.sum() < ok.size  # both verdicts occur
     assert np.all((np.asarray(ev.max_violation) == 0) == feas)
-    assert np.all((np.asarray(worst) == 0) == feas)
-    assert np.all(np.asarray(worst) >= np.asarray(ev.max_violation) * (1 - 1e-3) - 1e-12)
+    assert np.all((np.asarray(worst) == 0) == ok)
+    # how far an infeasible gait is off is each grid's own estimate: a violation decided
+    # on the 2,001 points is not always refined, and a trace steep near Fz = 0 (the ZMP's
+    # 1/Fz) puts the 8x grid's nodes up to 13 % deeper; both say infeasible
+    w, e = np.asarray(worst), np.asarray(ev.max_violation)
+    assert np.all((w > 0) >= (e > 0))
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])

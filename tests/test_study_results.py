@@ -92,12 +92,12 @@ def test_electrical_optima_are_consistent(study):
     `jg.evaluate` splits it, and feasible on the 2,001-sample grid."""
     records, run = study
     assert run["settings"]["electrical"] is True
-    # two electrical gaits (CK, physical, Coulomb off, 1.1 m/s; CK, paper, Coulomb on,
-    # 1.2 m/s) dip below a constraint between the check's samples (by 3.4e-6 and 1.7e-7
-    # units) where the continued solves did not remove it: the records say so
-    # (infeasible, not converged), and the report marks them
+    # one electrical gait (CK, physical, Coulomb off, 1.1 m/s) dips below its heel
+    # clearance between the check's samples (by 3.4e-6 units, 7e-9 m) where the continued
+    # solve did not remove it: the record says so (infeasible, not converged), and the
+    # report marks it
     marked = [r for r in records if not r["electrical"]["feasible"]]
-    assert len(marked) <= 2 and not any(r["electrical"]["converged"] for r in marked)
+    assert len(marked) <= 1 and not any(r["electrical"]["converged"] for r in marked)
     for r in records:
         e = r["electrical"]
         robot, act = _robot(r), jg.hydroid_actuators(r["coulomb"])

@@ -109,7 +109,7 @@ def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
     act = jg.hydroid_actuators(pr.coulomb)
     res = jg.solve_exact(robot, act, p0, pr.speed, pr.constraints, n_samples,
-                         maxiter=maxiter, outer=1 if quick else 6, electrical=electrical,
+                         maxiter=maxiter, **({"outer": 1} if quick else {}), electrical=electrical,
                          certify=not quick, **pr.limits())  # fmt: skip
     out = _summary(res)
     if sens and res.certified:

@@ -120,6 +120,7 @@ def _start_cost(robot, speed):
     cons = jg.constraint_set("physical")
     ends = np.zeros((START_SAMPLES, len(SSP_SCALE)), bool)
     ends[0] = ends[-1] = END_ZERO  # identically 0 there
+    ends |= ~np.asarray(cons.mask("ssp"))[None, :]  # rows the set leaves off (hip bounds)
 
     def cost(z12, post, w):
         p = jnp.concatenate([post[:3], z12, post[3:]])
