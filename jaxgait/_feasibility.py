@@ -161,17 +161,17 @@ def grid_lows(a, b, inv_T, robot, cons, grid):
         level, k = j // per_level, j % per_level
         c, o = k // m, k % m
         fine = i >= f0
+
         # the candidates, at the first refinement point: the K lowest local minima that
         # still hold (scaled, enforced rows; one already below FEAS_TOL has decided the
         # verdict, and ranks after them); each later level starts from the last one's best
-        pick = i == f0
-        v = buf / scale[:, None]
-        held = jnp.where(buf_raw >= FEAS_TOL, v, 1e30 + 1.0 / (1.0 + jnp.abs(v)))  # deepest next
-        flat = jnp.where(on[:, None], held, jnp.inf).ravel()
-        idx = jnp.argsort(flat)[:K]
-        c_row = jnp.where(pick, idx // B, c_row)
-        c_low = jnp.where(pick, buf_raw.ravel()[idx], c_low)
-        c_at = jnp.where(pick, buf_s.ravel()[idx], c_at)
+        def choose(_):
+            v = buf / scale[:, None]
+            held = jnp.where(buf_raw >= FEAS_TOL, v, 1e30 + 1.0 / (1.0 + jnp.abs(v)))
+            idx = jnp.argsort(jnp.where(on[:, None], held, jnp.inf).ravel())[:K]
+            return idx // B, buf_raw.ravel()[idx], buf_s.ravel()[idx]
+
+        c_row, c_low, c_at = jax.lax.cond(i == f0, choose, lambda _: (c_row, c_low, c_at), None)
         c_mid = jnp.where(fine & (k == 0), c_at, c_mid)
         s = jnp.where(fine, jnp.clip(c_mid[c] + offsets[level, o], 0.0, 1.0),
                       pts[jnp.minimum(i, n_c - 1)])  # fmt: skip
