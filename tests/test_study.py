@@ -428,3 +428,16 @@ def test_the_exact_stage_repairs_and_refreshes_once(monkeypatch):
     ex.exact_stage(problems, records, None, cfg, ckpt, say=lambda *a: None)
     assert calls == ["solve 0", "solve 1", "refresh", "repair"]
     assert all(r["converged"] and r["source"] == "exact" for r in records)
+
+
+def test_full_solves_judged_before_the_refined_check_are_continued():
+    """A memoised full solve from before the refined feasibility check (solver version
+    < REFINED_CHECK) is continued from its end point even when it ended certified; one of
+    this version is kept, certified or not."""
+    import jaxgait.study.exact as ex
+
+    entry = {"feasible": True, "kkt_residual": 1e-12}
+    assert ex._stale({**entry, "solver_version": ex.REFINED_CHECK - 1})
+    assert not ex._stale({**entry, "solver_version": ex.SOLVER_VERSION})
+    assert not ex._stale({**entry, "kkt_residual": 1.0, "solver_version": ex.SOLVER_VERSION})
+    assert ex._stale({"feasible": False, "kkt_residual": 1.0, "polished": True})

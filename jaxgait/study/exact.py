@@ -24,8 +24,10 @@ CERTIFIED_KKT = jg.KKT_TOL  # certified: feasible and a KKT residual at most thi
 TIE = 1e-6
 # The solver's version in the memo: a full solve memoised by an earlier version and not
 # certified is continued from its end point (1: the KKT polish; 2: polished from the
-# last solve's point too)
-SOLVER_VERSION = 2
+# last solve's point too); one memoised before REFINED_CHECK, certified or not, too: its
+# verdict was the check's samples alone, not each trace's minimum between them (3)
+SOLVER_VERSION = 3
+REFINED_CHECK = 3
 
 
 def _distinct(xs: np.ndarray, fs: np.ndarray, k: int, rel: float = 1e-6) -> list[int]:
@@ -61,10 +63,11 @@ def _summary(res: jg.ExactResult) -> dict:
 
 def _stale(entry: dict) -> bool:
     """A memoised full solve made by an earlier solver (`SOLVER_VERSION`; entries of
-    version 1 say "polished") that did not end certified."""
+    version 1 say "polished") that did not end certified, or judged before the refined
+    check (`REFINED_CHECK`)."""
     version = entry.get("solver_version", 1 if entry.get("polished") else 0)
     certified = entry["feasible"] and entry["kkt_residual"] <= CERTIFIED_KKT
-    return version < SOLVER_VERSION and not certified
+    return version < REFINED_CHECK or (version < SOLVER_VERSION and not certified)
 
 
 class ExactStage:
