@@ -16,6 +16,8 @@ import numpy as np
 
 import jaxgait as jg
 
+from .problems import FIELDS, dense_eval, dominance_violations
+
 CERTIFIED_KKT = jg.KKT_TOL  # certified: feasible and a KKT residual at most this
 # relative: an exact solve this close to the search's value found the same optimum. Two
 # certified points of one optimum differ by more than rounding (solve_exact keeps a point
@@ -357,7 +359,6 @@ def _repair_electrical(problems, records, stage: ExactStage, cfg, say, rounds: i
     """C_E*'s own dominance relations (Coulomb on >= off, physical >= paper), restored
     as for C (`run.dominance_violations` on the records' C_E* entries): the dominated
     problem solved again from the dominating gait."""
-    from .run import dominance_violations
 
     for rnd in range(rounds):
         proxies = [{**r, **{k: r["electrical"][k] for k in ("criterion", "feasible", "p")}}
@@ -408,7 +409,6 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
 
 def _refresh(problems, records, cfg) -> None:
     """Every record's derived fields (FIELDS of run.py) re-evaluated at its gait."""
-    from .run import FIELDS, dense_eval
 
     idx = np.arange(len(records))
     xs = np.array([r["p"] for r in records], float)
@@ -466,7 +466,6 @@ def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
 
 
 def _repair_dominance(problems, records, stage: ExactStage, cfg, say, rounds: int = 3):
-    from .run import dominance_violations
 
     changed = False
     for rnd in range(rounds):

@@ -17,6 +17,8 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
+from .checkpoint import StudyError
+
 LOCK_NAME = ".lock"
 
 _held: dict[Path, list] = {}  # resolved folder -> [descriptor, depth]
@@ -32,7 +34,6 @@ def _holder(fd: int) -> str:
 def hold(folder: str | Path) -> Iterator[None]:
     """Hold `folder` (created if needed) for this process, or raise `StudyError` naming
     the pid of the run that holds it. Released when the block ends."""
-    from .run import StudyError  # NOTE: lazily, as run.py imports this module
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

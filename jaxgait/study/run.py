@@ -9,7 +9,6 @@ an uninterrupted one.
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
 import hashlib
 import json
@@ -21,13 +20,23 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import jaxgait as jg
 
 from .checkpoint import Checkpoint, StudyError
-from .config import DEFAULT_CLEARANCE, DEFAULT_CLEARANCE_POWER, LIMIT_DEFAULTS, StudyConfig
+from .config import LIMIT_DEFAULTS, StudyConfig
+from .exact import exact_stage
+from .lock import hold
+from .problems import (
+    FIELDS,
+    Problem,
+    build_problems,
+    dense_eval,
+    dominance_violations,
+    problem_batch,
+)
+from .problems import robot_of as _robot
 from .search import ORIGINS, SearchOutcome, Solver, design_starts, global_search, move_to_speed
 
 __all__ = [
@@ -39,85 +48,6 @@ __all__ = [
     "problem_batch",
     "dominance_violations",
 ]
-
-
-@dataclasses.dataclass(frozen=True)
-class Problem:
-    knee: str
-    r1: float
-    r2: float
-    coulomb: bool
-    constraints: str
-    speed: float
-    prescribed_step: float = 0.0  # [m]; 0: the step length is free
-    # the study's gait limits (StudyConfig): the hip's height bounds [m] (0: none) and the
-    # physical set's clearance envelope clearance (4 s (1 - s))^clearance_power [m]
-    hip_min: float = 0.0
-    hip_max: float = 0.0
-    clearance: float = DEFAULT_CLEARANCE
-    clearance_power: float = DEFAULT_CLEARANCE_POWER
-
-    def key(self) -> tuple:
-        return (self.knee, self.r1, self.r2, self.coulomb, self.constraints, self.prescribed_step)
-
-    def limits(self) -> dict:
-        """The keyword arguments of `jg.constraint_set` and `jg.solve_exact` that state its
-        gait limits (the prescribed step length, the hip bounds, the clearance envelope)."""
-        return {"step_length": self.prescribed_step, "hip_min": self.hip_min,
-                "hip_max": self.hip_max, "clearance": self.clearance,
-                "clearance_power": self.clearance_power}  # fmt: skip
-
-    def cons(self, margin: float = 0.0):
-        """Its `jg.Constraints` (the set and its gait limits), with `margin`."""
-        return jg.constraint_set(self.constraints, margin=margin, **self.limits())
-
-    def record_fields(self) -> dict:
-        """Its fields as a record keeps them: the gait limits only where they differ from
-        the defaults (so that records of studies without them are unchanged)."""
-        d = dataclasses.asdict(self)
-        for name, default in LIMIT_DEFAULTS.items():
-            if d[name] == default:
-                del d[name]
-        return d
-
-    def fit(self, x: np.ndarray) -> np.ndarray:
-        """Gaits x (..., 16) with the period of the prescribed step (T = L0 / v), if any."""
-        x = np.array(x, dtype=float, copy=True)
-        if self.prescribed_step > 0:
-            x[..., 15] = self.prescribed_step / self.speed
-        return x
-
-
-def build_problems(cfg: StudyConfig) -> list[Problem]:
-    """All problems of a config, in a fixed order (radii/knees, Coulomb, set, speed,
-    prescribed step length)."""
-    if cfg.radii:
-        legs = [("ck" if r1 == 0 and r2 == 0 else "rk", r1, r2) for r1, r2 in cfg.radii]
-    else:
-        legs = [(k, 0.0, 0.0) if k == "ck" else (k, cfg.r1, cfg.r2) for k in cfg.knees]
-    lim = {k: getattr(cfg, k) for k in LIMIT_DEFAULTS}
-    return [
-        Problem(knee, r1, r2, c, s, v, L, **lim)
-        for knee, r1, r2 in legs
-        for c in cfg.coulomb
-        for s in cfg.constraints
-        for v in cfg.speeds
-        for L in (cfg.step_lengths or (0.0,))
-    ]
-
-
-def _robot(pr: Problem) -> jg.Robot:
-    return jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
-
-
-def problem_batch(problems: list[Problem], margin: float = 0.0):
-    """Stacked Robot, Actuators, Constraints pytrees and speeds, one entry per problem.
-    `margin` tightens the constraints inside the search's penalty (jg.Constraints)."""
-    robots = jg.stack([_robot(p) for p in problems])
-    acts = jg.stack([jg.hydroid_actuators(p.coulomb) for p in problems])
-    cons = jg.stack([p.cons(margin) for p in problems])
-    speeds = jnp.asarray([p.speed for p in problems])
-    return robots, acts, cons, speeds
 
 
 EXACT_KEYS = ("refine", "refine_starts", "refine_maxiter", "electrical", "exact_workers")
@@ -212,28 +142,6 @@ class Progress:
 # The final check: every lineage, and the same-speed problems' best gaits, on the
 # refined grid with each problem's own settings.
 
-FIELDS = ("criterion", "penalized", "cost_of_transport", "feasible", "impact_loss_per_m",
-          "step_length", "period", "max_violation")  # fmt: skip
-
-
-def dense_eval(problems, idx, xs, n_samples: int, size: int) -> dict[str, np.ndarray]:
-    """Every field of FIELDS for gaits xs (N, 16) judged as problems[idx] (N,), with the
-    margin-free constraints and `jg.evaluate`'s refined feasibility grid, in calls of
-    `size` (one compiled shape)."""
-    robots, acts, cons, speeds = problem_batch(problems)
-    out: dict[str, list] = {k: [] for k in FIELDS}
-    for k in range(0, len(idx), size):
-        i, x = idx[k : k + size], xs[k : k + size]
-        m = len(i)
-        i = jnp.asarray(np.concatenate([i, np.full(size - m, i[0])]))
-        x = np.concatenate([x, np.repeat(x[:1], size - m, axis=0)])
-        take = lambda t: jax.tree.map(lambda a: a[i], t)  # noqa: B023
-        ev = jg.evaluate_many(take(robots), take(acts), jnp.asarray(x), speeds[i], n_samples,
-                              take(cons), traces=False)  # fmt: skip
-        for name in FIELDS:
-            out[name].append(np.asarray(getattr(ev, name))[:m])
-    return {k: np.concatenate(v) for k, v in out.items()}
-
 
 def _same_speed(problems) -> list[list[int]]:
     """For each problem, the other problems at its speed and prescribed step length (their
@@ -327,32 +235,6 @@ def _record(problem, x, pick, source, crit_i, i, outcome, starts, cfg) -> dict:
     }  # fmt: skip
 
 
-def dominance_violations(records, rel: float = 1e-3) -> list[tuple[dict, dict]]:
-    """Pairs (cheaper, dearer) that contradict optimality: Coulomb on cheaper than off
-    (same legs, set, speed, prescribed step), or "physical" cheaper than "paper" (same
-    legs, friction, speed, prescribed step), by more than `rel`; and, at one speed, a
-    prescribed step cheaper than the free one. Infeasible records count as +inf."""
-    val = lambda r: float(r["criterion"]) if r.get("feasible") else float("inf")
-    by = {(r["knee"], r["r1"], r["r2"], bool(r["coulomb"]), r["constraints"],
-           round(float(r["speed"]), 9), float(r.get("prescribed_step", 0.0))): r
-          for r in records}  # fmt: skip
-    bad = []
-    for (k, a, b, c, s, v, L), r in by.items():
-        if L > 0:
-            free = by.get((k, a, b, c, s, v, 0.0))
-            if free is not None and val(free) > val(r) * (1 + rel):
-                bad.append((r, free))
-        if c:
-            off = by.get((k, a, b, False, s, v, L))
-            if off is not None and val(off) > val(r) * (1 + rel):
-                bad.append((r, off))
-        if s == "physical":
-            pap = by.get((k, a, b, c, "paper", v, L))
-            if pap is not None and val(pap) > val(r) * (1 + rel):
-                bad.append((r, pap))
-    return bad
-
-
 # ----------------------------------------------------------------------------------
 
 
@@ -373,16 +255,6 @@ def _prepare_output(out: Path, fresh: bool) -> Path:
     return ckpt_path
 
 
-def _hold(out: Path):
-    try:
-        from .lock import hold
-    except ImportError:  # the lock module is optional until it lands
-        import contextlib
-
-        return contextlib.nullcontext()
-    return hold(out)
-
-
 def run_study(
     cfg: StudyConfig,
     output: str | Path | None = None,
@@ -394,7 +266,7 @@ def run_study(
     Returns {"records", "run_info"}."""
     out = Path(output or cfg.output)
     ckpt_path = _prepare_output(out, fresh)
-    with _hold(out), Progress(progress) as bar:
+    with hold(out), Progress(progress) as bar:
         return _run_locked(cfg, out, ckpt_path, bar, report)
 
 
@@ -465,8 +337,6 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
     bar.say("final check of every lineage on the refined grid")
     records = final_check(problems, outcome, starts, cfg)
     if cfg.refine:
-        from .exact import exact_stage
-
         bar.set("exact-constraint solves (compiling first)")
         bar.say(f"exact-constraint solves from the {cfg.refine_starts} best distinct search "
                 "results of each problem")  # fmt: skip
