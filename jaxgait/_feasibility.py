@@ -243,10 +243,8 @@ def grid_worst(a, b, inv_T, robot, cons, grid):
 
 
 def lows_worst(cons, low):
-    """The largest violation among the enforced rows' minima `low` (N_SSP,) [SI], in
-    each row's scale: how far it falls below FEAS_TOL (0 when all hold)."""
-    v = jnp.where(low >= FEAS_TOL, 0.0, -low / jnp.asarray(SSP_SCALE))
-    return jnp.max(jnp.where(cons.mask("ssp"), v, 0.0))
+    """The largest `violation` among the enforced rows' minima `low` (N_SSP,) [SI]."""
+    return jnp.max(violation("ssp", low, cons.mask("ssp")))
 
 
 def judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi):

@@ -550,9 +550,11 @@ def solve_exact(
         # a trace touching 0 between the grid's points has no row to carry its multiplier
         # (a start that is already an optimum adds no points): certified again with the
         # lowest points of the traces that come within NEAR of 0 on the grid too
-        crit(p)  # (the refined minima of the point returned)
-        near = np.union1d(_dips(robot, cons, p, speed, sv.rows, below=NEAR),
-                          _low_points(cons, *lows["last"], sv, below=NEAR))  # fmt: skip
+        _, _, low, at = check_lows(robot, cons, jnp.asarray(p), speed)  # (of the point kept)
+        near = np.union1d(
+            _dips(robot, cons, p, speed, sv.rows, below=NEAR),
+            _low_points(cons, np.asarray(low), np.asarray(at), sv, below=NEAR),
+        )
         near = near[~np.isin(near, sv.s_extra[sv.extra_on])]
         if sv.add_points(near):
             again = sv.certificate(u_b)

@@ -177,6 +177,11 @@ def test_check_grid_agrees_with_2001_uniform_samples(cons):
     # 1/Fz) puts the 8x grid's nodes up to 13 % deeper; both say infeasible
     w, e = np.asarray(worst), np.asarray(ev.max_violation)
     assert np.all((w > 0) >= (e > 0))
+    # violations of under one unit: the check's within 1 % of the 8x grid's or deeper
+    # (0.1 % shallower measured, where a violated minimum is left at the 2,001 points')
+    small = e < 1.0
+    bad = small & ~(w >= e * (1 - 1e-2) - 1e-12)
+    assert small.sum() >= 3 and not bad.any(), (small.sum(), w[bad], e[bad])
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])
