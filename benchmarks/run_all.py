@@ -18,7 +18,7 @@ one table of the figures side by side, each benchmark's rows from its own
 `summary_rows(result)`, and writes it, with the per-script results, to bench.json in the
 same folder. A run never rewrites benchmarks/results/, the committed snapshot that
 docs/benchmarks.md cites. The development tools (old kernels and old commits beside
-new: dev/bench_kernels.py, dev/bench_versions.py, dev/compare_refine.py) are not part
+new: dev/bench_kernels.py, dev/bench_versions.py) are not part
 of it. How each figure is measured: docs/benchmarks.md. The benchmarks import a copy of
 jaxgait/ taken when this script starts (first on PYTHONPATH), so that all of them
 measure one version of the code even if it is edited meanwhile; each JSON records the

@@ -72,7 +72,9 @@ from ._criterion import check_feasible as check_feasible
 from ._criterion import evaluate as evaluate
 from ._criterion import evaluate_many as evaluate_many
 from ._gait import N_PARAMS as N_PARAMS
+from ._gait import PARAM_LOWER as PARAM_LOWER
 from ._gait import PARAM_NAMES as PARAM_NAMES
+from ._gait import PARAM_UPPER as PARAM_UPPER
 from ._gait import build_step as build_step
 from ._gait import lobatto_nodes as lobatto_nodes
 from ._gait import sample_step as sample_step
@@ -92,10 +94,6 @@ from ._nelder_mead import nelder_mead as nelder_mead
 from ._objective import Objective as Objective
 from ._objective import objective as objective
 from ._objective import penalized as penalized
-from ._refine import PARAM_LOWER as PARAM_LOWER
-from ._refine import PARAM_UPPER as PARAM_UPPER
-from ._refine import RefineResult as RefineResult
-from ._refine import refine as refine
 from ._sensitivity import Sensitivities as Sensitivities
 from ._sensitivity import body_masses as body_masses
 from ._sensitivity import precompile_exact as precompile_exact

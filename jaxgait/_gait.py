@@ -30,6 +30,11 @@ PARAM_NAMES = (
     + ("T",)
 )
 
+# Bounds that keep a search among walking gaits, in p's order [m, m, rad, rad/s^2 x 12, s]
+# (the exact solve boxes the trunk angle a60 with them: docs/model.md 7).
+PARAM_LOWER = np.array([-0.6, 0.45, -0.5] + [-4.0] * 6 + [-8.0] * 6 + [0.15])
+PARAM_UPPER = np.array([0.3, 0.848, 0.5] + [4.0] * 6 + [8.0] * 6 + [1.5])
+
 # NOTE: C0, C1, C2 continuity at s = 1/2 fixes (a3, b2, b3) linearly from
 # (a0, a1, a2, b0, b1): M @ [a3, b2, b3] = N @ [a0, a1, a2, b0, b1]. With h = 1/2,
 #   C0: a3 h^3 - b2 h^2 - b3 h^3 = b0 + b1 h - a0 - a1 h - a2 h^2

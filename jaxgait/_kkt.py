@@ -44,10 +44,16 @@ from ._constraints import (
 )
 from ._criterion import END_POINTS, _grid_traces
 from ._dynamics import joint_matrix
-from ._gait import joint_total_variation, lobatto_nodes, start_posture, step_from_posture
+from ._gait import (
+    PARAM_LOWER,
+    PARAM_UPPER,
+    joint_total_variation,
+    lobatto_nodes,
+    start_posture,
+    step_from_posture,
+)
 from ._jit import one_gait_jit, one_gait_program
 from ._kinematics import _leg_terms, knee_weights
-from ._refine import PARAM_LOWER, PARAM_UPPER
 from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
 
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)

@@ -154,7 +154,7 @@ def _sample_sum_jvp(n_samples, joule_on_motor, primals, tangents):
     """The derivative as a gradient dotted with the tangents (linear in them, so that
     jax.grad transposes it), restricted to the inputs whose tangents are not symbolic
     zeros. When only the spline coefficients and 1/T vary (derivatives w.r.t. p, what a
-    search or `refine` takes), the gradient comes from `_sample_sum_grad`'s loop; when
+    search or the exact solve takes), the gradient comes from `_sample_sum_grad`'s loop; when
     the robot, actuators or constraints vary too, from reverse mode through
     `sample_terms` (the samples vectorised, as `evaluate` computes them).
     NOTE: autodiff through the loop itself made XLA's CPU backend recompute each

@@ -20,7 +20,7 @@ Neither would have failed before scipy was listed as a dependency: jax depends o
 so it is installed either way. What the scan catches, and a study run may never reach,
 is a lazy import of a library that is only in an extra: it fails with the file and line
 that names it (checked in a scratch copy by adding `import optimistix` inside
-`jg.refine`).
+`jg.solve_exact`).
 
 The working tree is only read: the copy holds pyproject.toml, README.md and the package
 folders that pyproject's `packages.find` selects.

@@ -56,7 +56,7 @@ def test_the_checker_sees_private_imports(tmp_path):
     study.mkdir()
     f = study / "x.py"
     f.write_text(
-        "from jaxgait._criterion import _evaluate\nfrom .._refine import refine\n"
+        "from jaxgait._criterion import _evaluate\nfrom .._kkt import solve_exact\n"
         "from .run import go\nimport jaxgait._gait\nimport jaxgait as jg\njg._gait.sample\n"
         "jg.__version__\nfrom jaxgait import evaluate\n"
     )
