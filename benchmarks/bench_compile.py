@@ -4,7 +4,7 @@
 
 jaxgait compiles the programs that evaluate one gait at a time (a single `jg.evaluate`,
 the exact stage's values and Jacobians, `jg.sensitivities`) with XLA's classic CPU
-emitters (`one_gait_jit`, jaxgait/_jit.py); the batched programs keep XLA's defaults.
+emitters (`one_gait_jit`, jaxgait/_runtime/jit.py); the batched programs keep XLA's defaults.
 This benchmark runs the same work in two fresh processes, one per setting
 (JAXGAIT_ONE_GAIT_OPTIONS=1, the default, and =0, XLA's defaults everywhere), with no
 persistent compilation cache, one after the other, and reports for each: the first
@@ -30,7 +30,7 @@ import json, time
 t0 = time.perf_counter()
 import jax, jax.numpy as jnp, numpy as np
 import jaxgait as jg
-from jaxgait._jit import one_gait_jit
+from jaxgait._runtime.jit import one_gait_jit
 out = {"import_s": time.perf_counter() - t0}
 RK, ON = jg.hydroid("rk"), jg.hydroid_actuators(True)
 p = jg.initial_params(RK, 0.8)

@@ -50,7 +50,7 @@ import _common as cm  # noqa: E402
 from oracles import evaluate_reference as er  # noqa: E402
 from oracles import numpy_criterion as nc  # noqa: E402
 
-from jaxgait._evaluation import TRACE_FIELDS  # noqa: E402
+from jaxgait._gait.evaluation import TRACE_FIELDS  # noqa: E402
 
 BATCHES = (1, 64, 1024, 8192)
 GRAD_BATCH = 1024
@@ -95,7 +95,7 @@ def aot(jitted, *args):
 def loop_body_cost(robot, act, batch=1024):
     """XLA's count of one iteration of C_E's sample loop (one sample of every gait), per
     gait: the body `_integrand` compiled alone, vmapped over the batch."""
-    from jaxgait._criterion import _integrand
+    from jaxgait._gait.evaluation import _integrand
 
     cons = jg.constraint_set("physical")
     coef = jnp.zeros((batch, 7, 4))

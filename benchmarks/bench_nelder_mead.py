@@ -20,7 +20,7 @@ from scipy.optimize import minimize, rosen
 
 jax.config.update("jax_enable_x64", True)
 
-from jaxgait._nelder_mead import nelder_mead  # noqa: E402
+from jaxgait._solvers.simplex import nelder_mead  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 import _common as cm  # noqa: E402

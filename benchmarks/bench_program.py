@@ -37,9 +37,12 @@ CHILD_SIZES = r"""
 import json, time
 import jax, jax.numpy as jnp, numpy as np
 import jaxgait as jg
-from jaxgait import _kkt
-try:  # the one-gait programs are traced in array form (jaxgait/_form.py)
-    from jaxgait._form import traced_in_array_form as one_gait
+try:  # the package grouped by stage; older commits have flat modules
+    from jaxgait._solvers import exact as _kkt
+except ImportError:
+    from jaxgait import _kkt
+try:  # the one-gait programs are traced in array form (jaxgait/_runtime/form.py)
+    from jaxgait._runtime.form import traced_in_array_form as one_gait
 except ImportError:  # the baseline has one form
     one_gait = lambda fn: fn
 
@@ -149,7 +152,7 @@ CHILD_TRIG = r"""
 import json, time
 import jax, jax.numpy as jnp
 import jaxgait as jg
-from jaxgait._trig import sincos
+from jaxgait._model.trig import sincos
 x = jax.random.uniform(jax.random.key(0), (1024 * 33, 9), minval=-2.0, maxval=2.0)
 fns = {"sincos_polynomial": jax.jit(lambda x: (lambda sc: jnp.sum(sc[0] + 1.3 * sc[1]))(sincos(x))),
        "jnp_sin_cos": jax.jit(lambda x: jnp.sum(jnp.sin(x) + 1.3 * jnp.cos(x)))}
@@ -253,7 +256,7 @@ def main():
     table = rows(old, new)
     table.append(
         (
-            "sin+cos of angles per s: jnp.sin, jnp.cos | jaxgait._trig.sincos",
+            "sin+cos of angles per s: jnp.sin, jnp.cos | jaxgait._model.trig.sincos",
             trig["jnp_sin_cos"],
             trig["sincos_polynomial"],
         )

@@ -4,7 +4,7 @@
 
 JAX's compilation cache keeps XLA's compiled programs, so a second process skips
 compiling, but it still traces and lowers every program afresh. jaxgait also keeps the
-traced programs of its main entry points beside that cache (jaxgait/_trace_cache.py).
+traced programs of its main entry points beside that cache (jaxgait/_runtime/trace_cache.py).
 This benchmark measures what that saves: for each setting (JAXGAIT_TRACE_CACHE=1, the
 default, and =0) it makes an empty cache folder, runs the same child process twice on
 it (the first fills the caches, the second is the one measured) and reports the second

@@ -1,7 +1,7 @@
 """The performance changes of benchmarks/NOTES.md, each new kernel beside the one it
 replaced, in one run (float64, batch 1,024, best of 5 rounds of >= 0.2 s each):
 
-* sin and cos of 33 x 9 angles per gait: `jaxgait._trig.sincos` vs jnp.sin + jnp.cos;
+* sin and cos of 33 x 9 angles per gait: `jaxgait._model.trig.sincos` vs jnp.sin + jnp.cos;
 * the flat-foot impact: the batched programs' 6 x 6 L D L^T form in scalars
   (`_ssp_kernel.impact_scalar`) vs the 12 x 12 KKT solve (`_dynamics._impact_kkt`), and the
   gradient of each;
@@ -22,9 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxgait as jg
-from jaxgait._dynamics import _impact_kkt
-from jaxgait._ssp_kernel import impact_scalar as _impact
-from jaxgait._trig import sincos
+from jaxgait._model.dynamics import _impact_kkt
+from jaxgait._model.ssp_kernel import impact_scalar as _impact
+from jaxgait._model.trig import sincos
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
 import _common as cm  # noqa: E402

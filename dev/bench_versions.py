@@ -52,7 +52,10 @@ import json, sys, time
 sys.path.insert(0, sys.argv[1])
 import jax, jax.numpy as jnp
 import jaxgait as jg
-from jaxgait import _criterion as C
+try:  # the package grouped by stage; older commits have flat modules
+    from jaxgait._gait import evaluation as C
+except ImportError:
+    from jaxgait import _criterion as C
 import bench_criterion as bc
 out = {"xla_flags": __import__("os").environ.get("XLA_FLAGS", "")}
 

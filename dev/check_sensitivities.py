@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import jaxgait as jg
-from jaxgait._sensitivity import MASS_FIELDS
+from jaxgait._solvers.sensitivity import MASS_FIELDS
 
 N = 33
 GAITS = Path(__file__).resolve().parents[1] / "docs/results/friction_study/gaits.json"

@@ -30,8 +30,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 import jaxgait as jg
-from jaxgait import _kkt
-from jaxgait._constraints import END_ROWS, IMPACT_ROWS, SSP_ROWS
+from jaxgait._gait.constraints import END_ROWS, IMPACT_ROWS, SSP_ROWS
+from jaxgait._solvers import exact as _kkt
 
 N = 33
 GAITS = Path(__file__).resolve().parents[1] / "docs/results/friction_study/gaits.json"

@@ -14,15 +14,15 @@ there is kept.
 
 The programs that evaluate one gait at a time (`evaluate`, `penalized` and
 `check_feasible` called on concrete values, the exact solve's values and Jacobians,
-`sensitivities`) run the model in array form (jaxgait/_form.py: a quarter of the
+`sensitivities`) run the model in array form (jaxgait/_runtime/form.py: a quarter of the
 program, docs/dynamics.md) and are compiled without XLA's CPU fusion emitters, per
-program (jaxgait/_jit.py): they compile in less time (a first exact solve 1.3x sooner,
+program (jaxgait/_runtime/jit.py): they compile in less time (a first exact solve 1.3x sooner,
 benchmarks/bench_compile.py). Batched programs (under `jax.vmap` or the caller's
 `jax.jit`, and the search's) keep XLA's defaults, which run a batch 1.7-2x as fast.
 ``JAXGAIT_ONE_GAIT_OPTIONS=0`` compiles everything with XLA's defaults.
 """
 
-from . import _env  # sets XLA_FLAGS: first (XLA reads them when its backend starts)
+from ._runtime import env as _env  # sets XLA_FLAGS: first (XLA reads them when its backend starts)
 
 # isort: split
 import jax as _jax
@@ -30,75 +30,75 @@ import jax as _jax
 if _env.X64:
     _jax.config.update("jax_enable_x64", True)
 
-from ._dynamics import Impact as Impact
-from ._dynamics import SSPWrench as SSPWrench
-from ._dynamics import coriolis_forces as coriolis_forces
-from ._dynamics import energy as energy
-from ._dynamics import generalized_forces as generalized_forces
-from ._dynamics import gravity_forces as gravity_forces
-from ._dynamics import impact as impact
-from ._dynamics import joint_angles as joint_angles
-from ._dynamics import joint_matrix as joint_matrix
-from ._dynamics import mass_matrix as mass_matrix
-from ._dynamics import relabel as relabel
-from ._kinematics import POINTS as POINTS
-from ._kinematics import LegIK as LegIK
-from ._kinematics import leg_inverse_geometry as leg_inverse_geometry
-from ._kinematics import points as points
-from ._kinematics import ssp_coordinates as ssp_coordinates
-from ._robot import JOINTS as JOINTS
-from ._robot import Actuators as Actuators
-from ._robot import Robot as Robot
-from ._robot import hydroid as hydroid
-from ._robot import hydroid_actuators as hydroid_actuators
-from ._robot import stack as stack
-from ._ssp_kernel import ssp_inverse_dynamics as ssp_inverse_dynamics
+from ._model import JOINTS as JOINTS
+from ._model import POINTS as POINTS
+from ._model import Actuators as Actuators
+from ._model import Impact as Impact
+from ._model import LegIK as LegIK
+from ._model import Robot as Robot
+from ._model import SSPWrench as SSPWrench
+from ._model import coriolis_forces as coriolis_forces
+from ._model import energy as energy
+from ._model import generalized_forces as generalized_forces
+from ._model import gravity_forces as gravity_forces
+from ._model import hydroid as hydroid
+from ._model import hydroid_actuators as hydroid_actuators
+from ._model import impact as impact
+from ._model import joint_angles as joint_angles
+from ._model import joint_matrix as joint_matrix
+from ._model import leg_inverse_geometry as leg_inverse_geometry
+from ._model import mass_matrix as mass_matrix
+from ._model import points as points
+from ._model import relabel as relabel
+from ._model import ssp_coordinates as ssp_coordinates
+from ._model import ssp_inverse_dynamics as ssp_inverse_dynamics
+from ._model import stack as stack
 
 __version__ = "0.1.0"
-from ._cache import enable_compilation_cache as enable_compilation_cache
-from ._constraints import END_CONSTRAINTS as END_CONSTRAINTS
-from ._constraints import END_SCALE as END_SCALE
-from ._constraints import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS
-from ._constraints import IMPACT_SCALE as IMPACT_SCALE
-from ._constraints import SSP_CONSTRAINTS as SSP_CONSTRAINTS
-from ._constraints import SSP_SCALE as SSP_SCALE
-from ._constraints import SSP_ZERO_AT_ENDS as SSP_ZERO_AT_ENDS
-from ._constraints import STEP_TOL as STEP_TOL
-from ._constraints import Constraints as Constraints
-from ._constraints import constraint_set as constraint_set
-from ._criterion import END_POINTS as END_POINTS
-from ._criterion import Evaluation as Evaluation
-from ._criterion import check_feasible as check_feasible
-from ._criterion import evaluate as evaluate
-from ._criterion import evaluate_many as evaluate_many
+from ._gait import DEFAULT_SAMPLES as DEFAULT_SAMPLES
+from ._gait import END_CONSTRAINTS as END_CONSTRAINTS
+from ._gait import END_POINTS as END_POINTS
+from ._gait import END_SCALE as END_SCALE
+from ._gait import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS
+from ._gait import IMPACT_SCALE as IMPACT_SCALE
+from ._gait import INITIAL_CONFIGS as INITIAL_CONFIGS
+from ._gait import INITIAL_SPEED_RANGE as INITIAL_SPEED_RANGE
 from ._gait import N_PARAMS as N_PARAMS
 from ._gait import PARAM_LOWER as PARAM_LOWER
 from ._gait import PARAM_NAMES as PARAM_NAMES
 from ._gait import PARAM_UPPER as PARAM_UPPER
+from ._gait import SSP_CONSTRAINTS as SSP_CONSTRAINTS
+from ._gait import SSP_SCALE as SSP_SCALE
+from ._gait import SSP_ZERO_AT_ENDS as SSP_ZERO_AT_ENDS
+from ._gait import STEP_TOL as STEP_TOL
+from ._gait import Constraints as Constraints
+from ._gait import Evaluation as Evaluation
+from ._gait import ExtrapolationWarning as ExtrapolationWarning
+from ._gait import Objective as Objective
 from ._gait import build_step as build_step
+from ._gait import check_feasible as check_feasible
+from ._gait import constraint_set as constraint_set
+from ._gait import evaluate as evaluate
+from ._gait import evaluate_many as evaluate_many
+from ._gait import initial_params as initial_params
 from ._gait import lobatto_nodes as lobatto_nodes
+from ._gait import objective as objective
+from ._gait import penalized as penalized
 from ._gait import sample_step as sample_step
-from ._initial import INITIAL_CONFIGS as INITIAL_CONFIGS
-from ._initial import INITIAL_SPEED_RANGE as INITIAL_SPEED_RANGE
-from ._initial import ExtrapolationWarning as ExtrapolationWarning
-from ._initial import initial_params as initial_params
-from ._kkt import KKT_TOL as KKT_TOL
-from ._kkt import ExactResult as ExactResult
-from ._kkt import from_knee_coordinates as from_knee_coordinates
-from ._kkt import solve_exact as solve_exact
-from ._kkt import to_knee_coordinates as to_knee_coordinates
-from ._nelder_mead import RESULT_MESSAGES as RESULT_MESSAGES
-from ._nelder_mead import NelderMeadResult as NelderMeadResult
-from ._nelder_mead import initial_simplex as initial_simplex
-from ._nelder_mead import nelder_mead as nelder_mead
-from ._objective import Objective as Objective
-from ._objective import objective as objective
-from ._objective import penalized as penalized
-from ._sensitivity import Sensitivities as Sensitivities
-from ._sensitivity import body_masses as body_masses
-from ._sensitivity import precompile_exact as precompile_exact
-from ._sensitivity import sensitivities as sensitivities
-from ._sharding import batch_mesh as batch_mesh
-from ._sharding import gather_batch as gather_batch
-from ._sharding import shard_batch as shard_batch
-from ._terms import DEFAULT_SAMPLES as DEFAULT_SAMPLES
+from ._runtime import batch_mesh as batch_mesh
+from ._runtime import enable_compilation_cache as enable_compilation_cache
+from ._runtime import gather_batch as gather_batch
+from ._runtime import shard_batch as shard_batch
+from ._solvers import KKT_TOL as KKT_TOL
+from ._solvers import RESULT_MESSAGES as RESULT_MESSAGES
+from ._solvers import ExactResult as ExactResult
+from ._solvers import NelderMeadResult as NelderMeadResult
+from ._solvers import Sensitivities as Sensitivities
+from ._solvers import body_masses as body_masses
+from ._solvers import from_knee_coordinates as from_knee_coordinates
+from ._solvers import initial_simplex as initial_simplex
+from ._solvers import nelder_mead as nelder_mead
+from ._solvers import precompile_exact as precompile_exact
+from ._solvers import sensitivities as sensitivities
+from ._solvers import solve_exact as solve_exact
+from ._solvers import to_knee_coordinates as to_knee_coordinates

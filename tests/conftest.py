@@ -11,7 +11,7 @@ program, the jax version and the machine, so an edit never reads a stale entry).
 
 The session compiles with XLA's classic CPU emitters (`--xla_cpu_use_fusion_emitters=false`
 in XLA_FLAGS, set here before jax starts and inherited by the subprocesses), the option
-`one_gait_jit` gives one gait's programs in jaxgait (jaxgait/_jit.py): the suite's
+`one_gait_jit` gives one gait's programs in jaxgait (jaxgait/_runtime/jit.py): the suite's
 programs compile faster and its batches are small (benchmarks/NOTES.md §30). The
 cache's keys hold XLA_FLAGS, so these entries are never read by a run with XLA's
 defaults. The test that compares the two settings asks for the defaults per

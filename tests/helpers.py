@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxgait as jg
-from jaxgait._jit import one_gait_jit
+from jaxgait._runtime.jit import one_gait_jit
 
 M_G = 45.052 * 9.81  # N: HYDROID's weight, C / (M g) is the cost of transport
 SPEEDS = [round(0.2 + 0.1 * i, 10) for i in range(13)]  # the friction study's speeds
@@ -145,16 +145,16 @@ def central_fd(f, x, h):
 def _generic_table():
     from oracles.generic_gaits import GAITS
 
-    from jaxgait._initial import table_arrays
+    from jaxgait._gait.initial import table_arrays
 
     return table_arrays(GAITS)
 
 
 def generic_params(robot, speed, coulomb: bool = True, constraints: str = "physical"):
     """`jg.initial_params` on the generic table (tests/oracles/generic_gaits.py: feasible
-    gaits, none at an exact optimum), by its rule (`jaxgait._initial.from_table`). For the
+    gaits, none at an exact optimum), by its rule (`jaxgait._gait.initial.from_table`). For the
     tests that compare two implementations or take finite differences (jit/vmap-able)."""
-    from jaxgait._initial import from_table
+    from jaxgait._gait.initial import from_table
 
     return from_table(*_generic_table(), robot, speed, coulomb, constraints)
 

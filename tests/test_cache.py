@@ -19,7 +19,7 @@ import jax
 import pytest
 
 import jaxgait as jg
-from jaxgait import _cache
+from jaxgait._runtime import cache as _cache
 
 pytestmark = pytest.mark.slow  # the slow tier (make test-all)
 

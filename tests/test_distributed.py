@@ -101,7 +101,7 @@ def test_evaluations_agree(runs):
 
 def test_evaluate_many_on_global_arrays(runs):
     one, ranks = runs
-    # evaluate_many checks its inputs on the host (jaxgait/_terms.py, check_inputs), which
+    # evaluate_many checks its inputs on the host (jaxgait/_gait/terms.py, check_inputs), which
     # skips arrays spread over several processes: this process cannot read the others' rows
     assert "global_error" not in ranks[0], ranks[0].get("global_error")
     ref = np.array(one["criterion_global"])

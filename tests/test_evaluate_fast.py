@@ -1,4 +1,4 @@
-"""`jg.evaluate`'s loop kernels (jaxgait/_sample_sums.py, jaxgait/_feasibility.py) against
+"""`jg.evaluate`'s loop kernels (jaxgait/_gait/sample_sums.py, jaxgait/_gait/feasibility.py) against
 the readable, vectorised form (tests/oracles/evaluate_reference.py): every field, to
 rounding; traces on request; derivatives; what a jitted caller computes."""
 
@@ -9,11 +9,11 @@ import pytest
 from oracles import evaluate_reference as er
 
 import jaxgait as jg
-from jaxgait._constraints import violation
-from jaxgait._evaluation import TRACE_FIELDS
-from jaxgait._feasibility import END_POINTS, grid_traces, judge
-from jaxgait._jit import one_gait_jit
-from jaxgait._terms import gait_penalties, prepare
+from jaxgait._gait.constraints import violation
+from jaxgait._gait.evaluation import TRACE_FIELDS
+from jaxgait._gait.feasibility import END_POINTS, grid_traces, judge
+from jaxgait._gait.terms import gait_penalties, prepare
+from jaxgait._runtime.jit import one_gait_jit
 
 CK, RK = jg.hydroid("ck"), jg.hydroid("rk")
 ON, OFF = jg.hydroid_actuators(True), jg.hydroid_actuators(False)

@@ -13,9 +13,9 @@ import pytest
 from helpers import generic_params
 
 import jaxgait as jg
-from jaxgait._dynamics import joint_matrix
-from jaxgait._gait import joint_total_variation
-from jaxgait._kkt import kkt_certificate
+from jaxgait._gait.step import joint_total_variation
+from jaxgait._model.dynamics import joint_matrix
+from jaxgait._solvers.exact import kkt_certificate
 from jaxgait.study.codesign import SAME_J
 
 N = 33  # samples: the default (programs shared with the doc examples and the study)
@@ -88,7 +88,7 @@ def test_kkt_holds_with_finite_difference_gradients(solved):
     autodiff): the gradient of C is a non-negative combination of the active ones."""
     import jax.numpy as jnp
 
-    from jaxgait._kkt import N_EXTRA, N_GRID, _bounds, _compiled
+    from jaxgait._solvers.exact import N_EXTRA, N_GRID, _bounds, _compiled
 
     robot, act, _, res = solved
     _, value, _, _ = _compiled(N, N_GRID, N_EXTRA, False)
@@ -263,7 +263,10 @@ def test_precompile_compiles_what_a_solve_and_its_sensitivities_run(solved):
     very programs a solve and its sensitivities run: after those, it adds no compiled
     program to any of the exact stage's functions (a different shape, dtype or weak type
     would add one), and a solve after it adds none either."""
-    from jaxgait import _criterion, _feasibility, _kkt, _sensitivity
+    from jaxgait._gait import evaluation as _criterion
+    from jaxgait._gait import feasibility as _feasibility
+    from jaxgait._solvers import exact as _kkt
+    from jaxgait._solvers import sensitivity as _sensitivity
 
     robot, act, _, res = solved
     jg.sensitivities(robot, act, res, V, N)

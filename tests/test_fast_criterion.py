@@ -12,9 +12,9 @@ from helpers import CK, KNEES, ON, RK, generic_params
 from oracles.evaluate_reference import _evaluate  # the readable form
 
 import jaxgait as jg
-from jaxgait._criterion import K_PENALTY, _penalized
-from jaxgait._terms import prepare
-from jaxgait._trig import ANGLE_MAX, sincos
+from jaxgait._gait.evaluation import K_PENALTY, _penalized
+from jaxgait._gait.terms import prepare
+from jaxgait._model.trig import ANGLE_MAX, sincos
 
 
 def test_sincos_matches_numpy_to_an_ulp():
@@ -115,7 +115,7 @@ def test_penalized_options_equal_evaluate(joule_on_motor, electrical):
 def test_reduced_impact_equals_kkt_solve(robot):
     """The 6 x 6 impact (the value used everywhere) against the 12 x 12 KKT solve, on
     random landing states: velocities, impulse and energy loss."""
-    from jaxgait._dynamics import _impact, _impact_kkt
+    from jaxgait._model.dynamics import _impact, _impact_kkt
 
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -135,7 +135,7 @@ def test_reduced_impact_equals_kkt_solve(robot):
 def test_coulomb_sum_equals_vectorised_total_variation(knee):
     """The objective's scalar Coulomb term against `joint_total_variation` (the one
     `evaluate` reports), on perturbed gaits whose joints change direction."""
-    from jaxgait._gait import coulomb_total_variation, joint_total_variation
+    from jaxgait._gait.step import coulomb_total_variation, joint_total_variation
 
     robot = KNEES[knee]
     S7 = jg.joint_matrix()[:, :7]
@@ -155,7 +155,7 @@ def test_materialize_is_the_identity():
     """`materialize` changes no bit of its argument (signed zeros, huge, tiny, infinite
     and NaN values included; subnormals are flushed to zero, as by any XLA CPU
     arithmetic) and its derivative is 1."""
-    from jaxgait._fusion import materialize
+    from jaxgait._runtime.fusion import materialize
 
     x = jnp.array([0.0, -0.0, 1.0, -3.5, 1e-300, 1e300, -1e300, np.inf, -np.inf, np.nan])
     y = np.asarray(jax.jit(materialize)(x))
@@ -167,7 +167,7 @@ def test_materialize_is_the_identity():
 @pytest.mark.slow
 def test_import_sets_the_vector_width_unless_told_not_to():
     """`import jaxgait` appends the 512-bit flag to XLA_FLAGS, keeps a width the user
-    set, and leaves XLA_FLAGS alone with JAXGAIT_XLA_FLAGS=0 (jaxgait/_env.py)."""
+    set, and leaves XLA_FLAGS alone with JAXGAIT_XLA_FLAGS=0 (jaxgait/_runtime/env.py)."""
     import os
     import subprocess
     import sys
@@ -195,7 +195,7 @@ def test_one_gait_options_compute_the_same_batch():
     (the fusion emitters): the same batch of C_E compiled both ways agrees to rounding. The
     session's XLA_FLAGS ask for the classic emitters (tests/conftest.py), so the defaults
     are asked for per program here (a program's options take precedence)."""
-    from jaxgait._jit import one_gait_jit
+    from jaxgait._runtime.jit import one_gait_jit
 
     fusion = functools.partial(jax.jit, compiler_options={"xla_cpu_use_fusion_emitters": True})
 
@@ -230,7 +230,7 @@ def test_one_gait_programs_are_told_apart_from_batches():
     import subprocess
     import sys
 
-    from jaxgait._jit import OPTIONS, one_gait_or_batch
+    from jaxgait._runtime.jit import OPTIONS, one_gait_or_batch
 
     p = jnp.asarray(jg.initial_params(CK, 0.8))
     assert one_gait_or_batch("one", "inline", "batch", CK, ON, p, 0.8) == "one"
@@ -251,7 +251,7 @@ def test_one_gait_programs_are_told_apart_from_batches():
     jax.jacfwd(pick)(p)
     assert seen == ["inline"] * 3
     assert OPTIONS == {"xla_cpu_use_fusion_emitters": False}
-    code = "import jaxgait._jit as j; print(j.OPTIONS)"
+    code = "import jaxgait._runtime.jit as j; print(j.OPTIONS)"
     env = os.environ | {"JAXGAIT_ONE_GAIT_OPTIONS": "0"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True)  # fmt: skip

@@ -24,8 +24,8 @@ from helpers import (
 )
 
 import jaxgait as jg
-from jaxgait._criterion import K_PENALTY
-from jaxgait._jit import one_gait_jit  # one gait's programs, compiled as jaxgait's own
+from jaxgait._gait.evaluation import K_PENALTY
+from jaxgait._runtime.jit import one_gait_jit  # one gait's programs, compiled as jaxgait's own
 
 
 @pytest.mark.parametrize("knee", ["ck", "rk"])  # one compile for both (tests/helpers.py)
@@ -102,8 +102,8 @@ def test_sample_loop_gradient_equals_vectorised_reverse_mode(knee, cons, joule_o
     """The sample loop's own gradient (`_sample_sum_grad`, what jax.grad of C_E w.r.t. p
     uses) against reverse mode through the vectorised samples, on gaits perturbed until
     penalties are active, with a margin (shifted constraints)."""
-    from jaxgait._criterion import _prepare, _sample_sum_grad, _sample_terms
-    from jaxgait._gait import lobatto_nodes
+    from jaxgait._gait.evaluation import _prepare, _sample_sum_grad, _sample_terms
+    from jaxgait._gait.step import lobatto_nodes
 
     robot, c = KNEES[knee], jg.constraint_set(cons, margin=0.05)
     w = jnp.asarray(lobatto_nodes(33)[1])
@@ -140,7 +140,7 @@ def test_coulomb_gradient_rule_equals_autodiff_of_the_roots():
     piece times the change of x^n over it) against reverse mode through the root
     formulas of the vectorised form, and against central differences, on random
     splines whose joints change direction up to twice per half-step."""
-    from jaxgait._gait import _tv_cubic_half, coulomb_total_variation
+    from jaxgait._gait.step import _tv_cubic_half, coulomb_total_variation
 
     S7 = jnp.asarray(jg.joint_matrix()[:, :7])
 
@@ -166,7 +166,7 @@ def test_coulomb_gradient_rule_equals_autodiff_of_the_roots():
 def test_materialize_derivatives_are_the_identity():
     """`materialize`'s tangent (a division by an exact 1, so that cotangents are stored
     too) is exactly the identity in forward, reverse and second-order mode."""
-    from jaxgait._fusion import materialize
+    from jaxgait._runtime.fusion import materialize
 
     x = jnp.array([0.5, -2.0, 3e5])
     f = lambda t: jnp.sum(jnp.sin(materialize(t * t)))

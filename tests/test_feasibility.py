@@ -20,7 +20,7 @@ from helpers import (
 )
 
 import jaxgait as jg
-from jaxgait._constraints import END_SCALE, ROWS
+from jaxgait._gait.constraints import END_SCALE, ROWS
 
 TOL = -1e-9
 
@@ -37,7 +37,7 @@ DIP = np.array([-0.1643263215249782, 0.7177643438864119, 0.14900009396188088,
 def foot_heights(robot, p, v, s):
     """(heel, toe) heights [m] of the swing foot at s = t/T, from jg.points (public API)."""
     step = jg.build_step(robot, jnp.asarray(p), v)
-    q, _, _ = jg._gait.sample(step, jnp.asarray(s))
+    q, _, _ = jg._gait.step.sample(step, jnp.asarray(s))
 
     def one(qq):
         pts = jg.points(robot, jg.ssp_coordinates(robot, qq)[0])
@@ -229,9 +229,9 @@ def test_check_feasible_finds_a_dip_between_its_points():
     """A bound placed between a trace's true extremum (a fine scan's) and its extremum on
     the check's own points: the points alone pass it, `check_feasible` (each row's
     minimum refined between the points) does not, by the excess, at the scan's place."""
-    from jaxgait._feasibility import check_lows, grid_worst
-    from jaxgait._kkt import _traces_at
-    from jaxgait._terms import prepare
+    from jaxgait._gait.feasibility import check_lows, grid_worst
+    from jaxgait._gait.terms import prepare
+    from jaxgait._solvers.exact import _traces_at
 
     act, v = jg.hydroid_actuators(False), 1.0
     p = jnp.asarray(jg.initial_params(CK, v, False, "paper"))

@@ -22,8 +22,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import jaxgait as jg
-from jaxgait._gait import _poly, build_step
-from jaxgait._jit import one_gait_jit  # one gait's programs, compiled as jaxgait's own
+from jaxgait._gait.step import _poly, build_step
+from jaxgait._runtime.jit import one_gait_jit  # one gait's programs, compiled as jaxgait's own
 
 
 def p_at(robot, speed=1.0):
@@ -81,7 +81,7 @@ def test_coulomb_term_equals_total_variation(knee):
         ev = jg.evaluate(robot, only_cs, p, v)
         step = build_step(robot, p, v)
         s = jnp.linspace(0.0, 1.0, 200_001)
-        q, _, _ = jg._gait.sample(step, s)
+        q, _, _ = jg._gait.step.sample(step, s)
         theta = np.asarray(jg.joint_angles(q))
         tv = np.sum(np.abs(np.diff(theta, axis=0)), axis=0)
         expected = np.sum(cs * tv) / float(ev.step_length)
@@ -280,10 +280,12 @@ def test_no_recompilation():
     size = _PEN_BATCH._cache_size()
     _PEN_BATCH(ps * 1.001, RK)  # new values, another knee
     assert _PEN_BATCH._cache_size() == size
-    jg.evaluate(CK, ON, ps[0], 1.0)  # a concrete gait: the one-gait program (jaxgait/_jit.py)
-    n = jg._criterion._evaluate_one._cache_size()
+    jg.evaluate(
+        CK, ON, ps[0], 1.0
+    )  # a concrete gait: the one-gait program (jaxgait/_runtime/jit.py)
+    n = jg._gait.evaluation._evaluate_one._cache_size()
     jg.evaluate(CK, OFF, ps[1], 0.7)
-    assert jg._criterion._evaluate_one._cache_size() == n
+    assert jg._gait.evaluation._evaluate_one._cache_size() == n
 
 
 def test_evaluate_many_broadcasts_like_nested_vmap():

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxgait as jg
-from jaxgait._initial import ExtrapolationWarning
+from jaxgait._gait.initial import ExtrapolationWarning
 
 CK = jg.hydroid("ck")
 Z7, Z9 = np.zeros(7), np.zeros(9)

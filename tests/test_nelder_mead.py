@@ -1,4 +1,4 @@
-"""Tests for jaxgait._nelder_mead: faithfulness to scipy, batching, NaN handling, jit, errors."""
+"""jaxgait._solvers.simplex: faithfulness to scipy, batching, NaN handling, jit, errors."""
 
 import jax
 import jax.numpy as jnp
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from jaxgait._nelder_mead import nelder_mead
+from jaxgait._solvers.simplex import nelder_mead
 
 # scipy's status -> our result code
 _SCIPY_CODE = {0: 0, 1: 2, 2: 1}
@@ -271,7 +271,7 @@ def test_bad_args():
 
 @pytest.mark.parametrize("m", [3, 17, 65, 80])  # <= 64: rank sort; above: jnp.argsort
 def test_sort_is_stable_with_ties_and_inf(m):
-    from jaxgait._nelder_mead import _sort
+    from jaxgait._solvers.simplex import _sort
 
     rng = np.random.default_rng(m)
     f = rng.integers(0, 4, size=(6, m)).astype(float)  # many ties

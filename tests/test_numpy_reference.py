@@ -107,7 +107,7 @@ def test_edge_cases(knee):
     """T below 0.01 s (clamped, penalised), a very low hip, the hip out of reach.
 
     Out of reach, jaxgait's straight knee is acos(1 - 1e-14) = 1.4e-7 rad (a clip that keeps
-    gradients finite, jaxgait/_kinematics.py), NumPy's exactly 0: C then agrees to ~1e-6,
+    gradients finite, jaxgait/_model/kinematics.py), NumPy's exactly 0: C then agrees to ~1e-6,
     and C_E, whose penalties amplify that difference exponentially, only loosely when the
     gait violates its constraints badly (1e-3 at zH = 0.95 m)."""
     robot, act = ROBOTS[knee], jg.hydroid_actuators(True)

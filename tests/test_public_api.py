@@ -56,8 +56,8 @@ def test_the_checker_sees_private_imports(tmp_path):
     study.mkdir()
     f = study / "x.py"
     f.write_text(
-        "from jaxgait._criterion import _evaluate\nfrom .._kkt import solve_exact\n"
-        "from .run import go\nimport jaxgait._gait\nimport jaxgait as jg\njg._gait.sample\n"
+        "from jaxgait._gait.evaluation import _evaluate\nfrom .._kkt import solve_exact\n"
+        "from .run import go\nimport jaxgait._gait.step\nimport jaxgait as jg\njg._gait.sample\n"
         "jg.__version__\nfrom jaxgait import evaluate\n"
     )
     assert [u.split(":")[0] for u in private_uses(f)] == ["1", "2", "4", "6"]

@@ -1,7 +1,7 @@
 """The two forms of the per-sample model (docs/dynamics.md): the scalar kernel of the
-batched loops (jaxgait/_ssp_kernel.py) against the array form (jaxgait/_kinematics.py,
-jaxgait/_dynamics.py), to rounding, for CK and RK knees and random states; and the
-programs that pick a form (`_form`): a one-gait `jg.evaluate` (array form) equals the
+batched loops (jaxgait/_model/ssp_kernel.py) against the array form (jaxgait/_model/kinematics.py,
+jaxgait/_model/dynamics.py), to rounding, for CK and RK knees and random states; and the
+programs that pick a form (`_runtime/form`): a one-gait `jg.evaluate` (array form) equals the
 same gaits batched by `jax.vmap` (scalar form)."""
 
 import jax
@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 import jaxgait as jg
-from jaxgait import _dynamics, _ssp_kernel
-from jaxgait._form import array_form, array_form_tracing
-from jaxgait._gait import _coulomb_tv_array, _coulomb_tv_scalar, build_step
-from jaxgait._terms import end_velocities
+from jaxgait._gait.step import _coulomb_tv_array, _coulomb_tv_scalar, build_step
+from jaxgait._gait.terms import end_velocities
+from jaxgait._model import dynamics as _dynamics
+from jaxgait._model import ssp_kernel as _ssp_kernel
+from jaxgait._runtime.form import array_form, array_form_tracing
 
 ROBOTS = {"ck": jg.hydroid("ck"), "rk": jg.hydroid("rk", 0.03, 0.08)}
 
@@ -109,10 +110,11 @@ def test_one_gait_evaluate_equals_the_batched_one(knee):
 
 def test_batch_entry_points_pick_the_form_by_size(monkeypatch):
     """`evaluate_many` and `objective(...).batched` run a batch of at most SMALL_BATCH gaits
-    in array form and a larger one in scalar form (jaxgait/_jit.py): forced either way
+    in array form and a larger one in scalar form (jaxgait/_runtime/jit.py): forced either way
     (SMALL_BATCH patched), the same numbers to rounding (1e-8: the start postures'
     straight legs, as above) and the same verdicts."""
-    from jaxgait import _criterion, _objective
+    from jaxgait._gait import evaluation as _criterion
+    from jaxgait._gait import search_objective as _objective
 
     robot, act = ROBOTS["rk"], jg.hydroid_actuators(True)
     speeds = np.array([0.5, 0.9, 1.3])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import jaxgait as jg
-from jaxgait._constraints import STEP_SCALE
+from jaxgait._gait.constraints import STEP_SCALE
 
 CK, OFF = jg.hydroid("ck"), jg.hydroid_actuators(False)
 V = 1.0

@@ -125,7 +125,7 @@ def test_the_stored_starts_are_these_optima(study):
     """`jg.initial_params` at a stored speed returns the committed study's optimum of that
     problem, exactly (sweeps/make_initial_table.py), and its SOURCE table says which of
     them converged as the records do."""
-    from jaxgait._initial_table import SOURCE
+    from jaxgait._gait.initial_table import SOURCE
 
     records, _ = study
     for r in records:

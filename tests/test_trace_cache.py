@@ -1,4 +1,4 @@
-"""The traced programs kept on disk (jaxgait/_trace_cache.py): the numbers of jax's own
+"""The traced programs kept on disk (jaxgait/_runtime/trace_cache.py): the numbers of jax's own
 jit, read back by a later process without tracing, a new file for every change of
 signature, and a bypass wherever a signature cannot name the program."""
 
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import jaxgait as jg
-from jaxgait import _trace_cache as tc
+from jaxgait._runtime import trace_cache as tc
 
 pytestmark = pytest.mark.slow  # the slow tier (make test-all)
 
@@ -115,7 +115,7 @@ def test_an_edit_of_jaxgait_is_a_new_signature(tmp_path):
 def test_penalized_equals_the_plain_jit():
     """jaxgait's own program, exported and called, against jax's jit of the same function:
     bit for bit."""
-    from jaxgait import _objective
+    from jaxgait._gait import search_objective as _objective
 
     robot, act = jg.hydroid("rk"), jg.hydroid_actuators(coulomb=True)
     p = jg.initial_params(robot, 0.7)

@@ -228,7 +228,7 @@ def _value(key: str, full: str, value: Any) -> Any:
         return float(_num(full, value, 0.0, MAX_HIP_HEIGHT))
     if key == "clearance":
         return float(_num(full, value, 0.0, MAX_CLEARANCE))
-    if key == "clearance_power":  # >= 1: see jaxgait/_constraints.py, MIN_CLEARANCE_POWER
+    if key == "clearance_power":  # >= 1: see jaxgait/_gait/constraints.py, MIN_CLEARANCE_POWER
         return float(_num(full, value, 1.0, MAX_CLEARANCE_POWER))
     if key in _COUNTS:
         lo = 0 if key in ("restart_rounds", "cross_rounds") else 1

@@ -3,13 +3,13 @@ vectorised; the scalars summed from the stacked traces.
 
 Unlike the other oracles this one is built from jaxgait's own per-sample pieces
 (`prepare`, `sample_terms`, `traces`, `gait_penalties`, `judge`): it pins the loop kernels
-that `jg.evaluate` and `jg.penalized` take their scalars from (jaxgait/_sample_sums.py,
-jaxgait/_feasibility.py, jaxgait/_objective.py) and their assembly, to rounding; the
-physics itself is pinned by `numpy_criterion` (tests/test_numpy_reference.py).
+that `jg.evaluate` and `jg.penalized` take their scalars from (jaxgait/_gait/sample_sums.py,
+jaxgait/_gait/feasibility.py, jaxgait/_gait/search_objective.py) and their assembly, to
+rounding; the physics itself is pinned by `numpy_criterion` (tests/test_numpy_reference.py).
 docs/model.md §7 and 7b define what is computed; the quadrature is docs/gait.md's.
 
 `evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical)`
-returns the full `jaxgait._evaluation.Evaluation` (every trace); `_evaluate` is the same
+returns the full `jaxgait._gait.evaluation.Evaluation` (every trace); `_evaluate` is the same
 function (the name tests import).
 """
 
@@ -18,12 +18,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxgait._constraints import violation
-from jaxgait._dynamics import joint_matrix
-from jaxgait._evaluation import Evaluation
-from jaxgait._feasibility import END_POINTS, dense_size, grid_traces, judge
-from jaxgait._gait import joint_total_variation, lobatto_nodes
-from jaxgait._terms import K_PENALTY, finish, gait_penalties, prepare, sample_terms
+from jaxgait._gait.constraints import violation
+from jaxgait._gait.evaluation import Evaluation
+from jaxgait._gait.feasibility import END_POINTS, dense_size, grid_traces, judge
+from jaxgait._gait.step import joint_total_variation, lobatto_nodes
+from jaxgait._gait.terms import K_PENALTY, finish, gait_penalties, prepare, sample_terms
+from jaxgait._model.dynamics import joint_matrix
 
 
 def evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical):

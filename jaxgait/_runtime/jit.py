@@ -16,9 +16,9 @@ from __future__ import annotations
 import jax
 from jax._src.interpreters import batching
 
-from ._env import ONE_GAIT_OPTIONS
-from ._form import traced_in_array_form
-from ._trace_cache import trace_cached
+from .env import ONE_GAIT_OPTIONS
+from .form import traced_in_array_form
+from .trace_cache import trace_cached
 
 OPTIONS = {"xla_cpu_use_fusion_emitters": False} if ONE_GAIT_OPTIONS else None
 
@@ -32,7 +32,7 @@ def one_gait_jit(fn=None, **kwargs):
 
 def one_gait_program(fn, *, name: str, static_argnames=()):
     """`one_gait_jit(fn, static_argnames=...)` whose traced programs are kept on disk
-    beside the compilation cache (jaxgait/_trace_cache.py); `name` names them."""
+    beside the compilation cache (jaxgait/_runtime/trace_cache.py); `name` names them."""
     return trace_cached(traced_in_array_form(fn), name=name, static_argnames=static_argnames,
                         compiler_options=OPTIONS)  # fmt: skip
 

@@ -1,5 +1,5 @@
-"""The pieces of one step's criterion that the reference path (`_criterion.py`) and the
-search objective's sample loop (`_objective.py`) share: checked inputs and the step, the
+"""The pieces of one step's criterion that the reference path (`_gait/evaluation.py`) and the
+search objective's sample loop (`_gait/search_objective.py`) share: checked inputs and the step, the
 constraint variables at a sample, the power integrands, the once-per-step constraints
 (impact, end conditions) and penalties, and the final clamping of C_E (docs/model.md §7, 7b).
 """
@@ -10,7 +10,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._constraints import (
+from .._model.dynamics import SSPWrench, _safe_div
+from .._model.kinematics import frames, tables
+from .._model.robot import Actuators, Robot, check_single
+from .._model.ssp_kernel import end_velocities_scalar, sample_dynamics, sample_table
+from .._model.trig import ANGLE_MAX
+from .._runtime.form import array_form
+from .constraints import (
     END_ROWS,
     END_ZERO,
     IMPACT_ROWS,
@@ -23,13 +29,7 @@ from ._constraints import (
     penalty,
     values,
 )
-from ._dynamics import SSPWrench, _safe_div
-from ._form import array_form
-from ._gait import N_PARAMS, build_step, lobatto_nodes, sample_coefficients
-from ._kinematics import frames, tables
-from ._robot import Actuators, Robot, check_single
-from ._ssp_kernel import end_velocities_scalar, sample_dynamics, sample_table
-from ._trig import ANGLE_MAX
+from .step import N_PARAMS, build_step, lobatto_nodes, sample_coefficients
 
 K_PENALTY = 1e6
 T_MIN = 1e-2  # s: shorter periods are penalised (and clamped) to keep C_E finite

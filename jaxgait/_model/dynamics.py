@@ -4,7 +4,7 @@ Formulation (docs/model.md §5): the generalised force of the free robot
     tau(X, dX, ddX) = D(X) ddX + H(X, dX) + Q(X)
 is computed as  sum_b J_b^T m_b (a_b + g e_z) + I_b ddq_b  from the accelerations of
 the bodies' centres of mass, all of them one product of the kinematic table with the
-angles' frames (`_kinematics`), never forming D. The SSP inverse dynamics then needs no
+angles' frames (`_model/kinematics`), never forming D. The SSP inverse dynamics then needs no
 linear solve: tau = B Gamma + A^T F is triangular along the chain, so Gamma and the
 support wrench are constant linear maps of tau and of the support Jacobian's rows
 (`_BACK_TAU`, `_BACK_F`). The impact solves the 6 x 6 mass matrix of the chain pivoting
@@ -23,9 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._checks import check_finite
-from ._kinematics import COMS, Tables, frames, jacobian, joint_force, tables
-from ._robot import Robot, check_single
+from .._runtime.checks import check_finite
+from .kinematics import COMS, Tables, frames, jacobian, joint_force, tables
+from .robot import Robot, check_single
 
 # theta = S X (docs/model.md §1): [q1-q0, q2-q1, q6-q2, q6-q3, q3-q4, q4-q5]
 _S = jnp.array(

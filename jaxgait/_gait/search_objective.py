@@ -12,13 +12,19 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from ._constraints import Constraints, constraint_set, sample_penalty
-from ._form import array_form
-from ._fusion import materialize
-from ._gait import coefficient_lists, coulomb_total_variation, lobatto_nodes
-from ._jit import SMALL_BATCH, array_jit, batch_programs, one_gait_or_batch, one_gait_program
-from ._ssp_kernel import sample_table
-from ._terms import (
+from .._model.ssp_kernel import sample_table
+from .._runtime.form import array_form
+from .._runtime.fusion import materialize
+from .._runtime.jit import (
+    SMALL_BATCH,
+    array_jit,
+    batch_programs,
+    one_gait_or_batch,
+    one_gait_program,
+)
+from .constraints import Constraints, constraint_set, sample_penalty
+from .step import coefficient_lists, coulomb_total_variation, lobatto_nodes
+from .terms import (
     DEFAULT_SAMPLES,
     K_PENALTY,
     check_inputs,
@@ -34,7 +40,7 @@ from ._terms import (
 def _coefficient_rows(c):
     """Rows 1..6 of spline coefficients c (7, 4) as lists of 4 scalars; row 0 (q0, zero
     in single support) as Python zeros, so that its terms drop out of the traced code.
-    In array form (`_form`), c itself."""
+    In array form (`_runtime/form`), c itself."""
     if array_form():
         return c
     return [[0.0] * 4] + coefficient_lists(c)[1:]
@@ -204,7 +210,7 @@ def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, elec
 
 _STATIC = ("n_samples", "joule_on_motor", "electrical")
 _penalized_jit = jax.jit(_penalized, static_argnames=_STATIC)
-# a concrete gait (its traced programs kept on disk, jaxgait/_trace_cache.py)
+# a concrete gait (its traced programs kept on disk, jaxgait/_runtime/trace_cache.py)
 _penalized_one = one_gait_program(_penalized, name="penalized", static_argnames=_STATIC)
 # inside a caller's jit or grad (not batched): one gait, inlined
 _penalized_inline = array_jit(_penalized, static_argnames=_STATIC)
@@ -240,15 +246,15 @@ class Objective:
     def _key(self):
         return (self.n_samples, self.joule_on_motor, self.electrical)
 
-    def _trace_key(self):  # what identifies it in a kept trace (jaxgait/_trace_cache.py)
+    def _trace_key(self):  # what identifies it in a kept trace (jaxgait/_runtime/trace_cache.py)
         return repr(self._key())
 
     def batched(self, p, robot, actuators, constraints: Constraints, speed):
         """f over a batch of B gaits in one compiled call: p (B, 16) and every other
         argument batched along a leading axis of size B (`jax.vmap` of f, jitted). Up to
         `SMALL_BATCH` gaits it runs the array form (quick to compile, slower per gait),
-        beyond it the scalar form (jaxgait/_jit.py). Its traced program is kept beside the
-        compilation cache (jaxgait/_trace_cache.py), so a later process that evaluates the
+        beyond it the scalar form (jaxgait/_runtime/jit.py). Its traced program is kept beside the
+        compilation cache (jaxgait/_runtime/trace_cache.py), so a later process that evaluates the
         same shapes skips tracing it."""
         small = jnp.shape(p)[0] <= SMALL_BATCH
         fn = _batched_small if small else _batched_large

@@ -20,7 +20,7 @@ Certificate. At the solution u*, the active set A holds the constraints within
 solve min || grad C - J_A^T lambda || (non-negative least squares), and the KKT residual
 is that norm over || grad C ||. Sensitivities of the optimum to a parameter theta follow
 from the envelope theorem, dC*/dtheta = d/dtheta [C - lambda^T g] at fixed u*
-(`jaxgait._sensitivity`).
+(`jaxgait._solvers.sensitivity`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._constraints import (
+from .._gait.constraints import (
     CLEARANCE_POWER,
     END_ROWS,
     END_ZERO,
@@ -42,9 +42,8 @@ from ._constraints import (
     check_step_length,
     constraint_set,
 )
-from ._criterion import END_POINTS, _grid_traces
-from ._dynamics import joint_matrix
-from ._gait import (
+from .._gait.evaluation import END_POINTS, _grid_traces
+from .._gait.step import (
     PARAM_LOWER,
     PARAM_UPPER,
     joint_total_variation,
@@ -52,9 +51,10 @@ from ._gait import (
     start_posture,
     step_from_posture,
 )
-from ._jit import one_gait_jit, one_gait_program
-from ._kinematics import _leg_terms, knee_weights
-from ._terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
+from .._gait.terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
+from .._model.dynamics import joint_matrix
+from .._model.kinematics import _leg_terms, knee_weights
+from .._runtime.jit import one_gait_jit, one_gait_program
 
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
 N_EXTRA = 48  # slots for points added where a trace dips between samples
@@ -487,8 +487,8 @@ def solve_exact(
     `hip_min`, `hip_max` > 0 [m] bound the hip's height (0: no bound), `clearance` [m] and
     `clearance_power` shape the "physical" set's envelope (`jg.constraint_set`).
     """
-    from ._criterion import evaluate
-    from ._feasibility import check_lows
+    from .._gait.evaluation import evaluate
+    from .._gait.feasibility import check_lows
 
     if constraints not in ("paper", "physical"):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
@@ -631,7 +631,7 @@ _MAX_DIPS = 16
 
 def _traces_at(robot, cons, p, speed, s):
     """The SSP traces (len(s), 11) of gait p at normalised times s."""
-    from ._terms import prepare
+    from .._gait.terms import prepare
 
     step, _, _ = prepare(robot, p, speed)
     return _grid_traces(robot, cons, step, s)

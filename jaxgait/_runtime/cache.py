@@ -8,7 +8,7 @@ jax/jaxlib version, the XLA flags and the machine, so an edited function or an u
 never reads a stale entry: it compiles again and adds a new one.
 
 While it is on, jaxgait also keeps the traced programs of its entry points in the
-folder's `traces/` (jaxgait/_trace_cache.py), so that a later process skips tracing and
+folder's `traces/` (jaxgait/_runtime/trace_cache.py), so that a later process skips tracing and
 lowering them as well; an edit of any jaxgait source file or an upgrade starts new ones.
 
 The cache is trusted code: anyone who can write to its folder can make your process

@@ -11,7 +11,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._constraints import (
+from .._model.ssp_kernel import sample_table
+from .._runtime.fusion import materialize
+from .._runtime.jit import array_jit, one_gait_or_batch, one_gait_program
+from .constraints import (
     END_ZERO,
     FEAS_TOL,
     N_SSP,
@@ -21,14 +24,11 @@ from ._constraints import (
     enforced,
     violation,
 )
-from ._fusion import materialize
-from ._gait import lobatto_nodes, sample, sample_coefficients
-from ._jit import array_jit, one_gait_or_batch, one_gait_program
-from ._objective import _coefficient_rows, _sample_state
-from ._sample_sums import reference_derivative
-from ._ssp_kernel import sample_table
-from ._terms import DEFAULT_SAMPLES, T_MIN, check_inputs, gait_penalties, point_terms, prepare
-from ._terms import traces as sample_traces
+from .sample_sums import reference_derivative
+from .search_objective import _coefficient_rows, _sample_state
+from .step import lobatto_nodes, sample, sample_coefficients
+from .terms import DEFAULT_SAMPLES, T_MIN, check_inputs, gait_penalties, point_terms, prepare
+from .terms import traces as sample_traces
 
 # The check grid's points refined towards both ends of the step: t/T = 10^-k, 1 - 10^-k.
 END_POINTS = np.array([10.0**-k for k in range(2, 7)] + [1.0 - 10.0**-k for k in range(2, 7)])
@@ -228,7 +228,7 @@ def grid_worst(a, b, inv_T, robot, cons, grid):
     between the points for `check_feasible`), from the spline coefficients a, b (7, 4)
     and 1/T: equal to `violation` of each row's minimum over the grid, maximised over the
     rows (a violation falls as the value grows). One output, so that XLA's CPU backend
-    computes each point's dynamics once (`_fusion.py`, benchmarks/NOTES.md 22)."""
+    computes each point's dynamics once (`_runtime/fusion.py`, benchmarks/NOTES.md 22)."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
     table, G = sample_table(robot)
     pts = jnp.asarray(np.concatenate([grid_points(g) for g in grid]))

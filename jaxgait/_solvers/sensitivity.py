@@ -1,7 +1,7 @@
 """The sensitivities of a certified optimum, and the exact stage's precompilation.
 
 `sensitivities` differentiates the Lagrangian C(u*) - lambda^T g(u*) of a solve of
-`jaxgait._kkt.solve_exact` with respect to the robot's, the actuators' and the
+`jaxgait._solvers.exact.solve_exact` with respect to the robot's, the actuators' and the
 constraint set's parameters at the solve's point u*, its active set and multipliers held
 fixed: by the envelope theorem (docs/model.md 7) that is the derivative of the optimum
 C* itself. `precompile_exact` compiles what a solve and its sensitivities run.
@@ -16,9 +16,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._constraints import constraint_set
-from ._jit import one_gait_program
-from ._kkt import (
+from .._gait.constraints import constraint_set
+from .._gait.terms import DEFAULT_SAMPLES
+from .._runtime.jit import one_gait_program
+from .exact import (
     _MAX_DIPS,
     KKT_TOL,
     N_GRID,
@@ -31,7 +32,6 @@ from ._kkt import (
     _traces_at,
     _values,
 )
-from ._terms import DEFAULT_SAMPLES
 
 
 class Sensitivities(NamedTuple):
@@ -209,7 +209,7 @@ def precompile_exact(
     traces that find the dips between samples, and the sensitivities' derivative): two
     processes that take one part each share the work through the cache (the study's
     exact-stage workers do)."""
-    from ._criterion import check_feasible, evaluate
+    from .._gait.evaluation import check_feasible, evaluate
 
     if part not in PRECOMPILE_PARTS:
         raise ValueError(f"part must be one of {list(PRECOMPILE_PARTS)}, got {part!r}")

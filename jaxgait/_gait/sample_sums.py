@@ -2,7 +2,7 @@
 (docs/model.md §7): the weighted sums of the Joule, viscous and SSP-penalty integrands and
 each SSP constraint's minimum over the nodes.
 
-The same loop as the search objective's (`_objective.py`): under vmap each iteration is
+The same loop as the search objective's (`_gait/search_objective.py`): under vmap each iteration is
 one elementwise kernel over the batch and nothing is stored per sample. Derivatives come
 from forward mode through the vectorised samples (`sample_terms`, the form `evaluate`
 differentiated before), restricted to the inputs whose tangents are not zero
@@ -17,11 +17,11 @@ import jax
 import jax.numpy as jnp
 from jax.custom_derivatives import SymbolicZero
 
-from ._constraints import sample_penalty
-from ._gait import lobatto_nodes
-from ._objective import _coefficient_rows, _sample_state
-from ._ssp_kernel import sample_table
-from ._terms import K_PENALTY, point_terms, power_terms, sample_terms
+from .._model.ssp_kernel import sample_table
+from .constraints import sample_penalty
+from .search_objective import _coefficient_rows, _sample_state
+from .step import lobatto_nodes
+from .terms import K_PENALTY, point_terms, power_terms, sample_terms
 
 
 def _is_zero(x):
@@ -63,7 +63,7 @@ def sample_sums(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     coefficients; inv_T = 1/T. The integrals are T x these sums (the constraints' minima
     over the nodes: `_feasibility.grid_min`).
     NOTE: E is carried whole, not as J + V + K P: XLA's CPU backend computes each of a
-    loop body's outputs in its own kernel (`_fusion.py`), and J and P would each
+    loop body's outputs in its own kernel (`_runtime/fusion.py`), and J and P would each
     recompute the sample's dynamics; under jit only the outputs a caller uses are
     computed (benchmarks/NOTES.md 22)."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)

@@ -1,14 +1,14 @@
 """The single support's inverse dynamics at one sample, as scalar arithmetic: the kernel
 of the batched programs' loops over a step's samples (the search objective and its
 gradient, a batched `evaluate`'s sums, check grid and traces), with the step's landing
-impact, swing-foot end velocities and the pieces `_form` routes here.
+impact, swing-foot end velocities and the pieces `_runtime/form` routes here.
 
 It computes what `_dynamics.ssp_point` computes from the same kinematic table
 (`_kinematics._TERMS`), but term by term: each point's position and acceleration is the
 short sum of its non-zero table entries, and every value is a scalar. Under `jax.vmap`
 each scalar is an array over the batch, so a loop's body becomes one elementwise kernel
 that XLA's CPU backend keeps in registers; the same arithmetic on small arrays (the
-array form of `_kinematics`/`_dynamics`) stores each intermediate array and ran the
+array form of `_model/kinematics`/`_model/dynamics`) stores each intermediate array and ran the
 batched objective several times slower (benchmarks/bench_program.py measures both). The
 price is program size: a sample is about 1,760 jaxpr equations (`_objective._integrand`)
 against about 480 in array form. tests/test_ssp_kernel.py holds it equal to the array
@@ -21,12 +21,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _dynamics
-from ._form import array_form
-from ._fusion import materialize
-from ._kinematics import _TERMS, COMS, G1, G2, LENGTHS, N_ANG, knee_weights
-from ._robot import Robot
-from ._trig import sincos
+from .._runtime.form import array_form
+from .._runtime.fusion import materialize
+from . import dynamics as _dynamics
+from .kinematics import _TERMS, COMS, G1, G2, LENGTHS, N_ANG, knee_weights
+from .robot import Robot
+from .trig import sincos
 
 
 def point_table(robot: Robot) -> dict:
@@ -336,7 +336,7 @@ def _impact_scalar_jvp(primals, tangents):
 
 def sample_table(robot: Robot):
     """What `sample_dynamics` reads of the robot, computed once per step: the array form's
-    `Bodies` while an array-form program is traced (`_form`), else the scalar table and
+    `Bodies` while an array-form program is traced (`_runtime/form`), else the scalar table and
     the knee weights."""
     if array_form():
         return _dynamics.ssp_model(robot), None

@@ -24,9 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, UInt
 
-from ._checks import args_axes
-from ._checks import check_tol as _check_tol
-from ._trace_cache import trace_cached
+from .._runtime.checks import args_axes
+from .._runtime.checks import check_tol as _check_tol
+from .._runtime.trace_cache import trace_cached
 
 __all__ = ["nelder_mead", "NelderMeadResult", "RESULT_MESSAGES", "initial_simplex"]
 

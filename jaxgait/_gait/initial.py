@@ -23,9 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._checks import as_real, fmt, is_traced
-from ._initial_table import OPTIMA
-from ._robot import Robot
+from .._model.robot import Robot
+from .._runtime.checks import as_real, fmt, is_traced
+from .initial_table import OPTIMA
 
 
 def table_arrays(table: dict) -> tuple[dict, dict]:

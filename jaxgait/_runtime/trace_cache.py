@@ -40,8 +40,8 @@ import jax.numpy as jnp
 import jaxlib
 import numpy as np
 
-from ._env import FALSE
-from .files import atomic_write
+from ..files import atomic_write
+from .env import FALSE
 
 _FORMAT = 1  # bump when the file's layout changes
 _SCALARS = (bool, int, float, complex)

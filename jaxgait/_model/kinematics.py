@@ -26,9 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._form import array_form
-from ._robot import Robot, check_single
-from ._trig import sincos
+from .._runtime.form import array_form
+from .robot import Robot, check_single
+from .trig import sincos
 
 N_ANG = 9  # angle basis: q0..q6, g1, g2
 G1, G2 = 7, 8
@@ -274,7 +274,7 @@ def _leg_terms(l1p, l2p, R, w1, w2, u):
         c3, s3 = _cos_sqrt(u[..., None] * scale)
         c, c2, c1 = c3[..., 0], c3[..., 1], c3[..., 2]
         s, s2, s1 = s3[..., 0], s3[..., 1], s3[..., 2]
-    else:  # the batched programs' scalar form (`_form`)
+    else:  # the batched programs' scalar form (`_runtime/form`)
         (c, s), (c2, s2), (c1, s1) = (_cos_sqrt_scalar(w * w * u) for w in (1.0, w2, w1))
     x_over_phi = -(R * w2 * s2 + l2p * s)
     z = l1p + R * c2 + l2p * c

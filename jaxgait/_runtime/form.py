@@ -1,10 +1,10 @@
 """Which form of the per-sample dynamics a program is traced in.
 
-The model has two forms of one computation (docs/dynamics.md): arrays (`_kinematics`,
-`_dynamics`: small programs, quick to compile) and scalars (`_ssp_kernel`: a loop body
+The model has two forms of one computation (docs/dynamics.md): arrays (`_model/kinematics`,
+`_model/dynamics`: small programs, quick to compile) and scalars (`_model/ssp_kernel`: a loop body
 XLA's CPU backend fuses into one kernel per sample, several times faster over a batch).
 A program that evaluates one gait is traced in array form (`one_gait_jit`,
-`one_gait_program`, `array_jit` in `_jit.py` trace under `traced_in_array_form`;
+`one_gait_program`, `array_jit` in `_runtime/jit.py` trace under `traced_in_array_form`;
 `one_gait_or_batch` picks among them); everything else, what a `jax.vmap` batches and
 the search's loops, in scalar form.
 Both give the same numbers to rounding (tests/test_ssp_kernel.py).

@@ -16,11 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._dynamics import joint_matrix, relabel
-from ._form import array_form
-from ._kinematics import leg_inverse_geometry
-from ._robot import Robot
-from ._ssp_kernel import step_impact
+from .._model.dynamics import joint_matrix, relabel
+from .._model.kinematics import leg_inverse_geometry
+from .._model.robot import Robot
+from .._model.ssp_kernel import step_impact
+from .._runtime.form import array_form
 
 N_PARAMS = 16
 PARAM_NAMES = (
@@ -112,7 +112,7 @@ def build_step(robot: Robot, p: Float[Array, "16"], speed) -> Step:
 def step_from_posture(robot: Robot, q0, p, speed, err=0.0, slack=None) -> Step:
     """`build_step` from a start posture q0 (7,) already placed (both feet flat; q0[6] is
     replaced by p[2]): p[0:2] (the hip) are not read. The exact-constraint solve
-    (`_kkt.py`) places the posture from the knee angles instead of the hip."""
+    (`_solvers/exact.py`) places the posture from the knee angles instead of the hip."""
     T = p[15]
     L = speed * T
     slack = jnp.zeros(2, dtype=p.dtype) if slack is None else slack
@@ -237,7 +237,7 @@ def coulomb_total_variation(a, b, coulomb):
 
 def _coulomb_tv(a, b, coulomb, with_grad):
     """coulomb_total_variation and (with_grad) its gradient w.r.t. a, b, coulomb, in the
-    form being traced (`_form`)."""
+    form being traced (`_runtime/form`)."""
     fn = _coulomb_tv_array if array_form() else _coulomb_tv_scalar
     return fn(a, b, coulomb, with_grad)
 

@@ -7,13 +7,13 @@ Quadrature (docs/gait.md): the Coulomb term is integrated *exactly* as Cs_j time
 total variation of theta_j (theta is piecewise cubic, so its extrema are roots of a
 quadratic); the viscous term is a polynomial, integrated exactly by the composite
 Gauss-Lobatto rule; the Joule term is smooth on each half-step, where the Lobatto rule
-converges spectrally. Constraints (the table of `_constraints.py`) are sampled on the
+converges spectrally. Constraints (the table of `_gait/constraints.py`) are sampled on the
 same nodes, and `feasible` is judged again on a check grid: uniform and 8x denser, plus
 points refined towards both ends of the step (`END_POINTS`), with the end conditions.
 
 The scalar results come from loops over the nodes and the check grid, one fused kernel
-per point (`_sample_sums.py`, `_feasibility.py`), as the search objective's
-(`_objective.py`); the traces, when asked for, from the vectorised samples
+per point (`_gait/sample_sums.py`, `_gait/feasibility.py`), as the search objective's
+(`_gait/search_objective.py`); the traces, when asked for, from the vectorised samples
 (`_terms.traces`). Under jit, what a caller does not use is not computed. The readable,
 all-vectorised form that these must equal to rounding is the test oracle
 tests/oracles/evaluate_reference.py.
@@ -21,15 +21,25 @@ tests/oracles/evaluate_reference.py.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._constraints import constraint_set
-from ._evaluation import Evaluation
-from ._feasibility import (  # noqa: F401  (re-exported: the modules that import them here)
+from .._model.robot import Actuators, Robot
+from .._model.ssp_kernel import sample_table
+from .._runtime.jit import (
+    SMALL_BATCH,
+    array_jit,
+    batch_programs,
+    one_gait_or_batch,
+    one_gait_program,
+)
+from .constraints import constraint_set
+from .feasibility import (  # noqa: F401  (re-exported: the modules that import them here)
     ANGLE_SCALE,
     END_POINTS,
     REACH_SCALE,
@@ -39,11 +49,10 @@ from ._feasibility import (  # noqa: F401  (re-exported: the modules that import
     grid_worst,
     judge,
 )
-from ._feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
-from ._feasibility import judge as _judge  # noqa: F401
-from ._gait import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
-from ._jit import SMALL_BATCH, array_jit, batch_programs, one_gait_or_batch, one_gait_program
-from ._objective import (  # noqa: F401  (re-exported: the modules that import them here)
+from .feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
+from .feasibility import judge as _judge  # noqa: F401
+from .sample_sums import sample_sums
+from .search_objective import (  # noqa: F401  (re-exported: the modules that import them here)
     _coefficient_rows,
     _integrand,
     _penalized,
@@ -52,10 +61,8 @@ from ._objective import (  # noqa: F401  (re-exported: the modules that import t
     _sample_sum_grad,
     penalized,
 )
-from ._robot import Actuators, Robot
-from ._sample_sums import sample_sums
-from ._ssp_kernel import sample_table
-from ._terms import (  # noqa: F401  (re-exported: the modules that import them here)
+from .step import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
+from .terms import (  # noqa: F401  (re-exported: the modules that import them here)
     DEFAULT_SAMPLES,
     K_PENALTY,
     T_MIN,
@@ -65,7 +72,98 @@ from ._terms import (  # noqa: F401  (re-exported: the modules that import them 
     prepare,
     sample_terms,
 )
-from ._terms import traces as _sample_traces
+from .terms import traces as _sample_traces
+
+
+class Evaluation(NamedTuple):
+    """Everything `evaluate` computes for one gait (SI units; docs/model.md §7).
+
+    N = n_samples (the quadrature nodes, 0 and T included); N_d = 8 (N - 1) + 1 (the
+    uniform check grid). Scalars, always computed (`evaluate`'s sample loops):
+
+    - ``criterion``: C = joule + coulomb + viscous (+ impact_loss_per_m when
+      ``electrical``) [J/m].
+    - ``penalized``: C_E = C + the penalties (docs/model.md §7) [J/m]; never NaN, +inf for
+      non-finite input under jit.
+    - ``cost_of_transport``: C / (M g) [dimensionless].
+    - ``feasible``: every enforced constraint >= -1e-9 (in its SI unit) on the check grid
+      (the N nodes, the N_d uniform points and `END_POINTS`), the impact and end
+      conditions hold, both hips in reach, period >= 0.01 s, angles in the exact sin/cos
+      range [bool].
+    - ``max_violation``: the largest violation, in each constraint's scale
+      (`jaxgait._gait.constraints.ROWS`: 1 = 100 N, 1 cm of ZMP, 2 mm of height, 1 cm/s, ...;
+      an out-of-reach hip in units of 2 mm, a period below 0.01 s relative to 0.01 s, an
+      angle beyond the range in units of 0.1 rad); 0 exactly when feasible
+      [dimensionless]. Neither ``feasible`` nor ``max_violation`` carries a derivative
+      (their check loop is cut from the tangents; differentiate ``psi_min*``).
+    - ``active``: (11,) which SSP constraints (`jg.SSP_CONSTRAINTS` order) the set
+      enforces [bool].
+    - ``psi_min``: (11,) each SSP constraint's minimum over the N nodes [its SI unit:
+      N, m, rad].
+    - ``psi_min_dense``: (11,) its minimum over the nodes and the N_d uniform points
+      (``psi_min`` when ``dense=False``) [SI].
+    - ``psi_min_ends``: (11,) its minimum over `END_POINTS` (``psi_min`` when
+      ``dense=False``) [SI].
+    - ``impact_psi``: (5,) the impact conditions (`jg.IMPACT_CONSTRAINTS`) [N s, N m s].
+    - ``end_psi``: (6,) the end rows (`jg.END_CONSTRAINTS`): the four end conditions
+      [m/s] and the prescribed step length's band [m] (off unless
+      `Constraints.step_length` > 0).
+    - ``impulse``: (3,) the landing impulse [Ix N s, Iz N s, My N m s about the landing
+      sole point].
+    - ``impact_loss_per_m``: the kinetic energy lost at landing over L [J/m].
+    - ``out_of_reach``: how far the hip is beyond the legs' reach, summed over both legs
+      [m] (0 when both reach).
+    - ``reach_slack``: (2,) the support and swing legs' reach slack at t = 0 (signed,
+      smooth, > 0 inside the reach) [m].
+    - ``step_length``: L = speed x T [m].
+    - ``period``: T (clamped at 0.01 s) [s].
+    - ``joule``, ``coulomb``, ``viscous``: the energy terms per metre [J/m].
+
+    Traces, computed when ``traces=True`` (the default; ``None`` otherwise):
+
+    - ``t``: (N,) the node times, 0 to T inclusive [s].
+    - ``q``, ``dq``, ``ddq``: (N, 7) the 7 angles and their time derivatives
+      [rad, rad/s, rad/s^2]; q[:, 0] = 0 (the support foot is flat).
+    - ``torque``: (N, 6) the joint torques Gamma [N m].
+    - ``force``: (N, 3) the ground wrench [Fx N, Fz N, My N m about O0].
+    - ``zmp``: (N,) the ZMP's x from O0 [m].
+    - ``psi``: (N, 11) the SSP constraint traces (`jg.SSP_CONSTRAINTS` order) [SI].
+    - ``psi_dense``: (N_d, 11) the traces on the uniform check grid (``psi`` when
+      ``dense=False``) [SI].
+    """
+
+    criterion: Array
+    penalized: Array
+    cost_of_transport: Array
+    feasible: Array
+    max_violation: Array
+    t: Array | None
+    q: Array | None
+    dq: Array | None
+    ddq: Array | None
+    torque: Array | None
+    force: Array | None
+    zmp: Array | None
+    psi: Array | None
+    active: Array
+    psi_min: Array
+    psi_min_dense: Array
+    psi_min_ends: Array
+    psi_dense: Array | None
+    impact_psi: Array
+    end_psi: Array
+    impulse: Array
+    impact_loss_per_m: Array
+    out_of_reach: Array
+    reach_slack: Array
+    step_length: Array
+    period: Array
+    joule: Array
+    coulomb: Array
+    viscous: Array
+
+
+TRACE_FIELDS = ("t", "q", "dq", "ddq", "torque", "force", "zmp", "psi", "psi_dense")
 
 _prepare, _sample_terms = prepare, sample_terms  # the names other modules import
 _check_inputs = check_inputs
@@ -155,7 +253,7 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
 
 _STATIC = ("n_samples", "dense", "joule_on_motor", "electrical", "traces")
 _evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
-# a concrete gait (its traced programs kept on disk, jaxgait/_trace_cache.py)
+# a concrete gait (its traced programs kept on disk, jaxgait/_runtime/trace_cache.py)
 _evaluate_one = one_gait_program(_evaluate, name="evaluate", static_argnames=_STATIC)
 # inside a caller's jit or grad (not batched): one gait, inlined
 _evaluate_inline = array_jit(_evaluate, static_argnames=_STATIC)

@@ -1,0 +1,27 @@
+"""The robot model: parameters (`robot`), kinematics and the legs' inverse geometry
+(`kinematics`), inverse dynamics and the impact in array form (`dynamics`) and in the
+scalar form a batch runs fastest in (`ssp_kernel`, `trig`). docs/dynamics.md."""
+
+from .dynamics import Impact as Impact
+from .dynamics import SSPWrench as SSPWrench
+from .dynamics import coriolis_forces as coriolis_forces
+from .dynamics import energy as energy
+from .dynamics import generalized_forces as generalized_forces
+from .dynamics import gravity_forces as gravity_forces
+from .dynamics import impact as impact
+from .dynamics import joint_angles as joint_angles
+from .dynamics import joint_matrix as joint_matrix
+from .dynamics import mass_matrix as mass_matrix
+from .dynamics import relabel as relabel
+from .kinematics import POINTS as POINTS
+from .kinematics import LegIK as LegIK
+from .kinematics import leg_inverse_geometry as leg_inverse_geometry
+from .kinematics import points as points
+from .kinematics import ssp_coordinates as ssp_coordinates
+from .robot import JOINTS as JOINTS
+from .robot import Actuators as Actuators
+from .robot import Robot as Robot
+from .robot import hydroid as hydroid
+from .robot import hydroid_actuators as hydroid_actuators
+from .robot import stack as stack
+from .ssp_kernel import ssp_inverse_dynamics as ssp_inverse_dynamics
