@@ -27,7 +27,7 @@ import threading
 import warnings
 from pathlib import Path
 
-EXIT_OK, EXIT_USAGE, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
+from ._common import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError, say
 
 _EPILOG = """\
 exit codes: 0 done; 2 nothing done (bad arguments or configuration, unusable --output,
@@ -36,10 +36,6 @@ converge or the gait is infeasible (it is still written); 130 interrupted (SIGIN
 SIGTERM; study resumes when run again)"""
 
 _DEFAULT_RADIUS = 0.05  # m, the HYDROID's rolling-knee radii (jaxgait.hydroid)
-
-
-class UsageError(Exception):
-    """Bad arguments found after parsing: printed as one line, exit code 2."""
 
 
 # --------------------------------------------------------------------------------------
@@ -259,12 +255,6 @@ def check_output(path: str, what: str = "--output") -> None:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UsageError(f"{what} {str(path)!r} cannot be created: {str(parent)!r} is not "
                          "writable")  # fmt: skip
-
-
-def say(args, text: str) -> None:
-    """A status line on stderr, unless --quiet."""
-    if not getattr(args, "quiet", False):
-        print(f"jaxgait {args.cmd}: {text}", file=sys.stderr, flush=True)
 
 
 def _n_problems(cfg) -> int:

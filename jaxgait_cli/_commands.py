@@ -17,7 +17,7 @@ from jaxgait.study.config import ConfigError, load_config, parse_config
 from jaxgait.study.lock import hold
 from jaxgait.study.run import StudyError, run_study
 
-from . import EXIT_NOT_CONVERGED, EXIT_OK, UsageError, say
+from ._common import EXIT_NOT_CONVERGED, EXIT_OK, UsageError, say
 from ._format import gait_lines, verdict
 
 

@@ -6,11 +6,11 @@ import json
 import math
 from pathlib import Path
 
+from ._common import UsageError
+
 
 def load_gait(path: Path) -> dict:
     """The record in an optimize run's gait.json (an object with the record's keys)."""
-    from . import UsageError
-
     try:
         rec = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:

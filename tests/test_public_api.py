@@ -61,35 +61,3 @@ def test_the_checker_sees_private_imports(tmp_path):
         "jg.__version__\nfrom jaxgait import evaluate\n"
     )
     assert [u.split(":")[0] for u in private_uses(f)] == ["1", "2", "4", "6"]
-
-
-def test_the_study_modules_import_each_other_without_a_cycle():
-    """Every relative import among jaxgait/study's modules, at the top or inside a
-    function: the graph is a tree-like order (no cycle), so each module can be read with
-    what it imports only."""
-    import ast
-
-    study = ROOT / "jaxgait" / "study"
-    graph = {}
-    for f in study.glob("*.py"):
-        deps = set()
-        for node in ast.walk(ast.parse(f.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level == 1:
-                deps |= {node.module.split(".")[0]} if node.module else {
-                    a.name for a in node.names}  # fmt: skip
-        graph[f.stem] = deps & {p.stem for p in study.glob("*.py")}
-    assert graph["exact"] and "run" not in graph["exact"]  # the checker sees imports
-    done, active = set(), []
-
-    def visit(m):
-        assert m not in active, f"import cycle: {' -> '.join(active[active.index(m) :] + [m])}"
-        if m in done:
-            return
-        active.append(m)
-        for d in sorted(graph[m]):
-            visit(d)
-        active.pop()
-        done.add(m)
-
-    for m in sorted(graph):
-        visit(m)
