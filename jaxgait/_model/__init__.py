@@ -1,7 +1,13 @@
 """The robot model: parameters (`robot`), kinematics and the legs' inverse geometry
-(`kinematics`), inverse dynamics and the impact in array form (`dynamics`) and in the
+(`kinematics`), linear drives' geometry (`drives`), inverse dynamics and the impact in array form (`dynamics`) and in the
 scalar form a batch runs fastest in (`ssp_kernel`, `trig`). docs/dynamics.md."""
 
+from .drives import LinearDrive as LinearDrive
+from .drives import check_drive as check_drive
+from .drives import drive_length as drive_length
+from .drives import joint_coefficients as joint_coefficients
+from .drives import moment_arms as moment_arms
+from .drives import screw_drive_joule as screw_drive_joule
 from .dynamics import Impact as Impact
 from .dynamics import SSPWrench as SSPWrench
 from .dynamics import coriolis_forces as coriolis_forces

@@ -1,0 +1,198 @@
+"""Linear drives (jaxgait/_model/drives.py, docs/drives.md): lengths against a closed
+form, moment arms against central differences of l(q), the power identity, the rolling
+knee's limit, batching, and the errors a bad drive gets."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgait as jg
+from jaxgait._model.drives import (
+    MIN_MOMENT_ARM,
+    LinearDrive,
+    check_drive,
+    drive_length,
+    joint_coefficients,
+    joint_posture,
+    moment_arms,
+    screw_drive_joule,
+)
+
+CK, RK = jg.hydroid("ck"), jg.hydroid("rk", r1=0.03, r2=0.07)
+S7 = np.asarray(jg.joint_matrix())[:, :7]
+
+
+def drives(robot):
+    """One drive of each kind the study names: knee thigh-tibia and trunk-tibia, hip
+    trunk-thigh, ankle tibia-foot, and the swing leg's knee."""
+    l1 = float(robot.tibia_length - robot.r1)
+    return {
+        "knee thigh-tibia": LinearDrive(1, 1, 2, [-0.08, l1 - 0.2], [-0.08, 0.15], joule=0.4),
+        "knee trunk-tibia": LinearDrive(1, 1, 6, [0.07, l1 - 0.15], [0.08, 0.10], joule=0.4),
+        "hip trunk-thigh": LinearDrive(2, 2, 6, [0.07, 0.25], [0.08, 0.10], joule=0.4),
+        "ankle tibia-foot": LinearDrive(0, 0, 1, [-0.05, 0.02], [-0.06, 0.15], joule=0.4),
+        "swing knee": LinearDrive(4, 4, 3, [-0.08, l1 - 0.2], [-0.08, 0.15], joule=0.4),
+    }
+
+
+def random_q(seed, n=5):
+    return np.random.default_rng(seed).uniform(-0.5, 0.5, (n, 7)) + np.array(
+        [0.0, 0.1, 0.6, -0.3, 0.2, 0.0, 0.05]
+    )
+
+
+@pytest.mark.parametrize("robot", [CK, RK], ids=["ck", "rk"])
+def test_moment_arms_are_central_differences_of_the_length(robot):
+    h = 1e-6
+    for name, d in drives(robot).items():
+        for q in random_q(1):
+            r = np.asarray(moment_arms(robot, d, jnp.asarray(q)))
+            for j in range(6):
+                # move theta_j alone: q + dq with S7 dq = e_j (q0 fixed)
+                dq = np.concatenate([[0.0], np.linalg.solve(S7[:, 1:], np.eye(6)[j])])
+                lp = float(drive_length(robot, d, jnp.asarray(q + h * dq)))
+                lm = float(drive_length(robot, d, jnp.asarray(q - h * dq)))
+                fd = (lp - lm) / (2 * h)
+                assert abs(r[j] - fd) < 1e-8, (name, j, r[j], fd)
+            off = [j for j in range(6) if j not in d.joints]
+            assert np.all(np.abs(r[off]) < 1e-12), (name, r)  # joints it does not span
+            assert abs(r[d.joint]) > 1e-4, (name, r)
+
+
+def test_a_revolute_knee_drive_on_the_link_axes_is_the_law_of_cosines():
+    """Points a above the knee on the thigh's axis and b below it on the tibia's:
+    l^2 = a^2 + b^2 + 2 a b cos(theta), r = -a b sin(theta) / l."""
+    a, b = 0.11, 0.13
+    l1 = float(CK.tibia_length)
+    d = LinearDrive(1, 1, 2, [0.0, l1 - b], [0.0, a], joule=1.0)
+    for theta in (0.05, 0.4, 1.1, 1.9):
+        q = jnp.asarray(joint_posture(theta, 1))
+        ell = np.sqrt(a * a + b * b + 2 * a * b * np.cos(theta))
+        assert abs(float(drive_length(CK, d, q)) - ell) < 1e-13
+        r = -a * b * np.sin(theta) / ell
+        assert abs(float(moment_arms(CK, d, q)[1]) - r) < 1e-13
+
+
+@pytest.mark.parametrize("robot", [CK, RK], ids=["ck", "rk"])
+def test_the_length_depends_on_the_spanned_joints_only(robot):
+    d = drives(robot)["knee thigh-tibia"]
+    q = random_q(2, 1)[0]
+    base = float(drive_length(robot, d, jnp.asarray(q)))
+    turned = float(drive_length(robot, d, jnp.asarray(q + 0.37)))  # the whole robot turned
+    assert abs(turned - base) < 1e-13
+    theta = S7 @ q
+    for j in (0, 2, 3, 4, 5):  # the other joints moved, the knee kept
+        th = theta.copy()
+        th[j] += 0.3
+        q2 = np.concatenate([[q[0]], np.linalg.solve(S7[:, 1:], th - S7[:, 0] * q[0])])
+        assert abs(float(drive_length(robot, d, jnp.asarray(q2))) - base) < 1e-13
+
+
+@pytest.mark.parametrize("robot", [CK, RK], ids=["ck", "rk"])
+def test_the_drive_force_does_the_joints_work(robot):
+    """F dl/dt = Gamma . dtheta/dt with Gamma = F r (F = 1 N), dl/dt by forward mode."""
+    for d in drives(robot).values():
+        for q, dq in zip(random_q(3), random_q(4), strict=True):
+            q, dq = jnp.asarray(q), jnp.asarray(dq)
+            _, ldot = jax.jvp(lambda x: drive_length(robot, d, x), (q,), (dq,))
+            power = moment_arms(robot, d, q) @ (S7 @ dq)
+            assert abs(float(ldot) - float(power)) < 1e-13
+
+
+def test_a_rolling_knee_of_vanishing_radii_is_the_revolute_knee():
+    tiny = jg.hydroid("rk", r1=1e-9, r2=1e-9)
+    for name in ("knee thigh-tibia", "knee trunk-tibia"):
+        d_ck, d_rk = drives(CK)[name], drives(tiny)[name]
+        for q in random_q(5):
+            q = jnp.asarray(q)
+            assert abs(float(drive_length(tiny, d_rk, q) - drive_length(CK, d_ck, q))) < 1e-8
+            dr = moment_arms(tiny, d_rk, q) - moment_arms(CK, d_ck, q)
+            assert float(jnp.max(jnp.abs(dr))) < 1e-8
+
+
+def test_the_rolling_contact_changes_the_knee_drive_moment_arm():
+    """The same attachment points above and below the knee's rolling surfaces give a
+    different moment arm on RK than on CK (the contact point moves as the knee bends)."""
+    q = jnp.asarray(joint_posture(0.8, 1))
+    ck = float(moment_arms(CK, drives(CK)["knee thigh-tibia"], q)[1])
+    rk = float(moment_arms(RK, drives(RK)["knee thigh-tibia"], q)[1])
+    assert abs(ck - rk) > 1e-3
+
+
+def test_joint_coefficients_turn_the_drives_losses_into_joint_units():
+    """kJ Gamma^2 = kJ_lin F^2, Cs |dtheta| = Cs_lin |dl/dt|, Fv dtheta^2 = Fv_lin
+    (dl/dt)^2 for the drive's joint moving alone, dl/dt by central differences."""
+    d = LinearDrive(1, 1, 2, [0.06, 0.27], [0.06, 0.10], joule=0.4, coulomb=12.0, viscous=30.0)
+    q = joint_posture(0.7, 1)
+    dq = np.concatenate([[0.0], np.linalg.solve(S7[:, 1:], np.eye(6)[1])])  # dtheta_1 = 1
+    h = 1e-6
+    ldot = (float(drive_length(CK, d, jnp.asarray(q + h * dq)))
+            - float(drive_length(CK, d, jnp.asarray(q - h * dq)))) / (2 * h)  # fmt: skip
+    kj, cs, fv = (float(x) for x in joint_coefficients(CK, d, jnp.asarray(q)))
+    gamma = 5.0  # N m
+    force = gamma / float(moment_arms(CK, d, jnp.asarray(q))[1])
+    assert abs(kj * gamma**2 - 0.4 * force**2) < 1e-9 * 0.4 * force**2
+    assert abs(cs - 12.0 * abs(ldot)) < 1e-7
+    assert abs(fv - 30.0 * ldot**2) < 1e-7
+
+
+def test_drives_batch_under_vmap_and_jit():
+    ds = [LinearDrive(1, 1, 2, [0.06, 0.25 + 0.01 * k], [0.06, 0.10], joule=0.4) for k in range(4)]
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), *ds)
+    q = jnp.asarray(joint_posture(0.5, 1))
+    batch = jax.jit(jax.vmap(lambda d: moment_arms(CK, d, q)))(stacked)
+    one = jnp.stack([moment_arms(CK, d, q) for d in ds])
+    assert float(jnp.max(jnp.abs(batch - one))) < 1e-15
+
+
+def test_check_drive_passes_a_good_drive_and_returns_its_stroke():
+    d = drives(CK)["knee thigh-tibia"]
+    lo, hi = check_drive(CK, d, 0.0, 1.5)
+    ells = [float(drive_length(CK, d, jnp.asarray(joint_posture(t, 1)))) for t in (0.0, 1.5)]
+    assert lo <= min(ells) + 1e-12 and hi >= max(ells) - 1e-12 and lo < hi
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(joint=1, base=2, tip=6), "joint 1 is not between support thigh and trunk"),
+        (dict(base=1, tip=1), "base and tip must be two bodies"),
+        (dict(joint=7), r"joint must be an integer in 0..5, got 7"),
+        (dict(tip=9), r"tip must be an integer in 0..6, got 9"),
+        (dict(joule=-0.1), r"joule must be >= 0, got -0.1"),
+        (dict(coulomb=float("nan")), r"coulomb must be a finite number, got nan"),
+        (dict(base_point=[0.0, float("inf")]), "base_point must be 2 finite numbers"),
+        (dict(tip_point=[0.0, 0.1, 0.2]), "tip_point must be 2 finite numbers"),
+        (dict(stroke_min=0.3, stroke_max=0.2), "stroke_max must exceed stroke_min"),
+    ],
+)
+def test_a_bad_drive_is_refused_naming_the_field(kwargs, match):
+    args = dict(joint=1, base=1, tip=2, base_point=[0.06, 0.27], tip_point=[0.06, 0.1], joule=0.4)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        LinearDrive(**args)
+
+
+def test_check_drive_refuses_a_drive_without_a_moment_arm_or_out_of_stroke():
+    l1 = float(CK.tibia_length)
+    on_axes = LinearDrive(1, 1, 2, [0.0, l1 - 0.1], [0.0, 0.1], joule=0.4)  # r = 0 straight
+    with pytest.raises(ValueError, match=f"moment arm .* must stay >= {MIN_MOMENT_ARM}"):
+        check_drive(CK, on_axes, 0.0, 1.5)
+    short = LinearDrive(1, 1, 2, [-0.08, l1 - 0.2], [-0.08, 0.15], joule=0.4, stroke_max=0.05)
+    with pytest.raises(ValueError, match=r"beyond its stroke \[0, 0.05\] m"):
+        check_drive(CK, short, 0.0, 1.5)
+    with pytest.raises(ValueError, match="theta_max must exceed theta_min"):
+        check_drive(CK, short, 1.0, 1.0)
+
+
+def test_screw_drive_joule_from_motor_and_screw_constants():
+    # R = 1 ohm, k_t = 1 N m/A, lead 2 pi m, efficiency 1: F = T, i = T, loss = F^2
+    assert abs(screw_drive_joule(1.0, 1.0, 2 * np.pi) - 1.0) < 1e-15
+    # halving the efficiency doubles the torque needed: four times the loss
+    assert abs(screw_drive_joule(1.0, 1.0, 2 * np.pi, 0.5) - 4.0) < 1e-14
+    for bad in (dict(resistance=-1.0), dict(lead=0.0), dict(efficiency=1.5)):
+        args = dict(resistance=0.4, torque_constant=0.03, lead=0.002, efficiency=0.9)
+        args.update(bad)
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            screw_drive_joule(**args)
