@@ -1,6 +1,7 @@
 """The robot model: parameters (`robot`), kinematics and the legs' inverse geometry
-(`kinematics`), linear drives' geometry (`drives`), inverse dynamics and the impact in array form (`dynamics`) and in the
-scalar form a batch runs fastest in (`ssp_kernel`, `trig`). docs/dynamics.md."""
+(`kinematics`), inverse dynamics and the impact in array form (`dynamics`) and in the
+scalar form a batch runs fastest in (`ssp_kernel`, `trig`), linear drives' geometry
+(`drives`). docs/dynamics.md, docs/drives.md."""
 
 from .drives import LinearDrive as LinearDrive
 from .drives import check_drive as check_drive
