@@ -174,3 +174,47 @@ def memory(compiled) -> dict:
     }
     out["total"] = out["temp"] + out["argument"] + out["output"]
     return out
+
+
+def gaits(robot, n: int, seed: int = 0):
+    """n (p, speed) pairs: starting gaits at speeds in [0.3, 1.0] m/s, perturbed by 1 %
+    (the hip height only lowered, by 5 mm rms, so that both legs stay in reach)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxgait as jg
+
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(0.3, 1.0, n)
+    p0 = np.asarray(jax.vmap(lambda s: jg.initial_params(robot, s))(jnp.asarray(v)), float)
+    p = p0 * (1 + rng.normal(0.0, 0.01, p0.shape))
+    p[:, 1] = p0[:, 1] - np.abs(rng.normal(0.0, 0.005, n))
+    return p, v
+
+
+def rates(fns: dict, one_run: dict | None = None, repeats: int = 3, min_s: float = 0.3) -> dict:
+    """Items per second of each callable of `fns` (name -> (fn, items per call)): best of
+    `repeats` rounds, each of enough calls to last about `min_s`. Rounds go over all
+    callables in turn, so that the load of the shared machine falls on all of them alike.
+    `one_run` (name -> seconds of one call) sizes the rounds; timed here when not given."""
+    import math
+    import time
+
+    import jax
+
+    if one_run is None:
+        one_run = {}
+        for k, (fn, _) in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn())
+            one_run[k] = time.perf_counter() - t0
+    calls = {k: max(1, math.ceil(min_s / max(one_run[k], 1e-9))) for k in fns}
+    best = {k: float("inf") for k in fns}
+    for _ in range(repeats):
+        for k, (fn, _) in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(calls[k]):
+                jax.block_until_ready(fn())
+            best[k] = min(best[k], (time.perf_counter() - t0) / calls[k])
+    return {k: fns[k][1] / best[k] for k in fns}

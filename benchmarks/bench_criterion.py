@@ -20,9 +20,7 @@ the achieved FLOP/s against the machine's peak (benchmarks/_common.py). Gaits: p
 starting gaits, all in reach.
 The public API's batched evaluation (float64, CK): `jax.jit(jax.vmap(...))` of
 `jg.evaluate(robot, act, p, v)` reading `.criterion` alone, `.feasible` alone, and every
-scalar (`traces=False`), at batch 1024, beside C_E in the same rounds, and the same
-through the vectorised form `jg.evaluate` ran before (tests/oracles/evaluate_reference.py:
-"old path" rows); then (float64)
+scalar (`traces=False`), at batch 1024, beside C_E in the same rounds; then (float64)
 benchmarks/bench_pinocchio.py's comparison with a Pinocchio-based per-gait criterion.
 Writes results/bench/bench_criterion.json (or bench_criterion_f32.json).
 """
@@ -47,31 +45,16 @@ import jaxgait as jg  # noqa: E402
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the oracles
 sys.path.insert(0, os.path.dirname(__file__))
 import _common as cm  # noqa: E402
-from oracles import evaluate_reference as er  # noqa: E402
 from oracles import numpy_criterion as nc  # noqa: E402
-
-from jaxgait._gait.evaluation import TRACE_FIELDS  # noqa: E402
 
 BATCHES = (1, 64, 1024, 8192)
 GRAD_BATCH = 1024
 PUBLIC_BATCH = 1024  # batch of the public evaluation's figures (`public_evaluations`)
-PUBLIC = ("evaluate_criterion", "evaluate_feasible", "evaluate_scalars", "reference_criterion",
-          "reference_scalars")  # fmt: skip
+PUBLIC = ("evaluate_criterion", "evaluate_feasible", "evaluate_scalars")
 MEM_BATCH = 1024  # batch of the memory and FLOP figures of the summary
 N_NUMPY = 60  # gaits timed per NumPy repeat
 REPEATS = 3
 OUT = "bench_criterion_f32.json" if FLOAT32 else "bench_criterion.json"
-
-
-def gaits(robot, n, seed=0):
-    """n (p, speed) pairs: starting gaits at speeds in [0.3, 1.0] m/s, perturbed by 1 %
-    (the hip height only lowered, by 5 mm rms, so that both legs stay in reach)."""
-    rng = np.random.default_rng(seed)
-    v = rng.uniform(0.3, 1.0, n)
-    p0 = np.asarray(jax.vmap(lambda s: jg.initial_params(robot, s))(jnp.asarray(v)), float)
-    p = p0 * (1 + rng.normal(0.0, 0.01, p0.shape))
-    p[:, 1] = p0[:, 1] - np.abs(rng.normal(0.0, 0.005, n))
-    return p, v
 
 
 def first_call(fn):
@@ -115,17 +98,8 @@ def public_evaluations(robot, act):
         return jax.jit(jax.vmap(lambda p, v: getattr(jg.evaluate(robot, act, p, v), name)))
 
     scalars = jax.jit(jax.vmap(lambda p, v: jg.evaluate(robot, act, p, v, traces=False)))
-    # the same through the vectorised form jg.evaluate ran before (the tests' oracle)
-    cons = jg.constraint_set("physical")
-
-    def ref(p, v):
-        ev = er.evaluate(robot, act, cons, p, v, jg.DEFAULT_SAMPLES, True, False, False)
-        return ev._replace(**{k: None for k in TRACE_FIELDS})
-
-    ref_c = jax.jit(jax.vmap(lambda p, v: ref(p, v).criterion))
     return {"evaluate_criterion": field("criterion"), "evaluate_feasible": field("feasible"),
-            "evaluate_scalars": scalars, "reference_criterion": ref_c,
-            "reference_scalars": jax.jit(jax.vmap(ref))}  # fmt: skip
+            "evaluate_scalars": scalars}  # fmt: skip
 
 
 def setup(knee, with_grad, entry_points):
@@ -134,7 +108,7 @@ def setup(knee, with_grad, entry_points):
     robot, act = jg.hydroid(knee), jg.hydroid_actuators(True)
     value = jax.jit(jax.vmap(lambda p, v: jg.penalized(robot, act, p, v)))
     grad = jax.jit(jax.vmap(jax.grad(lambda p, v: jg.penalized(robot, act, p, v))))
-    pa, va = gaits(robot, max(BATCHES))
+    pa, va = cm.gaits(robot, max(BATCHES))
     fns, compile_s, one_run, costs, mem = {}, {}, {}, {}, {}
     body = loop_body_cost(robot, act)
     for b in BATCHES:
@@ -188,26 +162,11 @@ def setup(knee, with_grad, entry_points):
     return fns, compile_s, one_run, costs, mem, check
 
 
-def measure(fns, one_run, repeats=REPEATS, min_s=0.3):
-    """Items per second of each callable: best of `repeats` rounds, each of enough calls to
-    last about `min_s`. Rounds go over all callables in turn, so that the load of the shared
-    machine falls on all of them alike."""
-    calls = {k: max(1, int(np.ceil(min_s / one_run[k]))) for k in fns}
-    best = {k: np.inf for k in fns}
-    for _ in range(repeats):
-        for k, (fn, _) in fns.items():
-            t0 = time.perf_counter()
-            for _ in range(calls[k]):
-                jax.block_until_ready(fn())
-            best[k] = min(best[k], (time.perf_counter() - t0) / calls[k])
-    return {k: fns[k][1] / best[k] for k in fns}
-
-
 def bench_all(knees=("ck", "rk"), with_grad=True, entry_points=True):
     setups = {kn: setup(kn, with_grad, entry_points and kn == knees[0]) for kn in knees}
     fns = {(kn, k): f for kn, st in setups.items() for k, f in st[0].items()}
     one = {(kn, k): t for kn, st in setups.items() for k, t in st[2].items()}
-    rates = measure(fns, one)
+    rates = cm.rates(fns, one, REPEATS)
     peak = cm.peak_flops(32 if FLOAT32 else 64)
     rows = []
     for knee, (_, compile_s, _, costs, mem, check) in setups.items():
@@ -246,10 +205,9 @@ def summary_rows(res: dict) -> list[dict]:
             row(f"C_E evals/s {dt} {r['knee'].upper()} batch {b}", rate, r["numpy"],
                 rate / r["numpy"], note)  # fmt: skip
     for r in res["rows"]:
-        for k, rate in r.get("public", {}).items():
-            base = r["value"][str(PUBLIC_BATCH)]
-            what = f"jg.evaluate {k[9:]}" if k.startswith("evaluate") else f"old path {k[10:]}"
-            row(f"evals/s {what} {dt} {r['knee'].upper()} batch {PUBLIC_BATCH}",
+        for k in (k for k in PUBLIC if k in r.get("public", {})):
+            rate, base = r["public"][k], r["value"][str(PUBLIC_BATCH)]
+            row(f"evals/s jg.evaluate {k[9:]} {dt} {r['knee'].upper()} batch {PUBLIC_BATCH}",
                 rate, base, rate / base,
                 "jit(vmap(...)) of the public API (scalars: traces=False); baseline: "
                 "jit(vmap(jg.penalized)) at the same batch, same rounds")  # fmt: skip
@@ -341,9 +299,9 @@ def main():
     for r in rows:
         for k, rate in r.get("public", {}).items():
             base = r["value"][PUBLIC_BATCH]
-            what = f"jg.evaluate(...).{k[9:]}" if k.startswith("evaluate") else f"old {k[10:]}"
-            print(f"{r['knee']:4} {what:28} batch {PUBLIC_BATCH}: {rate:.4g}/s "
-                  f"= {rate / base:.2f}x jg.penalized (time ratio {base / rate:.2f})")  # fmt: skip
+            print(f"{r['knee']:4} {'jg.evaluate(...).' + k[9:]:28} batch {PUBLIC_BATCH}: "
+                  f"{rate:.4g}/s = {rate / base:.2f}x jg.penalized (time ratio "
+                  f"{base / rate:.2f})")  # fmt: skip
     for k in ("evaluate", "evaluate_many_1024"):
         if k in rows[0]["compile_s"]:
             print(f"compile {k} (CK, dense=True): {rows[0]['compile_s'][k]:.2f} s")

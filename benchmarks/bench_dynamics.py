@@ -5,7 +5,7 @@ NumPy per-state loop and the autodiff-of-the-Lagrangian oracle, in one run.
 
 Compile time: trace + lower + compile of `jax.jit(jax.vmap(jg.ssp_inverse_dynamics))` at
 each batch size (`.lower(...).compile()`; the timed calls reuse the executable).
-Writes benchmarks/results/bench_dynamics.json.
+Writes bench_dynamics.json (to _common.RESULTS).
 """
 
 import os

@@ -1,11 +1,13 @@
-"""Benchmark: B independent 5-D Rosenbrock searches with jaxgait.nelder_mead, scipy, optimistix.
+"""Benchmark: B independent 5-D Rosenbrock searches with jaxgait.nelder_mead and with
+scipy's Nelder-Mead looped over them, in one run (the solver's own cost on a cheap f).
 
 Run: ``.venv/bin/python benchmarks/bench_nelder_mead.py`` (about 45 s on 2 CPU cores).
 The efficiency on the study's objective (useful evaluations per second against C_E's raw
 throughput) is benchmarks/bench_nm_efficiency.py.
-Starts are uniform in [-2, 2]^5 (seed 0); every method stops on its own tolerance or at
-``MAX_EVALS`` / ``MAX_STEPS``. Times are wall-clock seconds, best of ``REPEATS``.
-Writes the table to benchmarks/results/bench_nelder_mead.json.
+Starts are uniform in [-2, 2]^5 (seed 0); both methods stop on their own tolerance or at
+``MAX_EVALS``. Times are wall-clock seconds, best of ``REPEATS``. (optimistix's
+NelderMead was a third column until its comparison was settled: docs/nelder_mead.md.)
+Writes bench_nelder_mead.json (to _common.RESULTS).
 """
 
 import os
@@ -15,7 +17,6 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 from scipy.optimize import minimize, rosen
 
 jax.config.update("jax_enable_x64", True)
@@ -29,7 +30,6 @@ N = 5
 SIZES = (1, 64, 1024)
 REPEATS = 3
 MAX_EVALS = 5000  # per search (scipy's default 200 n = 1000 stops many 5-D searches early)
-MAX_STEPS = 5000  # optimistix steps
 SCIPY_SUBSET = 128  # scipy is timed on at most this many starts and extrapolated
 
 
@@ -58,26 +58,12 @@ def run_scipy(x0):
     return [minimize(rosen, x, method="Nelder-Mead", options=opts) for x in x0]
 
 
-solver = optx.NelderMead(rtol=0.0, atol=1e-4)  # absolute tolerances like scipy's defaults
-
-
-@jax.jit
-def run_optx(x0):
-    def one(y0):
-        sol = optx.minimise(lambda y, _: rosen_j(y), solver, y0, max_steps=MAX_STEPS, throw=False)
-        st = sol.stats
-        # 2 evaluations per step, n+1 per shrink (its first step evaluates the simplex,
-        # counted as a shrink with num_shrinkages starting at -1).
-        evals = 2 * st["num_steps"] + (N + 1) * (st["num_shrinkages"] + 1)
-        return (
-            sol.value,
-            rosen_j(sol.value),
-            st["num_steps"],
-            evals,
-            sol.result == optx.RESULTS.successful,
-        )
-
-    return jax.vmap(one)(x0)
+def summary_rows(res: dict) -> list[dict]:
+    """This benchmark's rows of `make bench`'s summary table, from its JSON `res`."""
+    top = max(w["B"] for w in res["rows"])
+    return [cm.row(f"Rosenbrock 5-D NM, {w['B']} searches, s", w["t_ours"], w["t_sc"],
+                   w["t_sc"] / w["t_ours"], "baseline: scipy loop")
+            for w in res["rows"] if w["B"] == top]  # fmt: skip
 
 
 def main():
@@ -103,45 +89,34 @@ def main():
         sc_conv = float(np.mean([s.status == 0 for s in res]))
         sc_f = np.array([s.fun for s in res])
         same = [s.nfev for s in res] == np.asarray(r.n_evals[:m]).tolist()
-
-        t = time.perf_counter()
-        jax.block_until_ready(run_optx(x0))
-        t_ox_first = time.perf_counter() - t
-        t_ox, (_, fo, steps, ev, ok) = best_of(run_optx, x0)
         rows.append(
             dict(
                 B=B, t_ours=t_ours, compile=t_first - t_ours, ours_evals=ours_evals,
                 ours_conv=ours_conv, passes=int(np.max(np.asarray(r.n_evals))),
                 t_sc=t_sc, sc_m=m, sc_evals=sc_evals, sc_conv=sc_conv,
-                t_ox=t_ox, ox_compile=t_ox_first - t_ox, ox_steps=float(np.mean(steps)),
-                ox_evals=float(np.mean(ev)), ox_conv=float(np.mean(np.asarray(ok))),
-                f=[np.median(ours_f), np.median(sc_f), np.median(np.asarray(fo))],
-                glob=[np.mean(ours_f < 1e-6), np.mean(sc_f < 1e-6), np.mean(np.asarray(fo) < 1e-6)],
+                f=[np.median(ours_f), np.median(sc_f)],
+                glob=[np.mean(ours_f < 1e-6), np.mean(sc_f < 1e-6)],
                 same=same,
             )
         )  # fmt: skip
 
     hdr = (
-        "| B | nelder_mead s | compile s | scipy s | optimistix s | scipy/ours | optx/ours "
-        "| evals/search ours | scipy | optx (steps) | stopped on tol ours/scipy/optx "
-        "| median final f ours/scipy/optx | share f<1e-6 ours/scipy/optx |"
+        "| B | nelder_mead s | compile s | scipy s | scipy/ours | evals/search ours | scipy "
+        "| stopped on tol ours/scipy | median final f ours/scipy | share f<1e-6 ours/scipy |"
     )
     print(hdr)
-    print("|" + "---|" * 13)
+    print("|" + "---|" * 10)
     for w in rows:
         sc = f"{w['t_sc']:.3f}" + ("" if w["sc_m"] == w["B"] else f" (extrap. from {w['sc_m']})")
         print(
-            f"| {w['B']} | {w['t_ours']:.3f} | {w['compile']:.2f} | {sc} | {w['t_ox']:.3f} "
-            f"| {w['t_sc'] / w['t_ours']:.1f} | {w['t_ox'] / w['t_ours']:.1f} "
-            f"| {w['ours_evals']:.0f} | {w['sc_evals']:.0f} | {w['ox_evals']:.0f} "
-            f"({w['ox_steps']:.0f}) | {w['ours_conv']:.2f}/{w['sc_conv']:.2f}/{w['ox_conv']:.2f} "
+            f"| {w['B']} | {w['t_ours']:.3f} | {w['compile']:.2f} | {sc} "
+            f"| {w['t_sc'] / w['t_ours']:.1f} | {w['ours_evals']:.0f} | {w['sc_evals']:.0f} "
+            f"| {w['ours_conv']:.2f}/{w['sc_conv']:.2f} "
             f"| {'/'.join(f'{v:.2g}' for v in w['f'])} "
             f"| {'/'.join(f'{v:.2f}' for v in w['glob'])} |"
         )
     for w in rows:
         print(f"B={w['B']}: n_evals equal to scipy's on the {w['sc_m']} scipy starts: {w['same']}")
-    ox_compile = ", ".join(f"{w['ox_compile']:.2f}" for w in rows)
-    print(f"optimistix compile s (B = {SIZES}): {ox_compile}")
     out = {"meta": {**cm.meta(), "problem": f"{N}-D Rosenbrock", "max_evals": MAX_EVALS,
                     "repeats": REPEATS}, "rows": rows}  # fmt: skip
 
@@ -153,6 +128,7 @@ def main():
               f"({100 * w['ours_evals'] / w['passes']:.0f} %)")  # fmt: skip
     out["meta"]["wall_s"] = time.perf_counter() - t_start
     out["meta"]["peak_rss_mib"] = cm.peak_rss_mib()
+    out["summary"] = summary_rows(cm.as_json(out))
     print(f"wrote {os.path.relpath(cm.write_json('bench_nelder_mead.json', out))}")
 
 

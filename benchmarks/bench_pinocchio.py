@@ -150,35 +150,6 @@ class PinocchioCriterion:
         return self.from_step(nc.build_step(self.m, p, speed))
 
 
-def gaits(robot, n, seed=0):
-    """Starting gaits at speeds in [0.3, 1.0] m/s perturbed by 1 % (the hip only lowered,
-    so both legs stay in reach), as benchmarks/bench_criterion.py's."""
-    rng = np.random.default_rng(seed)
-    v = rng.uniform(0.3, 1.0, n)
-    p0 = np.asarray(jax.vmap(lambda s: jg.initial_params(robot, s))(jnp.asarray(v)), float)
-    p = p0 * (1 + rng.normal(0.0, 0.01, p0.shape))
-    p[:, 1] = p0[:, 1] - np.abs(rng.normal(0.0, 0.005, n))
-    return p, v
-
-
-def best_rate(fns, repeats=REPEATS, min_s=0.3):
-    """Items per second of each (fn, items) pair: best of `repeats` interleaved rounds."""
-    one = {}
-    for k, (fn, _) in fns.items():
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        one[k] = time.perf_counter() - t0
-    calls = {k: max(1, int(np.ceil(min_s / one[k]))) for k in fns}
-    best = {k: np.inf for k in fns}
-    for _ in range(repeats):
-        for k, (fn, _) in fns.items():
-            t0 = time.perf_counter()
-            for _ in range(calls[k]):
-                jax.block_until_ready(fn())
-            best[k] = min(best[k], (time.perf_counter() - t0) / calls[k])
-    return {k: fns[k][1] / best[k] for k in fns}
-
-
 def run(knee="ck"):
     """The comparison as a dict (None values and a reason when Pinocchio is missing)."""
     pin = pinocchio()
@@ -186,7 +157,7 @@ def run(knee="ck"):
         return {"pinocchio": None, "reason": "pinocchio is not installed (pip install pin)"}
     robot, act = jg.hydroid(knee), jg.hydroid_actuators(True)
     pc = PinocchioCriterion(pin, robot, act)
-    pa, va = gaits(robot, BATCH)
+    pa, va = cm.gaits(robot, BATCH)  # bench_criterion.py's
     p, v = jnp.asarray(pa), jnp.asarray(va)
     public = jax.jit(jax.vmap(lambda p, v: jg.evaluate(robot, act, p, v).criterion))
     pen = jax.jit(jax.vmap(lambda p, v: jg.penalized(robot, act, p, v)))
@@ -210,7 +181,7 @@ def run(knee="ck"):
         "pinocchio_full": (lambda: [pc(pa[i], va[i]) for i in range(N_GAITS)], N_GAITS),
         "pinocchio_rnea": (lambda: [pc.from_step(s) for s in steps], N_GAITS),
     }
-    rates = best_rate(fns)
+    rates = cm.rates(fns, repeats=REPEATS)
     return {
         "pinocchio": pin.__version__,
         "knee": knee,

@@ -21,7 +21,7 @@ of the searches spread over knees, friction, constraint sets, speeds and starts 
 NumPy criterion, one gait at a time, is too slow to run all of them); its mean time per
 search is extrapolated to all 312 (said in the output). Final criteria of the subset are
 compared at each method's best vertex, and cross-evaluated with the other implementation.
-Writes benchmarks/results/bench_study.json.
+Writes bench_study.json (to _common.RESULTS).
 """
 
 import argparse

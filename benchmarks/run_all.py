@@ -12,14 +12,11 @@ cores), prints its own table and writes its JSON to results/bench/ (git-ignored;
 bench_criterion.py --float32 (with JAXGAIT_X64=0 set before jaxgait is imported),
 bench_nelder_mead.py, bench_nm_efficiency.py, bench_study.py, bench_compile.py,
 bench_warm_start.py, bench_program.py (program sizes and compile times against the
-scalar-unrolled model's commit). This
-script then prints
-one table of the figures side by side, each benchmark's rows from its own
-`summary_rows(result)`, and writes it, with the per-script results, to bench.json in the
-same folder. A run never rewrites benchmarks/results/, the committed snapshot that
-docs/benchmarks.md cites. The development tools (old kernels and old commits beside
-new: dev/bench_kernels.py, dev/bench_versions.py) are not part
-of it. How each figure is measured: docs/benchmarks.md. The benchmarks import a copy of
+scalar-unrolled model's commit). This script then prints one table of the figures side
+by side, each benchmark's rows from its own `summary_rows(result)`, and writes it, with
+the per-script results, to bench.json in the same folder. A run never rewrites
+benchmarks/results/, the committed snapshot that docs/benchmarks.md cites. How each
+figure is measured: docs/benchmarks.md. The benchmarks import a copy of
 jaxgait/ taken when this script starts (first on PYTHONPATH), so that all of them
 measure one version of the code even if it is edited meanwhile; each JSON records the
 hash of the sources it imported.
@@ -102,35 +99,9 @@ def _g(x):
     return x if isinstance(x, str) else f"{x:.4g}"
 
 
-# Each benchmark's rows of the summary table come from its own `summary_rows(result)`;
-# these two build them here until their scripts have one.
-def _nm_efficiency_rows(eff):
-    return [
-        cm.row(f"NM on C_E useful evals/s, {w['B']} searches, {w['solver']}", w["useful_per_s"],
-               w["raw_per_s"], w["eff"],
-               f"baseline: raw jit(vmap(C_E)) in a loop at batch {w['lanes']}; ratio = share "
-               f"of raw ({w['eff_cpu']:.2f} by CPU time); max_evals {w['max_evals']}")
-        for w in eff.get("rows", [])
-    ]  # fmt: skip
-
-
-def _nelder_mead_rows(nm):
-    top = max(x["B"] for x in nm["rows"])
-    return [
-        cm.row(f"Rosenbrock 5-D NM, {w['B']} searches, s", w["t_ours"], w["t_sc"],
-               w["t_sc"] / w["t_ours"], "baseline: scipy loop")
-        for w in nm["rows"] if w["B"] == top
-    ]  # fmt: skip
-
-
-FALLBACK = {"nelder_mead": _nelder_mead_rows, "nm_efficiency": _nm_efficiency_rows}
-
-
-def summary_rows(name, script, result):
+def summary_rows(script, result):
     """The rows of one benchmark's result: its script's `summary_rows`, imported."""
-    module = importlib.import_module(Path(script).stem)
-    rows_of = getattr(module, "summary_rows", None) or FALLBACK[name]
-    return rows_of(result)
+    return importlib.import_module(Path(script).stem).summary_rows(result)
 
 
 def table(res):
@@ -139,10 +110,11 @@ def table(res):
     rows = []
     for name, script, *_ in RUNS:
         if res.get(name):
-            rows += summary_rows(name, script, res[name])
+            rows += summary_rows(script, res[name])
     for name, r in res.items():
         if r:
-            rss, how = r["meta"].get("peak_rss_mib"), "resource.getrusage(RUSAGE_SELF).ru_maxrss"
+            rss = r.get("meta", {}).get("peak_rss_mib")
+            how = "resource.getrusage(RUSAGE_SELF).ru_maxrss"
             rows.append(cm.row(f"peak RSS MiB, {name} process", rss, None, None, how))
     return rows
 
@@ -199,17 +171,17 @@ def main():
         up0 = prev.get("uptime_start", up0) if a.summary_only else up0
         walls = {**(prev.get("wall_s") or {}), **walls}
         total = prev.get("total_wall_s") if a.summary_only else None
-    versions = {k: r["meta"].get("jaxgait_source", {}).get("sha256") for k, r in res.items() if r}
+    meta = {k: r.get("meta", {}) for k, r in res.items() if r}
+    versions = {k: m.get("jaxgait_source", {}).get("sha256") for k, m in meta.items()}
     print(f"\n===== summary ({up0}) =====")
     print_table(rows)
-    for k, r in res.items():
-        if r:
-            src = r["meta"].get("jaxgait_source", {})
-            la = r["meta"].get("uptime", "").partition("load average:")[2].strip()
-            print(
-                f"{k}: {r['meta'].get('date')}, load average at its end {la or '?'}, "
-                f"jaxgait source {src.get('sha256')} ({src.get('latest_mtime')})"
-            )
+    for k, m in meta.items():
+        src = m.get("jaxgait_source", {})
+        la = m.get("uptime", "").partition("load average:")[2].strip()
+        print(
+            f"{k}: {m.get('date')}, load average at its end {la or '?'}, "
+            f"jaxgait source {src.get('sha256')} ({src.get('latest_mtime')})"
+        )
     if len(set(versions.values())) > 1:
         print(
             "WARNING: the benchmarks measured different versions of jaxgait's source "
