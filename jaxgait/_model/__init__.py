@@ -1,8 +1,13 @@
 """The robot model: parameters (`robot`), kinematics and the legs' inverse geometry
 (`kinematics`), inverse dynamics and the impact in array form (`dynamics`) and in the
-scalar form a batch runs fastest in (`ssp_kernel`, `trig`), linear drives' geometry
-(`drives`). docs/dynamics.md, docs/drives.md."""
+scalar form a batch runs fastest in (`ssp_kernel`, `trig`), inverse dynamics with any
+set of ground contacts (`contacts`), linear drives' geometry (`drives`).
+docs/dynamics.md, docs/contacts.md, docs/drives.md."""
 
+from .contacts import ContactWrench as ContactWrench
+from .contacts import contact_conditions as contact_conditions
+from .contacts import contact_inverse_dynamics as contact_inverse_dynamics
+from .contacts import contact_jacobian as contact_jacobian
 from .drives import LinearDrive as LinearDrive
 from .drives import check_drive as check_drive
 from .drives import drive_length as drive_length
