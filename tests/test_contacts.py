@@ -14,6 +14,7 @@ from oracles import lagrangian as oracle
 import jaxgait as jg
 from jaxgait._model.contacts import (
     contact_conditions,
+    contact_impact,
     contact_inverse_dynamics,
     contact_jacobian,
     contact_rows,
@@ -145,3 +146,40 @@ def test_contact_conditions_hold_inside_the_sole_and_the_cone():
 def test_bad_contact_sets_name_the_valid_ones(bad):
     with pytest.raises(ValueError, match="contacts must be distinct names of"):
         contact_rows(bad)
+
+
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+def test_a_flat_landing_is_the_studys_impact(knee):
+    r = ROBOTS[knee]
+    rng = np.random.default_rng(3)
+    q = np.r_[0.0, rng.uniform(-0.3, 0.3, 6)] + [0, 0.1, 0.5, -0.2, 0.3, 0, 0.05]
+    dq = np.r_[0.0, rng.normal(0, 1, 6)]
+    X, dX, _ = oracle.ssp_state(r, jnp.asarray(q), jnp.asarray(dq), jnp.zeros(7))
+    got = contact_impact(r, X, dX, ("flat5",))
+    want = jg.impact(r, q, dq)
+    assert float(jnp.max(jnp.abs(got.dX - want.dX))) < 1e-9
+    assert float(jnp.max(jnp.abs(got.impulse - want.impulse))) < 1e-9
+    assert abs(float(got.kinetic_energy_loss - want.kinetic_energy_loss)) < 1e-9
+
+
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+@pytest.mark.parametrize("contacts", [("heel5",), ("toe0", "heel5"), ("flat0", "flat5")])
+def test_an_impact_brings_its_contacts_to_rest_and_loses_energy(knee, contacts):
+    """Against the oracle's KKT system of the impact (its own D and A), and the two laws
+    any such impact obeys: the contacts at rest after it, and a loss >= 0 equal to the
+    kinetic energy of the velocity jump, 1/2 (dX- - dX+)^T D (dX- - dX+)."""
+    r = ROBOTS[knee]
+    for seed in range(3):
+        X, dXm, _ = state(seed)
+        got = contact_impact(r, X, dXm, contacts)
+        held = lambda x: jnp.concatenate([oracle_points(r, x)[c] for c in contacts])
+        A, Dm = jax.jacfwd(held)(X), oracle.D(r, X)
+        m = A.shape[0]
+        kkt = jnp.block([[Dm, -A.T], [A, jnp.zeros((m, m))]])
+        sol = jnp.linalg.solve(kkt, jnp.concatenate([Dm @ dXm, jnp.zeros(m)]))
+        assert float(jnp.max(jnp.abs(got.dX - sol[:9]))) < 1e-9
+        assert float(jnp.max(jnp.abs(got.impulse - sol[9:]))) < 1e-9
+        assert float(jnp.max(jnp.abs(A @ got.dX))) < 1e-12
+        jump = dXm - got.dX
+        assert abs(float(got.kinetic_energy_loss) - 0.5 * float(jump @ Dm @ jump)) < 1e-9
+        assert float(got.kinetic_energy_loss) >= 0

@@ -4,8 +4,10 @@ scalar form a batch runs fastest in (`ssp_kernel`, `trig`), inverse dynamics wit
 set of ground contacts (`contacts`), linear drives' geometry (`drives`).
 docs/dynamics.md, docs/contacts.md, docs/drives.md."""
 
+from .contacts import ContactImpact as ContactImpact
 from .contacts import ContactWrench as ContactWrench
 from .contacts import contact_conditions as contact_conditions
+from .contacts import contact_impact as contact_impact
 from .contacts import contact_inverse_dynamics as contact_inverse_dynamics
 from .contacts import contact_jacobian as contact_jacobian
 from .drives import LinearDrive as LinearDrive

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .dynamics import generalized_forces, joint_matrix
+from .dynamics import generalized_forces, joint_matrix, mass_matrix
 from .kinematics import frames, jacobian, tables
 from .robot import Robot
 
@@ -130,3 +130,30 @@ def contact_conditions(robot: Robot, force, contacts, mu: float) -> Array:
         else:
             k += 2
     return jnp.stack(out)
+
+
+class ContactImpact(NamedTuple):
+    """A rigid, inelastic impact after which `contacts` hold: the velocities dX+ (9,),
+    the impulses (m,) in the contacts' order (as `ContactWrench.force`, in N s and
+    N m s) and the kinetic energy lost [J] (>= 0)."""
+
+    dX: Float[Array, "9"]
+    impulse: Array
+    kinetic_energy_loss: Array
+
+
+def contact_impact(robot: Robot, X, dX_minus, contacts) -> ContactImpact:
+    """The impact at X that brings the contacts `contacts` (those arriving and those that
+    stay) to rest: D (dX+ - dX-) = A^T I, A dX+ = 0, every other contact released
+    without an impulse (docs/contacts.md). Whether it is physical — each impulse within
+    its contact's conditions, `contact_conditions` applied to `impulse` — is the
+    caller's check."""
+    m = contact_rows(contacts)
+    X, dXm = jnp.asarray(X, float), jnp.asarray(dX_minus, float)
+    D = mass_matrix(robot, X)
+    A, _ = contact_jacobian(robot, X, dXm, contacts)
+    kkt = jnp.block([[D, -A.T], [A, jnp.zeros((m, m), X.dtype)]])
+    sol = jnp.linalg.solve(kkt, jnp.concatenate([D @ dXm, jnp.zeros(m, X.dtype)]))
+    dXp = sol[:9]
+    loss = 0.5 * (dXm @ D @ dXm - dXp @ D @ dXp)
+    return ContactImpact(dX=dXp, impulse=sol[9:], kinetic_energy_loss=loss)
