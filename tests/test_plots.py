@@ -71,6 +71,25 @@ def test_importing_jaxgait_does_not_import_matplotlib():
     subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ})
 
 
+# every public name the plots had as one module, before they became the package jaxgait/plots/
+PUBLIC_NAMES = (
+    "FEAS_TOL", "PUBLISHED_COST_OF_TRANSPORT", "PUBLISHED_COULOMB_RATIO", "PUBLISHED_GRAVITY",
+    "PUBLISHED_MASS", "PUBLISHED_RK_SAVING", "PUBLISHED_SPEED", "constraint_traces",
+    "coulomb_ratio_vs_speed", "criterion_vs_speed", "frame_indices", "gait_figure",
+    "published_criterion", "radius_map", "rk_saving_vs_speed", "save", "stick_diagram",
+    "torque_profiles", "whole_body_com",
+)  # fmt: skip
+
+
+def test_the_public_names_are_all_there():
+    missing = [name for name in PUBLIC_NAMES if not hasattr(plots, name)]
+    assert not missing, missing
+    assert set(plots.__all__) <= set(PUBLIC_NAMES)
+    assert all(hasattr(plots, name) for name in plots.__all__)
+    assert callable(plots._pyplot)  # jaxgait/study/published_report.py uses it
+    assert plots.published_criterion("ck", True) == 0.60 * 45.052 * 9.81
+
+
 @pytest.mark.parametrize("knee", ["ck", "rk"])
 def test_stick_diagram(gaits, knee):
     robot, ev = gaits[knee]

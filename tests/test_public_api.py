@@ -8,7 +8,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 EDGES = [
     *sorted((ROOT / "jaxgait" / "study").glob("*.py")),
     ROOT / "jaxgait" / "cli.py",
-    ROOT / "jaxgait" / "plots.py",
+    *sorted((ROOT / "jaxgait" / "plots").glob("*.py")),
     *sorted((ROOT / "sweeps").glob("*.py")),
 ]
 
