@@ -188,8 +188,10 @@ def _dominance_section(summary) -> list[str]:
     rows = []
     for v in dom["violations"]:
         what = {"coulomb": "Coulomb on < off", "constraints": "physical < paper",
-                "electrical >= C": "C_E* < C*", "electrical coulomb": "C_E*: Coulomb on < off",
-                "electrical constraints": "C_E*: physical < paper"}[v["kind"]]  # fmt: skip
+                "step": "prescribed step < free", "electrical >= C": "C_E* < C*",
+                "electrical coulomb": "C_E*: Coulomb on < off",
+                "electrical constraints": "C_E*: physical < paper",
+                "electrical step": "C_E*: prescribed step < free"}[v["kind"]]  # fmt: skip
         hi, lo = v["expected_higher"], v["lower"]
         rows.append([*_problem_cells(v), what,
                      fmt(hi["criterion"], 2) + ("" if hi["feasible"] else " (infeasible)"),

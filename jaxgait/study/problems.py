@@ -9,6 +9,7 @@ all import it; it imports none of them.
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -19,7 +20,7 @@ import jaxgait as jg
 from .config import DEFAULT_CLEARANCE, DEFAULT_CLEARANCE_POWER, LIMIT_DEFAULTS, StudyConfig
 
 __all__ = ["Problem", "build_problems", "problem_batch", "robot_of", "FIELDS", "dense_eval",
-           "dominance_violations"]  # fmt: skip
+           "dominance_pairs", "dominance_violations", "problem_key"]  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,27 +127,35 @@ def dense_eval(problems, idx, xs, n_samples: int, size: int) -> dict[str, np.nda
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
-def dominance_violations(records, rel: float = 1e-3) -> list[tuple[dict, dict]]:
-    """Pairs (cheaper, dearer) that contradict optimality: Coulomb on cheaper than off
-    (same legs, set, speed, prescribed step), or "physical" cheaper than "paper" (same
-    legs, friction, speed, prescribed step), by more than `rel`; and, at one speed, a
-    prescribed step cheaper than the free one. Infeasible records count as +inf."""
-    val = lambda r: float(r["criterion"]) if r.get("feasible") else float("inf")
-    by = {(r["knee"], r["r1"], r["r2"], bool(r["coulomb"]), r["constraints"],
-           round(float(r["speed"]), 9), float(r.get("prescribed_step", 0.0))): r
-          for r in records}  # fmt: skip
-    bad = []
+def problem_key(r) -> tuple:
+    """A record's problem as a dominance key: (knee, r1, r2, coulomb, constraints, speed,
+    prescribed step [m], 0 when free), radii and speed rounded to 1e-9."""
+    return (r["knee"], round(float(r["r1"]), 9), round(float(r["r2"]), 9), bool(r["coulomb"]),
+            r["constraints"], round(float(r["speed"]), 9),
+            float(r.get("prescribed_step") or 0.0))  # fmt: skip
+
+
+def dominance_pairs(records, key=problem_key) -> list[tuple[str, Any, Any]]:
+    """Every pair (kind, higher, lower) among `records` whose optima any optimum orders,
+    C*(higher) >= C*(lower): "step" (a prescribed step against the free one: same legs,
+    friction, set and speed), "coulomb" (Coulomb on against off) and "constraints"
+    ("physical" against "paper"), the rest of the problem the same. `key(r)` gives a
+    record's `problem_key`; the one place these relations are written."""
+    by = {key(r): r for r in records}
+    out = []
     for (k, a, b, c, s, v, L), r in by.items():
-        if L > 0:
-            free = by.get((k, a, b, c, s, v, 0.0))
-            if free is not None and val(free) > val(r) * (1 + rel):
-                bad.append((r, free))
-        if c:
-            off = by.get((k, a, b, False, s, v, L))
-            if off is not None and val(off) > val(r) * (1 + rel):
-                bad.append((r, off))
-        if s == "physical":
-            pap = by.get((k, a, b, c, "paper", v, L))
-            if pap is not None and val(pap) > val(r) * (1 + rel):
-                bad.append((r, pap))
-    return bad
+        for kind, other, holds in (("step", (k, a, b, c, s, v, 0.0), L > 0),
+                                   ("coulomb", (k, a, b, False, s, v, L), c),
+                                   ("constraints", (k, a, b, c, "paper", v, L),
+                                    s == "physical")):  # fmt: skip
+            if holds and (lo := by.get(other)) is not None:
+                out.append((kind, r, lo))
+    return out
+
+
+def dominance_violations(records, rel: float = 1e-3) -> list[tuple[dict, dict]]:
+    """Pairs (cheaper, dearer) that contradict optimality (`dominance_pairs`: the record
+    expected higher is cheaper than the other by more than `rel`). Infeasible records
+    count as +inf."""
+    val = lambda r: float(r["criterion"]) if r.get("feasible") else float("inf")
+    return [(hi, lo) for _, hi, lo in dominance_pairs(records) if val(lo) > val(hi) * (1 + rel)]

@@ -25,6 +25,7 @@ from ..plots import (
     PUBLISHED_RK_SAVING,
     published_criterion,
 )
+from .problems import dominance_pairs
 from .records import (
     SERIES,
     SETS,
@@ -182,23 +183,20 @@ def _e_value(r: GaitRecord) -> tuple[float, bool] | None:
 
 
 def dominance(records, tol: float = DOMINANCE_TOL) -> dict[str, Any]:
-    """The dominance check over every pair of problems that differ only in Coulomb (on
-    vs off) or in the constraint set (physical vs paper), for C* and, where records carry
-    it, for C_E* (kinds "electrical coulomb", "electrical constraints"), and C_E* >= C*
+    """The dominance check over every pair of problems that `problems.dominance_pairs`
+    orders (Coulomb on vs off, physical vs paper, a prescribed step vs the free one), for
+    C* and, where records carry it, for C_E* (kinds prefixed "electrical "), and C_E* >= C*
     of each problem ("electrical >= C"): {"n" (violations), "n_pairs" (pairs checked),
     "tolerance", "violations": [{"kind", the higher problem's fields, "expected_higher"
     and "lower" (criterion, feasible), "deficit" [%]}]}. An infeasible optimum counts as
     +inf."""
     recs = sorted(dedup(records), key=lambda r: r.key)
+    key = lambda r: (*r.key, float(r.extra.get("prescribed_step") or 0.0))
     pairs = []  # (kind, the record expected higher, its (value, feasible), the lower's)
     for prefix, value in (("", _c_value), ("electrical ", _e_value)):
-        by_key = {r.key: r for r in recs if value(r) is not None}
-        for hi in by_key.values():
-            if hi.coulomb and (lo := by_key.get((*hi.key[:3], False, *hi.key[4:]))):
-                pairs.append((prefix + "coulomb", hi, value(hi), value(lo)))
-            if hi.constraints == "physical" and (
-                    lo := by_key.get((*hi.key[:4], "paper", hi.key[5]))):  # fmt: skip
-                pairs.append((prefix + "constraints", hi, value(hi), value(lo)))
+        valued = [r for r in recs if value(r) is not None]
+        pairs += [(prefix + kind, hi, value(hi), value(lo))
+                  for kind, hi, lo in dominance_pairs(valued, key)]  # fmt: skip
     pairs += [("electrical >= C", r, _e_value(r), _c_value(r)) for r in recs if r.electrical]
     violations = []
     for kind, hi, (c_hi, f_hi), (c_lo, f_lo) in pairs:
