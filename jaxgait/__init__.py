@@ -89,9 +89,12 @@ from ._runtime import batch_mesh as batch_mesh
 from ._runtime import enable_compilation_cache as enable_compilation_cache
 from ._runtime import gather_batch as gather_batch
 from ._runtime import shard_batch as shard_batch
+from ._solvers import EXACT_RESULT_MESSAGES as EXACT_RESULT_MESSAGES
 from ._solvers import KKT_TOL as KKT_TOL
 from ._solvers import RESULT_MESSAGES as RESULT_MESSAGES
+from ._solvers import Certificate as Certificate
 from ._solvers import ExactResult as ExactResult
+from ._solvers import ExactStats as ExactStats
 from ._solvers import NelderMeadResult as NelderMeadResult
 from ._solvers import Sensitivities as Sensitivities
 from ._solvers import body_masses as body_masses

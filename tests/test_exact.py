@@ -15,7 +15,7 @@ from helpers import generic_params
 import jaxgait as jg
 from jaxgait._gait.step import joint_total_variation
 from jaxgait._model.dynamics import joint_matrix
-from jaxgait._solvers.exact import kkt_certificate
+from jaxgait._solvers.certificate import kkt_certificate
 from jaxgait.study.codesign import SAME_J
 
 N = 33  # samples: the default (programs shared with the doc examples and the study)
@@ -72,15 +72,60 @@ def test_solution_is_feasible_certified_and_no_worse(solved):
     robot, act, p0, res = solved
     c0 = float(jg.evaluate(robot, act, p0, V, N).criterion)
     ev = jg.evaluate(robot, act, res.p, V, N)
-    assert res.feasible and bool(ev.feasible)
+    cert = res.certificate
+    assert cert.feasible and bool(ev.feasible)
     ok, viol = jg.check_feasible(robot, act, res.p, V, "physical")
     assert bool(ok) and float(viol) == 0.0
     assert res.criterion == pytest.approx(float(ev.criterion), rel=1e-12)
     assert res.criterion <= c0
-    assert res.kkt_residual <= 1e-10  # polished (SLSQP alone ends at 1.1e-9 here)
-    assert res.active and all(m >= 0 for _, _, m in res.active)
+    assert cert.kkt_residual <= 1e-10  # polished (SLSQP alone ends at 1.1e-9 here)
+    assert cert.binding and all(m >= 0 for _, _, m in cert.binding)
+    assert res.result == 0 and jg.EXACT_RESULT_MESSAGES[res.result].startswith("certified")
     # the gait and its knee coordinates describe one gait
     np.testing.assert_allclose(jg.from_knee_coordinates(robot, res.u, V), res.p, atol=1e-12)
+
+
+def test_the_result_groups_solution_certificate_and_stats(solved):
+    """ExactResult(p, u, criterion, result, certificate, stats): the result code is the
+    certificate's verdict, the binding list carries the multipliers of binding_index
+    (then the bounds'), and the stats say how the solve went."""
+    from jaxgait._solvers.exact import N_EXTRA
+
+    robot, act, p0, res = solved
+    assert res._fields == ("p", "u", "criterion", "result", "certificate", "stats")
+    cert, st = res.certificate, res.stats
+    assert res.certified == cert.certified == (res.result == 0)
+    rows = cert.binding[: cert.binding_index.size]
+    bounds = cert.binding[cert.binding_index.size :]
+    np.testing.assert_array_equal([m for _, _, m in rows], cert.multipliers)
+    assert all(n.startswith("bound:") and t is None for n, t, _ in bounds)
+    assert not any(n.startswith("bound:") for n, _, _ in rows)
+    assert all(t is None or 0.0 <= t <= 1.0 for _, t, _ in rows)
+    assert cert.max_violation == 0.0 and np.all(cert.multipliers >= 0)
+    c0 = float(jg.evaluate(robot, act, p0, V, N).criterion)
+    assert st.start_criterion == pytest.approx(c0, rel=1e-12) and st.start_feasible in (True, False)
+    assert 1 <= st.n_outer and 0 < st.n_fun and 0 < st.n_grad and st.wall_time > 0
+    assert st.solve_feasible and st.solve_criterion == pytest.approx(res.criterion, rel=1e-6)
+    assert isinstance(st.slsqp_success, bool) and isinstance(st.slsqp_message, str)
+    assert st.grid_added.shape == st.grid_added_on.shape == (N_EXTRA,)
+    assert len(jg.EXACT_RESULT_MESSAGES) == 4
+
+
+def test_sensitivities_refuse_a_problem_other_than_the_results(solved):
+    """The problem is passed as solve_exact took it; a call that is not the result's
+    problem is refused where that shows at the optimum, naming the arguments."""
+    robot, act, _, res = solved
+    with pytest.raises(ValueError, match="got 33 .*before n_samples"):
+        jg.sensitivities(robot, act, res, V, N)  # (the old order: n_samples fifth)
+    with pytest.raises(ValueError, match="constraints must be 'paper' or 'physical'"):
+        jg.sensitivities(robot, act, res, V, "bogus", N)
+    for kw in ({"constraints": "paper"}, {"electrical": True}, {"clearance": 0.03}):
+        args = {"constraints": "physical", **kw}
+        ((k, v),) = kw.items()
+        with pytest.raises(ValueError, match=rf"{k}={v!r}.* not the one this result solved"):
+            jg.sensitivities(robot, act, res, V, args.pop("constraints"), N, **args)
+    with pytest.raises(ValueError, match="speed=1.1"):
+        jg.sensitivities(robot, act, res, 1.1, "physical", N)
 
 
 def test_kkt_holds_with_finite_difference_gradients(solved):
@@ -93,7 +138,7 @@ def test_kkt_holds_with_finite_difference_gradients(solved):
     robot, act, _, res = solved
     _, value, _, _ = _compiled(N, N_GRID, N_EXTRA, False)
     cons = jg.constraint_set("physical")
-    args = (jnp.asarray(res.grid_added), jnp.asarray(res.grid_added_on))
+    args = (jnp.asarray(res.stats.grid_added), jnp.asarray(res.stats.grid_added_on))
 
     def f(u):
         C, g = value(robot, act, cons, jnp.asarray(u), V, *args)
@@ -108,14 +153,14 @@ def test_kkt_holds_with_finite_difference_gradients(solved):
         (cp, gp), (cm, gm) = f(res.u + e), f(res.u - e)
         dC[k], dg[:, k] = (cp - cm) / (2 * h), (gp - gm) / (2 * h)
     lo, hi = _bounds()
-    rel, act_idx, lam, *_ = kkt_certificate(dC, g0, dg, lo, hi, res.u, tol=1e-5)
+    rel, binding, lam, *_ = kkt_certificate(dC, g0, dg, lo, hi, res.u, tol=1e-5)
     assert rel < 1e-4
-    assert act_idx.size and np.all(lam >= 0)
+    assert binding.size and np.all(lam >= 0)
 
 
 def test_coulomb_sensitivity_is_total_variation(solved):
     robot, act, _, res = solved
-    s = jg.sensitivities(robot, act, res, V, N)
+    s = jg.sensitivities(robot, act, res, V, "physical", N)
     step = jg.build_step(robot, res.p, V)
     tv = np.asarray(joint_total_variation(step, joint_matrix()[:, :7])) / float(step.step_length)
     np.testing.assert_allclose(s.Cs, tv, rtol=1e-6)  # (build_step places the posture by Newton)
@@ -166,12 +211,14 @@ def test_a_start_at_an_optimum_is_certified_with_its_touching_dips():
                          0.8, "paper", N)  # fmt: skip
     # (the committed figure comes from the scalar-form program: the array form rounds
     # differently, and the solve ends 7e-9 away)
-    assert out.feasible and out.criterion == pytest.approx(rec["criterion"], rel=1e-8)
-    assert out.kkt_residual < 1e-4
+    assert out.certificate.feasible
+    assert out.criterion == pytest.approx(rec["criterion"], rel=1e-8)
+    assert out.certificate.kkt_residual < 1e-4
     # the study's quick solve: one round, no certificate, the same point
     quick = jg.solve_exact(jg.hydroid("rk"), jg.hydroid_actuators(False), np.asarray(rec["p"]),
                            0.8, "paper", N, outer=1, certify=False)  # fmt: skip
-    assert np.isnan(quick.kkt_residual) and not quick.certified and quick.active == []
+    assert np.isnan(quick.certificate.kkt_residual) and not quick.certified
+    assert quick.certificate.binding == [] and quick.result == 2  # the certificate skipped
     assert quick.criterion == pytest.approx(out.criterion, rel=1e-9)
 
 
@@ -179,7 +226,7 @@ def test_sensitivity_matches_reoptimised_differences(solved):
     """dC*/dm_tibia against central differences of re-solved optima (more parameters and
     problems: dev/check_sensitivities.py, docs/exact.md)."""
     robot, act, _, res = solved
-    s = jg.sensitivities(robot, act, res, V, N)
+    s = jg.sensitivities(robot, act, res, V, "physical", N)
     h = 0.05  # kg
     c = [jg.solve_exact(robot.replace(tibia_mass=robot.tibia_mass + k * h), act, res.p, V,
                         "physical", N).criterion for k in (1, -1)]  # fmt: skip
@@ -251,10 +298,13 @@ def test_sensitivities_refuse_a_result_that_is_not_certified(solved):
     the residual (and an infeasible gait likewise)."""
     robot, act, _, res = solved
     assert res.certified
+    cert = res.certificate
     with pytest.raises(ValueError, match="kkt_residual = 0.001"):
-        jg.sensitivities(robot, act, res._replace(kkt_residual=1e-3), V, N)
+        jg.sensitivities(robot, act, res._replace(certificate=cert._replace(kkt_residual=1e-3)),
+                         V, "physical", N)  # fmt: skip
     with pytest.raises(ValueError, match="feasible = False"):
-        jg.sensitivities(robot, act, res._replace(feasible=False), V, N)
+        jg.sensitivities(robot, act, res._replace(certificate=cert._replace(feasible=False)),
+                         V, "physical", N)  # fmt: skip
 
 
 @pytest.mark.slow
@@ -269,7 +319,7 @@ def test_precompile_compiles_what_a_solve_and_its_sensitivities_run(solved):
     from jaxgait._solvers import sensitivity as _sensitivity
 
     robot, act, _, res = solved
-    jg.sensitivities(robot, act, res, V, N)
+    jg.sensitivities(robot, act, res, V, "physical", N)
     both, value = _kkt._compiled(N, _kkt.N_GRID, _kkt.N_EXTRA, False)[:2]
     jitted = [both, value, _kkt._traces_at, _kkt._to_u, _kkt._from_u,
               _sensitivity._LAGRANGE[(N, False)], _criterion._evaluate_one,

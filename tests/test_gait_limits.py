@@ -81,16 +81,20 @@ def test_exact_solve_meets_a_hip_bound_and_never_beats_the_free_optimum():
     h = _hip(free.p)
     lo = h.min() + 0.01  # 1 cm above the free optimum's lowest hip
     res = jg.solve_exact(CK, OFF, free.p, V, "paper", hip_min=lo)
-    assert res.certified and res.hip_min == lo
+    assert res.certified
     assert _hip(res.p).min() >= lo - 1e-9  # on the check grid (and the solve's 2,001 samples)
     assert res.criterion >= free.criterion * (1 - 1e-9)  # a constraint more never helps
-    assert any(name == "hip_height_min" for name, _, _ in res.active)
-    sens = jg.sensitivities(CK, OFF, res, V)
+    assert any(name == "hip_height_min" for name, _, _ in res.certificate.binding)
+    sens = jg.sensitivities(CK, OFF, res, V, "paper", hip_min=lo)
     assert sens.hip_min > 0 and np.isnan(sens.hip_max)  # raising the floor costs
     # a bound that does not bite: the free optimum, its sensitivity 0
     loose = jg.solve_exact(CK, OFF, free.p, V, "paper", hip_min=h.min() - 0.01)
     np.testing.assert_allclose(loose.criterion, free.criterion, rtol=1e-6)  # (TIE: one optimum)
-    assert jg.sensitivities(CK, OFF, loose, V).hip_min == 0.0
+    assert jg.sensitivities(CK, OFF, loose, V, "paper", hip_min=h.min() - 0.01).hip_min == 0.0
+    # the problem is passed, not kept in the result: without its bound, the binding row
+    # is one the set does not enforce, and the call is refused, naming the arguments
+    with pytest.raises(ValueError, match=r"hip_min=0\.0.*hip_height_min .* does not enforce"):
+        jg.sensitivities(CK, OFF, res, V, "paper")
 
 
 @pytest.mark.slow
@@ -100,7 +104,7 @@ def test_a_higher_and_wider_clearance_envelope_never_helps():
     start = np.asarray(jg.initial_params(CK, V, False, "physical"))
     base = jg.solve_exact(CK, OFF, start, V, "physical")
     wide = jg.solve_exact(CK, OFF, base.p, V, "physical", clearance=0.04, clearance_power=1.5)
-    assert base.certified and wide.certified and wide.clearance_power == 1.5
+    assert base.certified and wide.certified
     assert wide.criterion >= base.criterion * (1 - 1e-9)
     cons = jg.constraint_set("physical", clearance=0.04, clearance_power=1.5)
     ev = jg.evaluate(CK, OFF, wide.p, V, 33, cons)
@@ -115,7 +119,7 @@ def test_the_hip_bound_sensitivity_matches_re_solved_differences():
     free = _free()
     lo, h = _hip(free.p).min() + 0.01, 1e-4  # C*(hip_min) curves fast: 2,115 at h = 1 mm
     res = jg.solve_exact(CK, OFF, free.p, V, "paper", hip_min=lo)
-    dC = jg.sensitivities(CK, OFF, res, V).hip_min
+    dC = jg.sensitivities(CK, OFF, res, V, "paper", hip_min=lo).hip_min
     c = [jg.solve_exact(CK, OFF, res.p, V, "paper", hip_min=lo + s * h).criterion
          for s in (-1, 1)]  # fmt: skip
     np.testing.assert_allclose(dC, (c[1] - c[0]) / (2 * h), rtol=1e-3)

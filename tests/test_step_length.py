@@ -60,14 +60,15 @@ def test_exact_solve_meets_the_step_length_and_never_beats_the_free_optimum():
     q = p.copy()
     q[15] = L0 / V
     res = jg.solve_exact(CK, OFF, q, V, "paper", step_length=L0)
-    assert res.certified and res.step_length == L0
+    assert res.certified
     assert abs(V * res.p[15] - L0) <= jg.STEP_TOL * (1 + 1e-6)
     assert res.criterion >= free.criterion * (1 - 1e-9)  # a constraint more never helps
     # the free optimum's own length prescribed: the same optimum
     L_free = V * free.p[15]
     again = jg.solve_exact(CK, OFF, free.p, V, "paper", step_length=L_free)
     np.testing.assert_allclose(again.criterion, free.criterion, rtol=1e-6)
-    assert np.isnan(jg.sensitivities(CK, OFF, free, V).step_length)
+    assert np.isnan(jg.sensitivities(CK, OFF, free, V, "paper").step_length)
+    assert np.isfinite(jg.sensitivities(CK, OFF, res, V, "paper", step_length=L0).step_length)
 
 
 @pytest.mark.slow
@@ -77,7 +78,7 @@ def test_the_step_length_sensitivity_matches_re_solved_differences():
     q = p.copy()
     q[15] = L0 / V
     res = jg.solve_exact(CK, OFF, q, V, "paper", step_length=L0)
-    dC = jg.sensitivities(CK, OFF, res, V).step_length
+    dC = jg.sensitivities(CK, OFF, res, V, "paper", step_length=L0).step_length
     c = [jg.solve_exact(CK, OFF, res.p, V, "paper", step_length=L0 + s * h).criterion
          for s in (-1, 1)]  # fmt: skip
     np.testing.assert_allclose(dC, (c[1] - c[0]) / (2 * h), rtol=2e-3)

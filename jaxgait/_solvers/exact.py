@@ -4,23 +4,15 @@ The study's simplex search sees the constraints only through exponential penalti
 stops on their kinks. Here the criterion C itself is minimised subject to every
 constraint of the set, imposed exactly (no margin) on a check grid — uniform samples,
 `END_POINTS` near both ends, and points added where a trace dips between samples — with
-the impact and end conditions, by SLSQP (scipy) fed with exact JAX derivatives.
+the impact and end conditions, by SLSQP (scipy) fed with exact JAX derivatives, in the
+knee coordinates u of `jaxgait._solvers.knee` (a straight knee is a bound there, not a
+singularity). The point returned is certified by `jaxgait._solvers.certificate`.
 
-Coordinates. In p, the start posture comes from the hip position by the legs' inverse
-geometry, whose knee angle has an infinite derivative at full extension (d phi / d|leg|
-~ 1 / sqrt(d_max - |leg|)), and optima press the support leg straight there. The solve
-therefore works in *knee coordinates* u: p with (xH0, zH0) replaced by the two knee
-angles (phi_sup, phi_sw) >= 0 at t = 0. Each leg's hip-to-ankle length is a smooth
-function of its knee angle (`_leg_terms`), the hip is where the two circles around the
-ankles meet, and a straight knee becomes the plain bound phi = 0. The two are the same
-gait: `to_knee_coordinates` and `from_knee_coordinates` map one to the other.
-
-Certificate. At the solution u*, the active set A holds the constraints within
-`ACTIVE_TOL` (in their scaled units) and the bounds met; the multipliers lambda >= 0
-solve min || grad C - J_A^T lambda || (non-negative least squares), and the KKT residual
-is that norm over || grad C ||. Sensitivities of the optimum to a parameter theta follow
-from the envelope theorem, dC*/dtheta = d/dtheta [C - lambda^T g] at fixed u*
-(`jaxgait._solvers.sensitivity`).
+`solve_exact` runs in named steps, as optimistix's init / step / terminate /
+postprocess: `_start` (the start checked, its knee coordinates), `_rounds` (SLSQP
+solves, each on the grid grown by the points where the last one's traces dip),
+`_polished` (Newton steps on the binding set's KKT equations), `_certify` (the
+certificate of the point kept) and `_stats`, which make the `ExactResult`.
 """
 
 from __future__ import annotations
@@ -43,18 +35,16 @@ from .._gait.constraints import (
     constraint_set,
 )
 from .._gait.evaluation import END_POINTS, _grid_traces
-from .._gait.step import (
-    PARAM_LOWER,
-    PARAM_UPPER,
-    joint_total_variation,
-    lobatto_nodes,
-    start_posture,
-    step_from_posture,
-)
-from .._gait.terms import DEFAULT_SAMPLES, T_MIN, sample_terms, step_constraints
+from .._gait.step import joint_total_variation, lobatto_nodes, step_from_posture
+from .._gait.terms import DEFAULT_SAMPLES, sample_terms, step_constraints
 from .._model.dynamics import joint_matrix
-from .._model.kinematics import _leg_terms, knee_weights
-from .._runtime.jit import one_gait_jit, one_gait_program
+from .._runtime.jit import one_gait_program
+from .certificate import KKT_TOL as KKT_TOL
+from .certificate import Certificate, binding_list, kkt_certificate
+from .dips import _traces_at as _traces_at  # (its old path)
+from .dips import dips, low_points
+from .knee import _bounds, _from_u, _to_u, posture_from_knees
+from .knee import to_knee_coordinates as to_knee_coordinates  # (benchmarks' old path)
 
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
 N_EXTRA = 48  # slots for points added where a trace dips between samples
@@ -65,62 +55,11 @@ N_EXTRA = 48  # slots for points added where a trace dips between samples
 OUTER = 12
 SOLVE_MARGIN = 1e-6  # scaled: the solve asks g >= this, so dips between its points stay >= 0
 KEEP = 3.0  # scaled: the constraints below this at a solve's start are passed to SLSQP
-ACTIVE_TOL = 1e-6  # a scaled constraint within this of the margin is active
 FTOL = 1e-12  # SLSQP's tolerance on the (scaled) criterion
 NEAR = 1e-3  # scaled: a trace this close to 0 on the check grid may touch it between samples
 QUICK_TOL = 1e-6  # scaled: a solve meets its grid's constraints to this (solve_feasible)
-KKT_TOL = 1e-6  # a gait is certified when its relative KKT residual is at most this
-POLISH_STEPS = 4  # Newton steps on the active set's KKT equations after SLSQP (polish)
+POLISH_STEPS = 4  # Newton steps on the binding set's KKT equations after SLSQP (polish)
 POLISH_H = 1e-5  # relative step of the Hessian's central differences in the polish
-PHI_MAX = 2.5  # rad: the knee angles' upper bound in the solve
-T_MAX = 3.0  # s
-
-
-def _leg_length2(robot, phi):
-    """|hip - ankle|^2 [m^2] of a leg with knee angle phi, and the leg terms (x/phi, z)."""
-    l1, l2 = robot.tibia_length, robot.thigh_length
-    l1p, l2p, R = l1 - robot.r1, l2 - robot.r2, robot.r1 + robot.r2
-    w1, w2 = knee_weights(robot)
-    x_over_phi, z, f, _ = _leg_terms(l1p, l2p, R, w1, w2, phi * phi)
-    return f, x_over_phi, z
-
-
-def posture_from_knees(robot, phi_sup, phi_sw, step_length):
-    """q(0) (7,) with both feet flat (support sole at x = 0, swing at -L) and the given
-    knee angles, and the hip's height above the ankles squared [m^2] (> 0 when the two
-    legs can meet: the circles around the ankles intersect)."""
-    hp = robot.ankle_height
-    L = step_length
-    fs, xs, zs = _leg_length2(robot, phi_sup)
-    fw, xw, zw = _leg_length2(robot, phi_sw)
-    x = (fw - fs - L * L) / (2 * L)  # the hip's x, from |H - A_sup|^2 and |H - A_sw|^2
-    h2 = fs - x * x
-    h = jnp.sqrt(jnp.maximum(h2, 1e-12))
-    zero = 0.0 * hp
-    tib_s = jnp.arctan2(-x, h) - jnp.arctan2(-xs * phi_sup, zs)
-    tib_w = jnp.arctan2(-(x + L), h) - jnp.arctan2(-xw * phi_sw, zw)
-    q = jnp.stack([zero, tib_s, tib_s + phi_sup, tib_w + phi_sw, tib_w, zero, zero])
-    return q, jnp.stack([x, hp + h]), h2
-
-
-def to_knee_coordinates(robot, p, speed):
-    """u (16,): p with (xH0, zH0) replaced by the start's (support, swing) knee angles."""
-    p = jnp.asarray(p, dtype=float)
-    q, _, _ = start_posture(robot, p[0:2], speed * p[15])  # the step's own placement
-    return jnp.concatenate([jnp.stack([q[2] - q[1], q[3] - q[4]]), p[2:]])
-
-
-def from_knee_coordinates(robot, u, speed):
-    """p (16,) of the gait with knee coordinates u (the inverse of `to_knee_coordinates`
-    where both legs are within reach)."""
-    u = jnp.asarray(u, dtype=float)
-    _, hip, _ = posture_from_knees(robot, u[0], u[1], speed * u[15])
-    return jnp.concatenate([hip, u[2:]])
-
-
-# the solve's own calls, compiled: run eagerly, each is hundreds of small dispatches
-_to_u = one_gait_jit(to_knee_coordinates)
-_from_u = one_gait_jit(from_knee_coordinates)
 
 
 def _rows():
@@ -224,104 +163,85 @@ def _compiled(n_samples, n_grid, n_extra, electrical):
     return _FNS[key]
 
 
-class ExactResult(NamedTuple):
-    """The exact-constraint solve of one gait.
+# `ExactResult.result`: its codes, and their meanings (EXACT_RESULT_MESSAGES[code])
+CERTIFIED, NOT_CERTIFIED, NOT_CHECKED, INFEASIBLE = 0, 1, 2, 3
+EXACT_RESULT_MESSAGES = (
+    "certified: feasible on the 2,001-sample check and a KKT residual <= KKT_TOL",
+    "feasible, not certified: the KKT residual is above KKT_TOL",
+    "feasible, not certified: the certificate was skipped (certify=False)",
+    "infeasible: no point met passes the 2,001-sample check (the start is returned)",
+)
 
-    p (16,): the gait (the same parametrisation as everywhere); u (16,): its knee
-    coordinates; criterion C [J/m]; feasible: `check_feasible` (2,001 samples and
-    END_POINTS) passes; max_violation: its largest violation (scaled units, 0 when
-    feasible); kkt_residual: || grad C - J_A^T lambda || / || grad C || (relative);
-    active: the active constraints, each (name, t/T or None, multiplier [J/m per scaled
-    unit]), the bounds as ("bound:<name>", None, multiplier); success and message: SLSQP's;
-    improved: C below the start's (the start feasible); start_criterion [J/m];
-    n_fun, n_grad (value and Jacobian calls), n_outer (solves), wall_time [s];
-    active_index: the active entries of the solve's constraint vector (with
-    `multipliers`), grid_added / grid_added_on: the points added to its grid; constraints,
-    electrical: the problem solved (what `sensitivities` needs to rebuild it);
-    solve_criterion, solve_feasible: C at the last solve's point and whether it meets
-    every constraint of the solve's grid (what a quick solve, `outer=1`, is judged by).
-    the certificate (kkt_residual, active, multipliers) is of the point returned, the
-    start included when no solve improved on it; mu, clearance, clearance_power: the
-    friction coefficient and clearance envelope the physical set used; step_length,
-    hip_min, hip_max: the gait's prescribed step length and hip-height bounds (0: free).
+
+class ExactStats(NamedTuple):
+    """How an exact solve went.
+
+    n_fun, n_grad: calls of the compiled values and of values with Jacobians; n_outer:
+    SLSQP solves (rounds); wall_time [s]; start_criterion [J/m], start_feasible: the
+    start's C and 2,001-sample check; solve_criterion [J/m], solve_feasible: C at the
+    last solve's point and whether it meets every constraint of the solve's grid (what a
+    quick solve, `outer=1`, is judged by); slsqp_success, slsqp_message: the last
+    SLSQP solve's (False, "" when none ran); grid_added (N_EXTRA,) normalised times and
+    grid_added_on (N_EXTRA,) bool: the points added to the solve's grid (the slots
+    used), which the certificate's constraint vector includes.
+    """
+
+    n_fun: int
+    n_grad: int
+    n_outer: int
+    wall_time: float
+    start_criterion: float
+    start_feasible: bool
+    solve_criterion: float
+    solve_feasible: bool
+    slsqp_success: bool
+    slsqp_message: str
+    grid_added: np.ndarray
+    grid_added_on: np.ndarray
+
+
+class ExactResult(NamedTuple):
+    """The exact-constraint solve of one gait, grouped as optimistix's `Solution`.
+
+    =========== ==========================================================
+    p           (16,) the gait (the same parametrisation as everywhere)
+    u           (16,) its knee coordinates (`jg.to_knee_coordinates`)
+    criterion   C [J/m] of the gait
+    result      int code, `EXACT_RESULT_MESSAGES[result]` in words: 0 certified,
+                1 feasible, not certified, 2 feasible, certificate skipped,
+                3 infeasible (the start is returned)
+    certificate `Certificate`: feasible, max_violation, kkt_residual, binding
+                (name, t/T, multiplier), binding_index, multipliers; of the
+                point returned, the start included when no solve improved on it
+    stats       `ExactStats`: calls, rounds, wall time, the start's and the last
+                solve's C, SLSQP's verdict, the points added to the grid
+    =========== ==========================================================
+
+    The problem solved is not kept: `jg.sensitivities` takes it as `solve_exact` did.
     """
 
     p: np.ndarray
     u: np.ndarray
     criterion: float
-    feasible: bool
-    max_violation: float
-    kkt_residual: float
-    active: list
-    multipliers: np.ndarray
-    success: bool
-    message: str
-    start_criterion: float
-    start_feasible: bool
-    n_fun: int
-    n_grad: int
-    n_outer: int
-    wall_time: float
-    active_index: np.ndarray
-    grid_added: np.ndarray
-    grid_added_on: np.ndarray
-    constraints: str
-    electrical: bool
-    solve_criterion: float
-    solve_feasible: bool
-    mu: float
-    clearance: float
-    step_length: float = 0.0
-    hip_min: float = 0.0
-    hip_max: float = 0.0
-    clearance_power: float = CLEARANCE_POWER
+    result: int
+    certificate: Certificate
+    stats: ExactStats
 
     @property
     def certified(self) -> bool:
         """Feasible on the 2,001-sample check and kkt_residual <= `KKT_TOL`: a KKT point
         of the problem, whose criterion is a local optimum's."""
-        return bool(self.feasible and self.kkt_residual <= KKT_TOL)
+        return self.certificate.certified
 
 
-U_NAMES = (
-    ("phi_sup", "phi_sw", "a60")
-    + tuple(f"b{i}1" for i in range(1, 7))
-    + tuple(f"a{i}2" for i in range(1, 7))
-    + ("T",)
-)
+class _Point(NamedTuple):
+    """A gait met by the solve: p, u, C [J/m], its check and largest violation."""
 
-
-def _bounds():
-    lo = np.full(16, -np.inf)
-    hi = np.full(16, np.inf)
-    lo[0:2], hi[0:2] = 0.0, PHI_MAX
-    lo[2], hi[2] = PARAM_LOWER[2], PARAM_UPPER[2]  # an upright trunk (docs/model.md 7)
-    lo[15], hi[15] = T_MIN, T_MAX
-    return lo, hi
-
-
-def kkt_certificate(grad, g, jac, lo, hi, u, tol=None):
-    """(residual, active index, lambda, bound index, bound multipliers) at u: lambda >= 0
-    by non-negative least squares on the active constraints and bounds."""
-    from scipy.optimize import nnls
-
-    act = np.flatnonzero(g <= (ACTIVE_TOL if tol is None else tol))
-    at_lo = np.flatnonzero(u - lo <= 1e-9)
-    at_hi = np.flatnonzero(hi - u <= 1e-9)
-    cols = [jac[act].T]
-    eye = np.eye(u.size)
-    cols += [eye[:, at_lo], -eye[:, at_hi]]
-    A = np.concatenate(cols, axis=1)
-    if A.shape[1] == 0:
-        lam, res = np.zeros(0), float(np.linalg.norm(grad))
-    else:
-        # scale the columns (the rows' units differ): lambda_i = mu_i / |A_i|
-        norm = np.maximum(np.linalg.norm(A, axis=0), 1e-300)
-        mu, res = nnls(A / norm, grad, maxiter=50 * A.shape[1])
-        lam = mu / norm
-    rel = res / max(float(np.linalg.norm(grad)), 1e-300)
-    nb = act.size
-    return rel, act, lam[:nb], np.concatenate([at_lo, at_hi]), lam[nb:]
+    p: np.ndarray
+    u: np.ndarray
+    criterion: float
+    feasible: bool
+    violation: float
 
 
 class _Solve:
@@ -330,8 +250,10 @@ class _Solve:
     evaluation."""
 
     def __init__(self, robot, act, cons, speed, n_samples, electrical):
+        self.robot, self.act, self.cons = robot, act, cons
         self.args = (robot, act, cons)
         self.speed = speed
+        self.n_samples, self.electrical = int(n_samples), bool(electrical)
         self.fn, self.fn_value, self.layout, self.rows = _compiled(
             int(n_samples), N_GRID, N_EXTRA, bool(electrical)
         )
@@ -340,6 +262,7 @@ class _Solve:
         self.n_added = 0
         self.counts = {"f": 0, "grad": 0}
         self.cache: dict = {}
+        self.lows = None  # the last check's refined minima (`check`)
 
     def get(self, x, jac=True):
         """(C, g) at x, with their Jacobians when asked for (one compiled call each;
@@ -353,6 +276,19 @@ class _Solve:
             self.cache[k] = tuple(np.asarray(t) for t in out)
             self.counts["grad" if jac else "f"] += 1
         return self.cache[k]
+
+    def check(self, p):
+        """(C [J/m], feasible, largest violation) of gait p by `evaluate` and the
+        2,001-sample check; the check's refined minima, where each trace comes closest
+        (`low_points`), are kept in `lows`."""
+        from .._gait.evaluation import evaluate
+        from .._gait.feasibility import check_lows
+
+        ev = evaluate(self.robot, self.act, jnp.asarray(p), self.speed, self.n_samples,
+                      self.cons, dense=False, electrical=self.electrical)  # fmt: skip
+        ok, viol, low, at = check_lows(self.robot, self.cons, jnp.asarray(p), self.speed)
+        self.lows = (np.asarray(low), np.asarray(at))
+        return float(ev.criterion), bool(ok), float(viol)
 
     def round(self, u, scale, maxiter):
         """One SLSQP solve from u on the current grid. The working set: the constraints
@@ -380,7 +316,7 @@ class _Solve:
         return res
 
     def polish(self, u, steps=POLISH_STEPS):
-        """Newton steps on the KKT equations of the strongly active set (the rows and
+        """Newton steps on the KKT equations of the strongly binding set (the rows and
         bounds whose multiplier is > 0), from SLSQP's point u: SLSQP's quasi-Newton ends
         with a residual that often stalls just above `KKT_TOL`; with the Lagrangian's
         Hessian (central differences of its exact gradient, h = `POLISH_H`) a step or two
@@ -391,16 +327,16 @@ class _Solve:
         self.cache.clear()  # (the grid stays as it is below: the cache may serve)
         for _ in range(steps):
             _, g, dC, dg = self.get(u)
-            rel, act, lam, bidx, _ = kkt_certificate(dC, g, dg, lo, hi, u)
+            rel, binding, lam, bidx, _ = kkt_certificate(dC, g, dg, lo, hi, u)
             if rel <= KKT_TOL * 1e-3:
                 break
-            A = act[lam > 0]
+            B = binding[lam > 0]
             free = np.setdiff1d(np.arange(u.size), bidx)
-            lam_a = lam[lam > 0]
+            lam_b = lam[lam > 0]
 
-            def grad_l(x, A=A, lam_a=lam_a):
+            def grad_l(x, B=B, lam_b=lam_b):
                 _, _, dC_x, dg_x = self.get(x)
-                return dC_x - dg_x[A].T @ lam_a
+                return dC_x - dg_x[B].T @ lam_b
 
             H = np.zeros((free.size, free.size))
             for k, j in enumerate(free):
@@ -409,10 +345,10 @@ class _Solve:
                 e[j] = h
                 H[:, k] = (grad_l(u + e) - grad_l(u - e))[free] / (2 * h)
             H = 0.5 * (H + H.T)
-            J = dg[A][:, free]
-            r = (dC - dg[A].T @ lam_a)[free]
-            K = np.block([[H, -J.T], [J, np.zeros((A.size, A.size))]])
-            step = np.linalg.lstsq(K, -np.concatenate([r, g[A]]), rcond=1e-12)[0]
+            J = dg[B][:, free]
+            r = (dC - dg[B].T @ lam_b)[free]
+            K = np.block([[H, -J.T], [J, np.zeros((B.size, B.size))]])
+            step = np.linalg.lstsq(K, -np.concatenate([r, g[B]]), rcond=1e-12)[0]
             u_new = u.copy()
             u_new[free] += step[: free.size]
             u_new = np.clip(u_new, lo, hi)
@@ -433,22 +369,141 @@ class _Solve:
         self.n_added += added.size
         return True
 
+    def dips(self, p, below=0.0):
+        """`dips.dips` of gait p: where its enforced traces dip below `below`."""
+        return dips(self.robot, self.cons, p, self.speed, self.rows, below=below)
+
+    def low_points(self, low, at, below=0.5 * SOLVE_MARGIN):
+        """`dips.low_points` of a check's refined minima, against this grid's points."""
+        known = np.concatenate([_grid(N_GRID), self.s_extra[self.extra_on]])
+        return low_points(self.cons, low, at, known, below)
+
+    def s_all(self):
+        """The normalised times of the grid's points, the added slots included."""
+        return np.concatenate([_grid(N_GRID), self.s_extra])
+
     def certificate(self, u):
-        """(relative KKT residual, active index, multipliers, active list, C, g) at u."""
+        """(relative KKT residual, binding index, multipliers, `Certificate.binding`) at
+        u."""
         self.cache.clear()
-        C, g, dC, dg = self.get(u)
+        _, g, dC, dg = self.get(u)
         lo, hi = _bounds()
-        rel, act, lam, bidx, blam = kkt_certificate(dC, g, dg, lo, hi, u)
-        s_all = np.concatenate([_grid(N_GRID), self.s_extra])
-        names = {"ssp": [r.name for r in SSP_ROWS], "impact": [r.name for r in IMPACT_ROWS],
-                 "end": [r.name for r in END_ROWS], "geometry": ["hip_height"]}  # fmt: skip
-        k = len(self.rows[0])
-        active = []
-        for i, m in zip(act, lam, strict=True):
-            name = names[str(self.layout.kind[i])][int(self.layout.row[i])]
-            active.append((name, float(s_all[i // k]) if i < s_all.size * k else None, float(m)))
-        active += [(f"bound:{U_NAMES[j]}", None, float(m)) for j, m in zip(bidx, blam, strict=True)]
-        return rel, act, lam, active, float(C), g
+        rel, binding, lam, bidx, blam = kkt_certificate(dC, g, dg, lo, hi, u)
+        named = binding_list(self.layout, len(self.rows[0]), self.s_all(), binding, lam,
+                             bidx, blam)  # fmt: skip
+        return rel, binding, lam, named
+
+
+def exact_constraints(constraints, *, clearance, mu, step_length, hip_min, hip_max,
+                      clearance_power):  # fmt: skip
+    """The `Constraints` of an exact solve's problem (`solve_exact`'s arguments); a set
+    other than "paper" or "physical", or a bad step length, is refused by name."""
+    if constraints not in ("paper", "physical"):
+        raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
+    return constraint_set(constraints, clearance=clearance, mu=mu,
+                          step_length=check_step_length(step_length), hip_min=hip_min,
+                          hip_max=hip_max, clearance_power=clearance_power)  # fmt: skip
+
+
+def _better(pt: _Point, best: _Point) -> bool:
+    """pt is kept over best: feasible, and no worse beyond rounding (a solve that only
+    re-confirms the start's optimum carries the certificate)."""
+    return pt.feasible and (not best.feasible or pt.criterion <= best.criterion * (1 + 1e-8))
+
+
+def _start(sv: _Solve, p0) -> _Point:
+    """The start: its check, and its knee coordinates within the solve's bounds."""
+    p0 = np.asarray(p0, dtype=float)
+    c0, ok0, v0 = sv.check(p0)
+    lo, hi = _bounds()
+    u = np.clip(np.asarray(_to_u(sv.robot, jnp.asarray(p0), sv.speed)), lo, hi)
+    return _Point(p0, u, c0, ok0, v0)
+
+
+def _rounds(sv: _Solve, start: _Point, outer, maxiter, verbose):
+    """Up to `outer` SLSQP solves, each from the last one's point with the points added
+    where its traces dip below 0 between the grid's samples, until one ends feasible:
+    (the best point met, the last solve's u, its scipy result or None, solves run)."""
+    best, u, res, n_outer = start, start.u, None, 0
+    for n_outer in range(1, outer + 1):
+        res = sv.round(u, max(abs(start.criterion), 1.0),
+                       maxiter if n_outer == 1 else maxiter // 3)  # fmt: skip
+        u = np.asarray(res.x)
+        p = np.asarray(_from_u(sv.robot, jnp.asarray(u), sv.speed))
+        pt = _Point(p, u, *sv.check(p))
+        if verbose:
+            print(f"  solve {n_outer}: C {pt.criterion:.6g} feasible {pt.feasible} violation "
+                  f"{pt.violation:.3g} success {res.success} ({res.message}, {res.nit} it) "
+                  f"added {sv.n_added}")  # fmt: skip
+        if _better(pt, best):
+            best = pt
+        if pt.feasible or n_outer == outer:  # (points added now would not be solved for)
+            break
+        added = np.union1d(sv.dips(p), sv.low_points(*sv.lows))
+        if not sv.add_points(added):
+            break
+    return best, u, res, n_outer
+
+
+def _polished(sv: _Solve, best: _Point, u_last, verbose) -> _Point:
+    """`_Solve.polish` from the point kept and from the last solve's (which may have been
+    left for a hair of violation or of C that the polish removes): the better kept."""
+    for u_c in [best.u] + ([u_last] if u_last is not best.u else []):
+        u_pol = sv.polish(u_c)
+        if u_pol is u_c:
+            continue
+        p_pol = np.asarray(_from_u(sv.robot, jnp.asarray(u_pol), sv.speed))
+        pt = _Point(p_pol, u_pol, *sv.check(p_pol))
+        if verbose:
+            print(f"  polish: C {pt.criterion:.6g} feasible {pt.feasible} violation "
+                  f"{pt.violation:.3g}")  # fmt: skip
+        if _better(pt, best):
+            best = pt
+    return best
+
+
+def _certify(sv: _Solve, best: _Point) -> Certificate:
+    """The certificate of the point returned. A trace touching 0 between the grid's
+    points has no row to carry its multiplier (a start that is already an optimum adds
+    no points): where the residual is above KKT_TOL, certified again with the lowest
+    points of the traces that come within NEAR of 0 on the check grid too (the lower
+    residual kept)."""
+    from .._gait.feasibility import check_lows
+
+    rel, idx, lam, named = sv.certificate(best.u)
+    if rel > KKT_TOL and best.feasible:
+        _, _, low, at = check_lows(sv.robot, sv.cons, jnp.asarray(best.p), sv.speed)
+        near = np.union1d(sv.dips(best.p, below=NEAR),
+                          sv.low_points(np.asarray(low), np.asarray(at), below=NEAR))  # fmt: skip
+        near = near[~np.isin(near, sv.s_extra[sv.extra_on])]
+        if sv.add_points(near):
+            again = sv.certificate(best.u)
+            if again[0] < rel:
+                rel, idx, lam, named = again
+    return Certificate(best.feasible, best.violation, float(rel), named, idx, lam)
+
+
+def _result_code(cert: Certificate, certify: bool) -> int:
+    """`ExactResult.result` (`EXACT_RESULT_MESSAGES`)."""
+    if not cert.feasible:
+        return INFEASIBLE
+    if not certify:
+        return NOT_CHECKED
+    return CERTIFIED if cert.kkt_residual <= KKT_TOL else NOT_CERTIFIED
+
+
+def _stats(sv: _Solve, start: _Point, res, n_outer, last, t0) -> ExactStats:
+    """`ExactResult.stats`; last: (C, g) at the last solve's point."""
+    solve_c, solve_g = last[:2]
+    return ExactStats(
+        n_fun=sv.counts["f"], n_grad=sv.counts["grad"], n_outer=n_outer,
+        wall_time=time.perf_counter() - t0, start_criterion=start.criterion,
+        start_feasible=start.feasible, solve_criterion=float(solve_c),
+        solve_feasible=bool(np.min(solve_g) >= -SOLVE_MARGIN - QUICK_TOL),
+        slsqp_success=bool(res.success) if res is not None else False,
+        slsqp_message=str(res.message) if res is not None else "",
+        grid_added=sv.s_extra.copy(), grid_added_on=sv.extra_on.copy(),
+    )  # fmt: skip
 
 
 def solve_exact(
@@ -477,164 +532,28 @@ def solve_exact(
     The constraints hold at every point of the solve's grid (`N_GRID` uniform samples,
     `END_POINTS`, and the points added where the 2,001-sample check found a trace dipping
     below 0 between them: up to `outer` solves). Returns the best feasible point met — p0
-    itself when the solve finds nothing better and p0 is feasible — with the KKT residual,
-    the active constraints and their multipliers at the point returned. `polish`: Newton
-    steps on the active set's KKT equations after the last solve (`_Solve.polish`), kept
-    when they lower the residual and the gait stays feasible and no worse. `certify=False`
-    skips the certificate (kkt_residual NaN, no active constraints): for a solve whose
-    point alone is wanted, such as the study's quick solves. `step_length` > 0 [m]
-    prescribes the step length L = v T (within `STEP_TOL`); p0 need not meet it.
-    `hip_min`, `hip_max` > 0 [m] bound the hip's height (0: no bound), `clearance` [m] and
-    `clearance_power` shape the "physical" set's envelope (`jg.constraint_set`).
-    """
-    from .._gait.evaluation import evaluate
-    from .._gait.feasibility import check_lows
-
-    if constraints not in ("paper", "physical"):
-        raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
-    step_length = check_step_length(step_length)
-    cons = constraint_set(constraints, clearance=clearance, mu=mu, step_length=step_length,
-                          hip_min=hip_min, hip_max=hip_max,
-                          clearance_power=clearance_power)  # fmt: skip
-    speed = float(speed)
+    itself when the solve finds nothing better and p0 is feasible — with its
+    `Certificate` (KKT residual, binding constraints and multipliers). `polish`: Newton
+    steps on the binding set's KKT equations after the last solve. `certify=False` skips
+    the certificate (kkt_residual NaN, nothing binding): for a solve whose point alone is
+    wanted, such as the study's quick solves. `step_length` > 0 [m] prescribes L = v T
+    (within `STEP_TOL`; p0 need not meet it), `hip_min`, `hip_max` > 0 [m] bound the
+    hip's height (0: no bound), `clearance` [m] and `clearance_power` shape the
+    "physical" set's envelope (`jg.constraint_set`)."""
+    cons = exact_constraints(constraints, clearance=clearance, mu=mu, step_length=step_length,
+                             hip_min=hip_min, hip_max=hip_max,
+                             clearance_power=clearance_power)  # fmt: skip
     t0 = time.perf_counter()
-    sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
-
-    lows = {}  # the last check's refined minima: where a trace comes closest (`_low_points`)
-
-    def crit(p):
-        ev = evaluate(robot, actuators, jnp.asarray(p), speed, n_samples, cons, dense=False,
-                      electrical=electrical)  # fmt: skip
-        ok, viol, low, at = check_lows(robot, cons, jnp.asarray(p), speed)
-        lows["last"] = (np.asarray(low), np.asarray(at))
-        return float(ev.criterion), bool(ok), float(viol)
-
-    p0 = np.asarray(p0, dtype=float)
-    c0, ok0, v0 = crit(p0)
-    lo, hi = _bounds()
-    u = np.clip(np.asarray(_to_u(robot, jnp.asarray(p0), speed)), lo, hi)
-    best = (p0, u, c0, ok0, v0)
-    res, n_outer = None, 0
-    for n_outer in range(1, outer + 1):
-        res = sv.round(u, max(abs(c0), 1.0), maxiter if n_outer == 1 else maxiter // 3)
-        u = np.asarray(res.x)
-        p = np.asarray(_from_u(robot, jnp.asarray(u), speed))
-        c, ok, v = crit(p)
-        if verbose:
-            print(f"  solve {n_outer}: C {c:.6g} feasible {ok} violation {v:.3g} success "
-                  f"{res.success} ({res.message}, {res.nit} it) added {sv.n_added}")  # fmt: skip
-        # the solve's point is kept when no worse than the start beyond rounding: it
-        # carries the certificate
-        if ok and (not best[3] or c <= best[2] * (1 + 1e-8)):
-            best = (p, u, c, ok, v)
-        if ok or n_outer == outer:  # (points added now would not be solved for)
-            break
-        added = np.union1d(
-            _dips(robot, cons, p, speed, sv.rows), _low_points(cons, *lows["last"], sv)
-        )
-        if not sv.add_points(added):
-            break
-    solve_c, solve_g = sv.get(u, False)[:2]
-    # polished from the point kept and from the last solve's (which may have been left
-    # for a hair of violation or of C that the polish removes)
-    starts = [best[1]] + ([u] if u is not best[1] else []) if polish and res is not None else []
-    for u_c in starts:
-        u_pol = sv.polish(u_c)
-        if u_pol is u_c:
-            continue
-        p_pol = np.asarray(_from_u(robot, jnp.asarray(u_pol), speed))
-        c, ok, v = crit(p_pol)
-        if verbose:
-            print(f"  polish: C {c:.6g} feasible {ok} violation {v:.3g}")
-        if ok and (not best[3] or c <= best[2] * (1 + 1e-8)):
-            best = (p_pol, u_pol, c, ok, v)
-    p, u_b, c, ok, v = best
-    rel, act, lam, active = np.nan, np.zeros(0, int), np.zeros(0), []
+    sv = _Solve(robot, actuators, cons, float(speed), n_samples, electrical)
+    start = _start(sv, p0)
+    best, u_last, res, n_outer = _rounds(sv, start, outer, maxiter, verbose)
+    last = sv.get(u_last, False)  # (C, g) of the last solve's point, before the polish
+    if polish and res is not None:
+        best = _polished(sv, best, u_last, verbose)
     if certify:
-        rel, act, lam, active, _, _ = sv.certificate(u_b)  # of the point returned
-    if certify and rel > KKT_TOL and ok:
-        # a trace touching 0 between the grid's points has no row to carry its multiplier
-        # (a start that is already an optimum adds no points): certified again with the
-        # lowest points of the traces that come within NEAR of 0 on the grid too
-        _, _, low, at = check_lows(robot, cons, jnp.asarray(p), speed)  # (of the point kept)
-        near = np.union1d(
-            _dips(robot, cons, p, speed, sv.rows, below=NEAR),
-            _low_points(cons, np.asarray(low), np.asarray(at), sv, below=NEAR),
-        )
-        near = near[~np.isin(near, sv.s_extra[sv.extra_on])]
-        if sv.add_points(near):
-            again = sv.certificate(u_b)
-            if again[0] < rel:
-                rel, act, lam, active = again[:4]
-    return ExactResult(
-        p=p, u=u_b, criterion=c, feasible=ok, max_violation=v, kkt_residual=float(rel),
-        active=active, multipliers=lam,
-        success=bool(res.success) if res is not None else False,
-        message=str(res.message) if res is not None else "",
-        start_criterion=c0, start_feasible=ok0, n_fun=sv.counts["f"],
-        n_grad=sv.counts["grad"], n_outer=n_outer, wall_time=time.perf_counter() - t0,
-        active_index=act, grid_added=sv.s_extra.copy(), grid_added_on=sv.extra_on.copy(),
-        constraints=constraints, electrical=bool(electrical), solve_criterion=float(solve_c),
-        solve_feasible=bool(np.min(solve_g) >= -SOLVE_MARGIN - QUICK_TOL), mu=float(mu),
-        clearance=float(clearance), step_length=step_length, hip_min=float(hip_min),
-        hip_max=float(hip_max), clearance_power=float(clearance_power),
-    )  # fmt: skip
-
-
-def _low_points(cons, low, at, sv, below=0.5 * SOLVE_MARGIN):
-    """Normalised times of the enforced SSP rows' refined minima (`check_lows`: low [SI]
-    at s) that come within `below` of 0 (scaled, the rows identically 0 at the ends
-    divided by 4 s (1 - s) as in the solve) and are not points of the solve's grid yet: a
-    trace that dips between the grid's points below the solve's margin gets a point at
-    its lowest, so that the next solve holds it there."""
-    near = 4.0 * at * (1.0 - at)
-    g = low / SCALE["ssp"]
-    g = np.where(END_ZERO, g / np.maximum(near, 1e-300), g)
-    pick = np.asarray(cons.mask("ssp")) & (g < below) & (near > 0)
-    s = np.unique(at[pick])
-    known = np.concatenate([_grid(N_GRID), sv.s_extra[sv.extra_on]])
-    return s[[np.min(np.abs(known - x)) > 1e-12 for x in s]] if s.size else s
-
-
-def _dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):
-    """Normalised times where an enforced SSP trace dips below `below` (scaled units; 0:
-    a violation) between the solve's samples: each run of such values on the check grid
-    gives its lowest point, located again on a fine local grid."""
-    s = np.linspace(0.0, 1.0, n_check)
-    psi = np.asarray(_traces_at(robot, cons, jnp.asarray(p), speed, jnp.asarray(s)))
-    psi = psi[:, list(rows[0])] / SCALE["ssp"][list(rows[0])]  # scaled units
-    psi[:, ~np.asarray(cons.mask("ssp"))[list(rows[0])]] = 1.0  # rows the set leaves off
-    zero_rows = END_ZERO[list(rows[0])]
-    psi[0, zero_rows] = psi[-1, zero_rows] = 1.0
-    h = s[1] - s[0]
-    found = []  # (row, s of the run's lowest check point)
-    for k in range(psi.shape[1]):
-        idx = np.flatnonzero(psi[:, k] < below)
-        for r in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if idx.size else []:
-            found.append((k, s[int(r[np.argmin(psi[r, k])])]))
-    if not found:
-        return np.zeros(0)
-    found = found[:_MAX_DIPS]
-    # each lowest point located again on a fine grid over its two neighbouring intervals
-    fine = np.linspace(-h, h, 201)
-    centre = np.full(_MAX_DIPS, 0.5)
-    centre[: len(found)] = [c for _, c in found]
-    local = np.clip(centre[:, None] + fine, 1e-9, 1 - 1e-9)
-    vals = np.asarray(_traces_at(robot, cons, jnp.asarray(p), speed, jnp.asarray(local.ravel())))
-    vals = vals[:, list(rows[0])].reshape(_MAX_DIPS, fine.size, -1)
-    out = [local[j, np.argmin(vals[j, :, k])] for j, (k, _) in enumerate(found)]
-    return np.unique(np.asarray(out, float))
-
-
-_MAX_DIPS = 16
-
-
-def _traces_at(robot, cons, p, speed, s):
-    """The SSP traces (len(s), 11) of gait p at normalised times s."""
-    from .._gait.terms import prepare
-
-    step, _, _ = prepare(robot, p, speed)
-    return _grid_traces(robot, cons, step, s)
-
-
-_traces_at = one_gait_program(_traces_at, name="traces_at")
+        cert = _certify(sv, best)
+    else:
+        cert = Certificate(best.feasible, best.violation, float("nan"), [], np.zeros(0, int),
+                           np.zeros(0))  # fmt: skip
+    return ExactResult(best.p, best.u, best.criterion, _result_code(cert, certify), cert,
+                       _stats(sv, start, res, n_outer, last, t0))  # fmt: skip

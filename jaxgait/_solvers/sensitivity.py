@@ -2,9 +2,11 @@
 
 `sensitivities` differentiates the Lagrangian C(u*) - lambda^T g(u*) of a solve of
 `jaxgait._solvers.exact.solve_exact` with respect to the robot's, the actuators' and the
-constraint set's parameters at the solve's point u*, its active set and multipliers held
+constraint set's parameters at the solve's point u*, its binding set and multipliers held
 fixed: by the envelope theorem (docs/model.md 7) that is the derivative of the optimum
-C* itself. `precompile_exact` compiles what a solve and its sensitivities run.
+C* itself. The problem is passed as `solve_exact` took it (the result keeps none of it),
+and checked against the result at u*. `precompile_exact` compiles what a solve and its
+sensitivities run.
 """
 
 from __future__ import annotations
@@ -16,22 +18,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._gait.constraints import constraint_set
+from .._gait.constraints import CLEARANCE_POWER
 from .._gait.terms import DEFAULT_SAMPLES
 from .._runtime.jit import one_gait_program
+from .certificate import KKT_TOL, free_residual, row_label
+from .dips import MAX_DIPS, _traces_at, dips
 from .exact import (
-    _MAX_DIPS,
-    KKT_TOL,
+    N_EXTRA,
     N_GRID,
+    NEAR,
+    OFF,
     ExactResult,
-    _dips,
-    _from_u,
     _rows,
     _Solve,
-    _to_u,
-    _traces_at,
     _values,
+    exact_constraints,
 )
+from .knee import _bounds, _from_u, _to_u
 
 
 class Sensitivities(NamedTuple):
@@ -110,29 +113,59 @@ def _with_theta(robot, act, cons, th):
     return robot, act, cons
 
 
-def sensitivities(robot, actuators, result: ExactResult, speed,
-                  n_samples=DEFAULT_SAMPLES) -> Sensitivities:  # fmt: skip
+def sensitivities(
+    robot,
+    actuators,
+    result: ExactResult,
+    speed,
+    constraints: str = "physical",
+    n_samples: int = DEFAULT_SAMPLES,
+    *,
+    electrical: bool = False,
+    clearance: float = 0.02,
+    mu: float = 0.8,
+    step_length: float = 0.0,
+    hip_min: float = 0.0,
+    hip_max: float = 0.0,
+    clearance_power: float = CLEARANCE_POWER,
+) -> Sensitivities:
     """dC*/dtheta = d/dtheta [C(u*) - lambda^T g(u*)] at the solve's point u*, with its
-    active constraints and multipliers (`solve_exact`'s result): the derivative of the
-    optimum itself when u* is a KKT point (small `kkt_residual`) and the active set does
-    not change under the perturbation. Forward mode: one tangent per parameter. The
-    problem (set, mu, clearance, electrical) is the one `result` solved. A result that is
-    not certified (`ExactResult.certified`: away from a KKT point the envelope theorem
-    does not give dC*/dtheta) is refused."""
+    binding constraints and multipliers (`solve_exact`'s result): the derivative of the
+    optimum itself when u* is a KKT point (small `kkt_residual`) and the binding set does
+    not change under the perturbation. Forward mode: one tangent per parameter.
+
+    The problem is the one `result` solved, passed as `solve_exact` took it (the same
+    arguments, the same defaults). A result that is not certified
+    (`ExactResult.certified`: away from a KKT point the envelope theorem does not give
+    dC*/dtheta) is refused, and so is a problem other than the result's where that shows
+    at u*: a binding row off or away from 0, a constraint violated, or the multipliers
+    no longer stationary (another speed, robot, `electrical` or `n_samples`)."""
+    if isinstance(constraints, (int, float)) and not isinstance(constraints, bool):
+        raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r} "
+                         "(sensitivities take the problem as solve_exact does: the set "
+                         "before n_samples)")  # fmt: skip
+    cons = exact_constraints(constraints, clearance=clearance, mu=mu, step_length=step_length,
+                             hip_min=hip_min, hip_max=hip_max,
+                             clearance_power=clearance_power)  # fmt: skip
+    cert, stats = result.certificate, result.stats
     if not result.certified:
         raise ValueError(
             f"sensitivities need a certified solve (feasible, kkt_residual <= {KKT_TOL:g}); "
-            f"this one has feasible = {result.feasible}, kkt_residual = "
-            f"{result.kkt_residual:.3g}: solve again from its gait or another start"
+            f"this one has feasible = {cert.feasible}, kkt_residual = "
+            f"{cert.kkt_residual:.3g}: solve again from its gait or another start"
         )
-    cons = constraint_set(result.constraints, clearance=result.clearance, mu=result.mu,
-                          step_length=result.step_length, hip_min=result.hip_min,
-                          hip_max=result.hip_max,
-                          clearance_power=result.clearance_power)  # fmt: skip
-    d = _lagrangian_derivative(robot, actuators, cons, result.u, speed, result.grid_added,
-                               result.grid_added_on, result.active_index, result.multipliers,
-                               n_samples, result.electrical)  # fmt: skip
-    phys = result.constraints == "physical"
+    problem = dict(constraints=constraints, n_samples=n_samples, electrical=electrical,
+                   clearance=clearance, mu=mu, step_length=step_length, hip_min=hip_min,
+                   hip_max=hip_max, clearance_power=clearance_power)  # fmt: skip
+    _check_problem(robot, actuators, cons, result, float(speed), problem)
+    d = _lagrangian_derivative(robot, actuators, cons, result.u, speed, stats.grid_added,
+                               stats.grid_added_on, cert.binding_index, cert.multipliers,
+                               n_samples, electrical)  # fmt: skip
+    return _sensitivities(robot, d, constraints == "physical", step_length, hip_min, hip_max)
+
+
+def _sensitivities(robot, d, phys, step_length, hip_min, hip_max) -> Sensitivities:
+    """`Sensitivities` of the Lagrangian's derivative d (29,) (`_theta`'s order)."""
     ck = not isinstance(robot.r1, jax.core.Tracer) and float(robot.r1) == float(robot.r2) == 0
     return Sensitivities(
         Cs=d[0:6],
@@ -145,15 +178,59 @@ def sensitivities(robot, actuators, result: ExactResult, speed,
         R=0.5 * float(d[22] + d[23]),
         mu=float(d[24]) if phys else 0.0,
         h_clear=float(d[25]) if phys else 0.0,
-        step_length=float(d[26]) if result.step_length > 0 else float("nan"),
-        hip_min=float(d[27]) if result.hip_min > 0 else float("nan"),
-        hip_max=float(d[28]) if result.hip_max > 0 else float("nan"),
+        step_length=float(d[26]) if step_length > 0 else float("nan"),
+        hip_min=float(d[27]) if hip_min > 0 else float("nan"),
+        hip_max=float(d[28]) if hip_max > 0 else float("nan"),
     )
 
 
-def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, active,
+# scaled: a grid row this low is violated by another problem, not by the check's rounding
+# (FEAS_TOL = -1e-9 SI is at most 0.125 scaled: a height at t/T = 1e-6 over 4 s (1 - s))
+VIOLATED = -0.5
+
+
+def _check_problem(robot, actuators, cons, result, speed, problem) -> None:
+    """Refuse a problem that is not `result`'s, where that shows at its point u*: a
+    binding row above NEAR (a row the set leaves off is `OFF`), a constraint of the
+    solve's grid below `VIOLATED`, or multipliers no longer stationary (the residual
+    over the entries at no bound above 10 KKT_TOL). One compiled call, the solve's own."""
+    cert, stats = result.certificate, result.stats
+    u = np.asarray(result.u, dtype=float)
+    if u.shape != (16,) or np.shape(stats.grid_added) != (N_EXTRA,):
+        raise ValueError(f"result.u must be (16,) and result.stats.grid_added ({N_EXTRA},), "
+                         f"got {u.shape} and {np.shape(stats.grid_added)}")  # fmt: skip
+    sv = _Solve(robot, actuators, cons, speed, problem["n_samples"], problem["electrical"])
+    sv.s_extra[:] = stats.grid_added
+    sv.extra_on[:] = stats.grid_added_on
+    _, g, dC, dg = sv.get(u)
+    idx = np.asarray(cert.binding_index, int)
+    lo, hi = _bounds()
+    rel = free_residual(dC, dg, idx, np.asarray(cert.multipliers), u, lo, hi)
+
+    def label(i):
+        name, t = row_label(sv.layout, len(sv.rows[0]), sv.s_all(), i)
+        return name if t is None else f"{name} at t/T = {t:.6g}"
+
+    why = []
+    k = int(idx[np.argmax(g[idx])]) if idx.size else None
+    if k is not None and g[k] > NEAR:
+        off = " (a row this problem does not enforce)" if g[k] >= OFF - 1.0 else ""
+        why.append(f"the binding row {label(k)} is {g[k]:.3g}, not 0{off}")
+    if g.min() < VIOLATED:
+        why.append(f"the row {label(int(np.argmin(g)))} is violated ({g.min():.3g} scaled)")
+    if rel > 10 * KKT_TOL:
+        why.append(f"the multipliers are not stationary (residual {rel:.3g})")
+    if why:
+        args = ", ".join(f"{k}={v!r}" for k, v in problem.items())
+        raise ValueError(f"sensitivities: the problem passed ({args}, speed={speed!r}) is "
+                         f"not the one this result solved: at its point {'; '.join(why)}. "
+                         "Pass robot, actuators, speed and the problem's arguments as "
+                         "solve_exact was given them")  # fmt: skip
+
+
+def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, binding,
                            multipliers, n_samples, electrical) -> np.ndarray:  # fmt: skip
-    """d/dtheta [C(u) - lambda^T g_active(u)] (`sensitivities`), one compiled program per
+    """d/dtheta [C(u) - lambda^T g_binding(u)] (`sensitivities`), one compiled program per
     (n_samples, electrical)."""
     key = (int(n_samples), bool(electrical))
     if key not in _LAGRANGE:
@@ -171,13 +248,13 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
 
         tag = "-".join(map(str, key))  # the closure's only inputs besides the code: the key
         _LAGRANGE[key] = one_gait_program(derivative, name=f"sensitivities-{tag}")
-    # pad the active set to a fixed size (one compile): padded entries carry lambda = 0
-    active = np.asarray(active, int)
-    n = max(64, 1 << int(np.ceil(np.log2(max(active.size, 1)))))
+    # pad the binding set to a fixed size (one compile): padded entries carry lambda = 0
+    binding = np.asarray(binding, int)
+    n = max(64, 1 << int(np.ceil(np.log2(max(binding.size, 1)))))
     idx = np.zeros(n, int)
     lam = np.zeros(n)
-    idx[: active.size] = active
-    lam[: active.size] = multipliers
+    idx[: binding.size] = binding
+    lam[: binding.size] = multipliers
     return np.asarray(_LAGRANGE[key](
         robot, actuators, cons, jnp.asarray(u), float(speed), jnp.asarray(s_extra),
         jnp.asarray(extra_on), jnp.asarray(idx), jnp.asarray(lam),
@@ -213,9 +290,15 @@ def precompile_exact(
 
     if part not in PRECOMPILE_PARTS:
         raise ValueError(f"part must be one of {list(PRECOMPILE_PARTS)}, got {part!r}")
-    if constraints not in ("paper", "physical"):
-        raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r}")
-    cons = constraint_set(constraints, clearance=clearance, mu=mu)
+    cons = exact_constraints(
+        constraints,
+        clearance=clearance,
+        mu=mu,
+        step_length=0.0,
+        hip_min=0.0,
+        hip_max=0.0,
+        clearance_power=CLEARANCE_POWER,
+    )
     speed = float(speed)
     p = jnp.asarray(np.asarray(p, dtype=float))
     sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
@@ -227,8 +310,8 @@ def precompile_exact(
         sv.get(u)
         np.asarray(_from_u(robot, jnp.asarray(u), speed))
     if part in ("all", "check"):
-        _dips(robot, cons, p, speed, sv.rows, below=-np.inf)  # (no dips: the coarse call)
-        local = np.tile(0.5 + np.linspace(-5e-4, 5e-4, 201), _MAX_DIPS)  # the fine calls
+        dips(robot, cons, p, speed, sv.rows, below=-np.inf)  # (no dips: the coarse call)
+        local = np.tile(0.5 + np.linspace(-5e-4, 5e-4, 201), MAX_DIPS)  # the fine calls
         np.asarray(_traces_at(robot, cons, p, speed, jnp.asarray(local)))
         _lagrangian_derivative(robot, actuators, cons, u, speed, sv.s_extra, sv.extra_on,
                                np.zeros(0, int), np.zeros(0), n_samples, electrical)  # fmt: skip

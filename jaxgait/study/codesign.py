@@ -70,16 +70,16 @@ class Designer:
             res = jg.solve_exact(robot, self.act, self.last[v], v, self.constraints)
             if not res.certified:  # the warm start led nowhere certified: solve from cold
                 cold = jg.solve_exact(robot, self.act, self._start(v), v, self.constraints)
-                if cold.feasible and cold.criterion <= res.criterion * (1 + 1e-6):
+                if cold.certificate.feasible and cold.criterion <= res.criterion * (1 + 1e-6):
                     res = cold
-            ok = res.certified
-            grad = (_radius_gradient(jg.sensitivities(robot, self.act, res, v)) if ok
-                    else [float("nan")] * 2)  # fmt: skip
-            rows.append({"speed": v, "criterion": res.criterion, "feasible": bool(res.feasible),
-                         "kkt_residual": float(res.kkt_residual), "certified": ok,
+            ok, cert = res.certified, res.certificate
+            grad = (_radius_gradient(jg.sensitivities(robot, self.act, res, v, self.constraints))
+                    if ok else [float("nan")] * 2)  # fmt: skip
+            rows.append({"speed": v, "criterion": res.criterion, "feasible": bool(cert.feasible),
+                         "kkt_residual": float(cert.kkt_residual), "certified": ok,
                          "grad": grad,
                          "p": [float(x) for x in res.p]})  # fmt: skip
-            if keep and res.feasible:
+            if keep and cert.feasible:
                 self.last[v] = np.asarray(res.p)
         J = float(np.dot(self.w, [r["criterion"] for r in rows]))
         g = np.sum(self.w[:, None] * np.array([r["grad"] for r in rows]), axis=0)

@@ -47,18 +47,20 @@ def _distinct(xs: np.ndarray, fs: np.ndarray, k: int, rel: float = 1e-6) -> list
 
 
 def _summary(res: jg.ExactResult) -> dict:
-    """What the checkpoint keeps of a solve (JSON)."""
+    """What the checkpoint keeps of a solve (JSON; the keys of earlier versions: the
+    certificate's binding rows are its "active")."""
+    cert, stats = res.certificate, res.stats
     return {
         "p": [float(t) for t in res.p],
         "criterion": float(res.criterion),
-        "feasible": bool(res.feasible),
-        "max_violation": float(res.max_violation),
-        "kkt_residual": float(res.kkt_residual),
-        "solve_criterion": float(res.solve_criterion),
-        "solve_feasible": bool(res.solve_feasible),
-        "active": [{"name": n, "t": t, "multiplier": m} for n, t, m in res.active],
+        "feasible": bool(cert.feasible),
+        "max_violation": float(cert.max_violation),
+        "kkt_residual": float(cert.kkt_residual),
+        "solve_criterion": float(stats.solve_criterion),
+        "solve_feasible": bool(stats.solve_feasible),
+        "active": [{"name": n, "t": t, "multiplier": m} for n, t, m in cert.binding],
         "sensitivities": None,
-        "wall_time": float(res.wall_time),
+        "wall_time": float(stats.wall_time),
         "solver_version": SOLVER_VERSION,
     }
 
@@ -117,8 +119,10 @@ def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
                          maxiter=maxiter, **({"outer": 1} if quick else {}), electrical=electrical,
                          certify=not quick, **pr.limits())  # fmt: skip
     out = _summary(res)
-    if sens and res.certified:
-        out["sensitivities"] = jg.sensitivities(robot, act, res, pr.speed, n_samples).as_dict()
+    if sens and res.certified:  # (the problem as solve_exact was given it)
+        out["sensitivities"] = jg.sensitivities(robot, act, res, pr.speed, pr.constraints,
+                                                n_samples, electrical=electrical,
+                                                **pr.limits()).as_dict()  # fmt: skip
     return out
 
 
