@@ -44,7 +44,7 @@ CAPTIONS = {
     "radius_map": "criterion over the knee radii",
     "sensitivities": "what a unit of each parameter costs at the optimum, per speed (RK, "
     '"physical", Coulomb on)',
-    "fig3_electrical": "Fig. 3 for the electrical criterion: C_E* = min (C + impact loss / L) "
+    "fig3_electrical": "Fig. 3 for the electrical criterion: C_imp* = min (C + impact loss / L) "
     "vs speed (hollow markers: not converged), beside C*",
 }
 
@@ -88,7 +88,7 @@ def _fig3(main, cset):
 
 
 def _fig3_electrical(main):
-    """C_E* (solid) and C* (dashed) vs speed, one panel per constraint set, one colour
+    """C_imp* (solid) and C* (dashed) vs speed, one panel per constraint set, one colour
     per series (knee, Coulomb)."""
 
     def draw(path):
@@ -106,7 +106,7 @@ def _fig3_electrical(main):
                 v = [r.speed for r in pick]
                 name = f"{knee.upper()}, Coulomb {'on' if coulomb else 'off'}"
                 ce = [r.electrical["criterion"] for r in pick]
-                ax.plot(v, ce, "o-", ms=3, color=f"C{n}", label=f"{name}: C_E*",
+                ax.plot(v, ce, "o-", ms=3, color=f"C{n}", label=f"{name}: C_imp*",
                         markevery=[bool(r.electrical.get("converged")) for r in pick])  # fmt: skip
                 weak = [(x, y) for x, y, r in zip(v, ce, pick, strict=True)
                         if not r.electrical.get("converged")]  # fmt: skip

@@ -180,18 +180,18 @@ def _dominance_section(summary) -> list[str]:
     if dom.get("run") is not None:
         lines[0] += f" The run reported {dom['run']}."
     if any(row[c] and row[c].get("electrical") for row in summary["table1"] for c in SETS):
-        lines[0] += (" With the electrical criterion, C_E* >= C* for every problem (the impact "
-                     "loss is >= 0 under the same constraints) and C_E* obeys the same two "
+        lines[0] += (" With the electrical criterion, C_imp* >= C* for every problem (the impact "
+                     "loss is >= 0 under the same constraints) and C_imp* obeys the same two "
                      "relations; those pairs are counted too.")  # fmt: skip
     if not dom["violations"]:
         return lines
     rows = []
     for v in dom["violations"]:
         what = {"coulomb": "Coulomb on < off", "constraints": "physical < paper",
-                "step": "prescribed step < free", "electrical >= C": "C_E* < C*",
-                "electrical coulomb": "C_E*: Coulomb on < off",
-                "electrical constraints": "C_E*: physical < paper",
-                "electrical step": "C_E*: prescribed step < free"}[v["kind"]]  # fmt: skip
+                "step": "prescribed step < free", "electrical >= C": "C_imp* < C*",
+                "electrical coulomb": "C_imp*: Coulomb on < off",
+                "electrical constraints": "C_imp*: physical < paper",
+                "electrical step": "C_imp*: prescribed step < free"}[v["kind"]]  # fmt: skip
         hi, lo = v["expected_higher"], v["lower"]
         rows.append([*_problem_cells(v), what,
                      fmt(hi["criterion"], 2) + ("" if hi["feasible"] else " (infeasible)"),
@@ -360,7 +360,7 @@ def _infeasible_section(summary, n) -> list[str]:
     rows = [[*_problem_cells(b), fmt(b["criterion"], 2), fmt(b["penalized"], 2),
              fmt(b["max_violation"], 3), b["source"] or "-"] for b in bad]  # fmt: skip
     return lines + md_table(
-        ["knee", "r1, r2 [m]", "set", "Coulomb", "v [m/s]", "C [J/m]", "C_E [J/m]",
+        ["knee", "r1, r2 [m]", "set", "Coulomb", "v [m/s]", "C [J/m]", "C_imp [J/m]",
          "max violation", "source"],
         rows,
     )  # fmt: skip
@@ -451,7 +451,7 @@ def _table1_section(summary, mass) -> list[str]:
 
 
 def _electrical_section(summary) -> list[str]:
-    """Table I's electrical column: C_E* = min (C + impact loss / L) beside C*, per series
+    """Table I's electrical column: C_imp* = min (C + impact loss / L) beside C*, per series
     and set, at the table's speed; [] when the run did not solve it."""
     rows = []
     for row in summary["table1"]:
@@ -475,16 +475,16 @@ def _electrical_section(summary) -> list[str]:
             f"{b['speed']:g} m/s" for b in conv["not_converged"]]  # fmt: skip
     return [
         "## Table I, electrical criterion", "",
-        f"{conv['n_converged']} of {conv['n']} C_E* optima converged (certified, and at "
+        f"{conv['n_converged']} of {conv['n']} C_imp* optima converged (certified, and at "
         f"least 3 exact solves from distinct starts within 1 %), {conv['n_certified']} "
         "certified" + (f"; not converged: {', '.join(weak)}." if weak else "."), "",
-        "C_E = C + impact loss / L: the kinetic energy lost at landing, which the motors "
+        "C_imp = C + impact loss / L: the kinetic energy lost at landing, which the motors "
         "must restore, charged to the criterion (`search.electrical = true`; docs/study.md). "
-        "C_E* is solved for on its own (exact solves from the C optimum and the search's "
-        "next best gaits); beside it, C* and the C optimum's own C + impact loss, then C_E* "
+        "C_imp* is solved for on its own (exact solves from the C optimum and the search's "
+        "next best gaits); beside it, C* and the C optimum's own C + impact loss, then C_imp* "
         "split into C and the impact loss of its gait.", "",
         *md_table(["series", "set", "v [m/s]", "C* [J/m]", "C* + its impact [J/m]",
-                   "C_E* [J/m]", "of which C [J/m]", "of which impact [J/m]",
+                   "C_imp* [J/m]", "of which C [J/m]", "of which impact [J/m]",
                    "impact share"], rows),
     ]  # fmt: skip
 

@@ -130,8 +130,8 @@ class GaitRecord:
     1 % of the best; kkt_residual of the best (relative; None when the search's gait was
     kept); certified (feasible and kkt_residual <= 1e-6); sensitivities {name: value or
     list} [J/m per unit of the parameter] (`jg.Sensitivities`). electrical (with
-    `search.electrical = true`): the same problem solved for C_E = C + impact loss / L —
-    {criterion (C_E*), criterion_C and impact_loss_per_m of that gait [J/m], feasible,
+    `search.electrical = true`): the same problem solved for C_imp = C + impact loss / L —
+    {criterion (C_imp*), criterion_C and impact_loss_per_m of that gait [J/m], feasible,
     kkt_residual, certified, n_exact, n_agree, converged, p}.
     Optional fields are None when the record does not carry them; `extra` keeps every
     key this model does not know (seed, jaxgait_version, ...) so `to_dict` gives back

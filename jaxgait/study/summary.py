@@ -86,8 +86,8 @@ def _table_point(r: GaitRecord) -> dict[str, Any]:
 
 
 def _electrical_point(r: GaitRecord) -> dict[str, Any] | None:
-    """C_E* of the record's problem (its `electrical` entry) beside C* and the C
-    optimum's own C_E = C* + its impact loss per metre; None without the entry."""
+    """C_imp* of the record's problem (its `electrical` entry) beside C* and the C
+    optimum's own C_imp = C* + its impact loss per metre; None without the entry."""
     e = r.electrical
     if not e:
         return None
@@ -185,7 +185,7 @@ def _e_value(r: GaitRecord) -> tuple[float, bool] | None:
 def dominance(records, tol: float = DOMINANCE_TOL) -> dict[str, Any]:
     """The dominance check over every pair of problems that `problems.dominance_pairs`
     orders (Coulomb on vs off, physical vs paper, a prescribed step vs the free one), for
-    C* and, where records carry it, for C_E* (kinds prefixed "electrical "), and C_E* >= C*
+    C* and, where records carry it, for C_imp* (kinds prefixed "electrical "), and C_imp* >= C*
     of each problem ("electrical >= C"): {"n" (violations), "n_pairs" (pairs checked),
     "tolerance", "violations": [{"kind", the higher problem's fields, "expected_higher"
     and "lower" (criterion, feasible), "deficit" [%]}]}. An infeasible optimum counts as
@@ -262,8 +262,8 @@ def summarize(records, run_info: Mapping[str, Any] | None = None) -> dict[str, A
     coulomb_ratio: per (knee, constraints) C(on) / C(off) per speed with bands, at the
     lowest and the highest speed beside the published ~6 and ~2; dominance (see
     `dominance`, plus "run": the run's own count or None); infeasible; cheapest_paper;
-    radius_pairs; electrical: counts of the records with a C_E* optimum (n), certified
-    and converged, and the problems whose C_E* did not converge.
+    radius_pairs; electrical: counts of the records with a C_imp* optimum (n), certified
+    and converged, and the problems whose C_imp* did not converge.
     """
     run_info = run_info or {}
     records = dedup(records)
@@ -305,8 +305,8 @@ def _infeasible(records) -> list[dict[str, Any]]:
 
 
 def _electrical(records) -> dict[str, Any]:
-    """Counts of the records with a C_E* optimum, certified and converged, and the
-    problems whose C_E* did not converge."""
+    """Counts of the records with a C_imp* optimum, certified and converged, and the
+    problems whose C_imp* did not converge."""
     ordered = sorted(records, key=lambda r: r.key)
     return {
         "n": sum(bool(r.electrical) for r in records),
