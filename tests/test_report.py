@@ -180,7 +180,7 @@ def test_electrical_table_and_figure(full):
     out, records, res, md = full
     assert (out / report.FIGURES["fig3_electrical"]).stat().st_size > 10_000
     sec = md.split("## Table I, electrical criterion")[1].split("\n## ")[0]
-    assert "104 of 104 C_E* optima converged" in sec and "104 certified." in sec
+    assert "104 of 104 C_imp* optima converged" in sec and "104 certified." in sec
     for knee, coulomb in report.SERIES:
         for cset in ("paper", "physical"):
             r = find(records, knee, coulomb, cset, 1.0)
