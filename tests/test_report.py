@@ -58,12 +58,12 @@ def full_records():
                                          50 * x, -0.1],
                                 "mass_pairs": [100 * x, -10 * x, -5 * x, -0.1], "r1": 5.0,
                                 "r2": 5.0, "R": 5.0, "mu": 0.0, "h_clear": 250.0}  # fmt: skip
-        c = float(rec["criterion"])  # the electrical criterion's entry: C_E = C + impact
+        c = float(rec["criterion"])  # the electrical criterion's entry: C_imp = C + impact
         rec["electrical"] = {"criterion": 1.1 * c, "criterion_C": 1.03 * c,
                              "impact_loss_per_m": 0.07 * c, "feasible": bool(rec["feasible"]),
                              "kkt_residual": 1e-9, "certified": True, "n_exact": 3,
                              "n_agree": 3, "converged": True, "p": rec["p"]}  # fmt: skip
-    k, c, s, v = VIOLATION  # (its C_E entry stays the one made above: no violation)
+    k, c, s, v = VIOLATION  # (its C_imp entry stays the one made above: no violation)
     r = find(records, k, c, s, v)
     r["criterion"] = c = 0.95 * find(records, k, False, s, v)["criterion"]
     r.update(penalized=c, cost_of_transport=c / M_G, agree_range=[c, c * (1 + AGREE_WIDTH)])
@@ -279,7 +279,7 @@ def test_dominance_count(full):
     dom = res["summary"]["dominance"]
 
     # independent count over the dicts: on >= off and physical >= paper, within 0.1 %, for
-    # C* and C_E*, and C_E* >= C*; an infeasible optimum counts as +inf
+    # C* and C_imp*, and C_imp* >= C*; an infeasible optimum counts as +inf
     def opt(r):
         return r["criterion"] if r["feasible"] else math.inf
 

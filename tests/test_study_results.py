@@ -86,7 +86,7 @@ def test_criteria_are_reproduced_by_evaluate(study):
 
 
 def test_electrical_optima_are_consistent(study):
-    """search.electrical: C_E* = min (C + impact loss / L) of each problem, >= C* (the
+    """search.electrical: C_imp* = min (C + impact loss / L) of each problem, >= C* (the
     impact loss is >= 0 under the same constraints), <= the C optimum's own C + impact
     loss (a feasible gait of the same problem), split into C and impact loss as
     `jg.evaluate` splits it, and feasible on the 2,001-sample grid."""
