@@ -12,7 +12,7 @@ values) are differenced upward only, with Richardson's extrapolation
 h is `--rel` times the parameter (times a reference value where the parameter is 0).
 
 Prints a Markdown table: problem, parameter, envelope value, re-optimised difference,
-relative difference, and whether the active set of the perturbed solves is the base's
+relative difference, and whether the binding set of the perturbed solves is the base's
 (names and times to 1e-4: the points added where a trace dips move with theta, so "no"
 is the rule; the multipliers' count is what matters).
 """
@@ -41,9 +41,9 @@ CS_REF = np.asarray(jg.hydroid_actuators(True).coulomb)  # the reference where C
 R_REF = 0.05  # m, the reference where r1 = r2 = 0 (CK)
 
 
-def active_names(res):
-    """The active set as a set of (name, t/T rounded), bounds included."""
-    return {(n, None if t is None else round(t, 4)) for n, t, _ in res.active}
+def binding_names(res):
+    """The binding set as a set of (name, t/T rounded), bounds included."""
+    return {(n, None if t is None else round(t, 4)) for n, t, _ in res.certificate.binding}
 
 
 def main():
@@ -62,13 +62,14 @@ def main():
         p0 = np.asarray(gaits[(knee, coulomb, cset, speed)]["p"], float)
         t0 = time.perf_counter()
         base = jg.solve_exact(robot, act, p0, speed, cset, N)
-        sens = jg.sensitivities(robot, act, base, speed, N)
+        sens = jg.sensitivities(robot, act, base, speed, cset, N)
         name = f"{knee.upper()} Coulomb {'on' if coulomb else 'off'} {cset} {speed:g}"
-        print(f"{name}: C* {base.criterion:.8g} (start {base.start_criterion:.6g}), "
-              f"feasible {base.feasible}, KKT {base.kkt_residual:.1e}, "
-              f"{len(base.active)} active, {time.perf_counter() - t0:.1f} s",
+        cert = base.certificate
+        print(f"{name}: C* {base.criterion:.8g} (start {base.stats.start_criterion:.6g}), "
+              f"feasible {cert.feasible}, KKT {cert.kkt_residual:.1e}, "
+              f"{len(cert.binding)} binding, {time.perf_counter() - t0:.1f} s",
               flush=True)  # fmt: skip
-        base_act = active_names(base)
+        base_binding = binding_names(base)
         j_cs = int(np.argmax(np.abs(sens.Cs)))
         j_fv = int(np.argmax(np.abs(sens.Fv)))
         j_kj = int(np.argmax(np.abs(sens.kJ)))
@@ -133,14 +134,14 @@ def main():
                 r1, r2 = solve(th + h), solve(th - h)
                 diff = (r1.criterion - r2.criterion) / (2 * h)
                 how = "central"
-            same = all(active_names(r) == base_act for r in (r1, r2))
-            ok = all(r.feasible for r in (r1, r2))
-            kkt = max(r1.kkt_residual, r2.kkt_residual)
+            same = all(binding_names(r) == base_binding for r in (r1, r2))
+            ok = all(r.certificate.feasible for r in (r1, r2))
+            kkt = max(r1.certificate.kkt_residual, r2.certificate.kkt_residual)
             rel = abs(env - diff) / max(abs(diff), 1e-300)
             row = dict(problem=name, param=label, env=float(env), diff=float(diff), rel=rel,
                        h=h, how=how, same_active=same, feasible=ok, kkt=kkt,
-                       n_added=int(max(r1.grid_added_on.sum(), r2.grid_added_on.sum())),
-                       base_added=int(base.grid_added_on.sum()),
+                       n_added=int(max(r.stats.grid_added_on.sum() for r in (r1, r2))),
+                       base_added=int(base.stats.grid_added_on.sum()),
                        wall=time.perf_counter() - t0)  # fmt: skip
             rows.append(row)
             print(json.dumps(row), flush=True)
