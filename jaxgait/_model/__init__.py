@@ -1,8 +1,9 @@
 """The robot model: parameters (`robot`), kinematics and the legs' inverse geometry
 (`kinematics`), inverse dynamics and the impact in array form (`dynamics`) and in the
 scalar form a batch runs fastest in (`ssp_kernel`, `trig`), inverse dynamics with any
-set of ground contacts (`contacts`), linear drives' geometry (`drives`).
-docs/dynamics.md, docs/contacts.md, docs/drives.md."""
+set of ground contacts (`contacts`), linear drives' geometry (`drives`), friction
+models beyond a constant Coulomb term (`friction`).
+docs/dynamics.md, docs/contacts.md, docs/drives.md, docs/friction.md."""
 
 from .contacts import ContactImpact as ContactImpact
 from .contacts import ContactWrench as ContactWrench
@@ -27,6 +28,9 @@ from .dynamics import joint_angles as joint_angles
 from .dynamics import joint_matrix as joint_matrix
 from .dynamics import mass_matrix as mass_matrix
 from .dynamics import relabel as relabel
+from .friction import Friction as Friction
+from .friction import extra_power as extra_power
+from .friction import gear_loads as gear_loads
 from .kinematics import POINTS as POINTS
 from .kinematics import LegIK as LegIK
 from .kinematics import leg_inverse_geometry as leg_inverse_geometry
