@@ -72,11 +72,13 @@ class NelderMeadResult(eqx.Module):
     history_f: Float[Array, "B K"] | None
 
 
-class _Coeffs(NamedTuple):
-    rho: float  # reflection
-    chi: float  # expansion
-    psi: float  # contraction
-    sigma: float  # shrink
+class _Coefficients(NamedTuple):
+    """The moves' coefficients (scipy's rho, chi, psi, sigma)."""
+
+    reflection: float
+    expansion: float
+    contraction: float
+    shrink: float
 
 
 # Phase of a lane's search: which point the next loop pass evaluates for it.
@@ -127,11 +129,11 @@ class _NMState(eqx.Module):
     out: _Out
 
 
-def _coeffs(n: int, adaptive: bool) -> _Coeffs:
+def _coefficients(n: int, adaptive: bool) -> _Coefficients:
     if adaptive:  # Gao & Han (2012), as scipy
         dim = float(n)
-        return _Coeffs(1.0, 1 + 2 / dim, 0.75 - 1 / (2 * dim), 1 - 1 / dim)
-    return _Coeffs(1.0, 2.0, 0.5, 0.5)
+        return _Coefficients(1.0, 1 + 2 / dim, 0.75 - 1 / (2 * dim), 1 - 1 / dim)
+    return _Coefficients(1.0, 2.0, 0.5, 0.5)
 
 
 def _finite(v: Array) -> Array:
@@ -204,13 +206,51 @@ def _init(starts: Array, lanes: int, history: int) -> _NMState:
     )
 
 
-def _step(eval_lanes, c: _Coeffs, state: _NMState, starts: Array, lim: _Limits) -> _NMState:
+def _step(eval_lanes, c: _Coefficients, state: _NMState, starts: Array, lim: _Limits) -> _NMState:
     """One loop pass: ONE evaluation per lane, at the point its phase asks for, then every
     lane's state machine advances (scipy's decisions); finished lanes take the next start."""
     sim, fsim, phase, k = state.simplex, state.simplex_f, state.phase, state.vertex
-    L, n1, n = sim.shape
+    n = sim.shape[2]
     B = starts.shape[0]
     z = lim.zero_bits
+    candidates, x_reflect = _move_points(c, sim, k, z)
+    point = jnp.take_along_axis(candidates, phase[None, :, None], axis=0)[0]
+    # NOTE: the only evaluation of the pass: one vmapped call of f on L points.
+    fx = _finite(eval_lanes(_opaque(point, z), jnp.minimum(state.start, B - 1)))
+    d = _decide(state, fx, n, lim)
+    sim_w, fsim_w = _write_point(sim, fsim, k, n, fx, point, x_reflect, d)
+    n_iters = state.n_iters + d.completed.astype(jnp.int32)
+    out = state.out
+    if out.history is not None:
+        out = _record_best(out, state, d.end_iter, fsim_w[:, 0], B)
+    check = d.init_end | d.end_iter  # scipy's loop tests run here
+    finished = check & _stopped(sim_w, fsim_w, n_iters, d.n_evals, lim)
+    new_phase = jnp.where(d.needs_more & d.can_eval,
+                          jnp.where(d.refl, d.after_reflect, _SHRINK), phase)  # fmt: skip
+    new_phase = jnp.where(check, _REFLECT, new_phase)
+    stay = (d.init & ~d.init_end) | (d.shr & (k < n) & d.can_eval)
+    new_k = jnp.where(stay, k + 1, jnp.where(d.to_shrink, 1, 0))
+    moved = _NMState(
+        simplex=sim_w,
+        simplex_f=fsim_w,
+        phase=new_phase,
+        vertex=new_k,
+        f_reflect=d.f_reflect,
+        n_iters=n_iters,
+        n_evals=d.n_evals,
+        start=state.start,
+        next_start=state.next_start,
+        out=out,
+    )
+    return _store_and_refill(moved, finished, starts)
+
+
+def _move_points(c: _Coefficients, sim: Array, k: Array, z: Array) -> tuple[Array, Array]:
+    """The points a pass may evaluate, per lane, stacked in phase order (7, L, n): vertex
+    k (_INIT), the reflection of the worst vertex, the expansion, the outside and the
+    inside contraction, vertex k moved towards the best (_SHRINK), vertex k (_IDLE);
+    and the reflection (L, n) on its own."""
+    n = sim.shape[2]
     # a x + b y with both products rounded, as numpy evaluates it
     lin = lambda a, x, b, y: _opaque(a * x, z) + _opaque(b * y, z)
     # NOTE: sequential sum over vertices, the order numpy's add.reduce(axis=0) uses, so the
@@ -218,20 +258,40 @@ def _step(eval_lanes, c: _Coeffs, state: _NMState, starts: Array, lim: _Limits) 
     xbar = functools.reduce(jnp.add, [sim[:, j] for j in range(n)])
     xbar = xbar / _opaque(jnp.full_like(xbar, n), z)
     worst = sim[:, -1]
-    xr = lin(1 + c.rho, xbar, -c.rho, worst)
-    xe = lin(1 + c.rho * c.chi, xbar, -(c.rho * c.chi), worst)
-    xc = lin(1 + c.psi * c.rho, xbar, -(c.psi * c.rho), worst)
-    xcc = lin(1 - c.psi, xbar, c.psi, worst)
+    r, e, h = c.reflection, c.expansion, c.contraction
+    xr = lin(1 + r, xbar, -r, worst)
+    xe = lin(1 + r * e, xbar, -(r * e), worst)
+    xc = lin(1 + h * r, xbar, -(h * r), worst)
+    xcc = lin(1 - h, xbar, h, worst)
     vk = jnp.take_along_axis(sim, k[:, None, None], axis=1)[:, 0]  # vertex `vertex`
-    # NOTE: shrink towards the best vertex, as scipy: v_k <- v_0 + sigma (v_k - v_0).
-    xs = sim[:, 0] + _opaque(c.sigma * (vk - sim[:, 0]), z)
-    cands = jnp.stack([vk, xr, xe, xc, xcc, xs, vk])  # indexed by phase
-    point = jnp.take_along_axis(cands, phase[None, :, None], axis=0)[0]
-    # NOTE: the only evaluation of the pass: one vmapped call of f on L points.
-    fx = _finite(eval_lanes(_opaque(point, z), jnp.minimum(state.start, B - 1)))
+    # NOTE: shrink towards the best vertex, as scipy: v_k <- v_0 + shrink (v_k - v_0).
+    xs = sim[:, 0] + _opaque(c.shrink * (vk - sim[:, 0]), z)
+    return jnp.stack([vk, xr, xe, xc, xcc, xs, vk]), xr
 
-    is_ = lambda p: phase == p
-    init, refl, expd, c_out, c_in, shr = (is_(p) for p in range(_IDLE))
+
+class _Decision(NamedTuple):
+    """What one pass decides for every lane (L,), from the value fx of its point."""
+
+    init: Array  # the lane was evaluating its initial simplex (phase _INIT)
+    refl: Array  # ... the reflection (phase _REFLECT)
+    shr: Array  # ... a shrink's vertex (phase _SHRINK)
+    n_evals: Array  # evaluations so far, this one included
+    can_eval: Array  # another evaluation is within max_evals
+    f_reflect: Array  # this iteration's reflection value
+    after_reflect: Array  # the phase after a reflection that was not accepted
+    keep_reflect: Array  # the expansion did not beat the reflection: keep the reflection
+    to_shrink: Array  # both contractions failed: shrink
+    replace: Array  # the worst vertex is replaced
+    completed: Array  # the iteration is complete
+    needs_more: Array  # the iteration needs another evaluation
+    init_end: Array  # the initial simplex is complete (or cut by max_evals)
+    end_iter: Array  # the iteration ends: completed, or abandoned at max_evals
+
+
+def _decide(state: _NMState, fx: Array, n: int, lim: _Limits) -> _Decision:
+    """Scipy's tests on fx, the value of each lane's point, in its lane's phase."""
+    phase, k, fsim = state.phase, state.vertex, state.simplex_f
+    init, refl, expd, c_out, c_in, shr = (phase == p for p in range(_IDLE))
     n_evals = state.n_evals + (phase != _IDLE).astype(jnp.int32)
     # NOTE: scipy raises _MaxFuncCallError when a call would exceed max_evals; the iteration
     # is then abandoned (not counted) with whatever was already done kept.
@@ -252,61 +312,81 @@ def _step(eval_lanes, c: _Coeffs, state: _NMState, starts: Array, lim: _Limits) 
     abandoned = needs_more & ~can_eval
     init_end = init & ((k == n) | ~can_eval)
     end_iter = completed | abandoned
+    return _Decision(
+        init=init,
+        refl=refl,
+        shr=shr,
+        n_evals=n_evals,
+        can_eval=can_eval,
+        f_reflect=f_reflect,
+        after_reflect=after_r,
+        keep_reflect=keep_r,
+        to_shrink=to_shrink,
+        replace=replace,
+        completed=completed,
+        needs_more=needs_more,
+        init_end=init_end,
+        end_iter=end_iter,
+    )
 
-    # write the new point: the worst vertex (replace) or vertex k (shrink; init: its value)
-    new_x = jnp.where((refl | keep_r)[:, None], xr, point)
-    new_f = jnp.where(keep_r, f_reflect, fx)
-    slot = jnp.where(replace, n, k)
-    at_slot = (jnp.arange(n1)[None, :] == slot[:, None]) & (replace | shr | init)[:, None]
-    sim_w = jnp.where((at_slot & ~init[:, None])[:, :, None], new_x[:, None, :], sim)
+
+def _write_point(sim, fsim, k, n: int, fx, point, x_reflect, d: _Decision):
+    """The simplices (L, n+1, n) and values (L, n+1) with this pass's point written: over
+    the worst vertex (a replacement) or at vertex k (shrink; initial simplex: its value
+    only), then sorted where an iteration or the initial simplex ended."""
+    n1 = n + 1
+    new_x = jnp.where((d.refl | d.keep_reflect)[:, None], x_reflect, point)
+    new_f = jnp.where(d.keep_reflect, d.f_reflect, fx)
+    slot = jnp.where(d.replace, n, k)
+    at_slot = (jnp.arange(n1)[None, :] == slot[:, None]) & (d.replace | d.shr | d.init)[:, None]
+    sim_w = jnp.where((at_slot & ~d.init[:, None])[:, :, None], new_x[:, None, :], sim)
     fsim_w = jnp.where(at_slot, new_f[:, None], fsim)
     # NOTE: after a replacement only the worst vertex changed, and a stable sort puts it
     # after every kept vertex with f <= its f: the insertion scipy's argsort makes (up to
     # ties). After the initial simplex and after a (possibly truncated) shrink the sort is
     # a full one, as scipy's. Mid-init and mid-shrink the vertex order must be kept.
     s_sim, s_f = _sort(sim_w, fsim_w)
-    resort = init_end | end_iter
+    resort = d.init_end | d.end_iter
     sim_w = jnp.where(resort[:, None, None], s_sim, sim_w)
     fsim_w = jnp.where(resort[:, None], s_f, fsim_w)
+    return sim_w, fsim_w
 
-    n_iters = state.n_iters + completed.astype(jnp.int32)
-    out = state.out
-    if out.history is not None:
-        # scipy's callback after every iteration, completed or abandoned
-        row = jnp.where(end_iter, state.start, B)
-        hist = out.history.at[row, state.n_iters - 1].set(fsim_w[:, 0], mode="drop")
-        out = eqx.tree_at(lambda o: o.history, out, hist)
 
-    check = init_end | end_iter  # scipy's loop tests run here
-    finished = check & _stopped(sim_w, fsim_w, n_iters, n_evals, lim)
-    new_phase = jnp.where(needs_more & can_eval, jnp.where(refl, after_r, _SHRINK), phase)
-    new_phase = jnp.where(check, _REFLECT, new_phase)
-    stay = (init & ~init_end) | (shr & (k < n) & can_eval)
-    new_k = jnp.where(stay, k + 1, jnp.where(to_shrink, 1, 0))
+def _record_best(out: _Out, state: _NMState, end_iter, f_best, B: int) -> _Out:
+    """Scipy's callback after every iteration, completed or abandoned: the best value
+    f_best (L,) into the history row of each lane's start."""
+    row = jnp.where(end_iter, state.start, B)
+    hist = out.history.at[row, state.n_iters - 1].set(f_best, mode="drop")
+    return eqx.tree_at(lambda o: o.history, out, hist)
 
-    # finished searches: store their result, the lane takes the next start of the queue
+
+def _store_and_refill(state: _NMState, finished, starts: Array) -> _NMState:
+    """The lanes whose search `finished` store its result (in `state.out`, at their
+    start's row) and take the next start of the queue, or go idle when it is empty."""
+    B = starts.shape[0]
     row = jnp.where(finished, state.start, B)  # B: dropped
+    out = state.out
     out = eqx.tree_at(
         lambda o: (o.simplex, o.simplex_f, o.n_iters, o.n_evals),
         out,
         (
-            out.simplex.at[row].set(sim_w, mode="drop"),
-            out.simplex_f.at[row].set(fsim_w, mode="drop"),
-            out.n_iters.at[row].set(n_iters, mode="drop"),
-            out.n_evals.at[row].set(n_evals, mode="drop"),
+            out.simplex.at[row].set(state.simplex, mode="drop"),
+            out.simplex_f.at[row].set(state.simplex_f, mode="drop"),
+            out.n_iters.at[row].set(state.n_iters, mode="drop"),
+            out.n_evals.at[row].set(state.n_evals, mode="drop"),
         ),
     )
     nxt = state.next_start + jnp.cumsum(finished.astype(jnp.int32)) - 1
     take = finished & (nxt < B)
     fresh = starts[jnp.minimum(nxt, B - 1)]
     return _NMState(
-        simplex=jnp.where(take[:, None, None], fresh, sim_w),
-        simplex_f=jnp.where(take[:, None], jnp.inf, fsim_w),
-        phase=jnp.where(take, _INIT, jnp.where(finished, _IDLE, new_phase)),
-        vertex=jnp.where(take, 0, new_k),
-        f_reflect=f_reflect,
-        n_iters=jnp.where(take, 1, n_iters),
-        n_evals=jnp.where(take, 0, n_evals),
+        simplex=jnp.where(take[:, None, None], fresh, state.simplex),
+        simplex_f=jnp.where(take[:, None], jnp.inf, state.simplex_f),
+        phase=jnp.where(take, _INIT, jnp.where(finished, _IDLE, state.phase)),
+        vertex=jnp.where(take, 0, state.vertex),
+        f_reflect=state.f_reflect,
+        n_iters=jnp.where(take, 1, state.n_iters),
+        n_evals=jnp.where(take, 0, state.n_evals),
         start=jnp.where(take, nxt, jnp.where(finished, B, state.start)),
         next_start=jnp.minimum(state.next_start + jnp.sum(finished), B).astype(jnp.int32),
         out=out,
@@ -344,7 +424,7 @@ def _solve(f, x0, args, lim: _Limits, in_axes: tuple, adaptive: bool, history: i
         ]
         return jax.vmap(f_scalar, in_axes=(0, *in_axes))(points, *lane_args)
 
-    c = _coeffs(n, adaptive)
+    c = _coefficients(n, adaptive)
     # NOTE: every search terminates (max_evals or max_iters is finite, and each pass spends
     # one evaluation of every busy lane), so the loop needs no cap of its own.
     state = jax.lax.while_loop(
@@ -421,6 +501,23 @@ def nelder_mead(
     Returns:
         A :class:`NelderMeadResult` with per-search arrays of leading size B.
     """
+    x0 = _check_starts(x0)
+    B, n = x0.shape[0], x0.shape[-1]
+    if not isinstance(history, numbers.Integral) or isinstance(history, bool) or history < 0:
+        raise ValueError(f"history must be a non-negative int, got {history!r}")
+    if lanes is None:
+        lanes = B
+    elif isinstance(lanes, bool) or not isinstance(lanes, numbers.Integral) or lanes <= 0:
+        raise ValueError(f"lanes must be a positive int or None, got {lanes!r}")
+    lanes = min(int(lanes), B)
+    lim = _limits(xatol, fatol, max_iters, max_evals, lanes, n, x0.dtype)
+    in_axes = args_axes(tuple(args), args_in_axes, B)
+    return _solve(f, x0, tuple(args), lim, in_axes, bool(adaptive), int(history))
+
+
+def _check_starts(x0) -> Array:
+    """x0 as a float array of starting points (B, n) or simplices (B, n+1, n); a
+    ValueError when its shape is neither or (concrete) it is not finite."""
     x0 = jnp.asarray(x0)
     if not jnp.issubdtype(x0.dtype, jnp.floating):
         x0 = x0.astype(jnp.result_type(float))
@@ -434,24 +531,18 @@ def nelder_mead(
         raise ValueError(f"x0 simplices must have shape (B, n+1, n), got shape {x0.shape}")
     if not isinstance(x0, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(x0))):
         raise ValueError("x0 contains NaN or inf")
-    B, n = x0.shape[0], x0.shape[-1]
-    if not isinstance(history, numbers.Integral) or isinstance(history, bool) or history < 0:
-        raise ValueError(f"history must be a non-negative int, got {history!r}")
-    if lanes is None:
-        lanes = B
-    elif isinstance(lanes, bool) or not isinstance(lanes, numbers.Integral) or lanes <= 0:
-        raise ValueError(f"lanes must be a positive int or None, got {lanes!r}")
-    lanes = min(int(lanes), B)
+    return x0
 
+
+def _limits(xatol, fatol, max_iters, max_evals, lanes: int, n: int, dtype) -> _Limits:
+    """The checked tolerances and budgets (scipy's defaults: both budgets 200 n when
+    neither is given), and the runtime zeros of `_opaque` for `lanes` lanes."""
     if max_iters is None and max_evals is None:
         max_iters = max_evals = 200 * n
-    lim = _Limits(
+    return _Limits(
         xatol=_check_tol("xatol", xatol),
         fatol=_check_tol("fatol", fatol),
         max_iters=jnp.asarray(_check_limit("max_iters", max_iters), jnp.int32),
         max_evals=jnp.asarray(_check_limit("max_evals", max_evals), jnp.int32),
-        zero_bits=jnp.zeros((lanes, n), _UINT[jnp.dtype(x0.dtype).itemsize]),
+        zero_bits=jnp.zeros((lanes, n), _UINT[jnp.dtype(dtype).itemsize]),
     )
-
-    in_axes = args_axes(tuple(args), args_in_axes, B)
-    return _solve(f, x0, tuple(args), lim, in_axes, bool(adaptive), int(history))
