@@ -180,63 +180,26 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     step, T_raw, p_finite = prepare(robot, p, speed)
     T, L = step.period, step.step_length
     inv_T = 1.0 / T
-
     J, V, E = sample_sums(step.a, step.b, inv_T, robot, act, cons, n_samples,
-                                   joule_on_motor)  # fmt: skip
+                          joule_on_motor)  # fmt: skip
     joule, viscous = T * J / L, T * V / L
     coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
     impact_loss = step.impact_loss / L
     extra = impact_loss if electrical else 0.0
     C = joule + coulomb + viscous + extra
-
     # penalties (docs/model.md §7): SSP integral, impact and end conditions, reach, T, angles
     imp_psi, end_psi, gait_pen, ang = gait_penalties(robot, cons, step, T_raw)
     CE = finish(T * E / L + coulomb + extra, gait_pen, p_finite)
-
-    n_u = dense_size(n_samples)
-    grid = (("nodes", n_samples), ("uniform", n_u), ("ends",)) if dense else (("nodes", n_samples),)
-    # feasible and max_violation carry no derivative (a flag and a max of minima): their
-    # loop's inputs are cut from the tangents, so a derivative program never traces it
-    ssp_worst = grid_worst(*_no_tangent((step.a, step.b, inv_T, robot, cons)), grid)
-    feasible, worst = judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi)
-    if dense:
-        psi_min, uniform, psi_min_ends = grid_min(step.a, step.b, inv_T, robot, cons, grid)
-        psi_min_dense = jnp.minimum(uniform, psi_min)
-    else:
-        (psi_min,) = grid_min(step.a, step.b, inv_T, robot, cons, grid)
-        psi_min_dense, psi_min_ends = psi_min, psi_min
-
-    t = q = dq = ddq = torque = force = zmp = psi = psi_dense = None
-    if traces:  # the nodes and the uniform check grid in one vectorised call
-        s = jnp.asarray(lobatto_nodes(n_samples)[0])
-        grid = jnp.concatenate([s, jnp.linspace(0.0, 1.0, n_u)]) if dense else s
-        qa, dqa, ddqa = sample_coefficients(step.a, step.b, inv_T, grid)
-        psi_all, wrench = _sample_traces(robot, cons, *sample_table(robot),
-                                         qa, dqa, ddqa, grid)  # fmt: skip
-        n = n_samples
-        q, dq, ddq, psi = qa[:n], dqa[:n], ddqa[:n], psi_all[:n]
-        t, torque, force, zmp = s * T, wrench.torque[:n], wrench.force[:n], wrench.zmp[:n]
-        psi_dense = psi_all[n:] if dense else psi
-
+    judged = _verdict(robot, cons, step, inv_T, T_raw, p_finite, n_samples, dense, ang,
+                     imp_psi, end_psi)  # fmt: skip
+    sampled = _traces(robot, cons, step, inv_T, n_samples, dense) if traces else _NO_TRACES
     return Evaluation(
         criterion=C,
         penalized=CE,
         cost_of_transport=C / (robot.total_mass * robot.gravity),
-        feasible=feasible,
-        max_violation=worst,
-        t=t,
-        q=q,
-        dq=dq,
-        ddq=ddq,
-        torque=torque,
-        force=force,
-        zmp=zmp,
-        psi=psi,
+        **judged,
+        **sampled,
         active=cons.active,
-        psi_min=psi_min,
-        psi_min_dense=psi_min_dense,
-        psi_min_ends=psi_min_ends,
-        psi_dense=psi_dense,
         impact_psi=imp_psi,
         end_psi=end_psi,
         impulse=step.impulse,
@@ -249,6 +212,44 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
         coulomb=coulomb,
         viscous=viscous,
     )
+
+
+def _verdict(robot, cons, step, inv_T, T_raw, p_finite, n_samples, dense, ang, imp_psi, end_psi):
+    """`evaluate`'s verdict on its check grid (the nodes; with `dense` also the uniform
+    grid 8x denser and `END_POINTS`) and each SSP row's minima over the grid's parts:
+    the fields feasible, max_violation, psi_min, psi_min_dense, psi_min_ends."""
+    n_u = dense_size(n_samples)
+    grid = (("nodes", n_samples), ("uniform", n_u), ("ends",)) if dense else (("nodes", n_samples),)
+    # feasible and max_violation carry no derivative (a flag and a max of minima): their
+    # loop's inputs are cut from the tangents, so a derivative program never traces it
+    ssp_worst = grid_worst(*_no_tangent((step.a, step.b, inv_T, robot, cons)), grid)
+    feasible, worst = judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi)
+    if dense:
+        psi_min, uniform, psi_min_ends = grid_min(step.a, step.b, inv_T, robot, cons, grid)
+        psi_min_dense = jnp.minimum(uniform, psi_min)
+    else:
+        (psi_min,) = grid_min(step.a, step.b, inv_T, robot, cons, grid)
+        psi_min_dense, psi_min_ends = psi_min, psi_min
+    return dict(feasible=feasible, max_violation=worst, psi_min=psi_min,
+                psi_min_dense=psi_min_dense, psi_min_ends=psi_min_ends)  # fmt: skip
+
+
+_NO_TRACES = dict.fromkeys(TRACE_FIELDS)
+
+
+def _traces(robot, cons, step, inv_T, n_samples, dense):
+    """The trace fields of `Evaluation` (`TRACE_FIELDS`): the nodes and, with `dense`, the
+    uniform check grid, in one vectorised call."""
+    s = jnp.asarray(lobatto_nodes(n_samples)[0])
+    grid = jnp.concatenate([s, jnp.linspace(0.0, 1.0, dense_size(n_samples))]) if dense else s
+    qa, dqa, ddqa = sample_coefficients(step.a, step.b, inv_T, grid)
+    psi_all, wrench = _sample_traces(robot, cons, *sample_table(robot), qa, dqa, ddqa, grid)
+    n = n_samples
+    q, dq, ddq, psi = qa[:n], dqa[:n], ddqa[:n], psi_all[:n]
+    t, torque, force, zmp = s * step.period, wrench.torque[:n], wrench.force[:n], wrench.zmp[:n]
+    psi_dense = psi_all[n:] if dense else psi
+    return dict(t=t, q=q, dq=dq, ddq=ddq, torque=torque, force=force, zmp=zmp, psi=psi,
+                psi_dense=psi_dense)  # fmt: skip
 
 
 _STATIC = ("n_samples", "dense", "joule_on_motor", "electrical", "traces")

@@ -6,10 +6,12 @@ the judging rule shared by `evaluate` and `check_feasible`, and `check_feasible`
 from __future__ import annotations
 
 import functools
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array
 
 from .._model.ssp_kernel import sample_table
 from .._runtime.fusion import materialize
@@ -122,6 +124,47 @@ REFINE_POINTS = 17
 REFINE_LEVELS = 4
 
 
+class _Lows(NamedTuple):
+    """The carry of `grid_lows`'s loop. The coarse phase walks the grid's points in s
+    order and keeps, per row, the last two points' values and the REFINE_LOCAL lowest
+    local minima; the refinement keeps, per candidate, the lowest value found so far."""
+
+    psi1: Array  # (N_SSP,) psi at point i-1 [SI]
+    nrm1: Array  # (N_SSP,) the same, normalised (END_ZERO rows over 4 s (1 - s))
+    nrm2: Array  # (N_SSP,) normalised psi at point i-2
+    s1: Array  # s of point i-1
+    min_nrm: Array  # (N_SSP, REFINE_LOCAL) each row's kept local minima, normalised
+    min_raw: Array  # (N_SSP, REFINE_LOCAL) the same [SI]
+    min_s: Array  # (N_SSP, REFINE_LOCAL) where they lie
+    cand_row: Array  # (K,) int: each candidate's row
+    cand_mid: Array  # (K,) the centre of its points on the current level
+    cand_low: Array  # (K,) the lowest value found [SI]
+    cand_at: Array  # (K,) where it lies
+
+
+class _LowsGrid(NamedTuple):
+    """What every pass of `grid_lows`'s loop reads: the gait (spline coefficient rows,
+    1/T, robot, constraint set, its sample table), the coarse points and the
+    refinement's offsets (levels, REFINE_POINTS) around each candidate."""
+
+    first: Any
+    second: Any
+    inv_T: Array
+    robot: Any
+    cons: Any
+    table: Any
+    G: Any
+    pts: Array
+    offsets: Array
+    n_coarse: int
+    first_fine: int  # the refinement's first pass: after the closing point
+    per_level: int
+    scale: Array
+    on: Array
+    rows: Array
+    ends: Array
+
+
 def grid_lows(a, b, inv_T, robot, cons, grid):
     """Each SSP row's minimum [SI] over [0, 1] and where it lies (s), from the points of
     `grid` (a tuple of `grid_points` segments) refined around the lowest local minima
@@ -131,7 +174,7 @@ def grid_lows(a, b, inv_T, robot, cons, grid):
     first, second = _coefficient_rows(a), _coefficient_rows(b)
     table, G = sample_table(robot)
     coarse = np.unique(np.clip(np.concatenate([grid_points(g) for g in grid]), 0.0, 1.0))
-    n_c, B, K, m = len(coarse), REFINE_LOCAL, REFINE_CANDIDATES, REFINE_POINTS
+    n_c, kept, K, m = len(coarse), REFINE_LOCAL, REFINE_CANDIDATES, REFINE_POINTS
     pts = jnp.asarray(coarse)
     gap = float(np.max(np.diff(coarse))) if n_c > 1 else 1.0
     half = gap * (2.0 / (m - 1)) ** np.arange(REFINE_LEVELS)
@@ -141,75 +184,105 @@ def grid_lows(a, b, inv_T, robot, cons, grid):
     dt = inv_T.dtype
     big = jnp.full(N_SSP, jnp.inf, dt)
     ends = jnp.asarray(END_ZERO)
-    start = (
-        big,
-        big,
-        big,
-        jnp.zeros(N_SSP, dt),  # psi at i-1 (and normalised), i-2, s
-        jnp.full((N_SSP, B), jnp.inf, dt),
-        jnp.full((N_SSP, B), jnp.inf, dt),
-        jnp.zeros((N_SSP, B), dt),  # local minima: normalised, raw [SI], s
-        jnp.zeros(K, int),
-        jnp.zeros(K, dt),
-        jnp.full(K, jnp.inf, dt),
-        jnp.zeros(K, dt),
-    )  # candidates: row, level centre, lowest value, its s
-
-    def body(i, carry):
-        p1, n1, n2, s1, buf, buf_raw, buf_s, c_row, c_mid, c_low, c_at = carry
-        j = jnp.maximum(i - f0, 0)
-        level, k = j // per_level, j % per_level
-        c, o = k // m, k % m
-        fine = i >= f0
-
-        # the candidates, at the first refinement point: the K lowest local minima that
-        # still hold (scaled, enforced rows; one already below FEAS_TOL has decided the
-        # verdict, and ranks after them); each later level starts from the last one's best
-        def choose(_):
-            v = buf / scale[:, None]
-            held = jnp.where(buf_raw >= FEAS_TOL, v, 1e30 + 1.0 / (1.0 + jnp.abs(v)))
-            idx = jnp.argsort(jnp.where(on[:, None], held, jnp.inf).ravel())[:K]
-            return idx // B, buf_raw.ravel()[idx], buf_s.ravel()[idx]
-
-        c_row, c_low, c_at = jax.lax.cond(i == f0, choose, lambda _: (c_row, c_low, c_at), None)
-        c_mid = jnp.where(fine & (k == 0), c_at, c_mid)
-        s = jnp.where(fine, jnp.clip(c_mid[c] + offsets[level, o], 0.0, 1.0),
-                      pts[jnp.minimum(i, n_c - 1)])  # fmt: skip
-        q, dq, ddq, _, _ = _sample_state(first, second, inv_T, s)
-        psi, _, _ = point_terms(robot, cons, table, G, q, dq, ddq, s, materialize)
-        psi = jnp.stack([materialize(x) for x in psi])
-        # rows identically 0 at the ends (foot heights) are compared divided by 4 s (1 - s)
-        # (as the exact solve does): their values next to the ends, ~ speed x t, would
-        # otherwise outrank a mid-step touch; at s = 0 and 1 they are left out
-        near = 4.0 * s * (1.0 - s)
-        psi = jnp.where(ends & (near <= 0.0), jnp.inf, psi)
-        psi = jnp.where(i == n_c, jnp.inf, psi)  # the closing point: past the last
-        nrm = jnp.where(ends, psi / jnp.maximum(near, 1e-300), psi)
-        # the coarse phase: point i-1 is a local minimum of a row when no higher than its
-        # neighbours; it replaces the highest of the row's B kept when lower
-        is_min = (i >= 1) & (i <= n_c) & (n1 <= n2) & (n1 <= nrm)
-        worst = jnp.argmax(buf, axis=1)
-        put = (is_min & (n1 < buf[rows, worst]))[:, None] & (jnp.arange(B)[None, :] ==
-                                                            worst[:, None])  # fmt: skip
-        buf, buf_raw = jnp.where(put, n1[:, None], buf), jnp.where(put, p1[:, None], buf_raw)
-        buf_s = jnp.where(put, s1[:, None], buf_s)
-        keep = lambda new, old: jnp.where(fine, old, new)  # noqa: E731
-        p1, n1, n2, s1 = keep(psi, p1), keep(nrm, n1), keep(n1, n2), keep(s, s1)
-        # the refinement: candidate c's own row
-        v = psi[c_row[c]]
-        better = fine & (jnp.arange(K) == c) & (v < c_low)
-        c_low, c_at = jnp.where(better, v, c_low), jnp.where(better, s, c_at)
-        return p1, n1, n2, s1, buf, buf_raw, buf_s, c_row, c_mid, c_low, c_at
-
+    start = _Lows(
+        psi1=big,
+        nrm1=big,
+        nrm2=big,
+        s1=jnp.zeros(N_SSP, dt),
+        min_nrm=jnp.full((N_SSP, kept), jnp.inf, dt),
+        min_raw=jnp.full((N_SSP, kept), jnp.inf, dt),
+        min_s=jnp.zeros((N_SSP, kept), dt),
+        cand_row=jnp.zeros(K, int),
+        cand_mid=jnp.zeros(K, dt),
+        cand_low=jnp.full(K, jnp.inf, dt),
+        cand_at=jnp.zeros(K, dt),
+    )
+    x = _LowsGrid(first, second, inv_T, robot, cons, table, G, pts, offsets, n_c, f0,
+                  per_level, scale, on, rows, ends)  # fmt: skip
     n = f0 + REFINE_LEVELS * per_level
-    out = jax.lax.fori_loop(0, n, body, start)
-    buf_raw, buf_s, c_row, c_low, c_at = out[5], out[6], out[7], out[9], out[10]
-    w = jnp.argmin(buf_raw, axis=1)
-    low_r, at_r = buf_raw[rows, w], buf_s[rows, w]
+    out = jax.lax.fori_loop(0, n, functools.partial(_lows_pass, x=x), start)
+    w = jnp.argmin(out.min_raw, axis=1)
+    low_r, at_r = out.min_raw[rows, w], out.min_s[rows, w]
     for c in range(K):  # (each candidate refines its own row: keep the lower)
-        here = (rows == c_row[c]) & (c_low[c] < low_r)
-        low_r, at_r = jnp.where(here, c_low[c], low_r), jnp.where(here, c_at[c], at_r)
+        here = (rows == out.cand_row[c]) & (out.cand_low[c] < low_r)
+        low_r = jnp.where(here, out.cand_low[c], low_r)
+        at_r = jnp.where(here, out.cand_at[c], at_r)
     return low_r, at_r
+
+
+def _lows_pass(i, c: _Lows, x: _LowsGrid) -> _Lows:
+    """Pass i of `grid_lows`'s loop: coarse point i (i < n_coarse), the closing point
+    (i = n_coarse), or a refinement point (level, candidate, offset) after it."""
+    m = REFINE_POINTS
+    j = jnp.maximum(i - x.first_fine, 0)
+    level, k = j // x.per_level, j % x.per_level
+    cand, o = k // m, k % m
+    fine = i >= x.first_fine
+    # the candidates, at the first refinement point; each later level starts from the
+    # last one's best
+    choose = lambda _: _choose_candidates(c, x.scale, x.on)
+    c_row, c_low, c_at = jax.lax.cond(
+        i == x.first_fine, choose, lambda _: (c.cand_row, c.cand_low, c.cand_at), None
+    )
+    c_mid = jnp.where(fine & (k == 0), c_at, c.cand_mid)
+    s = jnp.where(fine, jnp.clip(c_mid[cand] + x.offsets[level, o], 0.0, 1.0),
+                  x.pts[jnp.minimum(i, x.n_coarse - 1)])  # fmt: skip
+    psi, nrm = _pass_values(x, s, i)
+    coarse = _keep_local_minimum(c, x, i, psi, nrm, s, fine)
+    # the refinement: candidate `cand`'s own row
+    v = psi[c_row[cand]]
+    better = fine & (jnp.arange(REFINE_CANDIDATES) == cand) & (v < c_low)
+    c_low, c_at = jnp.where(better, v, c_low), jnp.where(better, s, c_at)
+    return coarse._replace(cand_row=c_row, cand_mid=c_mid, cand_low=c_low, cand_at=c_at)
+
+
+def _choose_candidates(c: _Lows, scale, on):
+    """The K lowest kept local minima that still hold (scaled, enforced rows; one already
+    below FEAS_TOL has decided the verdict, and ranks after them): (row, value, s)."""
+    v = c.min_nrm / scale[:, None]
+    held = jnp.where(c.min_raw >= FEAS_TOL, v, 1e30 + 1.0 / (1.0 + jnp.abs(v)))
+    idx = jnp.argsort(jnp.where(on[:, None], held, jnp.inf).ravel())[:REFINE_CANDIDATES]
+    return idx // REFINE_LOCAL, c.min_raw.ravel()[idx], c.min_s.ravel()[idx]
+
+
+def _pass_values(x: _LowsGrid, s, i):
+    """The SSP rows at s (N_SSP,) [SI], and normalised as the local minima compare them;
+    +inf at the closing pass (i = n_coarse)."""
+    q, dq, ddq, _, _ = _sample_state(x.first, x.second, x.inv_T, s)
+    psi, _, _ = point_terms(x.robot, x.cons, x.table, x.G, q, dq, ddq, s, materialize)
+    psi = jnp.stack([materialize(v) for v in psi])
+    # rows identically 0 at the ends (foot heights) are compared divided by 4 s (1 - s)
+    # (as the exact solve does): their values next to the ends, ~ speed x t, would
+    # otherwise outrank a mid-step touch; at s = 0 and 1 they are left out
+    near = 4.0 * s * (1.0 - s)
+    psi = jnp.where(x.ends & (near <= 0.0), jnp.inf, psi)
+    psi = jnp.where(i == x.n_coarse, jnp.inf, psi)  # the closing point: past the last
+    nrm = jnp.where(x.ends, psi / jnp.maximum(near, 1e-300), psi)
+    return psi, nrm
+
+
+def _keep_local_minimum(c: _Lows, x: _LowsGrid, i, psi, nrm, s, fine) -> _Lows:
+    """The coarse phase: point i-1 is a local minimum of a row when no higher than its
+    neighbours; it replaces the highest of the row's kept minima when lower. Then the
+    last two points move on by one (in the coarse phase only)."""
+    is_min = (i >= 1) & (i <= x.n_coarse) & (c.nrm1 <= c.nrm2) & (c.nrm1 <= nrm)
+    worst = jnp.argmax(c.min_nrm, axis=1)
+    put = (is_min & (c.nrm1 < c.min_nrm[x.rows, worst]))[:, None] & (
+        jnp.arange(REFINE_LOCAL)[None, :] == worst[:, None]
+    )
+    min_nrm = jnp.where(put, c.nrm1[:, None], c.min_nrm)
+    min_raw = jnp.where(put, c.psi1[:, None], c.min_raw)
+    min_s = jnp.where(put, c.s1[:, None], c.min_s)
+    keep = lambda new, old: jnp.where(fine, old, new)  # noqa: E731
+    return c._replace(
+        psi1=keep(psi, c.psi1),
+        nrm1=keep(nrm, c.nrm1),
+        nrm2=keep(c.nrm1, c.nrm2),
+        s1=keep(s, c.s1),
+        min_nrm=min_nrm,
+        min_raw=min_raw,
+        min_s=min_s,
+    )
 
 
 def ssp_violation(cons, psi):
