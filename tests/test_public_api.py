@@ -16,7 +16,9 @@ EDGES = [
 def private_uses(path: pathlib.Path) -> list[str]:
     """Every use of a private core name in one file, as 'line: what'."""
     tree = ast.parse(path.read_text(), filename=str(path))
-    in_study = path.parent.name == "study"
+    # a module of a subpackage (study/, plots/) reaches jaxgait with two dots, one of
+    # jaxgait itself (cli.py) with one
+    in_sub = path.parent.name in ("study", "plots")
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
@@ -24,10 +26,10 @@ def private_uses(path: pathlib.Path) -> list[str]:
             parts = mod.split(".")
             if node.level == 0 and parts[0] == "jaxgait":
                 core = parts[1:]
-            elif node.level == 2 and in_study or node.level == 1 and not in_study:
+            elif node.level == 2 and in_sub or node.level == 1 and not in_sub:
                 core = parts  # relative to the jaxgait package
             else:
-                continue  # the study's own modules (from .run import ...)
+                continue  # the subpackage's own modules (from .run import ...)
             if any(x.startswith("_") for x in core if x) or (
                 not core and any(a.name.startswith("_") for a in node.names)
             ):
@@ -61,3 +63,11 @@ def test_the_checker_sees_private_imports(tmp_path):
         "jg.__version__\nfrom jaxgait import evaluate\n"
     )
     assert [u.split(":")[0] for u in private_uses(f)] == ["1", "2", "4", "6"]
+
+
+def test_the_checker_sees_private_imports_from_the_plots_package(tmp_path):
+    plots = tmp_path / "plots"
+    plots.mkdir()
+    f = plots / "x.py"
+    f.write_text("from .._gait import step\nfrom .style import save\nfrom .. import files\n")
+    assert [u.split(":")[0] for u in private_uses(f)] == ["1"]
