@@ -293,7 +293,7 @@ def _takes(full: dict, search_c: float) -> bool:
 
 def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=print,
                      status=lambda text: None) -> None:  # fmt: skip
-    """Each problem solved again for the electrical criterion C_E = C + impact loss / L
+    """Each problem solved again for the electrical criterion C_imp = C + impact loss / L
     (the kinetic energy lost at landing, which the motors must restore), by the same
     exact solves: quick ones from the C optimum and the search's next best distinct
     results, the best solved to the end and certified. Written to each record as
@@ -303,7 +303,7 @@ def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=pr
     # (from the C optimum first)
     for i, full, vals in _each_problem(stage, records, lineages, cfg, "E", False, True, status):
         pr, rec = problems[i], records[i]
-        at_c = float(rec["criterion"]) + float(rec["impact_loss_per_m"])  # C_E of C's optimum
+        at_c = float(rec["criterion"]) + float(rec["impact_loss_per_m"])  # C_imp of C's optimum
         if not (full["feasible"] and full["criterion"] <= at_c * (1 + 1e-9)):
             # worse than the C optimum itself (whose quick solve ended off its grid):
             # solved to the end from there
@@ -313,7 +313,7 @@ def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=pr
                 full = again
         rec["electrical"] = e = _electrical_record(pr, full, vals, cfg)
         say(f"electrical {i + 1}/{P} {pr.knee} Coulomb {'on' if pr.coulomb else 'off'} "
-            f"{pr.constraints} {pr.speed:g} m/s: C_E {e['criterion']:.4g} J/m (C "
+            f"{pr.constraints} {pr.speed:g} m/s: C_imp {e['criterion']:.4g} J/m (C "
             f"{e['criterion_C']:.4g} + impact {e['impact_loss_per_m']:.4g}), "
             f"{e['n_agree']} of {e['n_exact']} agree, KKT {e['kkt_residual']:.1e} "
             f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
@@ -322,7 +322,7 @@ def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=pr
 
 
 def _cross_electrical(problems, records, stage: ExactStage, cfg, say, status) -> None:
-    """The problems whose C_E* did not converge, solved again from the C_E optima of
+    """The problems whose C_imp* did not converge, solved again from the C_imp optima of
     every other problem of the same speed (quick solves, the best solved to the end):
     their own starts are C's optima and search results, which may all lie in C's basin."""
     todo = [i for i, r in enumerate(records) if not r["electrical"]["converged"]]
@@ -360,8 +360,8 @@ def _as_full(e: dict) -> dict:
 
 
 def _repair_electrical(problems, records, stage: ExactStage, cfg, say, rounds: int = 3):
-    """C_E*'s own dominance relations (Coulomb on >= off, physical >= paper), restored
-    as for C (`run.dominance_violations` on the records' C_E* entries): the dominated
+    """C_imp*'s own dominance relations (Coulomb on >= off, physical >= paper), restored
+    as for C (`run.dominance_violations` on the records' C_imp* entries): the dominated
     problem solved again from the dominating gait."""
 
     for rnd in range(rounds):
@@ -386,8 +386,8 @@ def _repair_electrical(problems, records, stage: ExactStage, cfg, say, rounds: i
 
 
 def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
-    """A record's `electrical` entry: C_E* and its gait p, the criterion C and the impact
-    loss per metre of that gait (C_E = C + impact), its certificate and agreement."""
+    """A record's `electrical` entry: C_imp* and its gait p, the criterion C and the impact
+    loss per metre of that gait (C_imp = C + impact), its certificate and agreement."""
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
     act = jg.hydroid_actuators(pr.coulomb)
     ev = jg.evaluate(robot, act, np.asarray(full["p"]), pr.speed, cfg.n_samples, pr.cons(),
