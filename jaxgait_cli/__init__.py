@@ -24,6 +24,7 @@ import os
 import signal
 import sys
 import threading
+import types
 import warnings
 from pathlib import Path
 
@@ -206,29 +207,32 @@ def _show_parser(sub) -> None:
 
 
 def config_module():
-    """jaxgait/study/config.py, loaded without importing the jaxgait package.
+    """jaxgait/study/config.py (with the errors.py it imports), loaded without importing
+    the jaxgait package.
 
-    NOTE: the module imports only the standard library; loading it by its path (under a
-    private name) skips jaxgait/__init__.py and its JAX import. Its classes are not those
-    of `jaxgait.study.config`, so the commands parse the config again once JAX is loaded.
+    NOTE: the two modules import only the standard library; loading them from the study's
+    folder as a stand-in package of a private name, whose __init__ is not run, skips
+    jaxgait/__init__.py and its JAX import. Their classes are not those of
+    `jaxgait.study.config` and `jaxgait.study.errors`, so the commands parse the config
+    again once JAX is loaded.
     """
     if "jaxgait.study.config" in sys.modules:
         return sys.modules["jaxgait.study.config"]
-    name = "_jaxgait_cli_study_config"
-    if name not in sys.modules:
+    name = "_jaxgait_cli_study"
+    if f"{name}.config" not in sys.modules:
         spec = importlib.util.find_spec("jaxgait")  # finds, does not import, the package
         if spec is None or not spec.submodule_search_locations:
             raise ImportError("the jaxgait package is not installed")
-        path = Path(list(spec.submodule_search_locations)[0]) / "study" / "config.py"
-        cspec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(cspec)
-        sys.modules[name] = module  # dataclasses look the module up while it executes
+        package = types.ModuleType(name)  # the study folder, its __init__ left out
+        package.__path__ = [str(Path(list(spec.submodule_search_locations)[0]) / "study")]
+        sys.modules[name] = package
         try:
-            cspec.loader.exec_module(module)
+            importlib.import_module(f"{name}.config")
         except ImportError:  # it grew a jaxgait import: the slow way (tests/test_cli.py)
-            del sys.modules[name]
+            for key in [k for k in sys.modules if k == name or k.startswith(f"{name}.")]:
+                del sys.modules[key]
             return importlib.import_module("jaxgait.study.config")
-    return sys.modules[name]
+    return sys.modules[f"{name}.config"]
 
 
 def check_output(path: str, what: str = "--output") -> None:

@@ -13,9 +13,10 @@ import sys
 from pathlib import Path
 
 import jaxgait as jg
-from jaxgait.study.config import ConfigError, load_config, parse_config
+from jaxgait.study.config import load_config, parse_config
+from jaxgait.study.errors import ConfigError, StudyError
 from jaxgait.study.lock import hold
-from jaxgait.study.run import StudyError, run_study
+from jaxgait.study.run import run_study
 
 from ._common import EXIT_NOT_CONVERGED, EXIT_OK, UsageError, say
 from ._format import gait_lines, verdict

@@ -16,7 +16,8 @@ import pytest
 
 import jaxgait_cli
 from jaxgait.cli import main
-from jaxgait.study.config import ConfigError, parse_config
+from jaxgait.study.config import parse_config
+from jaxgait.study.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -329,8 +330,8 @@ def other_run(tmp_path):
 
 
 def test_lock_names_the_holder_and_is_reentrant(other_run, tmp_path):
+    from jaxgait.study.errors import StudyError
     from jaxgait.study.lock import hold
-    from jaxgait.study.run import StudyError
 
     folder, proc = other_run
     with pytest.raises(StudyError, match=rf"in use by another jaxgait run \(pid {proc.pid}\)"):

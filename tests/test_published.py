@@ -10,7 +10,8 @@ from scipy.optimize import minimize
 
 import jaxgait as jg
 from jaxgait.study import published as pb
-from jaxgait.study.config import ConfigError, parse_config
+from jaxgait.study.config import parse_config
+from jaxgait.study.errors import ConfigError
 from jaxgait.study.run import build_problems, dominance_violations
 
 CK = jg.hydroid("ck")

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from jaxgait.cli import main
-from jaxgait.study.config import ConfigError, load_config, parse_config
+from jaxgait.study.config import load_config, parse_config
+from jaxgait.study.errors import ConfigError
 from jaxgait.study.run import build_problems
 
 pytestmark = pytest.mark.slow  # the slow tier (make test-all)
@@ -346,7 +347,7 @@ def test_worker_processes_are_pinned_single_threaded_and_their_death_is_a_study_
     from helpers import worker_probe
 
     from jaxgait.study._workers import ONE_THREAD, Workers, usable_cores
-    from jaxgait.study.checkpoint import StudyError
+    from jaxgait.study.errors import StudyError
 
     before = os.environ.get("XLA_FLAGS")
     n = 2 if len(usable_cores()) >= 2 else 1

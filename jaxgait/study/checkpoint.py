@@ -11,12 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import StudyError
 from .io import atomic_write
-
-
-class StudyError(Exception):
-    """A study cannot run as asked (unreadable checkpoint, folder locked by another run):
-    the command line prints the message in one line and exits with code 2."""
 
 
 class Checkpoint:

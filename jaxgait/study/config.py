@@ -1,11 +1,11 @@
 """Study configuration files (TOML), validated before any work starts.
 
-Unknown keys and bad values raise `ConfigError` naming the key and the value; the
-command line turns it into exit code 2. So does a file that says nothing to run: an empty
+Unknown keys and bad values raise `ConfigError` (errors.py) naming the key and the value;
+the command line turns it into exit code 2. So does a file that says nothing to run: an empty
 file, or one without a `[study]` table (a full default sweep is never started by accident).
 
-NOTE: this module imports only the standard library: the command line (`jaxgait_cli`)
-loads it before JAX, to reject a bad file at once.
+NOTE: this module imports only the standard library and `errors.py`: the command line
+(`jaxgait_cli.config_module`) loads the two before JAX, to reject a bad file at once.
 """
 
 from __future__ import annotations
@@ -16,9 +16,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-
-class ConfigError(ValueError):
-    """A bad study configuration (names the key and the value)."""
+from .errors import ConfigError
 
 
 @dataclasses.dataclass(frozen=True)

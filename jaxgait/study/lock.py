@@ -17,7 +17,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from .checkpoint import StudyError
+from .errors import StudyError
 
 LOCK_NAME = ".lock"
 

@@ -24,8 +24,9 @@ import numpy as np
 
 import jaxgait as jg
 
-from .checkpoint import Checkpoint, StudyError
+from .checkpoint import Checkpoint
 from .config import LIMIT_DEFAULTS, StudyConfig
+from .errors import StudyError
 from .exact import exact_stage
 from .lock import hold
 from .problems import (
@@ -40,7 +41,6 @@ from .problems import robot_of as _robot
 from .search import ORIGINS, SearchOutcome, Solver, design_starts, global_search, move_to_speed
 
 __all__ = [
-    "StudyError",
     "Checkpoint",
     "run_study",
     "build_problems",
