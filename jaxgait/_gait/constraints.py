@@ -159,6 +159,17 @@ if any(r.option not in ("", *OPTIONS) for r in ROWS):
 SSP_SCALE, IMPACT_SCALE, END_SCALE = (SCALE[w] for w in WHERE)
 END_ZERO = np.array([r.zero_at_ends for r in SSP_ROWS])  # identically 0 at s = 0, 1
 SSP_ZERO_AT_ENDS = END_ZERO  # (its public name)
+
+
+def zero_at_ends(s) -> np.ndarray:
+    """(len(s), N_SSP) bool: True for the rows identically zero at the step's ends
+    (`END_ZERO`: the swing foot's heights) at the times s = t/T that are 0 or 1. They
+    hold with equality there by construction, so the margin and the checks exempt them;
+    the one place that exemption is written (s: concrete times)."""
+    s = np.asarray(s, dtype=float)
+    return END_ZERO[None, :] & ((s == 0.0) | (s == 1.0))[:, None]
+
+
 if any(r.zero_at_ends for r in ROWS if r.where != "ssp"):
     raise AssertionError("only SSP traces can be identically zero at the step's ends")
 

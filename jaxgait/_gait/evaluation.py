@@ -61,7 +61,7 @@ from .search_objective import (  # noqa: F401  (re-exported: the modules that im
     _sample_sum_grad,
     penalized,
 )
-from .step import N_PARAMS, coulomb_total_variation, lobatto_nodes, sample_coefficients
+from .step import N_PARAMS, lobatto_nodes, sample_coefficients
 from .terms import (  # noqa: F401  (re-exported: the modules that import them here)
     DEFAULT_SAMPLES,
     K_PENALTY,
@@ -69,6 +69,7 @@ from .terms import (  # noqa: F401  (re-exported: the modules that import them h
     check_inputs,
     finish,
     gait_penalties,
+    per_metre,
     prepare,
     sample_terms,
 )
@@ -182,11 +183,9 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     inv_T = 1.0 / T
     J, V, E = sample_sums(step.a, step.b, inv_T, robot, act, cons, n_samples,
                           joule_on_motor)  # fmt: skip
-    joule, viscous = T * J / L, T * V / L
-    coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
-    impact_loss = step.impact_loss / L
-    extra = impact_loss if electrical else 0.0
-    C = joule + coulomb + viscous + extra
+    terms = per_metre(step, act, J, V, electrical)
+    C, coulomb = terms.criterion, terms.coulomb
+    extra = terms.impact_loss if electrical else 0.0
     # penalties (docs/model.md §7): SSP integral, impact and end conditions, reach, T, angles
     imp_psi, end_psi, gait_pen, ang = gait_penalties(robot, cons, step, T_raw)
     CE = finish(T * E / L + coulomb + extra, gait_pen, p_finite)
@@ -203,14 +202,14 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
         impact_psi=imp_psi,
         end_psi=end_psi,
         impulse=step.impulse,
-        impact_loss_per_m=impact_loss,
+        impact_loss_per_m=terms.impact_loss,
         out_of_reach=step.out_of_reach,
         reach_slack=step.reach_slack,
         step_length=L,
         period=T,
-        joule=joule,
+        joule=terms.joule,
         coulomb=coulomb,
-        viscous=viscous,
+        viscous=terms.viscous,
     )
 
 

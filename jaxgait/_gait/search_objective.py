@@ -23,13 +23,14 @@ from .._runtime.jit import (
     one_gait_program,
 )
 from .constraints import Constraints, constraint_set, sample_penalty
-from .step import coefficient_lists, coulomb_total_variation, lobatto_nodes
+from .step import coefficient_lists, lobatto_nodes
 from .terms import (
     DEFAULT_SAMPLES,
     K_PENALTY,
     check_inputs,
     finish,
     gait_penalties,
+    per_metre,
     point_terms,
     power_terms,
     prepare,
@@ -200,10 +201,10 @@ _sample_sum.defjvp(_sample_sum_jvp, symbolic_zeros=True)
 def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, electrical=False):
     """C_E alone, the search objective: equal to `_evaluate(...).penalized` to rounding."""
     step, T_raw, p_finite = prepare(robot, p, speed)
-    T, L = step.period, step.step_length
+    T = step.period
     integral = _sample_sum(step.a, step.b, 1.0 / T, robot, act, cons, n_samples, joule_on_motor)
-    coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
-    C = T * integral / L + coulomb + (step.impact_loss / L if electrical else 0.0)
+    # the integral holds the penalties' samples too: C here is C_E before `finish`
+    C = per_metre(step, act, integral, 0.0, electrical).criterion
     _, _, gait_pen, _ = gait_penalties(robot, cons, step, T_raw)
     return finish(C, gait_pen, p_finite)
 

@@ -6,9 +6,12 @@ constraint variables at a sample, the power integrands, the once-per-step constr
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array
 
 from .._model.dynamics import SSPWrench, _safe_div
 from .._model.kinematics import frames, tables
@@ -18,9 +21,7 @@ from .._model.trig import ANGLE_MAX
 from .._runtime.form import array_form
 from .constraints import (
     END_ROWS,
-    END_ZERO,
     IMPACT_ROWS,
-    N_SSP,
     SSP_ROWS,
     EndVars,
     ImpactVars,
@@ -28,8 +29,9 @@ from .constraints import (
     once_penalty,
     penalty,
     values,
+    zero_at_ends,
 )
-from .step import N_PARAMS, build_step, lobatto_nodes, sample_coefficients
+from .step import N_PARAMS, build_step, coulomb_total_variation, lobatto_nodes, sample_coefficients
 
 K_PENALTY = 1e6
 T_MIN = 1e-2  # s: shorter periods are penalised (and clamped) to keep C_E finite
@@ -160,6 +162,31 @@ def gait_penalties(robot, cons, step, T_raw):
     return imp_psi, end_psi, K_PENALTY * once + err_pen + t_pen + ang_pen, ang
 
 
+class PerMetre(NamedTuple):
+    """One step's criterion and its terms per metre [J/m] (docs/model.md §7)."""
+
+    joule: Array
+    coulomb: Array
+    viscous: Array
+    impact_loss: Array
+    criterion: Array
+
+
+def per_metre(step, act, joule_sum, viscous_sum, electrical: bool) -> PerMetre:
+    """The criterion from one step's quadrature sums, the one place C is assembled:
+    joule_sum, viscous_sum are sum_k w_k f(s_k) of the integrands over s = t/T in
+    [0, 1] (times T, their time integrals); the Coulomb term is exact (Cs . the total
+    variation of theta, `coulomb_total_variation`); the impact loss is the landing's
+    kinetic energy lost. C = joule + coulomb + viscous (+ impact_loss with
+    `electrical`: the criterion C_imp)."""
+    T, L = step.period, step.step_length
+    joule, viscous = T * joule_sum / L, T * viscous_sum / L
+    coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
+    impact_loss = step.impact_loss / L
+    C = joule + coulomb + viscous + (impact_loss if electrical else 0.0)
+    return PerMetre(joule, coulomb, viscous, impact_loss, C)
+
+
 def finish(C, pen, p_finite):
     """C_E = C + penalties, never NaN (BIG when it would be), +inf for non-finite input."""
     CE = C + pen
@@ -176,8 +203,7 @@ def sample_terms(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     q, dq, ddq = sample_coefficients(a, b, inv_T, s)
     psi, wrench = traces(robot, cons, table, G, q, dq, ddq, s)
     joule_i, viscous_i = power_terms(act, list(wrench.torque.T), dq, joule_on_motor)
-    ends = np.zeros((n_samples, N_SSP), bool)
-    ends[0], ends[-1] = END_ZERO, END_ZERO
+    ends = zero_at_ends(lobatto_nodes(n_samples)[0])
     shift = jnp.where(jnp.asarray(ends), 0.0, cons.shift("ssp"))
     pen = jnp.sum(jnp.where(cons.active, penalty(psi - shift), 0.0), axis=-1)
     return (q, dq, ddq, psi, wrench), (joule_i, viscous_i, pen)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .._gait.constraints import END_ZERO, SCALE
+from .._gait.constraints import END_ZERO, SCALE, zero_at_ends
 from .._gait.evaluation import _grid_traces
 from .._runtime.jit import one_gait_program
 
@@ -36,8 +36,7 @@ def dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):
     psi = np.asarray(_traces_at(robot, cons, jnp.asarray(p), speed, jnp.asarray(s)))
     psi = psi[:, list(rows[0])] / SCALE["ssp"][list(rows[0])]  # scaled units
     psi[:, ~np.asarray(cons.mask("ssp"))[list(rows[0])]] = 1.0  # rows the set leaves off
-    zero_rows = END_ZERO[list(rows[0])]
-    psi[0, zero_rows] = psi[-1, zero_rows] = 1.0
+    psi[zero_at_ends(s)[:, list(rows[0])]] = 1.0  # identically 0 at s = 0, 1
     h = s[1] - s[0]
     found = []  # (row, s of the run's lowest check point)
     for k in range(psi.shape[1]):

@@ -33,11 +33,11 @@ from .._gait.constraints import (
     SSP_ROWS,
     check_step_length,
     constraint_set,
+    zero_at_ends,
 )
 from .._gait.evaluation import END_POINTS, _grid_traces
-from .._gait.step import joint_total_variation, lobatto_nodes, step_from_posture
-from .._gait.terms import DEFAULT_SAMPLES, sample_terms, step_constraints
-from .._model.dynamics import joint_matrix
+from .._gait.step import lobatto_nodes, step_from_posture
+from .._gait.terms import DEFAULT_SAMPLES, per_metre, sample_terms, step_constraints
 from .._runtime.jit import one_gait_program
 from .certificate import KKT_TOL as KKT_TOL
 from .certificate import Certificate, binding_list, kkt_certificate
@@ -97,11 +97,7 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     w = jnp.asarray(w_nodes)
     _, (joule_i, viscous_i, _) = sample_terms(step.a, step.b, 1.0 / T, robot, act, cons,
                                               n_samples, False)  # fmt: skip
-    S7 = joint_matrix()[:, :7]
-    C = (T * jnp.sum(w * (joule_i + viscous_i))
-         + jnp.sum(act.coulomb * joint_total_variation(step, S7))) / L  # fmt: skip
-    if electrical:
-        C = C + step.impact_loss / L
+    C = per_metre(step, act, jnp.sum(w * joule_i), jnp.sum(w * viscous_i), electrical).criterion
     s = jnp.concatenate([jnp.asarray(_grid(n_grid)), s_extra])
     psi = _grid_traces(robot, cons, step, s)[:, np.asarray(ssp)]
     psi = psi / jnp.asarray(SCALE["ssp"][list(ssp)])
@@ -112,7 +108,7 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     psi = jnp.where(jnp.asarray(zero_rows)[None, :], psi / jnp.maximum(near, 1e-300)[:, None],
                     psi)  # fmt: skip
     keep = np.ones((_grid(n_grid).size + s_extra.shape[0], len(ssp)), bool)
-    keep[0, zero_rows] = keep[n_grid - 1, zero_rows] = False  # identically 0 at s = 0, 1
+    keep[: _grid(n_grid).size] = ~zero_at_ends(_grid(n_grid))[:, list(ssp)]
     on = jnp.concatenate([jnp.ones(_grid(n_grid).size, bool), extra_on])[:, None]
     g_ssp = jnp.where(jnp.asarray(keep) & on, psi, 1.0)
     g_ssp = jnp.where(cons.mask("ssp")[None, :], g_ssp, OFF)
