@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxgait as jg
-from jaxgait._gait.evaluation import _penalized
+from jaxgait._gait.search_objective import _penalized
 from jaxgait.study.run import Problem, problem_batch
 
 sys.path.insert(0, os.path.dirname(__file__))

@@ -12,8 +12,8 @@ from helpers import CK, KNEES, ON, RK, generic_params
 from oracles.evaluate_reference import _evaluate  # the readable form
 
 import jaxgait as jg
-from jaxgait._gait.evaluation import K_PENALTY, _penalized
-from jaxgait._gait.terms import prepare
+from jaxgait._gait.search_objective import _penalized
+from jaxgait._gait.terms import K_PENALTY, prepare
 from jaxgait._model.trig import ANGLE_MAX, sincos
 
 

@@ -24,7 +24,7 @@ from helpers import (
 )
 
 import jaxgait as jg
-from jaxgait._gait.evaluation import K_PENALTY
+from jaxgait._gait.terms import K_PENALTY
 from jaxgait._runtime.jit import one_gait_jit  # one gait's programs, compiled as jaxgait's own
 
 
@@ -102,8 +102,10 @@ def test_sample_loop_gradient_equals_vectorised_reverse_mode(knee, cons, joule_o
     """The sample loop's own gradient (`_sample_sum_grad`, what jax.grad of C_E w.r.t. p
     uses) against reverse mode through the vectorised samples, on gaits perturbed until
     penalties are active, with a margin (shifted constraints)."""
-    from jaxgait._gait.evaluation import _prepare, _sample_sum_grad, _sample_terms
+    from jaxgait._gait.search_objective import _sample_sum_grad
     from jaxgait._gait.step import lobatto_nodes
+    from jaxgait._gait.terms import prepare as _prepare
+    from jaxgait._gait.terms import sample_terms as _sample_terms
 
     robot, c = KNEES[knee], jg.constraint_set(cons, margin=0.05)
     w = jnp.asarray(lobatto_nodes(33)[1])

@@ -14,11 +14,11 @@ from .constraints import SSP_ZERO_AT_ENDS as SSP_ZERO_AT_ENDS
 from .constraints import STEP_TOL as STEP_TOL
 from .constraints import Constraints as Constraints
 from .constraints import constraint_set as constraint_set
-from .evaluation import END_POINTS as END_POINTS
 from .evaluation import Evaluation as Evaluation
-from .evaluation import check_feasible as check_feasible
 from .evaluation import evaluate as evaluate
 from .evaluation import evaluate_many as evaluate_many
+from .feasibility import END_POINTS as END_POINTS
+from .feasibility import check_feasible as check_feasible
 from .initial import INITIAL_CONFIGS as INITIAL_CONFIGS
 from .initial import INITIAL_SPEED_RANGE as INITIAL_SPEED_RANGE
 from .initial import ExtrapolationWarning as ExtrapolationWarning

@@ -39,40 +39,10 @@ from .._runtime.jit import (
     one_gait_program,
 )
 from .constraints import constraint_set
-from .feasibility import (  # noqa: F401  (re-exported: the modules that import them here)
-    ANGLE_SCALE,
-    END_POINTS,
-    REACH_SCALE,
-    check_feasible,
-    dense_size,
-    grid_min,
-    grid_worst,
-    judge,
-)
-from .feasibility import grid_traces as _grid_traces  # noqa: F401  (re-exported)
-from .feasibility import judge as _judge  # noqa: F401
+from .feasibility import dense_size, grid_min, grid_worst, judge
 from .sample_sums import sample_sums
-from .search_objective import (  # noqa: F401  (re-exported: the modules that import them here)
-    _coefficient_rows,
-    _integrand,
-    _penalized,
-    _penalized_jit,
-    _sample_sum,
-    _sample_sum_grad,
-    penalized,
-)
 from .step import N_PARAMS, lobatto_nodes, sample_coefficients
-from .terms import (  # noqa: F401  (re-exported: the modules that import them here)
-    DEFAULT_SAMPLES,
-    K_PENALTY,
-    T_MIN,
-    check_inputs,
-    finish,
-    gait_penalties,
-    per_metre,
-    prepare,
-    sample_terms,
-)
+from .terms import DEFAULT_SAMPLES, check_inputs, finish, gait_penalties, per_metre, prepare
 from .terms import traces as _sample_traces
 
 
@@ -166,7 +136,6 @@ class Evaluation(NamedTuple):
 
 TRACE_FIELDS = ("t", "q", "dq", "ddq", "torque", "force", "zmp", "psi", "psi_dense")
 
-_prepare, _sample_terms = prepare, sample_terms  # the names other modules import
 _check_inputs = check_inputs
 
 

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._gait.constraints import END_ZERO, SCALE, zero_at_ends
-from .._gait.evaluation import _grid_traces
+from .._gait.feasibility import grid_traces as _grid_traces
 from .._runtime.jit import one_gait_program
 
 MAX_DIPS = 16  # dips located again on a fine grid per call (one compiled shape)

@@ -35,7 +35,8 @@ from .._gait.constraints import (
     constraint_set,
     zero_at_ends,
 )
-from .._gait.evaluation import END_POINTS, _grid_traces
+from .._gait.feasibility import END_POINTS
+from .._gait.feasibility import grid_traces as _grid_traces
 from .._gait.step import lobatto_nodes, step_from_posture
 from .._gait.terms import DEFAULT_SAMPLES, per_metre, sample_terms, step_constraints
 from .._runtime.jit import one_gait_program

@@ -286,7 +286,8 @@ def precompile_exact(
     traces that find the dips between samples, and the sensitivities' derivative): two
     processes that take one part each share the work through the cache (the study's
     exact-stage workers do)."""
-    from .._gait.evaluation import check_feasible, evaluate
+    from .._gait.evaluation import evaluate
+    from .._gait.feasibility import check_feasible
 
     if part not in PRECOMPILE_PARTS:
         raise ValueError(f"part must be one of {list(PRECOMPILE_PARTS)}, got {part!r}")
