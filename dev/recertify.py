@@ -4,19 +4,21 @@ solver changes, so that committed gaits meet the rules the library now applies).
 
     .venv/bin/python dev/recertify.py docs/results/friction_study [--workers 2]
 
-Each record's gait, and its electrical gait where the study solved one, is solved to the
-end again by the exact stage's own solve (`jaxgait.study.exact.solve_one`, the study's
-settings, sensitivities included) from where it stands. The record takes the new point
-as the exact stage would (`_apply`, judged against the search's own criterion, with the
-quick solves' criteria of the original run as its agreement evidence); an electrical
-gait is replaced when the new one is feasible and certified. Every derived field is then
-evaluated again (`_refresh`) and the results written by `jaxgait.study.io.write_results`.
+Each record (a `GaitRecord`, as the study's stages pass them) has its gait, and its
+electrical gait where the study solved one, solved to the end again by the exact stage's
+own solve (`jaxgait.study.exact.solve_one`, the study's settings, sensitivities included)
+from where it stands. The record is replaced by one that takes the new point as the exact
+stage would (`_apply`, judged against the search's own criterion, with the quick solves'
+criteria of the original run as its agreement evidence); an electrical gait is replaced
+when the new one is feasible and certified. Every derived field is then evaluated again
+(`_refresh`) and the results written by `jaxgait.study.io.write_results`.
 Prints, per record, the relative change of C* and the verdicts before and after.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -38,13 +40,13 @@ def _config(settings: dict):
     return StudyConfig(**kw)
 
 
-def _problem(r: dict):
+def _problem(r):
+    """The problem of a GaitRecord (its gait limits from `extra`)."""
     from jaxgait.study.run import Problem
 
-    extra = {k: float(r[k]) for k in CONS_FIELDS if r.get(k) is not None}
-    return Problem(r["knee"], float(r["r1"]), float(r["r2"]), bool(r["coulomb"]),
-                   r["constraints"], float(r["speed"]),
-                   float(r.get("prescribed_step") or 0.0), **extra)  # fmt: skip
+    limits = {k: float(r.extra[k]) for k in CONS_FIELDS if r.extra.get(k) is not None}
+    return Problem(r.knee, r.r1, r.r2, r.coulomb, r.constraints, r.speed, r.prescribed_step,
+                   **limits)  # fmt: skip
 
 
 def _solve(args):
@@ -57,12 +59,12 @@ def _solve(args):
 
     i, r, n_samples, maxiter = args
     pr = _problem(r)
-    full = solve_one(pr, np.asarray(r["p"], float), False, True, False, n_samples, maxiter)
+    full = solve_one(pr, np.asarray(r.p, float), False, True, False, n_samples, maxiter)
     if full["feasible"] and full["kkt_residual"] > CERTIFIED_KKT:  # as the exact stage:
         again = solve_one(pr, np.asarray(full["p"], float), False, True, False, n_samples,
                           maxiter)  # once more from its own end point  # fmt: skip
         full = again if _better_end(again, full) else full
-    e = r.get("electrical")
+    e = r.electrical
     full_e, ok_old = None, False
     if e and e.get("p") is not None:
         robot, act = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2), jg.hydroid_actuators(pr.coulomb)
@@ -96,18 +98,14 @@ def main(argv=None) -> int:
     only = {int(x) for x in args.only.split(",") if x.strip()}
     from jaxgait.study.exact import CERTIFIED_KKT, _apply, _electrical_record, _refresh
     from jaxgait.study.io import write_results
+    from jaxgait.study.records import as_records
 
     folder = Path(args.folder)
     doc = json.loads((folder / "gaits.json").read_text())
-    run, records = doc["run"], doc["records"]
+    run, records = doc["run"], as_records(doc["records"])
     cfg = _config(run["settings"])
-    before = [(r["criterion"], r["feasible"], r.get("certified")) for r in records]
-    certified = lambda r: (
-        r.get("certified")
-        and (r.get("electrical") or {}).get(  # noqa: E731
-            "certified", True
-        )
-    )
+    before = [(r.criterion, r.feasible, r.certified) for r in records]
+    certified = lambda r: r.certified and (r.electrical or {}).get("certified", True)  # noqa: E731
     jobs = [(i, r, cfg.n_samples, cfg.refine_maxiter) for i, r in enumerate(records)
             if not (args.uncertified and certified(r)) and (not only or i in only)]  # fmt: skip
     t0 = time.perf_counter()
@@ -115,11 +113,13 @@ def main(argv=None) -> int:
         for i, full, full_e, ok_old in pool.map(_solve, jobs):
             r = records[i]
             pr = _problem(r)
-            search_c, source = r["exact"]["search_criterion"], r["source"]
-            r["criterion"], r["feasible"] = search_c, bool(np.isfinite(search_c))
-            _apply(r, full, np.asarray(r["exact"]["solves"], float), cfg)
-            r["source"] = source  # (where the gait came from: unchanged by continuing it)
-            e = r.get("electrical")
+            search_c, solves = r.extra["exact"]["search_criterion"], r.extra["exact"]["solves"]
+            at_search = dataclasses.replace(r, criterion=search_c,
+                                            feasible=bool(np.isfinite(search_c)))  # fmt: skip
+            # (where the gait came from: unchanged by continuing it)
+            r = dataclasses.replace(_apply(at_search, full, np.asarray(solves, float), cfg),
+                                    source=r.source)  # fmt: skip
+            e = r.electrical
             # the electrical gait: continued when the new one is certified, or feasible
             # where the old one no longer is
             ok_e = (
@@ -128,24 +128,25 @@ def main(argv=None) -> int:
                 and (full_e["kkt_residual"] <= CERTIFIED_KKT or not ok_old)
             )
             if ok_e:
-                new = _electrical_record(pr, full_e, np.asarray(e["solves"], float), cfg)
-                new["source"] = e["source"]
-                r["electrical"] = new
+                new = _electrical_record(pr, full_e, np.asarray(e["solves"], float), cfg,
+                                         e["source"])  # fmt: skip
+                r = dataclasses.replace(r, electrical=new)
             elif e and not ok_old:  # kept, and no longer feasible under the current judge
-                e.update(feasible=False, certified=False, converged=False)
+                gone = {"feasible": False, "certified": False, "converged": False}
+                r = dataclasses.replace(r, electrical={**e, **gone})
+            records[i] = r
             print(f"[{time.perf_counter() - t0:5.0f} s] record {i + 1} of {len(records)}: "
                   f"{pr.knee} {'on' if pr.coulomb else 'off'} {pr.constraints} {pr.speed:g}: C* "
                   f"{before[i][0]:.10g} -> {full['criterion']:.10g} (feasible "
                   f"{full['feasible']}, KKT {full['kkt_residual']:.2g}); electrical "
                   f"{'kept' if not ok_e else 'continued'}", flush=True)  # fmt: skip
     problems = [_problem(r) for r in records]
-    _refresh(problems, records, cfg)
-    for k in ("n_certified", "n_converged"):
-        key = "certified" if k == "n_certified" else "converged"
-        run[k] = int(sum(bool(r.get(key)) for r in records))
+    records = _refresh(problems, records, cfg)
+    run["n_certified"] = int(sum(bool(r.certified) for r in records))
+    run["n_converged"] = int(sum(bool(r.converged) for r in records))
     write_results(folder, records, run)
-    rel = [(r["criterion"] - b[0]) / b[0] for r, b in zip(records, before, strict=True)]
-    print(f"{sum(r['feasible'] for r in records)} of {len(records)} feasible, "
+    rel = [(r.criterion - b[0]) / b[0] for r, b in zip(records, before, strict=True)]
+    print(f"{sum(r.feasible for r in records)} of {len(records)} feasible, "
           f"{run['n_certified']} certified; C* changed by {min(rel):.2g} to {max(rel):.2g} "
           f"(relative)")  # fmt: skip
     return 0

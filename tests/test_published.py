@@ -12,6 +12,7 @@ import jaxgait as jg
 from jaxgait.study import published as pb
 from jaxgait.study.config import parse_config
 from jaxgait.study.errors import ConfigError
+from jaxgait.study.records import as_records
 from jaxgait.study.run import build_problems, dominance_violations
 
 CK = jg.hydroid("ck")
@@ -57,6 +58,10 @@ def test_a_prescribed_step_cheaper_than_the_free_one_is_a_dominance_violation():
     fixed = {**base, "criterion": 18.0, "prescribed_step": 0.5}
     assert dominance_violations([free, fixed]) == [(fixed, free)]
     assert dominance_violations([{**free, "criterion": 17.0}, fixed]) == []
+    # the pipeline's records (GaitRecords: the prescribed step in `extra`) alike
+    typed = as_records([free, fixed])
+    assert typed[1].prescribed_step == 0.5 and typed[1].problem_key[-1] == 0.5
+    assert dominance_violations(typed) == [(typed[1], typed[0])]
 
 
 def test_the_cli_refuses_an_impossible_step_length(capsys):

@@ -25,6 +25,17 @@ def _records(name):
 
 
 @pytest.mark.parametrize("name", SWEEPS)
+def test_every_committed_record_reads_back_as_written(name):
+    """`GaitRecord.from_dict(r).to_dict()` gives back every committed record, but for the
+    keys whose value is None: records.json was written from the run's dicts, which kept
+    them (a run now writes `GaitRecord.to_dict()`, as gaits.json, which leaves them out)."""
+    from jaxgait.study.records import GaitRecord
+
+    for r in _records(name):
+        assert GaitRecord.from_dict(r).to_dict() == {k: v for k, v in r.items() if v is not None}
+
+
+@pytest.mark.parametrize("name", SWEEPS)
 def test_every_prescribed_step_is_met_and_never_beats_the_free_optimum(name):
     recs = _records(name)
     series = {}

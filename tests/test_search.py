@@ -7,6 +7,7 @@ import types
 import numpy as np
 import pytest
 
+from jaxgait.study.records import GaitRecord, as_records
 from jaxgait.study.run import Problem, dominance_violations
 from jaxgait.study.search import (
     BOX_HALF,
@@ -145,6 +146,53 @@ def _rec(knee, coulomb, cs, v, c, feasible=True):
 )
 def test_dominance_violations_are_counted(records, n):
     assert len(dominance_violations(records)) == n
+    typed = as_records(records)  # the pipeline's records: the same pairs, as GaitRecords
+    assert [(typed.index(a), typed.index(b)) for a, b in dominance_violations(typed)] == [
+        (records.index(a), records.index(b)) for a, b in dominance_violations(records)
+    ]
+
+
+def test_the_final_check_and_the_exact_stage_make_records_in_gaits_json_order():
+    """The final check's record is a GaitRecord whose dict has the committed records'
+    keys in their order (the search's evidence; `extra`: prescribed_step, cross_pending,
+    lineages, stage_best), and so has the exact stage's record made from it (`_apply`:
+    a new record with exact, active, the certificate and the agreement)."""
+    import json
+    from pathlib import Path
+
+    from jaxgait.study.exact import _apply
+    from jaxgait.study.problems import FIELDS
+    from jaxgait.study.run import _record
+
+    pr = Problem("ck", 0.0, 0.0, True, "physical", 1.0)
+    outcome = types.SimpleNamespace(
+        last_gain=np.array([1e-4]), n_evals=np.array([120]), pending=np.array([False]),
+        stage_best={"multistart": np.array([31.0]), "restarts": np.array([30.0])},
+    )  # fmt: skip
+    pick = {k: np.float64(30.0) for k in FIELDS} | {"feasible": np.True_}
+    cfg = types.SimpleNamespace(agree_tol=0.01, restart_tol=1e-3)
+    crit = np.array([30.0, 30.1, 30.2, np.inf])
+    rec = _record(pr, np.arange(16.0), pick, "multistart", crit, 0, outcome,
+                  np.zeros((1, 5, 16)), cfg)  # fmt: skip
+    assert isinstance(rec, GaitRecord) and rec.converged and rec.n_agree == 3
+    assert rec.p == tuple(range(16)) and rec.spread.n_feasible == 3
+    assert GaitRecord.from_dict(rec.to_dict()) == rec
+    path = Path(__file__).resolve().parents[1] / "docs/results/friction_study/gaits.json"
+    written = {"seed", "jaxgait_version", "electrical"}  # (by write_results; electrical stage)
+    committed = [k for k in json.loads(path.read_text())["records"][0] if k not in written]
+    committed.insert(committed.index("cross_pending"), "prescribed_step")  # (newer than it)
+    exact_keys = {"exact", "active", "kkt_residual", "sensitivities", "certified", "n_exact"}
+    d = rec.to_dict()
+    assert list(d) == [k for k in committed if k not in exact_keys]
+    full = {"p": [1.0] * 16, "criterion": 29.0, "feasible": True, "kkt_residual": 1e-12,
+            "active": [{"name": "knee", "t": 0.5, "multiplier": 1.0}],
+            "sensitivities": {"mass": [1.0] * 7}}  # fmt: skip
+    ex = _apply(rec, full, np.array([29.0, 29.1, 29.2]), cfg)
+    assert ex.source == "exact" and ex.certified and ex.converged and ex.p == (1.0,) * 16
+    assert ex.extra["exact"] == {"search_criterion": 30.0, "solves": [29.0, 29.1, 29.2],
+                                 "improved": True}  # fmt: skip
+    assert list(ex.to_dict()) == committed
+    assert rec.to_dict() == d  # the final check's record is left as it was
 
 
 def test_the_global_search_runs_multistart_restarts_and_cross_seeding_only():

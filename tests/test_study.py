@@ -198,6 +198,17 @@ def test_speed_transfer_keeps_the_step_length():
     np.testing.assert_array_equal(moved[:, :15], xs[:, :15])
 
 
+def _gait_record(**fields):
+    """A GaitRecord of one problem (CK, Coulomb off, "paper", 1 m/s) with `fields`."""
+    from jaxgait.study.records import GaitRecord
+
+    base = dict(knee="ck", r1=0.0, r2=0.0, coulomb=False, constraints="paper", speed=1.0,
+                criterion=30.0, feasible=True)  # fmt: skip
+    if "p" in fields:
+        fields["p"] = tuple(fields["p"])
+    return GaitRecord(**{**base, **fields})
+
+
 def test_an_exact_solve_that_ties_the_search_certifies_its_gait():
     """When the search already stands on the exact optimum (its start is a stored
     optimum), the exact solve ends at the same value: the record takes the solve's
@@ -214,11 +225,13 @@ def test_an_exact_solve_that_ties_the_search_certifies_its_gait():
     cases = ((34.47, True), (34.47 * (1 - 1e-7), True), (34.47 * (1 - TIE / 2), True),
              (34.47 * (1 - 2 * TIE), False), (34.0, False))  # fmt: skip
     for c_search, taken in cases:
-        rec = {"criterion": c_search, "feasible": True, "p": [0.0] * 16, "source": "start"}
-        _apply(rec, full, np.array([34.47, 34.48, 34.5]), cfg)
-        assert rec["certified"] is taken and rec["converged"] is taken, c_search
-        assert (rec["source"] == "exact") is taken and (rec["p"] == full["p"]) is taken
-        assert rec["exact"]["improved"] is False
+        before = _gait_record(criterion=c_search, p=[0.0] * 16, source="start")
+        rec = _apply(before, full, np.array([34.47, 34.48, 34.5]), cfg)
+        assert rec.certified is taken and rec.converged is taken, c_search
+        assert (rec.source == "exact") is taken and (rec.p == tuple(full["p"])) is taken
+        assert rec.extra["exact"]["improved"] is False
+        # a new record: the one given is left as it was
+        assert before.source == "start" and before.certified is None and not before.extra
 
 
 def test_the_search_gait_is_solved_too_when_the_best_quick_basin_ends_above_it():
@@ -237,12 +250,12 @@ def test_the_search_gait_is_solved_too_when_the_best_quick_basin_ends_above_it()
 
     calls = []
     stage = SimpleNamespace(solve=solve)
-    rec = {"p": [1.0] * 16, "criterion": 34.47, "feasible": True}
+    rec = _gait_record(p=[1.0] * 16, criterion=34.47)
     lineages = SimpleNamespace(x=np.ones((1, 2, 16)) * [[[2.0], [3.0]]], f=np.array([[35, 36]]))
     cfg = SimpleNamespace(refine_starts=3, agree_tol=0.01)
     full, vals = _best_of_starts(stage, 0, rec, lineages, cfg, "")
     assert calls[-2:] == ["0/full", "0/own"] and full["criterion"] == 34.47
-    assert full["p"] == rec["p"] and vals.tolist() == [34.46] * 3
+    assert full["p"] == list(rec.p) and vals.tolist() == [34.46] * 3
 
 
 def test_more_lineages_are_solved_while_fewer_than_three_agree():
@@ -263,7 +276,7 @@ def test_more_lineages_are_solved_while_fewer_than_three_agree():
                 return {"p": list(p0), "solve_criterion": c, "solve_feasible": c < np.inf}
             return {"p": list(p0), "criterion": 30.0, "feasible": True, "kkt_residual": 1e-12}
 
-        rec = {"p": [1.0] * 16, "criterion": 30.0, "feasible": True}
+        rec = _gait_record(p=[1.0] * 16, criterion=30.0)
         x = np.arange(2.0, 8.0)[None, :, None] * np.ones((1, 6, 16))  # 6 distinct ends
         lineages = SimpleNamespace(x=x, f=np.arange(31.0, 37.0)[None])
         cfg = SimpleNamespace(refine_starts=3, agree_tol=0.01)
@@ -318,7 +331,7 @@ def test_the_exact_stage_on_workers_keeps_what_the_serial_stage_keeps(monkeypatc
     cfg = SimpleNamespace(refine_starts=3, agree_tol=0.01, n_samples=5, refine_maxiter=3)
     x = np.arange(1.0, 5.0)[None, :, None] * np.ones((3, 4, 16))
     lineages = SimpleNamespace(x=x, f=np.arange(1.0, 13.0).reshape(3, 4))
-    records = [{"p": [0.0] * 16, "criterion": 100.0, "feasible": True} for _ in problems]
+    records = [_gait_record(p=[0.0] * 16, criterion=100.0, speed=pr.speed) for pr in problems]
     stale = {"1/full": {"p": [7.0] * 16, "criterion": 1.0, "feasible": False,
                         "kkt_residual": 1.0, "solver_version": 1}}  # fmt: skip
     outs, warm = [], []
@@ -384,7 +397,7 @@ def test_an_uncertified_full_solve_is_solved_again_from_its_end_point():
                         "kkt_residual": full_kkt}  # fmt: skip
             return {"p": [4.0] * 16, **again}
 
-        rec = {"p": [1.0] * 16, "criterion": 31.0, "feasible": True}
+        rec = _gait_record(p=[1.0] * 16, criterion=31.0)
         lineages = SimpleNamespace(x=np.arange(5.0, 7.0)[None, :, None] * np.ones((1, 2, 16)),
                                    f=np.array([[32.0, 33.0]]))  # fmt: skip
         cfg = SimpleNamespace(refine_starts=3, agree_tol=0.01)
@@ -418,17 +431,19 @@ def test_the_exact_stage_repairs_and_refreshes_once(monkeypatch):
         calls.append(f"solve {i}") or ({"p": [1.0] * 16, "criterion": 1.0, "feasible": True,
                                         "kkt_residual": 1e-12, "active": [],
                                         "sensitivities": None}, np.ones(3))))  # fmt: skip
-    monkeypatch.setattr(ex, "_refresh", lambda *a: calls.append("refresh"))
-    monkeypatch.setattr(ex, "_repair_dominance", lambda *a: calls.append("repair") or False)
+    monkeypatch.setattr(ex, "_refresh", lambda pr, recs, cfg: calls.append("refresh") or recs)
+    monkeypatch.setattr(ex, "_repair_dominance",
+                        lambda pr, recs, *a: calls.append("repair") or (recs, False))  # fmt: skip
     problems = [SimpleNamespace(knee="ck", coulomb=False, constraints="paper", speed=v)
                 for v in (0.5, 1.0)]  # fmt: skip
     cfg = SimpleNamespace(refine_starts=3, refine_maxiter=3, n_samples=5, agree_tol=0.01,
                           electrical=False, exact_workers=1)  # fmt: skip
-    records = [{"p": [0.0] * 16, "criterion": 2.0, "feasible": True} for _ in problems]
+    records = [_gait_record(p=[0.0] * 16, criterion=2.0, speed=pr.speed) for pr in problems]
     ckpt = SimpleNamespace(meta={}, save=lambda: None)
-    ex.exact_stage(problems, records, None, cfg, ckpt, say=lambda *a: None)
+    out = ex.exact_stage(problems, records, None, cfg, ckpt, say=lambda *a: None)
     assert calls == ["solve 0", "solve 1", "refresh", "repair"]
-    assert all(r["converged"] and r["source"] == "exact" for r in records)
+    assert all(r.converged and r.source == "exact" for r in out)
+    assert all(r.source is None and r.converged is None for r in records)  # left as they were
 
 
 def test_full_solves_judged_before_the_refined_check_are_continued():

@@ -26,6 +26,17 @@ def _robot(r):
     return jg.hydroid(r["knee"], r1=r["r1"], r2=r["r2"]) if r["knee"] == "rk" else jg.hydroid("ck")
 
 
+def test_every_committed_record_reads_back_as_written(study):
+    """The study's records are GaitRecords from the final check to the report:
+    `GaitRecord.from_dict(r).to_dict()` gives back every committed record, its keys in
+    their order (so gaits.json is written as it was when the records were dicts)."""
+    from jaxgait.study.records import GaitRecord
+
+    for r in study[0]:
+        back = GaitRecord.from_dict(r).to_dict()
+        assert back == r and list(back) == list(r), r["knee"]
+
+
 def test_the_104_problems_are_there_with_their_evidence(study):
     records, run = study
     keys = {(r["knee"], r["coulomb"], r["constraints"], round(r["speed"], 6)) for r in records}

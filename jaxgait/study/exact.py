@@ -1,6 +1,8 @@
 """The study's last stage: exact-constraint solves (`jg.solve_exact`) from each problem's
 best distinct search results, their agreement, the KKT certificate and the sensitivities
-of the optimum, and the repair of any dominance violation the solves leave.
+of the optimum, and the repair of any dominance violation the solves leave. A function of
+records to records (`exact_stage`: GaitRecords in, new GaitRecords out; `_apply`,
+`_refresh` and the electrical stage make new records, never change one).
 
 Each solve is memoised in the checkpoint (`ckpt.meta["exact"]`, saved after every solve,
 or after every problem where the problems are solved in worker processes), so a killed run
@@ -9,6 +11,7 @@ resumes here without solving again. docs/study.md, "The exact stage".
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from types import SimpleNamespace
 
@@ -17,6 +20,7 @@ import numpy as np
 import jaxgait as jg
 
 from .problems import FIELDS, dense_eval, dominance_violations
+from .records import GaitRecord, to_plain
 
 CERTIFIED_KKT = jg.KKT_TOL  # certified: feasible and a KKT residual at most this
 # relative: an exact solve this close to the search's value found the same optimum. Two
@@ -126,7 +130,7 @@ def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
     return out
 
 
-def solve_problem(pr, i: int, rec: dict, x: np.ndarray, f: np.ndarray, cfg, memo: dict,
+def solve_problem(pr, i: int, rec: GaitRecord, x: np.ndarray, f: np.ndarray, cfg, memo: dict,
                   prefix: str = "", sens: bool = False, electrical: bool = False):  # fmt: skip
     """`_best_of_starts` for problem i alone (in a worker process): (its memo entries after
     the solves, which replace `memo`; the full solve; the quick solves' criteria)."""
@@ -175,7 +179,7 @@ def _each_problem(stage: ExactStage, records, lineages, cfg, prefix, sens, elect
     if any(f"{pre[i]}full" not in stage.memo for i in range(P)):
         status(f"{'electrical criterion' if electrical else 'exact-constraint solves'} on "
                f"{stage.pool.n} worker processes (compiling first)")  # fmt: skip
-        warm = [(precompile, (stage.problems[0], records[0]["p"], cfg.n_samples, electrical,
+        warm = [(precompile, (stage.problems[0], list(records[0].p), cfg.n_samples, electrical,
                               ("solve", "check")[k % 2])) for k in range(stage.pool.n)]  # fmt: skip
     done = stage.pool.map_unordered(solve_problem, jobs, first=warm)
     for n, (i, (memo, full, vals)) in enumerate(done):
@@ -188,8 +192,8 @@ def _each_problem(stage: ExactStage, records, lineages, cfg, prefix, sens, elect
         yield i, full, vals
 
 
-def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
-                status=lambda text: None) -> list[dict]:  # fmt: skip
+def exact_stage(problems, records: list[GaitRecord], lineages, cfg, ckpt, say=print,
+                status=lambda text: None) -> list[GaitRecord]:  # fmt: skip
     """Replace each record's gait by its exact optimum where that is lower and feasible,
     with the evidence: `n_agree` counts the solves from distinct search results that end
     within `agree_tol` of the best (quick solves: one round on the solve's grid), the
@@ -201,28 +205,32 @@ def exact_stage(problems, records: list[dict], lineages, cfg, ckpt, say=print,
     P = len(problems)
     with Workers(n_workers(cfg, P)) as pool:
         stage = ExactStage(problems, cfg, ckpt, say, pool if pool.n else None)
-        _exact_problems(stage, problems, records, lineages, cfg, say, status)
-        _refresh(problems, records, cfg)  # the criteria the dominance check compares
-        if _repair_dominance(problems, records, stage, cfg, say):
-            _refresh(problems, records, cfg)
+        records = _exact_problems(stage, problems, records, lineages, cfg, say, status)
+        records = _refresh(problems, records, cfg)  # the criteria the dominance check compares
+        records, changed = _repair_dominance(problems, records, stage, cfg, say)
+        if changed:
+            records = _refresh(problems, records, cfg)
         if cfg.electrical:
-            electrical_stage(problems, records, lineages, cfg, stage, say, status)
+            records = electrical_stage(problems, records, lineages, cfg, stage, say, status)
     return records
 
 
-def _exact_problems(stage, problems, records, lineages, cfg, say, status) -> None:
-    """Every problem's exact solves (`_best_of_starts`) written into its record."""
+def _exact_problems(stage, problems, records, lineages, cfg, say, status) -> list[GaitRecord]:
+    """Every problem's exact solves (`_best_of_starts`), each record updated by them."""
     P = len(problems)
     t0 = time.perf_counter()
+    out = list(records)
     for i, full, vals in _each_problem(stage, records, lineages, cfg, "", True, False, status):
-        pr, rec = problems[i], records[i]
-        _apply(rec, full, vals, cfg)
-        new = full["criterion"] if rec["exact"]["improved"] else rec["criterion"]
-        kkt = f"KKT {rec['kkt_residual']:.1e}" if rec["kkt_residual"] is not None else "no KKT"
+        pr = problems[i]
+        out[i] = rec = _apply(records[i], full, vals, cfg)
+        ex = rec.extra["exact"]
+        new = full["criterion"] if ex["improved"] else rec.criterion
+        kkt = f"KKT {rec.kkt_residual:.1e}" if rec.kkt_residual is not None else "no KKT"
         say(f"exact {i + 1}/{P} {pr.knee} Coulomb {'on' if pr.coulomb else 'off'} "
-            f"{pr.constraints} {pr.speed:g} m/s: {rec['exact']['search_criterion']:.4g} -> "
-            f"{new:.4g} J/m, {rec['n_agree']} of {vals.size} agree, {kkt} "
+            f"{pr.constraints} {pr.speed:g} m/s: {ex['search_criterion']:.4g} -> "
+            f"{new:.4g} J/m, {rec.n_agree} of {vals.size} agree, {kkt} "
             f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    return out
 
 
 def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=False,
@@ -234,7 +242,7 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
     constraints). A full solve that ends feasible but not certified is solved once more
     from its end point. Memo keys `{prefix}{i}/q{n}`, `{prefix}{i}/full`,
     `{prefix}{i}/again` and `{prefix}{i}/own`."""
-    xs = np.concatenate([np.asarray(rec["p"])[None], lineages.x[i]])
+    xs = np.concatenate([np.asarray(rec.p)[None], lineages.x[i]])
     fs = np.concatenate([[-np.inf], lineages.f[i]])  # the record's gait first
     quick, vals = [], np.zeros(0)
     for n, j in enumerate(_distinct(xs, fs, len(xs))):
@@ -245,7 +253,7 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
         q = quick[-1]
         vals = np.append(vals, q["solve_criterion"] if q["solve_feasible"] else np.inf)
     b = int(np.argmin(vals)) if np.isfinite(vals).any() else 0
-    start = quick[b]["p"] if quick[b]["solve_feasible"] else rec["p"]
+    start = quick[b]["p"] if quick[b]["solve_feasible"] else rec.p
     full = stage.solve(f"{prefix}{i}/full", i, start, quick=False, sens=sens,
                        electrical=electrical)  # fmt: skip
     if full["feasible"] and full["kkt_residual"] > CERTIFIED_KKT:
@@ -255,10 +263,10 @@ def _best_of_starts(stage: ExactStage, i, rec, lineages, cfg, prefix: str, sens=
                             electrical=electrical)  # fmt: skip
         if _better_end(again, full):
             full = again
-    if not electrical and rec["feasible"] and not _takes(full, float(rec["criterion"])):
+    if not electrical and rec.feasible and not _takes(full, float(rec.criterion)):
         # the best quick solve's basin, once every dip is checked, ends above the search:
         # the search's own gait solved to the end (it may be the optimum already)
-        own = stage.solve(f"{prefix}{i}/own", i, rec["p"], quick=False, sens=sens)
+        own = stage.solve(f"{prefix}{i}/own", i, rec.p, quick=False, sens=sens)
         if own["feasible"] and (not full["feasible"] or own["criterion"] < full["criterion"]):
             full = own
     return full, vals
@@ -291,66 +299,75 @@ def _takes(full: dict, search_c: float) -> bool:
     return bool(full["feasible"] and full["criterion"] <= search_c * (1 + TIE))
 
 
-def electrical_stage(problems, records, lineages, cfg, stage: ExactStage, say=print,
-                     status=lambda text: None) -> None:  # fmt: skip
+def electrical_stage(problems, records: list[GaitRecord], lineages, cfg, stage: ExactStage,
+                     say=print, status=lambda text: None) -> list[GaitRecord]:  # fmt: skip
     """Each problem solved again for the electrical criterion C_imp = C + impact loss / L
     (the kinetic energy lost at landing, which the motors must restore), by the same
     exact solves: quick ones from the C optimum and the search's next best distinct
     results, the best solved to the end and certified. Written to each record as
-    `electrical` (`_electrical_record`); the C record itself is left as it is."""
+    `electrical` (`_electrical_record`); the rest of the record is left as it is."""
     P = len(problems)
     t0 = time.perf_counter()
+    out = list(records)
     # (from the C optimum first)
     for i, full, vals in _each_problem(stage, records, lineages, cfg, "E", False, True, status):
         pr, rec = problems[i], records[i]
-        at_c = float(rec["criterion"]) + float(rec["impact_loss_per_m"])  # C_imp of C's optimum
+        at_c = float(rec.criterion) + float(rec.impact_loss_per_m)  # C_imp of C's optimum
         if not (full["feasible"] and full["criterion"] <= at_c * (1 + 1e-9)):
             # worse than the C optimum itself (whose quick solve ended off its grid):
             # solved to the end from there
-            again = stage.solve(f"E{i}/fromC", i, rec["p"], quick=False, electrical=True)
+            again = stage.solve(f"E{i}/fromC", i, rec.p, quick=False, electrical=True)
             if again["feasible"] and (not full["feasible"] or
                                       again["criterion"] < full["criterion"]):  # fmt: skip
                 full = again
-        rec["electrical"] = e = _electrical_record(pr, full, vals, cfg)
+        e = _electrical_record(pr, full, vals, cfg)
+        out[i] = dataclasses.replace(rec, electrical=e)
         say(f"electrical {i + 1}/{P} {pr.knee} Coulomb {'on' if pr.coulomb else 'off'} "
             f"{pr.constraints} {pr.speed:g} m/s: C_imp {e['criterion']:.4g} J/m (C "
             f"{e['criterion_C']:.4g} + impact {e['impact_loss_per_m']:.4g}), "
             f"{e['n_agree']} of {e['n_exact']} agree, KKT {e['kkt_residual']:.1e} "
             f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
-    _cross_electrical(problems, records, stage, cfg, say, status)
-    _repair_electrical(problems, records, stage, cfg, say)
+    out = _cross_electrical(problems, out, stage, cfg, say, status)
+    return _repair_electrical(problems, out, stage, cfg, say)
 
 
-def _cross_electrical(problems, records, stage: ExactStage, cfg, say, status) -> None:
+def _with_electrical(records: list[GaitRecord], i: int, e: dict) -> None:
+    """records[i] (a list of the stage's own) replaced by a record with `electrical` e."""
+    records[i] = dataclasses.replace(records[i], electrical=e)
+
+
+def _cross_electrical(problems, records, stage: ExactStage, cfg, say, status):
     """The problems whose C_imp* did not converge, solved again from the C_imp optima of
     every other problem of the same speed (quick solves, the best solved to the end):
-    their own starts are C's optima and search results, which may all lie in C's basin."""
-    todo = [i for i, r in enumerate(records) if not r["electrical"]["converged"]]
+    their own starts are C's optima and search results, which may all lie in C's basin.
+    Returns the records, the problems solved again with their new `electrical`."""
+    records = list(records)
+    todo = [i for i, r in enumerate(records) if not r.electrical["converged"]]
     for n, i in enumerate(todo):
         status(f"electrical criterion, cross round: problem {n + 1}/{len(todo)}")
-        pr, old = problems[i], records[i]["electrical"]
+        pr, old = problems[i], records[i].electrical
         others = [
             j
             for j, q in enumerate(problems)
             if j != i and (q.speed, q.prescribed_step) == (pr.speed, pr.prescribed_step)
         ]
-        quick = [stage.solve(f"E{i}/x{j}", i, records[j]["electrical"]["p"], quick=True,
+        quick = [stage.solve(f"E{i}/x{j}", i, records[j].electrical["p"], quick=True,
                              electrical=True) for j in others]  # fmt: skip
         vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
         all_vals = np.concatenate([np.asarray(old["solves"], float), vals])
         if not np.isfinite(vals).any() or vals.min() >= old["criterion"] * (1 - 1e-6):
-            e = _electrical_record(pr, _as_full(old), all_vals, cfg)
-            e["source"] = old.get("source", "exact")
+            e = _electrical_record(pr, _as_full(old), all_vals, cfg, old.get("source", "exact"))
         else:
             full = stage.solve(f"E{i}/xfull", i, quick[int(np.argmin(vals))]["p"],
                                quick=False, electrical=True)  # fmt: skip
             better = full["feasible"] and full["criterion"] < old["criterion"]
-            e = _electrical_record(pr, full if better else _as_full(old), all_vals, cfg)
-            e["source"] = "exact-cross" if better else old.get("source", "exact")
-        records[i]["electrical"] = e
+            source = "exact-cross" if better else old.get("source", "exact")
+            e = _electrical_record(pr, full if better else _as_full(old), all_vals, cfg, source)
+        _with_electrical(records, i, e)
     if todo:
-        now = sum(records[i]["electrical"]["converged"] for i in todo)
+        now = sum(records[i].electrical["converged"] for i in todo)
         say(f"electrical cross round: {now} of {len(todo)} unconverged problems converged")
+    return records
 
 
 def _as_full(e: dict) -> dict:
@@ -362,32 +379,35 @@ def _as_full(e: dict) -> dict:
 def _repair_electrical(problems, records, stage: ExactStage, cfg, say, rounds: int = 3):
     """C_imp*'s own dominance relations (Coulomb on >= off, physical >= paper), restored
     as for C (`run.dominance_violations` on the records' C_imp* entries): the dominated
-    problem solved again from the dominating gait."""
-
+    problem solved again from the dominating gait. Returns the records."""
+    records = list(records)
     for rnd in range(rounds):
-        proxies = [{**r, **{k: r["electrical"][k] for k in ("criterion", "feasible", "p")}}
-                   for r in records]  # fmt: skip
+        proxies = [dataclasses.replace(r, criterion=float(r.electrical["criterion"]),
+                                       feasible=bool(r.electrical["feasible"]),
+                                       p=tuple(r.electrical["p"])) for r in records]  # fmt: skip
         bad = dominance_violations(proxies)
         if not bad:
-            return
+            break
         say(f"electrical: {len(bad)} dominance violations; solving the dominated problems "
             "again from the dominating gaits")  # fmt: skip
         index = {id(x): i for i, x in enumerate(proxies)}
         for cheap, dear in bad:
             j = index[id(dear)]
-            full = stage.solve(f"E{j}/from{index[id(cheap)]}r{rnd}", j, cheap["p"],
+            full = stage.solve(f"E{j}/from{index[id(cheap)]}r{rnd}", j, cheap.p,
                                quick=False, electrical=True)  # fmt: skip
-            lo = records[j]["electrical"]
+            lo = records[j].electrical
             if full["feasible"] and (not lo["feasible"] or full["criterion"] < lo["criterion"]):
                 vals = np.asarray(lo["solves"], float)  # judged against the new best
-                e = _electrical_record(problems[j], full, vals, cfg)
-                e["source"] = "exact-cross"
-                records[j]["electrical"] = e
+                e = _electrical_record(problems[j], full, vals, cfg, "exact-cross")
+                _with_electrical(records, j, e)
+    return records
 
 
-def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
+def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg,
+                       source: str = "exact") -> dict:  # fmt: skip
     """A record's `electrical` entry: C_imp* and its gait p, the criterion C and the impact
-    loss per metre of that gait (C_imp = C + impact), its certificate and agreement."""
+    loss per metre of that gait (C_imp = C + impact), its certificate and agreement, and
+    where it came from (`source`: "exact", or "exact-cross" from another problem's)."""
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
     act = jg.hydroid_actuators(pr.coulomb)
     ev = jg.evaluate(robot, act, np.asarray(full["p"]), pr.speed, cfg.n_samples, pr.cons(),
@@ -395,7 +415,7 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
     best = float(full["criterion"]) if full["feasible"] else float("inf")
     agree = _agreeing(quick_vals, best, cfg.agree_tol)
     certified = bool(full["feasible"] and full["kkt_residual"] <= CERTIFIED_KKT)
-    return {
+    return to_plain({
         "criterion": float(full["criterion"]),
         "criterion_C": float(ev.criterion),
         "impact_loss_per_m": float(ev.impact_loss_per_m),
@@ -406,23 +426,22 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg) -> dict:
         "n_agree": int(agree.sum()),
         "converged": bool(certified and agree.sum() >= 3),
         "solves": [float(v) for v in quick_vals],
-        "source": "exact",
+        "source": source,
         "p": full["p"],
-    }
+    })  # fmt: skip
 
 
-def _refresh(problems, records, cfg) -> None:
-    """Every record's derived fields (FIELDS of run.py) re-evaluated at its gait."""
-
+def _refresh(problems, records: list[GaitRecord], cfg) -> list[GaitRecord]:
+    """The records with their derived fields (problems.FIELDS) re-evaluated at their gaits."""
     idx = np.arange(len(records))
-    xs = np.array([r["p"] for r in records], float)
+    xs = np.array([r.p for r in records], float)
     ev = dense_eval(problems, idx, xs, cfg.n_samples, max(64, min(cfg.batch, 1024)))
-    for i, r in enumerate(records):
-        for k in FIELDS:
-            r[k] = bool(ev[k][i]) if k == "feasible" else float(ev[k][i])
+    return [dataclasses.replace(r, **{k: bool(ev[k][i]) if k == "feasible" else float(ev[k][i])
+                                      for k in FIELDS})
+            for i, r in enumerate(records)]  # fmt: skip
 
 
-def _plain_sensitivities(s: dict | None, rec: dict) -> dict | None:
+def _plain_sensitivities(s: dict | None, rec: GaitRecord) -> dict | None:
     """The stored sensitivities with R (both radii together, r1 = r2 = R / 2), mass per
     body (7) beside mass_pairs (4), and r1, r2 None at the revolute knee
     (`jg.Sensitivities`; solves memoised before R or the per-body masses existed)."""
@@ -434,60 +453,63 @@ def _plain_sensitivities(s: dict | None, rec: dict) -> dict | None:
         s["mass"] = jg.body_masses(s["mass"]).tolist()
     if s.get("R") is None and s.get("r1") is not None and s.get("r2") is not None:
         s["R"] = 0.5 * (s["r1"] + s["r2"])
-    if float(rec["r1"]) == 0 and float(rec["r2"]) == 0:
+    if float(rec.r1) == 0 and float(rec.r2) == 0:
         s["r1"] = s["r2"] = None
     return s
 
 
-def _apply(rec: dict, full: dict, quick_vals: np.ndarray, cfg) -> None:
-    """Write an exact solve's outcome into a record (in place)."""
-    search_c = float(rec["criterion"]) if rec["feasible"] else float("inf")
+def _apply(rec: GaitRecord, full: dict, quick_vals: np.ndarray, cfg) -> GaitRecord:
+    """The record with an exact solve's outcome: its gait where the solve takes it, the
+    certificate, the agreement of the quick solves (`extra["exact"]`: the search's
+    criterion, the quick solves', whether the solve improved on the search)."""
+    search_c = float(rec.criterion) if rec.feasible else float("inf")
     # a tie is the same optimum, now with its certificate: the search may start at an
     # exact optimum (the stored starts are the committed study's)
     better = _takes(full, search_c)
     best = min(full["criterion"], search_c) if better else search_c
     agree = _agreeing(quick_vals, best, cfg.agree_tol)
-    rec["exact"] = {
-        "search_criterion": search_c,
-        "solves": [float(v) for v in quick_vals],
-        "improved": bool(better and full["criterion"] < search_c),
-    }
-    if better:
-        rec["p"] = full["p"]
-        rec["source"] = "exact"
     certified = bool(better and full["kkt_residual"] <= CERTIFIED_KKT)
-    rec["kkt_residual"] = float(full["kkt_residual"]) if better else None
-    rec["active"] = full["active"] if better else []
-    # (memo entries made before sensitivities needed a certificate may carry some)
-    rec["sensitivities"] = (_plain_sensitivities(full["sensitivities"], rec)
-                            if certified else None)  # fmt: skip
-    rec["certified"] = certified
-    rec["n_exact"] = int(len(quick_vals))
-    rec["n_agree"] = int(agree.sum())
     vals = quick_vals[agree]
-    rec["agree_range"] = [float(vals.min()), float(vals.max())] if vals.size else None
-    rec["converged"] = bool(certified and rec["n_agree"] >= 3)
+    exact = {"search_criterion": search_c, "solves": [float(v) for v in quick_vals],
+             "improved": bool(better and full["criterion"] < search_c)}  # fmt: skip
+    return dataclasses.replace(
+        rec.with_extra(exact=exact, active=full["active"] if better else []),
+        p=tuple(float(x) for x in full["p"]) if better else rec.p,
+        source="exact" if better else rec.source,
+        kkt_residual=float(full["kkt_residual"]) if better else None,
+        # (memo entries made before sensitivities needed a certificate may carry some)
+        sensitivities=(to_plain(_plain_sensitivities(full["sensitivities"], rec))
+                       if certified else None),
+        certified=certified,
+        n_exact=int(len(quick_vals)),
+        n_agree=int(agree.sum()),
+        agree_range=(float(vals.min()), float(vals.max())) if vals.size else None,
+        converged=bool(certified and agree.sum() >= 3),
+    )  # fmt: skip
 
 
-def _repair_dominance(problems, records, stage: ExactStage, cfg, say, rounds: int = 3):
-
-    changed = False
+def _repair_dominance(problems, records: list[GaitRecord], stage: ExactStage, cfg, say,
+                      rounds: int = 3) -> tuple[list[GaitRecord], bool]:  # fmt: skip
+    """The dominance relations restored: each dominated problem solved again from the
+    dominating gait, taken where lower (source "exact-cross"). Returns (the records,
+    whether any changed)."""
+    records, changed = list(records), False
     for rnd in range(rounds):
         bad = dominance_violations(records)
         if not bad:
-            return changed
+            break
         say(f"exact: {len(bad)} dominance violations; solving the dominated problems again "
             "from the dominating gaits")  # fmt: skip
         index = {id(r): i for i, r in enumerate(records)}
-        for cheap, dear in bad:
-            i, j = index[id(dear)], index[id(cheap)]
-            full = stage.solve(f"{i}/from{j}r{rnd}", i, cheap["p"], quick=False, sens=True)
-            if full["feasible"] and full["criterion"] < float(dear["criterion"]):
-                vals = np.asarray(dear["exact"]["solves"], float)
-                search_c = dear["exact"]["search_criterion"]
-                _apply(dear, full, vals, cfg)
-                dear["exact"]["search_criterion"] = search_c
-                dear["criterion"] = full["criterion"]  # (refreshed with the rest after)
-                dear["source"] = "exact-cross"
+        for i, j in [(index[id(dear)], index[id(cheap)]) for cheap, dear in bad]:
+            dear = records[i]  # (as this round has left them)
+            full = stage.solve(f"{i}/from{j}r{rnd}", i, records[j].p, quick=False, sens=True)
+            if full["feasible"] and full["criterion"] < float(dear.criterion):
+                old = dear.extra["exact"]
+                new = _apply(dear, full, np.asarray(old["solves"], float), cfg)
+                exact = {**new.extra["exact"], "search_criterion": old["search_criterion"]}
+                records[i] = dataclasses.replace(new.with_extra(exact=exact),
+                                                 criterion=float(full["criterion"]),
+                                                 source="exact-cross")  # fmt: skip
                 changed = True
-    return changed
+    return records, changed

@@ -18,6 +18,7 @@ import numpy as np
 import jaxgait as jg
 
 from .config import DEFAULT_CLEARANCE, DEFAULT_CLEARANCE_POWER, LIMIT_DEFAULTS, StudyConfig
+from .records import GaitRecord
 
 __all__ = ["Problem", "build_problems", "problem_batch", "robot_of", "FIELDS", "dense_eval",
            "dominance_pairs", "dominance_violations", "problem_key"]  # fmt: skip
@@ -129,10 +130,21 @@ def dense_eval(problems, idx, xs, n_samples: int, size: int) -> dict[str, np.nda
 
 def problem_key(r) -> tuple:
     """A record's problem as a dominance key: (knee, r1, r2, coulomb, constraints, speed,
-    prescribed step [m], 0 when free), radii and speed rounded to 1e-9."""
+    prescribed step [m], 0 when free), radii and speed rounded to 1e-9. `r`: a GaitRecord
+    (`GaitRecord.problem_key`) or a gaits.json dict."""
+    if isinstance(r, GaitRecord):
+        return r.problem_key
     return (r["knee"], round(float(r["r1"]), 9), round(float(r["r2"]), 9), bool(r["coulomb"]),
             r["constraints"], round(float(r["speed"]), 9),
             float(r.get("prescribed_step") or 0.0))  # fmt: skip
+
+
+def _optimum(r) -> float:
+    """A record's C* as the dominance check compares it: its criterion, +inf where it is
+    infeasible (a GaitRecord or a gaits.json dict)."""
+    if isinstance(r, GaitRecord):
+        return float(r.criterion) if r.feasible else float("inf")
+    return float(r["criterion"]) if r.get("feasible") else float("inf")
 
 
 def dominance_pairs(records, key=problem_key) -> list[tuple[str, Any, Any]]:
@@ -153,9 +165,9 @@ def dominance_pairs(records, key=problem_key) -> list[tuple[str, Any, Any]]:
     return out
 
 
-def dominance_violations(records, rel: float = 1e-3) -> list[tuple[dict, dict]]:
-    """Pairs (cheaper, dearer) that contradict optimality (`dominance_pairs`: the record
-    expected higher is cheaper than the other by more than `rel`). Infeasible records
-    count as +inf."""
-    val = lambda r: float(r["criterion"]) if r.get("feasible") else float("inf")
-    return [(hi, lo) for _, hi, lo in dominance_pairs(records) if val(lo) > val(hi) * (1 + rel)]
+def dominance_violations(records, rel: float = 1e-3) -> list[tuple[Any, Any]]:
+    """Pairs (cheaper, dearer) of `records` (GaitRecords, or gaits.json dicts) that
+    contradict optimality (`dominance_pairs`: the record expected higher is cheaper than
+    the other by more than `rel`). Infeasible records count as +inf."""
+    return [(hi, lo) for _, hi, lo in dominance_pairs(records)
+            if _optimum(lo) > _optimum(hi) * (1 + rel)]  # fmt: skip

@@ -96,7 +96,7 @@ def run_sweeps(out: Path, say) -> dict[str, list]:
     for name, config in SWEEPS.items():
         say(f"step-length study {config}")
         res = run_study(load_config(config), output=out / name, progress=True, report=False)
-        records[name] = res["records"]
+        records[name] = [r.to_dict() for r in res["records"]]  # as gaits.json keeps them
         atomic_write(out / name / "records.json",
                      json.dumps(to_plain(records[name]), indent=1).encode())  # fmt: skip
     return records

@@ -1,6 +1,8 @@
-"""The study's record model: one optimised problem as a typed `GaitRecord`, read from and
-written to the plain dicts of gaits.json, and the selections the summary, the figures
-and the report make from a list of them.
+"""The study's record model: one optimised problem as a typed `GaitRecord`, the one type
+the study's stages pass on (run.py: the final check makes them, the exact stage returns
+them updated, the report reads them), read from and written to the plain dicts of
+gaits.json, and the selections the summary, the figures and the report make from a list
+of them.
 
 A record written before the search carried convergence evidence lacks n_starts,
 n_agree, converged, last_improvement, agree_range and max_violation: `from_dict` leaves
@@ -134,8 +136,14 @@ class GaitRecord:
     {criterion (C_imp*), criterion_C and impact_loss_per_m of that gait [J/m], feasible,
     kkt_residual, certified, n_exact, n_agree, converged, p}.
     Optional fields are None when the record does not carry them; `extra` keeps every
-    key this model does not know (seed, jaxgait_version, ...) so `to_dict` gives back
-    what `from_dict` read.
+    key this model does not know, so `to_dict` gives back what `from_dict` read: the
+    problem's prescribed_step [m] and its gait limits where not the defaults (hip_min,
+    hip_max, clearance, clearance_power), the search's cross_pending, lineages (every
+    lineage's feasible final criterion) and stage_best, the exact stage's exact
+    {search_criterion, solves, improved} and active [{name, t, multiplier}], and
+    gaits.json's seed and jaxgait_version. (They stay in `extra`, not typed, so that
+    gaits.json keeps its order of keys.) A stage makes a new record
+    (`dataclasses.replace`, `with_extra`), never changes one.
     """
 
     knee: str
@@ -229,8 +237,23 @@ class GaitRecord:
                 self.constraints, round(self.speed, 9))  # fmt: skip
 
     @property
+    def prescribed_step(self) -> float:
+        """The problem's prescribed step length [m] (`extra`), 0 when it is free."""
+        return float(self.extra.get("prescribed_step") or 0.0)
+
+    @property
+    def problem_key(self) -> tuple:
+        """The problem as the dominance check keys it (`problems.problem_key`): `key` and
+        the prescribed step length."""
+        return (*self.key, self.prescribed_step)
+
+    @property
     def radii(self) -> tuple[float, float]:
         return (self.r1, self.r2)
+
+    def with_extra(self, **items) -> GaitRecord:
+        """This record with `items` set in `extra` (keys it has keep their place)."""
+        return dataclasses.replace(self, extra={**self.extra, **to_plain(items)})
 
     @property
     def is_converged(self) -> bool:
@@ -370,7 +393,7 @@ def evaluate_record(
         raise ValueError("the record has no gait parameters p")
     robot = jg.hydroid(r.knee, r1=r.r1, r2=r.r2)
     act = jg.hydroid_actuators(coulomb=r.coulomb)
-    step = float(r.extra.get("prescribed_step") or 0.0)  # [m]; 0: free
+    step = r.prescribed_step  # [m]; 0: free
     limits = {k: float(r.extra[k]) for k in LIMIT_DEFAULTS if r.extra.get(k) is not None}
     ev = jg.evaluate(
         robot, act, jnp.asarray(np.asarray(r.p, dtype=float)), r.speed,

@@ -1,6 +1,11 @@
-"""Running a study: the problems of a config, the global search (`search.py`), the
-final check of every lineage on the refined grid, and the records with their
-convergence evidence, checkpointed so that a killed run resumes where it stopped.
+"""Running a study: a pipeline of stages over one record type (`records.GaitRecord`),
+checkpointed so that a killed run resumes where it stopped (`_run_locked`):
+
+    search_stage   the problems of a config -> the global search's lineages (search.py)
+    check_stage    lineages -> records: the final check of every lineage on the refined
+                   grid, each problem's best feasible gait and its evidence (`final_check`)
+    refine_stage   records -> records: the exact stage (exact.py), where `refine`
+    report_stage   records -> the results folder (io.write_results)
 
 Determinism: the work is cut into solver calls fixed by the config (`batch` searches
 each), never by the wall clock, so a resumed run performs exactly the computations of
@@ -9,6 +14,7 @@ an uninterrupted one.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import hashlib
 import json
@@ -38,11 +44,18 @@ from .problems import (
     problem_batch,
 )
 from .problems import robot_of as _robot
+from .records import GaitRecord, Spread
 from .search import ORIGINS, SearchOutcome, Solver, design_starts, global_search, move_to_speed
 
 __all__ = [
     "Checkpoint",
     "run_study",
+    "search_stage",
+    "check_stage",
+    "refine_stage",
+    "report_stage",
+    "final_check",
+    "Search",
     "build_problems",
     "Problem",
     "problem_batch",
@@ -153,7 +166,7 @@ def _same_speed(problems) -> list[list[int]]:
     return [[j for j in by_speed[at(p)] if j != i] for i, p in enumerate(problems)]
 
 
-def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> list[dict]:
+def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> list[GaitRecord]:
     """Judge every lineage on the refined grid, pick each problem's best feasible gait
     (its own lineages, the stored start, and the same-speed problems' best gaits, so that
     the dominance relations hold by construction), and read off the evidence."""
@@ -199,7 +212,7 @@ def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> li
     return records
 
 
-def _record(problem, x, pick, source, crit_i, i, outcome, starts, cfg) -> dict:
+def _record(problem, x, pick, source, crit_i, i, outcome, starts, cfg) -> GaitRecord:
     """One problem's record: its gait, the FIELDS of the pick, and the search's evidence
     (crit_i: its lineages' feasible criteria, inf where infeasible)."""
     best = float(pick["criterion"]) if bool(pick["feasible"]) else np.inf
@@ -208,31 +221,37 @@ def _record(problem, x, pick, source, crit_i, i, outcome, starts, cfg) -> dict:
     n_agree = int(agree.sum())
     gain = float(outcome.last_gain[i])
     ok = np.isfinite(crit_i)
-    return {
-        **problem.record_fields(),
-        "p": [float(t) for t in x],
+    at = problem.record_fields()  # the problem; what GaitRecord does not type: `extra`
+    return GaitRecord(
+        knee=str(at.pop("knee")).lower(), r1=float(at.pop("r1")), r2=float(at.pop("r2")),
+        coulomb=bool(at.pop("coulomb")), constraints=str(at.pop("constraints")).lower(),
+        speed=float(at.pop("speed")),
+        p=tuple(float(t) for t in x),
         **{k: (bool(pick[k]) if k == "feasible" else float(pick[k])) for k in FIELDS},
-        "source": source,
-        "n_evals": int(outcome.n_evals[i]),
-        "n_starts": int(starts.shape[1]),
-        "n_lineages": int(crit_i.size),
-        "n_agree": n_agree,
-        "last_improvement": gain,
-        "cross_pending": bool(outcome.pending[i]),
-        "converged": bool(n_agree >= 3 and gain < cfg.restart_tol and np.isfinite(best)
-                          and not outcome.pending[i]
-                          and source not in ("start", "final-check")),
-        "agree_range": ([float(agree_vals.min()), float(agree_vals.max())]
-                        if n_agree else None),
-        "lineages": sorted(float(t) for t in crit_i[ok]),
-        "stage_best": {k: float(s[i]) for k, s in outcome.stage_best.items()},
-        "spread": {
-            "min": float(crit_i[ok].min()) if ok.any() else None,
-            "median": float(np.median(crit_i[ok])) if ok.any() else None,
-            "max": float(crit_i[ok].max()) if ok.any() else None,
-            "n_feasible": int(ok.sum()),
+        source=source,
+        n_evals=int(outcome.n_evals[i]),
+        n_starts=int(starts.shape[1]),
+        n_lineages=int(crit_i.size),
+        n_agree=n_agree,
+        last_improvement=gain,
+        converged=bool(n_agree >= 3 and gain < cfg.restart_tol and np.isfinite(best)
+                       and not outcome.pending[i]
+                       and source not in ("start", "final-check")),
+        agree_range=((float(agree_vals.min()), float(agree_vals.max()))
+                     if n_agree else None),
+        spread=Spread(
+            min=float(crit_i[ok].min()) if ok.any() else None,
+            median=float(np.median(crit_i[ok])) if ok.any() else None,
+            max=float(crit_i[ok].max()) if ok.any() else None,
+            n_feasible=int(ok.sum()),
+        ),
+        extra={
+            **at,  # prescribed_step, the gait limits where not the defaults
+            "cross_pending": bool(outcome.pending[i]),
+            "lineages": sorted(float(t) for t in crit_i[ok]),
+            "stage_best": {k: float(s[i]) for k, s in outcome.stage_best.items()},
         },
-    }  # fmt: skip
+    )  # fmt: skip
 
 
 # ----------------------------------------------------------------------------------
@@ -270,11 +289,11 @@ def run_study(
         return _run_locked(cfg, out, ckpt_path, bar, report)
 
 
-def _run_info(cfg, records, ckpt, resumed, wall, outcome, solver) -> dict:
+def _run_info(cfg, records: list[GaitRecord], ckpt, resumed, wall, search: Search) -> dict:
     """gaits.json's "run": settings, timing, machine, and the counts the report checks."""
     stages: dict = {}
     for r in records:
-        stages[r["source"]] = stages.get(r["source"], 0) + 1
+        stages[r.source] = stages.get(r.source, 0) + 1
     return {
         "settings": cfg.to_dict(),
         "seed": cfg.seed,
@@ -286,16 +305,34 @@ def _run_info(cfg, records, ckpt, resumed, wall, outcome, solver) -> dict:
         f"{jax.devices()[0].platform}",
         "total_mass": float(jg.hydroid("ck").total_mass),
         "resumed": bool(resumed),
-        "n_converged": int(sum(r["converged"] for r in records)),
+        "n_converged": int(sum(bool(r.converged) for r in records)),
         "dominance_violations": len(dominance_violations(records)),
-        "n_certified": int(sum(bool(r.get("certified")) for r in records)),
+        "n_certified": int(sum(bool(r.certified) for r in records)),
         "stages": stages,
-        "cross_changes": outcome.cross_changes,
-        "search_evals_per_s": solver.evals_timed / solver.seconds if solver.seconds else None,
+        "cross_changes": search.outcome.cross_changes,
+        "search_evals_per_s": search.evals_per_s,
     }
 
 
 def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
+    """The pipeline: problems -> search -> final check -> exact stage -> report."""
+    ckpt, resumed, elapsed = _open_checkpoint(cfg, ckpt_path)
+    problems = build_problems(cfg)
+    _say_plan(bar, problems, cfg, ckpt, resumed)
+    search = search_stage(problems, cfg, ckpt, bar)
+    records = check_stage(problems, search, cfg, bar)
+    records = refine_stage(problems, records, search, cfg, ckpt, bar)
+    run_info = _run_info(cfg, records, ckpt, resumed, elapsed(), search)
+    bar.say(f"{sum(bool(r.converged) for r in records)} of {len(problems)} problems converged; "
+            f"{sum(r.feasible for r in records)} feasible")  # fmt: skip
+    if report:
+        report_stage(out, records, run_info, bar)
+    return {"records": records, "run_info": run_info}
+
+
+def _open_checkpoint(cfg, ckpt_path: Path):
+    """(the run's checkpoint, whether it resumes one, the wall time so far [s] as a
+    function): the time of earlier runs travels with the checkpoint, saved with it."""
     ckpt = Checkpoint(ckpt_path, fingerprint(cfg))
     resumed = ckpt.load()
     ckpt.meta.setdefault("started", datetime.datetime.now().isoformat(timespec="seconds"))
@@ -308,14 +345,35 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
         save()
 
     ckpt.save = save_with_elapsed
+    return ckpt, resumed, lambda: elapsed0 + time.perf_counter() - t_start
 
-    problems = build_problems(cfg)
-    P = len(problems)
+
+def _say_plan(bar: Progress, problems, cfg, ckpt, resumed: bool) -> None:
     if resumed:
-        bar.say(f"resuming from {ckpt_path} ({ckpt.meta.get('calls', 0)} solver calls done)")
-    bar.say(f"{P} problems x {cfg.starts} starts, {cfg.lineages} lineages each; the first "
-            "solver call compiles the batched search (about a minute on 2 cores, cached "
-            "afterwards)")  # fmt: skip
+        bar.say(f"resuming from {ckpt.path} ({ckpt.meta.get('calls', 0)} solver calls done)")
+    bar.say(f"{len(problems)} problems x {cfg.starts} starts, {cfg.lineages} lineages each; "
+            "the first solver call compiles the batched search (about a minute on 2 cores, "
+            "cached afterwards)")  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------
+# The stages
+
+
+@dataclasses.dataclass(frozen=True)
+class Search:
+    """What the search stage leaves: its outcome (lineages and evidence), the starts it
+    searched from (P, S, 16), and the solver's evaluations per second (None when every
+    call was read from the checkpoint)."""
+
+    outcome: SearchOutcome
+    starts: np.ndarray
+    evals_per_s: float | None
+
+
+def search_stage(problems, cfg, ckpt, bar: Progress) -> Search:
+    """The global search (search.py) from the start design, a progress line per solver
+    call (`checkpoint.npz` memoises every call)."""
     t_calls = {"t": time.perf_counter()}
 
     def on_call(tag, k, n, done):
@@ -333,23 +391,32 @@ def _run_locked(cfg, out, ckpt_path, bar: Progress, report: bool) -> dict:
     solver = Solver(problems, problem_batch(problems, cfg.margin), cfg, ckpt, report=on_call)
     starts, kinds = start_design(problems, cfg)
     outcome = global_search(solver, starts, kinds)
+    rate = solver.evals_timed / solver.seconds if solver.seconds else None
+    return Search(outcome, starts, rate)
+
+
+def check_stage(problems, search: Search, cfg, bar: Progress) -> list[GaitRecord]:
+    """The search's lineages -> one record per problem (`final_check`)."""
     bar.set("final check of every lineage on the refined grid (compiling first)")
     bar.say("final check of every lineage on the refined grid")
-    records = final_check(problems, outcome, starts, cfg)
-    if cfg.refine:
-        bar.set("exact-constraint solves (compiling first)")
-        bar.say(f"exact-constraint solves from the {cfg.refine_starts} best distinct search "
-                "results of each problem")  # fmt: skip
-        records = exact_stage(problems, records, outcome.lineages, cfg, ckpt, bar.say, bar.set)
-    n_conv = sum(r["converged"] for r in records)
-    run_info = _run_info(
-        cfg, records, ckpt, resumed, elapsed0 + time.perf_counter() - t_start, outcome, solver
-    )
-    bar.say(f"{n_conv} of {P} problems converged; "
-            f"{sum(r['feasible'] for r in records)} feasible")  # fmt: skip
-    if report:
-        from .report import write_results
+    return final_check(problems, search.outcome, search.starts, cfg)
 
-        bar.set("writing the report and its figures")
-        write_results(out, records, run_info)
-    return {"records": records, "run_info": run_info}
+
+def refine_stage(problems, records: list[GaitRecord], search: Search, cfg, ckpt,
+                 bar: Progress) -> list[GaitRecord]:  # fmt: skip
+    """Records -> records: the exact stage (exact.py; memoised in the checkpoint) where
+    `cfg.refine`, else the records as they are."""
+    if not cfg.refine:
+        return records
+    bar.set("exact-constraint solves (compiling first)")
+    bar.say(f"exact-constraint solves from the {cfg.refine_starts} best distinct search "
+            "results of each problem")  # fmt: skip
+    return exact_stage(problems, records, search.outcome.lineages, cfg, ckpt, bar.say, bar.set)
+
+
+def report_stage(out: Path, records: list[GaitRecord], run_info: dict, bar: Progress) -> None:
+    """Records -> the results folder: gaits.json, summary.csv, the figures, report.md."""
+    from .report import write_results
+
+    bar.set("writing the report and its figures")
+    write_results(out, records, run_info)

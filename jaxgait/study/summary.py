@@ -191,12 +191,11 @@ def dominance(records, tol: float = DOMINANCE_TOL) -> dict[str, Any]:
     and "lower" (criterion, feasible), "deficit" [%]}]}. An infeasible optimum counts as
     +inf."""
     recs = sorted(dedup(records), key=lambda r: r.key)
-    key = lambda r: (*r.key, float(r.extra.get("prescribed_step") or 0.0))
     pairs = []  # (kind, the record expected higher, its (value, feasible), the lower's)
     for prefix, value in (("", _c_value), ("electrical ", _e_value)):
         valued = [r for r in recs if value(r) is not None]
         pairs += [(prefix + kind, hi, value(hi), value(lo))
-                  for kind, hi, lo in dominance_pairs(valued, key)]  # fmt: skip
+                  for kind, hi, lo in dominance_pairs(valued)]  # fmt: skip
     pairs += [("electrical >= C", r, _e_value(r), _c_value(r)) for r in recs if r.electrical]
     violations = []
     for kind, hi, (c_hi, f_hi), (c_lo, f_lo) in pairs:
