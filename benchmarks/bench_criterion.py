@@ -78,7 +78,7 @@ def aot(jitted, *args):
 def loop_body_cost(robot, act, batch=1024):
     """XLA's count of one iteration of C_E's sample loop (one sample of every gait), per
     gait: the body `_integrand` compiled alone, vmapped over the batch."""
-    from jaxgait._gait.evaluation import _integrand
+    from jaxgait._gait.search_objective import _integrand
 
     cons = jg.constraint_set("physical")
     coef = jnp.zeros((batch, 7, 4))
