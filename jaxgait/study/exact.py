@@ -194,8 +194,9 @@ def _each_problem(stage: ExactStage, records, lineages, cfg, prefix, sens, elect
 
 def exact_stage(problems, records: list[GaitRecord], lineages, cfg, ckpt, say=print,
                 status=lambda text: None) -> list[GaitRecord]:  # fmt: skip
-    """Replace each record's gait by its exact optimum where that is lower and feasible,
-    with the evidence: `n_agree` counts the solves from distinct search results that end
+    """Records -> records: each record's gait replaced by its exact optimum where that is
+    lower and feasible (new GaitRecords; those given are left as they are), with the
+    evidence: `n_agree` counts the solves from distinct search results that end
     within `agree_tol` of the best (quick solves: one round on the solve's grid), the
     best is solved to the end (points added until the 2,001-sample check passes) and
     certified, and the dominance relations are restored by solving a dominated problem
@@ -216,7 +217,7 @@ def exact_stage(problems, records: list[GaitRecord], lineages, cfg, ckpt, say=pr
 
 
 def _exact_problems(stage, problems, records, lineages, cfg, say, status) -> list[GaitRecord]:
-    """Every problem's exact solves (`_best_of_starts`), each record updated by them."""
+    """Every problem's exact solves (`_best_of_starts`): the records with their outcome."""
     P = len(problems)
     t0 = time.perf_counter()
     out = list(records)
