@@ -112,6 +112,15 @@ def test_an_edit_of_jaxgait_is_a_new_signature(tmp_path):
     assert tc.source_digest(tmp_path) not in (before, tc.source_digest(tmp_path / "none"))
 
 
+def test_the_signature_covers_every_module_of_the_package():
+    """The digest is over the package root, so an edit of the model or the gait (outside
+    jaxgait/_runtime, where the cache lives) makes every traced program new."""
+    root = tc.PACKAGE_ROOT
+    assert (root / "__init__.py").is_file() and (root / "_model" / "robot.py").is_file()
+    files = {p.relative_to(root).as_posix() for p in root.rglob("*.py")}
+    assert {"_model/friction.py", "_gait/terms.py", "_solvers/exact.py", "study/run.py"} <= files
+
+
 def test_penalized_equals_the_plain_jit():
     """jaxgait's own program, exported and called, against jax's jit of the same function:
     bit for bit."""

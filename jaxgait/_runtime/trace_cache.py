@@ -61,6 +61,11 @@ def _folder() -> Path | None:
     return Path(base) / "traces"
 
 
+# the whole package (this module lives in jaxgait/_runtime/): an edit to any module of
+# jaxgait makes every signature new
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+
+
 def source_digest(root: Path) -> bytes:
     """sha256 of every .py file under `root`, with its relative path."""
     h = hashlib.sha256()
@@ -73,7 +78,7 @@ def source_digest(root: Path) -> bytes:
 @functools.cache
 def _environment() -> bytes:
     """What every signature holds: the source of jaxgait and the versions it runs on."""
-    h = hashlib.sha256(source_digest(Path(__file__).resolve().parent))
+    h = hashlib.sha256(source_digest(PACKAGE_ROOT))
     for part in (jax.__version__, jaxlib.__version__, eqx.__version__, _FORMAT):
         h.update(repr(part).encode())
     return h.digest()
