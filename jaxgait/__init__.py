@@ -33,6 +33,7 @@ if _env.X64:
 from ._model import JOINTS as JOINTS
 from ._model import POINTS as POINTS
 from ._model import Actuators as Actuators
+from ._model import Friction as Friction
 from ._model import Impact as Impact
 from ._model import LegIK as LegIK
 from ._model import Robot as Robot

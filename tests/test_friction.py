@@ -8,7 +8,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxgait._model.friction import Friction, extra_power, gear_loads
+from jaxgait._model.friction import (
+    POWER_SMOOTHING,
+    RATE_SMOOTHING,
+    Friction,
+    extra_power,
+    gear_loads,
+)
 
 RNG = np.random.default_rng(0)
 TORQUE, RATE = RNG.normal(0, 20, 6), RNG.normal(0, 2, 6)
@@ -19,11 +25,14 @@ def test_zero_coefficients_are_the_studys_model():
 
 
 def test_the_load_term_charges_driving_and_driven_power_differently():
+    """mu |P| driving, mu_back |P| driven (P = Gamma dtheta), to within the smoothing of
+    the kink (mu x POWER_SMOOTHING) where |P| is well above it."""
     f = Friction(load=0.2, load_back=0.05)
     got = np.asarray(extra_power(f, TORQUE, RATE))
     power = TORQUE * RATE
     want = np.where(power >= 0, 0.2, 0.05) * np.abs(power)
-    assert np.max(np.abs(got - want)) < 1e-12 and np.all(got >= 0)
+    assert np.all(np.abs(power) > 0.1)  # W: away from the smoothed kink (tanh saturated)
+    assert np.max(np.abs(got - want)) <= 0.2 * POWER_SMOOTHING and np.all(got >= 0)
 
 
 def test_the_stribeck_term_falls_from_the_static_level():
@@ -32,7 +41,9 @@ def test_the_stribeck_term_falls_from_the_static_level():
     f = Friction(static_excess=3.0, stribeck_speed=0.2)
     w = np.linspace(-2, 2, 4001)
     p = np.asarray(jax.vmap(lambda x: extra_power(f, jnp.zeros(6), jnp.full(6, x))[0])(w))
-    assert p[2000] == 0.0 and np.all(p >= 0)
+    assert abs(p[2000]) < 1e-15 and np.all(p >= -1e-15)
+    exact = 3.0 * np.exp(-((w / 0.2) ** 2)) * np.abs(w)
+    assert np.max(np.abs(p - exact)) <= 3.0 * RATE_SMOOTHING  # the smoothed kink at rest
     assert abs(abs(w[np.argmax(p)]) - 0.2 / np.sqrt(2)) < 1e-3
     far = np.abs(w) > 0.8
     assert np.all(p[far] <= 1e-6 * 3.0 * np.abs(w[far]))
@@ -71,3 +82,103 @@ def test_derivatives_match_differences_on_both_sides_of_a_velocity_crossing():
 def test_bad_coefficients_name_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Friction(**kwargs)
+
+
+# --------------------------------------------------------------------------------------
+# The models in the criterion: Actuators.friction
+
+
+from oracles import evaluate_reference as er  # noqa: E402
+from oracles.generic_gaits import GAITS  # noqa: E402
+
+import jaxgait as jg  # noqa: E402
+
+ROBOT = jg.hydroid("ck")
+P = jnp.asarray(jg.initial_params(ROBOT, 1.0, True, "physical"))  # the stored optimum
+# a gait with slack (no constraint active, no rate zero over an interval): two codes' rounding
+# and central differences see smooth functions there (tests/oracles/generic_gaits.py)
+PG = jnp.asarray(GAITS[("ck", True, "physical")][1.0])
+GEAR = Friction(load=0.15, load_back=0.3, static_excess=0.8, stribeck_speed=0.3)
+BASE = jg.hydroid_actuators(True)
+
+
+def test_zero_coefficients_leave_the_criterion_bit_for_bit():
+    a0 = BASE.replace(friction=Friction())
+    ev, ev0 = jg.evaluate(ROBOT, BASE, P, 1.0), jg.evaluate(ROBOT, a0, P, 1.0)
+    for k in ("criterion", "penalized", "joule", "coulomb", "viscous"):
+        assert float(getattr(ev0, k)) == float(getattr(ev, k)), k
+    assert float(ev0.transmission) == 0.0 == float(ev.transmission)
+
+
+def test_the_transmission_term_is_the_readable_references():
+    """`jg.evaluate` (the sample loops) against tests/oracles/evaluate_reference.py (the
+    vectorised samples and `extra_power` on the wrench), every energy field."""
+    act = BASE.replace(friction=GEAR)
+    cons = jg.constraint_set("physical")
+    ev = jg.evaluate(ROBOT, act, PG, 1.0)
+    ref = er.evaluate(ROBOT, act, cons, PG, 1.0, jg.DEFAULT_SAMPLES, True, False, False)
+    for k in ("criterion", "penalized", "joule", "coulomb", "viscous", "transmission"):
+        a, b = float(getattr(ev, k)), float(getattr(ref, k))
+        assert abs(a - b) <= 1e-10 * max(1.0, abs(b)), (k, a, b)
+    base = jg.evaluate(ROBOT, BASE, PG, 1.0)
+    assert float(ev.transmission) > 0.5  # J/m: the models cost something here
+    assert abs(float(ev.criterion - base.criterion - ev.transmission)) < 1e-10
+    assert abs(float(ev.viscous - base.viscous)) < 1e-10
+
+
+def test_the_transmission_term_against_a_dense_quadrature():
+    """The 33 Lobatto nodes against the trapezoid rule on 20,001 points of the same
+    gait (torques from `jg.ssp_inverse_dynamics`): the kinks where a rate or a power
+    crosses zero cost the nodes' rule its spectral accuracy; measured within 0.5 %."""
+    ev = jg.evaluate(ROBOT, BASE.replace(friction=GEAR), P, 1.0)
+    step = jg.build_step(ROBOT, P, 1.0)
+    s = np.linspace(0.0, 1.0, 20001)  # normalised time t / T
+    t = s * float(step.period)
+    q, dq, ddq = jg.sample_step(step, jnp.asarray(s))
+    torque = jax.vmap(lambda a, b, c: jg.ssp_inverse_dynamics(ROBOT, a, b, c).torque)(q, dq, ddq)
+    rates = dq @ np.asarray(jg.joint_matrix())[:, :7].T
+    power = np.sum(np.asarray(jax.vmap(lambda g, d: extra_power(GEAR, g, d))(torque, rates)), 1)
+    dense = np.trapezoid(power, t) / float(step.step_length)
+    assert abs(float(ev.transmission) - dense) < 5e-3 * dense, (float(ev.transmission), dense)
+
+
+def test_the_search_objective_and_its_gradient_see_the_transmission():
+    """The objective with the models equals `evaluate`'s penalised criterion, and the
+    derivative of what the models add (the objective with them minus without: the
+    penalties' steep curvature cancels) agrees with central differences."""
+    act = BASE.replace(friction=GEAR)
+    cons = jg.constraint_set("physical")
+    f = jg.objective(jg.DEFAULT_SAMPLES)
+    val = float(f(PG, ROBOT, act, cons, 1.0))
+    assert abs(val - float(jg.evaluate(ROBOT, act, PG, 1.0).penalized)) < 1e-9 * val
+    added = lambda p: f(p, ROBOT, act, cons, 1.0) - f(p, ROBOT, BASE, cons, 1.0)  # noqa: E731
+    g = np.asarray(jax.grad(added)(PG))
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        d = rng.normal(size=16)
+        d /= np.linalg.norm(d)
+        h = 1e-8  # the hip's coordinates curve the losses fast here (1e-6 is 0.4 % off)
+        fd = (float(added(PG + h * d)) - float(added(PG - h * d))) / (2 * h)
+        assert abs(g @ d - fd) < 1e-5 * max(1.0, abs(fd)), (g @ d, fd)
+
+
+def test_actuators_refuse_a_friction_that_is_not_one():
+    with pytest.raises(ValueError, match="Actuators.friction must be a jaxgait Friction or None"):
+        BASE.replace(friction=0.1)
+    with pytest.raises(ValueError, match="Actuators fields must have the same shape"):
+        jg.Actuators(BASE.joule, BASE.coulomb, BASE.viscous, Friction(load=np.zeros((2, 6))))
+
+
+@pytest.mark.slow
+def test_the_exact_optimum_with_more_friction_is_never_cheaper():
+    """Extra friction only adds loss: C* with the transmission's friction >= C* without
+    it, the same problem solved from the same start; both certified."""
+    with_fr = BASE.replace(friction=GEAR)
+    res0 = jg.solve_exact(ROBOT, BASE, P, 1.0, "physical")
+    res1 = jg.solve_exact(ROBOT, with_fr, P, 1.0, "physical")
+    assert res0.certified and res1.certified
+    assert float(res1.criterion) >= float(res0.criterion) * (1 - 1e-9)
+    # and the friction optimum's own gait costs at least C* without friction
+    assert float(jg.evaluate(ROBOT, BASE, res1.p, 1.0).criterion) >= float(res0.criterion) * (
+        1 - 1e-6
+    )

@@ -42,7 +42,17 @@ from .constraints import constraint_set
 from .feasibility import dense_size, grid_min, grid_worst, judge
 from .sample_sums import sample_sums
 from .step import N_PARAMS, lobatto_nodes, sample_coefficients
-from .terms import DEFAULT_SAMPLES, check_inputs, finish, gait_penalties, per_metre, prepare
+from .terms import (
+    DEFAULT_SAMPLES,
+    check_inputs,
+    finish,
+    gait_penalties,
+    joint_rates,
+    per_metre,
+    prepare,
+    sample_terms,
+    transmission_terms,
+)
 from .terms import traces as _sample_traces
 
 
@@ -52,7 +62,7 @@ class Evaluation(NamedTuple):
     N = n_samples (the quadrature nodes, 0 and T included); N_d = 8 (N - 1) + 1 (the
     uniform check grid). Scalars, always computed (`evaluate`'s sample loops):
 
-    - ``criterion``: C = joule + coulomb + viscous (+ impact_loss_per_m when
+    - ``criterion``: C = joule + coulomb + viscous + transmission (+ impact_loss_per_m when
       ``electrical``) [J/m].
     - ``penalized``: C_E = C + the penalties (docs/model.md §7) [J/m]; never NaN, +inf for
       non-finite input under jit.
@@ -88,7 +98,9 @@ class Evaluation(NamedTuple):
       smooth, > 0 inside the reach) [m].
     - ``step_length``: L = speed x T [m].
     - ``period``: T (clamped at 0.01 s) [s].
-    - ``joule``, ``coulomb``, ``viscous``: the energy terms per metre [J/m].
+    - ``joule``, ``coulomb``, ``viscous``: the energy terms per metre [J/m];
+      ``transmission``: the transmission's extra friction (`Actuators.friction`: load-
+      dependent, Stribeck; docs/friction.md) per metre, 0 without it [J/m].
 
     Traces, computed when ``traces=True`` (the default; ``None`` otherwise):
 
@@ -132,6 +144,7 @@ class Evaluation(NamedTuple):
     joule: Array
     coulomb: Array
     viscous: Array
+    transmission: Array
 
 
 TRACE_FIELDS = ("t", "q", "dq", "ddq", "torque", "force", "zmp", "psi", "psi_dense")
@@ -154,6 +167,8 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
                           joule_on_motor)  # fmt: skip
     terms = per_metre(step, act, J, V, electrical)
     C, coulomb = terms.criterion, terms.coulomb
+    transmission = (_transmission(step, inv_T, robot, act, cons, n_samples)
+                    if act.friction is not None else jnp.zeros_like(C))  # fmt: skip
     extra = terms.impact_loss if electrical else 0.0
     # penalties (docs/model.md §7): SSP integral, impact and end conditions, reach, T, angles
     imp_psi, end_psi, gait_pen, ang = gait_penalties(robot, cons, step, T_raw)
@@ -178,8 +193,19 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
         period=T,
         joule=terms.joule,
         coulomb=coulomb,
-        viscous=terms.viscous,
+        viscous=terms.viscous - transmission,
+        transmission=transmission,
     )
+
+
+def _transmission(step, inv_T, robot, act, cons, n_samples):
+    """The transmission's extra friction per metre [J/m] (`Actuators.friction`: its part
+    of the rate integrand's sum), from the vectorised samples."""
+    (_, dq, _, _, wrench), _ = sample_terms(step.a, step.b, inv_T, robot, act, cons,
+                                            n_samples, False)  # fmt: skip
+    power = transmission_terms(act.friction, list(wrench.torque.T), joint_rates(dq))
+    w = jnp.asarray(lobatto_nodes(n_samples)[1])
+    return step.period * jnp.sum(w * power) / step.step_length
 
 
 def _verdict(robot, cons, step, inv_T, T_raw, p_finite, n_samples, dense, ang, imp_psi, end_psi):

@@ -14,6 +14,7 @@ import numpy as np
 from jaxtyping import Array
 
 from .._model.dynamics import SSPWrench, _safe_div
+from .._model.friction import joint_extra_power
 from .._model.kinematics import frames, tables
 from .._model.robot import Actuators, Robot, check_single
 from .._model.ssp_kernel import end_velocities_scalar, sample_dynamics, sample_table
@@ -74,16 +75,18 @@ def traces(robot, cons, table, G, q, dq, ddq, s):
     return jnp.stack(psi, axis=-1), wrench
 
 
-def _joint_rates(dq):
+def joint_rates(dq):
     """dtheta (6 entries of dq's shape minus its last axis): theta = S q (docs/model.md §1)."""
     d = list(dq) if isinstance(dq, list | tuple) else [dq[..., i] for i in range(7)]
     return [d[1] - d[0], d[2] - d[1], d[6] - d[2], d[6] - d[3], d[3] - d[4], d[4] - d[5]]
 
 
 def power_terms(act, torque, dq, joule_on_motor):
-    """Joule and viscous integrands sum_j kJ Gamma_j^2, sum_j Fv dtheta_j^2 (unrolled over
-    the joints, so that they fuse with the sample's arithmetic); torque: 6 entries."""
-    dtheta = _joint_rates(dq)
+    """Joule and rate integrands sum_j kJ Gamma_j^2 and sum_j Fv dtheta_j^2 (+ the
+    transmission's extra friction, `transmission_terms`, when `act.friction` is set),
+    unrolled over the joints so that they fuse with the sample's arithmetic; torque: 6
+    entries."""
+    dtheta = joint_rates(dq)
     joule = viscous = 0.0
     for j in range(6):
         gamma = torque[j]
@@ -91,7 +94,18 @@ def power_terms(act, torque, dq, joule_on_motor):
             gamma = gamma + act.viscous[j] * dtheta[j] + act.coulomb[j] * jnp.sign(dtheta[j])
         joule = joule + act.joule[j] * gamma**2
         viscous = viscous + act.viscous[j] * dtheta[j] ** 2
+    if act.friction is not None:
+        viscous = viscous + transmission_terms(act.friction, torque, dtheta)
     return joule, viscous
+
+
+def transmission_terms(friction, torque, dtheta):
+    """sum_j of the load-dependent and Stribeck friction power (`joint_extra_power`,
+    docs/friction.md) [W] at a sample (torque, dtheta: 6 entries each)."""
+    fr = friction
+    return sum(joint_extra_power(fr.load[j], fr.load_back[j], fr.static_excess[j],
+                                 fr.stribeck_speed[j], torque[j], dtheta[j])
+               for j in range(6))  # fmt: skip
 
 
 def prepare(robot, p, speed):

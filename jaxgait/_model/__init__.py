@@ -28,7 +28,6 @@ from .dynamics import joint_angles as joint_angles
 from .dynamics import joint_matrix as joint_matrix
 from .dynamics import mass_matrix as mass_matrix
 from .dynamics import relabel as relabel
-from .friction import Friction as Friction
 from .friction import extra_power as extra_power
 from .friction import gear_loads as gear_loads
 from .kinematics import POINTS as POINTS
@@ -38,6 +37,7 @@ from .kinematics import points as points
 from .kinematics import ssp_coordinates as ssp_coordinates
 from .robot import JOINTS as JOINTS
 from .robot import Actuators as Actuators
+from .robot import Friction as Friction
 from .robot import Robot as Robot
 from .robot import hydroid as hydroid
 from .robot import hydroid_actuators as hydroid_actuators

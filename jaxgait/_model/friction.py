@@ -17,51 +17,10 @@ All coefficients zero is the study's model exactly (the extra power is 0).
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array
 
-from .robot import _as_leaf, _is_concrete, _value_text
-
-KINDS = ("load", "stribeck")
-
-
-class Friction(eqx.Module):
-    """Per-joint coefficients (6,) of the extra friction models, in theta order: `load`
-    mu and `load_back` mu_back [dimensionless], `static_excess` Cst - Cs [N m] and
-    `stribeck_speed` v_s [rad/s]. Each must be finite and >= 0 (`stribeck_speed` > 0);
-    a bad value fails here, naming the field."""
-
-    load: Float[Array, "*batch 6"]
-    load_back: Float[Array, "*batch 6"]
-    static_excess: Float[Array, "*batch 6"]
-    stribeck_speed: Float[Array, "*batch 6"]
-
-    def __init__(self, load=0.0, load_back=0.0, static_excess=0.0, stribeck_speed=0.1):
-        for name, v in (("load", load), ("load_back", load_back),
-                        ("static_excess", static_excess),
-                        ("stribeck_speed", stribeck_speed)):  # fmt: skip
-            leaf = _as_leaf(name, v)
-            if _is_concrete(leaf) and np.ndim(leaf) == 0:
-                leaf = np.full(6, float(leaf))
-            setattr(self, name, leaf)
-
-    def __check_init__(self):
-        for n in ("load", "load_back", "static_excess", "stribeck_speed"):
-            v = getattr(self, n)
-            if not _is_concrete(v):
-                continue
-            v = np.asarray(v)
-            text = f"{v.flat[0]:g}" if v.size and np.all(v == v.flat[0]) else _value_text(v)
-            if v.shape[-1:] != (6,):
-                raise ValueError(f"Friction.{n} must have shape (..., 6), got {v.shape}")
-            if not np.all(np.isfinite(v)):
-                raise ValueError(f"Friction.{n} must be finite, got {text}")
-            if n == "stribeck_speed" and not np.all(v > 0):
-                raise ValueError(f"Friction.stribeck_speed must be > 0, got {text}")
-            if not np.all(v >= 0):
-                raise ValueError(f"Friction.{n} must be >= 0, got {text}")
+from .robot import Friction
 
 
 def gear_loads(efficiency_driving, efficiency_driven) -> tuple[float, float]:
@@ -75,12 +34,34 @@ def gear_loads(efficiency_driving, efficiency_driven) -> tuple[float, float]:
     return (1 - efficiency_driving) / efficiency_driving, 1 - efficiency_driven
 
 
+# The kinks smoothed, so that the criterion is differentiable where a joint's power or
+# rate crosses zero and the exact solve's KKT conditions can hold there: |x| becomes
+# sqrt(x^2 + eps^2) - eps (below |x|, by at most eps) and the driving/driven switch a
+# tanh of width eps. The loss changes by at most mu * POWER_SMOOTHING + (Cst - Cs) *
+# RATE_SMOOTHING per joint [W].
+POWER_SMOOTHING = 1e-2  # W
+RATE_SMOOTHING = 1e-3  # rad/s
+
+
+def _smooth_abs(x, eps):
+    return jnp.sqrt(x * x + eps * eps) - eps
+
+
+def joint_extra_power(load, load_back, static_excess, stribeck_speed, torque, rate):
+    """The extra loss power [W] of joints with these coefficients, torques and rates,
+    elementwise (the one formula: `extra_power` applies it to the six joints at once,
+    the criterion's sample loops joint by joint); kinks smoothed (`POWER_SMOOTHING`,
+    `RATE_SMOOTHING`)."""
+    power = torque * rate
+    mu = 0.5 * (load + load_back) + 0.5 * (load - load_back) * jnp.tanh(power / POWER_SMOOTHING)
+    stribeck = static_excess * jnp.exp(-((rate / stribeck_speed) ** 2))
+    return mu * _smooth_abs(power, POWER_SMOOTHING) + stribeck * _smooth_abs(rate, RATE_SMOOTHING)
+
+
 def extra_power(friction: Friction, torque, dtheta) -> Array:
     """The extra loss power of each joint [W] (6,) at one sample: the load-dependent and
     the Stribeck terms (module docstring) for the joint torques Gamma (6,) and rates
     dtheta (6,); >= 0, and 0 when every coefficient is."""
-    torque, dtheta = jnp.asarray(torque), jnp.asarray(dtheta)
-    power = torque * dtheta
-    mu = jnp.where(power >= 0, friction.load, friction.load_back)
-    stribeck = friction.static_excess * jnp.exp(-((dtheta / friction.stribeck_speed) ** 2))
-    return mu * jnp.abs(power) + stribeck * jnp.abs(dtheta)
+    fr = friction
+    return joint_extra_power(fr.load, fr.load_back, fr.static_excess, fr.stribeck_speed,
+                             jnp.asarray(torque), jnp.asarray(dtheta))  # fmt: skip

@@ -160,11 +160,51 @@ class Robot(eqx.Module):
 JOINTS = ("support ankle", "support knee", "support hip", "swing hip", "swing knee", "swing ankle")
 
 
+class Friction(eqx.Module):
+    """Per-joint coefficients (6,) of the extra friction models, in theta order: `load`
+    mu and `load_back` mu_back [dimensionless], `static_excess` Cst - Cs [N m] and
+    `stribeck_speed` v_s [rad/s]. Each must be finite and >= 0 (`stribeck_speed` > 0);
+    a bad value fails here, naming the field."""
+
+    load: Float[Array, "*batch 6"]
+    load_back: Float[Array, "*batch 6"]
+    static_excess: Float[Array, "*batch 6"]
+    stribeck_speed: Float[Array, "*batch 6"]
+
+    def __init__(self, load=0.0, load_back=0.0, static_excess=0.0, stribeck_speed=0.1):
+        for name, v in (("load", load), ("load_back", load_back),
+                        ("static_excess", static_excess),
+                        ("stribeck_speed", stribeck_speed)):  # fmt: skip
+            leaf = _as_leaf(name, v)
+            if _is_concrete(leaf) and np.ndim(leaf) == 0:
+                leaf = np.full(6, float(leaf))
+            setattr(self, name, leaf)
+
+    def __check_init__(self):
+        for n in ("load", "load_back", "static_excess", "stribeck_speed"):
+            v = getattr(self, n)
+            if not _is_concrete(v):
+                continue
+            v = np.asarray(v)
+            text = f"{v.flat[0]:g}" if v.size and np.all(v == v.flat[0]) else _value_text(v)
+            if v.shape[-1:] != (6,):
+                raise ValueError(f"Friction.{n} must have shape (..., 6), got {v.shape}")
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"Friction.{n} must be finite, got {text}")
+            if n == "stribeck_speed" and not np.all(v > 0):
+                raise ValueError(f"Friction.stribeck_speed must be > 0, got {text}")
+            if not np.all(v >= 0):
+                raise ValueError(f"Friction.{n} must be >= 0, got {text}")
+
+
 class Actuators(eqx.Module):
     """Per-joint actuator and friction coefficients, in the theta order of docs/model.md §1.
 
     `joule` kJ [W/(N m)^2], `coulomb` Cs [N m], `viscous` Fv [N m s]; each (*batch, 6)
     for [support ankle, support knee, support hip, swing hip, swing knee, swing ankle].
+
+    `friction`: the transmission's extra friction models (`Friction`: load-dependent,
+    Stribeck; docs/friction.md) or None, the study's model (the default).
 
     Every coefficient must be finite and >= 0. Change fields with
     `act.replace(joule=...)`, which validates the result like the constructor. NOTE:
@@ -175,11 +215,17 @@ class Actuators(eqx.Module):
     joule: Float[Array, "*batch 6"]
     coulomb: Float[Array, "*batch 6"]
     viscous: Float[Array, "*batch 6"]
+    friction: Friction | None
 
-    def __init__(self, joule, coulomb, viscous):
+    def __init__(self, joule, coulomb, viscous, friction=None):
         self.joule = _as_leaf("joule", joule)
         self.coulomb = _as_leaf("coulomb", coulomb)
         self.viscous = _as_leaf("viscous", viscous)
+        if friction is not None and not isinstance(friction, Friction):
+            raise ValueError(
+                f"Actuators.friction must be a jaxgait Friction or None, got {friction!r}"
+            )
+        self.friction = friction
 
     def __check_init__(self):
         for n in ("joule", "coulomb", "viscous"):
@@ -194,13 +240,15 @@ class Actuators(eqx.Module):
             if not np.all(v >= 0):
                 raise ValueError(f"Actuators.{n} must be >= 0, got {_value_text(v)}")
         shapes = {np.shape(getattr(self, n)) for n in ("joule", "coulomb", "viscous")}
+        if self.friction is not None:
+            shapes.add(np.shape(self.friction.load))
         if len(shapes) > 1:
             raise ValueError(f"Actuators fields must have the same shape, got {shapes}")
 
     def replace(self, **changes) -> Actuators:
-        """A copy with some of `joule`, `coulomb`, `viscous` changed, validated like new
-        Actuators (finite, >= 0, shape (..., 6))."""
-        names = ("joule", "coulomb", "viscous")
+        """A copy with some of `joule`, `coulomb`, `viscous`, `friction` changed,
+        validated like new Actuators (finite, >= 0, shape (..., 6))."""
+        names = ("joule", "coulomb", "viscous", "friction")
         unknown = [n for n in changes if n not in names]
         if unknown:
             raise ValueError(

@@ -24,6 +24,7 @@ from jaxgait._gait.feasibility import END_POINTS, dense_size, grid_traces, judge
 from jaxgait._gait.step import joint_total_variation, lobatto_nodes
 from jaxgait._gait.terms import K_PENALTY, finish, gait_penalties, prepare, sample_terms
 from jaxgait._model.dynamics import joint_matrix
+from jaxgait._model.friction import extra_power
 
 
 def evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical):
@@ -42,6 +43,13 @@ def evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elect
     coulomb = jnp.sum(act.coulomb * joint_total_variation(step, S7)) / L
     impact_loss = step.impact_loss / L
     C = joule + coulomb + viscous + (impact_loss if electrical else 0.0)
+    # the transmission's extra friction (its part of viscous_i), from the wrench and rates
+    transmission = jnp.zeros_like(C)
+    if act.friction is not None:
+        rates = dq @ S7.T  # (n, 6)
+        extra = jax.vmap(lambda g, d: extra_power(act.friction, g, d))(wrench.torque, rates)
+        transmission = T * jnp.sum(w * jnp.sum(extra, axis=-1)) / L
+        viscous = viscous - transmission
 
     # penalties: the SSP integral, impact and end conditions, reach, T, angle range
     ssp_pen = T * jnp.sum(w * pen) / L
@@ -92,6 +100,7 @@ def evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elect
         joule=joule,
         coulomb=coulomb,
         viscous=viscous,
+        transmission=transmission,
     )
 
 
