@@ -109,3 +109,22 @@ def test_the_checker_sees_a_cycle_and_an_undrawn_arrow(tmp_path):
     finally:
         ROOT = old
     assert stage("jaxgait.study.run") == "study" and stage("jaxgait_cli._commands") == "cli"
+
+
+MAX_MODULE_LINES, MAX_FUNCTION_LINES = 600, 60
+
+
+def test_modules_and_functions_stay_readable_in_one_sitting():
+    """No module of the package over 600 lines and no function over 60 (docstring
+    included), so that each can be read whole."""
+    long_modules, long_functions = [], []
+    for mod, path in modules().items():
+        text = path.read_text()
+        if text.count("\n") > MAX_MODULE_LINES:
+            long_modules.append((mod, text.count("\n")))
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = node.end_lineno - node.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    long_functions.append((f"{mod}.{node.name}", n))
+    assert not long_modules and not long_functions, (long_modules, long_functions)
