@@ -182,3 +182,16 @@ def test_the_exact_optimum_with_more_friction_is_never_cheaper():
     assert float(jg.evaluate(ROBOT, BASE, res1.p, 1.0).criterion) >= float(res0.criterion) * (
         1 - 1e-6
     )
+
+
+def test_a_batch_of_actuators_with_and_without_the_models():
+    """Actuators with Friction stack and batch (the zero model beside a gear model); a
+    batch that mixes a Friction with None is refused, saying what to do."""
+    batch = jg.stack([BASE.replace(friction=GEAR), BASE.replace(friction=Friction())])
+    ev = jg.evaluate_many(ROBOT, batch, jnp.stack([PG, PG]), jnp.array([1.0, 1.0]))
+    one = jg.evaluate(ROBOT, BASE.replace(friction=GEAR), PG, 1.0)
+    assert abs(float(ev.criterion[0] - one.criterion)) < 1e-9 * float(one.criterion)
+    assert float(ev.transmission[1]) == 0.0
+    assert abs(float(ev.criterion[1] - jg.evaluate(ROBOT, BASE, PG, 1.0).criterion)) < 1e-9 * 50
+    with pytest.raises(ValueError, match="give each one a Friction"):
+        jg.stack([BASE.replace(friction=GEAR), BASE])

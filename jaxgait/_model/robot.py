@@ -314,6 +314,19 @@ def stack(items: Sequence[eqx.Module]) -> eqx.Module:
     items = list(items)
     if not items:
         raise ValueError("stack needs at least one item, got an empty sequence")
+    structures = [jax.tree.structure(x) for x in items]
+    if any(s != structures[0] for s in structures[1:]):
+        k = next(i for i, s in enumerate(structures) if s != structures[0])
+        hint = (
+            (
+                " (one Actuators has a Friction and another none: give each one a Friction;"
+                " Friction() is the study's model)"
+            )
+            if isinstance(items[0], Actuators)
+            else ""
+        )
+        raise ValueError(f"stack needs items of one kind and structure; item {k} differs "
+                         f"from item 0{hint}")  # fmt: skip
     return jax.tree.map(lambda *xs: jnp.stack(xs), *items)
 
 
