@@ -76,6 +76,7 @@ from ._gait import Constraints as Constraints
 from ._gait import Evaluation as Evaluation
 from ._gait import ExtrapolationWarning as ExtrapolationWarning
 from ._gait import Objective as Objective
+from ._gait import Supply as Supply
 from ._gait import build_step as build_step
 from ._gait import check_feasible as check_feasible
 from ._gait import constraint_set as constraint_set
@@ -86,6 +87,7 @@ from ._gait import lobatto_nodes as lobatto_nodes
 from ._gait import objective as objective
 from ._gait import penalized as penalized
 from ._gait import sample_step as sample_step
+from ._gait import supply_energy as supply_energy
 from ._runtime import batch_mesh as batch_mesh
 from ._runtime import enable_compilation_cache as enable_compilation_cache
 from ._runtime import gather_batch as gather_batch

@@ -1,7 +1,8 @@
 """One walking step and what it costs: the splines and cyclic closure (`step`), the
 constraint table (`constraints`), the per-sample terms and penalties (`terms`), the
 search objective (`search_objective`, `sample_sums`), feasibility on any grid (`feasibility`),
-`evaluate` (`evaluation`) and the stored starting gaits (`initial`, `initial_table`).
+`evaluate` (`evaluation`), the energy the supply delivers (`supply`) and the stored
+starting gaits (`initial`, `initial_table`).
 docs/model.md 6-7, docs/gait.md."""
 
 from .constraints import END_CONSTRAINTS as END_CONSTRAINTS
@@ -33,4 +34,6 @@ from .step import PARAM_UPPER as PARAM_UPPER
 from .step import build_step as build_step
 from .step import lobatto_nodes as lobatto_nodes
 from .step import sample_step as sample_step
+from .supply import Supply as Supply
+from .supply import supply_energy as supply_energy
 from .terms import DEFAULT_SAMPLES as DEFAULT_SAMPLES

@@ -1,0 +1,61 @@
+"""The energy the supply delivers (jaxgait/_gait/supply.py, docs/friction.md): the joints'
+work over a cyclic step is the landing's kinetic energy loss; the regenerative supply
+energy (the criterion with the Joule loss on the motor torque plus the impact loss) is
+the integral of the motors' electrical power; without regeneration it can only be more."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgait as jg
+from jaxgait._gait.supply import _motor_powers
+
+
+@pytest.mark.parametrize("knee", ["ck", "rk"])
+def test_the_joints_work_over_a_step_is_the_impact_loss(knee):
+    """Energy balance of a cyclic gait, on the Lobatto nodes of `evaluate` (spectral:
+    1e-12) and on the supply's uniform samples (trapezoid: 1e-6)."""
+    robot, act = jg.hydroid(knee), jg.hydroid_actuators(True)
+    p = jg.initial_params(robot, 1.0, True, "physical")
+    ev = jg.evaluate(robot, act, p, 1.0, 65)
+    rates = np.asarray(ev.dq) @ np.asarray(jg.joint_matrix())[:, :7].T
+    w = np.asarray(jg.lobatto_nodes(65)[1]) * float(ev.period)
+    work = float(w @ np.sum(np.asarray(ev.torque) * rates, axis=1)) / float(ev.step_length)
+    loss = float(ev.impact_loss_per_m)
+    assert abs(work - loss) < 1e-12 * loss
+    sup = jg.supply_energy(robot, act, p, 1.0)
+    assert abs(float(sup.work) - loss) < 1e-6 * loss
+
+
+@pytest.mark.parametrize("coulomb", [False, True])
+def test_the_regenerative_supply_energy_is_the_motors_power_integrated(coulomb):
+    """C (Joule on the motor torque, exact Coulomb term) + impact loss / L against the
+    trapezoid rule of sum_j P_j on 4,001 samples (the Coulomb torque's jumps where a rate
+    crosses zero limit the rule's accuracy)."""
+    robot, act = jg.hydroid("ck"), jg.hydroid_actuators(coulomb)
+    p = jnp.asarray(jg.initial_params(robot, 1.0, coulomb, "physical"))
+    sup = jg.supply_energy(robot, act, p, 1.0)
+    step, s, P, _ = _motor_powers(robot, act, p, 1.0, 4001)
+    t = np.asarray(s) * float(step.period)
+    dense = np.trapezoid(np.sum(np.asarray(P), axis=1), t) / float(step.step_length)
+    assert abs(float(sup.regenerative) - dense) < 2e-3 * dense
+    ev = jg.evaluate(robot, act, p, 1.0, joule_on_motor=True)
+    assert abs(float(sup.regenerative) - float(ev.criterion + ev.impact_loss_per_m)) < 1e-12 * dense
+
+
+def test_without_regeneration_the_supply_delivers_more():
+    robot, act = jg.hydroid("rk"), jg.hydroid_actuators(True)
+    p = jg.initial_params(robot, 1.0, True, "physical")
+    sup = jg.supply_energy(robot, act, p, 1.0)
+    ev = jg.evaluate(robot, act, p, 1.0, joule_on_motor=True)
+    assert float(sup.no_regeneration) >= float(sup.regenerative) > float(ev.criterion)
+    gear = act.replace(friction=jg.Friction(load=0.15, load_back=0.3))
+    with_gear = jg.supply_energy(robot, gear, p, 1.0)
+    assert float(with_gear.regenerative) > float(sup.regenerative)
+    assert float(with_gear.no_regeneration) > float(sup.no_regeneration)
+
+
+def test_a_bad_sample_count_is_refused():
+    robot, act = jg.hydroid("ck"), jg.hydroid_actuators(True)
+    with pytest.raises(ValueError, match="n_uniform must be an integer >= 3, got 2"):
+        jg.supply_energy(robot, act, jg.initial_params(robot, 1.0), 1.0, n_uniform=2)
