@@ -171,6 +171,7 @@ def _optimize_parser(sub) -> None:
                     help="the clearance profile h (4 s (1 - s))^P over the step's time "
                     "s = t/T, P >= 1: smaller is wider; physical constraints only "
                     "(default: 2)")  # fmt: skip
+    _friction_options(op)
     op.add_argument("--starts", type=_count(1), default=48, metavar="N",
                     help="starting gaits: the stored ones (this configuration, the others "
                     "at this speed, the neighbouring speeds) and a seeded Latin hypercube "
@@ -185,6 +186,26 @@ def _optimize_parser(sub) -> None:
                     help="folder for gait.json and gait.png (default: one named after "
                     "the problem, e.g. results/optimize_ck_1_on_physical)")  # fmt: skip
     op.add_argument("--quiet", action="store_true", help=_QUIET)
+
+
+def _friction_options(op) -> None:
+    """The transmission's friction models (docs/friction.md), every joint alike: a study
+    file's [friction] load, load_back, static_excess, stribeck_speed."""
+    op.add_argument("--friction-load", type=_number, default=None, metavar="MU",
+                    help="the transmission's load-dependent friction while the motor drives "
+                    "the joint: a loss of MU |torque x rate| at every joint, MU >= 0; a gear "
+                    "of efficiency eta has MU = (1 - eta) / eta (default: 0, none; "
+                    "docs/friction.md)")  # fmt: skip
+    op.add_argument("--friction-load-back", type=_number, default=None, metavar="MU",
+                    help="the same while the joint drives the motor (back-driven): "
+                    "1 - eta_back, >= 0 (default: 0, none)")  # fmt: skip
+    op.add_argument("--stribeck-excess", type=_number, default=None, metavar="NM",
+                    help="the Stribeck friction's excess of static over Coulomb friction "
+                    "Cst - Cs at every joint, in N m, >= 0 (default: 0, none)")  # fmt: skip
+    op.add_argument("--stribeck-speed", type=_number, default=None, metavar="RADS",
+                    help="the rate at which the Stribeck excess fades, exp(-(rate / "
+                    "RADS)^2), in rad/s, > 0; with --stribeck-excess only (default: "
+                    "0.1)")  # fmt: skip
 
 
 def _show_parser(sub) -> None:
@@ -306,12 +327,16 @@ def optimize_document(args) -> dict:
     for name in LIMIT_OPTIONS:
         if getattr(args, name) is not None:
             study[name] = getattr(args, name)
+    friction = {key: getattr(args, dest) for dest, key in FRICTION_OPTIONS.items()
+                if getattr(args, dest) is not None}  # fmt: skip
     if args.knee == "rk":
         study["r1"] = _DEFAULT_RADIUS if args.r1 is None else args.r1
         study["r2"] = _DEFAULT_RADIUS if args.r2 is None else args.r2
     doc = {"study": study}
     if args.search is not None:
         doc["search"] = _search_table(args.search)
+    if friction:
+        doc["friction"] = friction
     return doc
 
 
@@ -331,10 +356,19 @@ def _search_table(path: str) -> dict:
 
 
 LIMIT_OPTIONS = ("hip_min", "hip_max", "clearance", "clearance_power")  # study keys too
+# the friction models' options (their dest) and their keys in a study file's [friction]
+FRICTION_OPTIONS = {
+    "friction_load": "load",
+    "friction_load_back": "load_back",
+    "stribeck_excess": "static_excess",
+    "stribeck_speed": "stribeck_speed",
+}
 _OPTIONS = {"study.speeds": "--speed", "study.r1": "--r1", "study.r2": "--r2",
             "study.starts": "--starts", "study.seed": "--seed",
             "study.step_lengths": "--step-length",
-            **{f"study.{n}": "--" + n.replace("_", "-") for n in LIMIT_OPTIONS}}  # fmt: skip
+            **{f"study.{n}": "--" + n.replace("_", "-") for n in LIMIT_OPTIONS},
+            **{f"friction.{k}": "--" + n.replace("_", "-")
+               for n, k in FRICTION_OPTIONS.items()}}  # fmt: skip
 
 
 def option_message(message: str, args) -> str:
@@ -357,21 +391,28 @@ def default_output(args) -> str:
         knee = f"rk{r1:g}-{r2:g}"
     step = "" if args.step_length is None else f"_L{args.step_length:g}"
     tags = {"hip_min": "hmin", "hip_max": "hmax", "clearance": "h", "clearance_power": "p"}
-    step += "".join(f"_{tags[n]}{getattr(args, n):g}" for n in LIMIT_OPTIONS
+    tags.update(friction_load="mu", friction_load_back="mub", stribeck_excess="cst",
+                stribeck_speed="vs")  # fmt: skip
+    step += "".join(f"_{tags[n]}{getattr(args, n):g}" for n in (*LIMIT_OPTIONS, *FRICTION_OPTIONS)
                     if getattr(args, n) is not None)  # fmt: skip
     return (f"results/optimize_{knee}_{args.speed:g}_{'on' if args.coulomb else 'off'}"
             f"_{args.constraints}{step}")  # fmt: skip
 
 
 def _limits_text(args) -> str:
-    """The gait limits given, as the progress line names them."""
+    """The gait limits and friction models given, as the progress line names them."""
     words = {
         "hip_min": ("hip >=", " m"),
         "hip_max": ("hip <=", " m"),
         "clearance": ("clearance", " m"),
         "clearance_power": ("clearance power", ""),
+        "friction_load": ("transmission mu", ""),
+        "friction_load_back": ("mu_back", ""),
+        "stribeck_excess": ("Stribeck excess", " N m"),
+        "stribeck_speed": ("Stribeck speed", " rad/s"),
     }
-    return "".join(f", {words[n][0]} {getattr(args, n):g}{words[n][1]}" for n in LIMIT_OPTIONS
+    return "".join(f", {words[n][0]} {getattr(args, n):g}{words[n][1]}"
+                   for n in (*LIMIT_OPTIONS, *FRICTION_OPTIONS)
                    if getattr(args, n) is not None)  # fmt: skip
 
 

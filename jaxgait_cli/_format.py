@@ -44,9 +44,23 @@ def problem_name(rec: dict) -> str:
     step += "".join(
         f", {w.format(float(rec[k]))}" for k, w in words.items() if rec.get(k) is not None
     )  # (a record keeps the limits it was given)
-    friction = f"Coulomb {'on' if rec['coulomb'] else 'off'}"
+    friction = f"Coulomb {'on' if rec['coulomb'] else 'off'}" + friction_text(rec)
     cons = f"{rec['constraints']} constraints"
     return f"{knee} at {float(rec['speed']):g} m/s, {friction}, {cons}{step}"
+
+
+def friction_text(rec: dict) -> str:
+    """The transmission's friction models a record carries (its friction_* keys, only
+    where one is set), as ", transmission mu 0.15 / 0.3, Stribeck 0.8 N m at 0.3 rad/s";
+    "" for the study's model."""
+    val = {k: float(rec.get(f"friction_{k}") or 0.0)
+           for k in ("load", "load_back", "static_excess", "stribeck_speed")}  # fmt: skip
+    out = ""
+    if val["load"] > 0 or val["load_back"] > 0:
+        out += f", transmission mu {val['load']:g} / {val['load_back']:g} (driving / driven)"
+    if val["static_excess"] > 0:
+        out += f", Stribeck {val['static_excess']:g} N m at {val['stribeck_speed']:g} rad/s"
+    return out
 
 
 def _agreement(rec: dict) -> str:
@@ -59,14 +73,19 @@ def _agreement(rec: dict) -> str:
 
 
 def gait_lines(rec: dict, saved: str) -> list[str]:
-    """The result block: problem, criterion, cost of transport, feasible, converged, files."""
+    """The result block: problem, criterion (and the transmission loss, with friction
+    models), cost of transport, feasible, converged, files."""
     conv = rec.get("converged")
     feasible = "yes" if rec["feasible"] else "NO"
     if not rec["feasible"] and rec.get("max_violation") is not None:
         feasible += f" (worst constraint violated by {float(rec['max_violation']):.3g})"
+    loss = []  # the transmission's friction, where the record has friction models
+    if rec.get("transmission") is not None:
+        loss = [f"  transmission loss  {_num(rec['transmission'], 2)} J/m (part of the criterion)"]
     return [
         problem_name(rec),
         f"  criterion          {_num(rec['criterion'], 2)} J/m",
+        *loss,
         f"  cost of transport  {_num(rec.get('cost_of_transport'), 3)}",
         f"  feasible           {feasible}",
         f"  converged          {'unknown' if conv is None else 'yes' if conv else 'NO'}"

@@ -39,6 +39,12 @@ class StudyConfig:
     hip_max: float = 0.0
     clearance: float = 0.02  # the physical set's clearance envelope h (4 s (1 - s))^p [m]
     clearance_power: float = 2.0
+    # [friction]: the transmission's extra friction models (docs/friction.md), per joint
+    # alike; load, load_back and static_excess all 0 (the default): the study's model
+    friction_load: float = 0.0  # mu while the drive drives the joint [-]
+    friction_load_back: float = 0.0  # mu_back while the joint drives it [-]
+    friction_static_excess: float = 0.0  # Stribeck excess Cst - Cs [N m]
+    friction_stribeck_speed: float = 0.1  # Stribeck speed v_s [rad/s]
     starts: int = 48
     start_spread: float = 1.0
     n_samples: int = 33
@@ -66,6 +72,13 @@ class StudyConfig:
         d = dataclasses.asdict(self)
         return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
 
+    @property
+    def friction(self) -> dict[str, float] | None:
+        """The friction models' settings (FRICTION_DEFAULTS' keys), None when none is set
+        (`friction_on`): the study's model."""
+        d = {k: getattr(self, k) for k in FRICTION_DEFAULTS}
+        return d if friction_on(d) else None
+
 
 _SECTIONS = {
     "study": ("name", "output", "seed", "knees", "r1", "r2", "radii", "coulomb", "constraints",
@@ -75,7 +88,11 @@ _SECTIONS = {
                "restart_tol", "restart_scale", "agree_tol", "cross_rounds", "lanes", "batch",
                "xatol", "fatol", "adaptive", "margin", "refine", "refine_starts", "refine_maxiter",
                "electrical", "exact_workers"),
+    "friction": ("load", "load_back", "static_excess", "stribeck_speed"),
 }  # fmt: skip
+# [friction]'s keys are the config's friction_<key> (StudyConfig), so that they do not
+# read as anything else beside the other sections' keys
+_PREFIX = {"friction": "friction_"}
 
 
 def _fail(key, value, why):
@@ -131,6 +148,21 @@ MAX_CLEARANCE = 0.3  # [m]: a swing foot lifted 30 cm is no longer a clearance m
 MAX_CLEARANCE_POWER = 20.0  # [-]: the envelope (4 s (1 - s))^p is 0 but at mid-step beyond
 
 
+# The transmission's friction models (docs/friction.md), StudyConfig's friction_* keys
+# with their defaults: the study's model while load, load_back and static_excess are 0
+# (the Stribeck speed alone then says nothing). The records and the search's checkpoint
+# fingerprint carry them only then (`friction_on`), so a study without them is unchanged.
+FRICTION_DEFAULTS = {"friction_load": 0.0, "friction_load_back": 0.0,
+                     "friction_static_excess": 0.0, "friction_stribeck_speed": 0.1}  # fmt: skip
+_FRICTION_SWITCHES = ("friction_load", "friction_load_back", "friction_static_excess")
+
+
+def friction_on(settings) -> bool:
+    """Whether a config's settings (a mapping: `StudyConfig.to_dict`, a record) set any
+    friction model: a load, load_back or static_excess above 0."""
+    return any(float(settings.get(k) or 0.0) > 0 for k in _FRICTION_SWITCHES)
+
+
 # A step longer than this cannot be walked by HYDROID's legs (hip to ankle 0.784 m: two
 # straight legs span at most 1.57 m between the ankles, with the hip on the ground).
 MAX_STEP_LENGTH = 1.5
@@ -163,15 +195,15 @@ def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
     kw, given = _collect(data, source)
     out: dict[str, Any] = {}
     for key, value in kw.items():
-        full = f"{'search' if key in _SECTIONS['search'] else 'study'}.{key}"
-        out[key] = _value(key, full, value)
+        out[key] = _value(key, given[key], value)
     _check_consistent(data, out, given, source)
     return StudyConfig(**out)
 
 
 def _collect(data, source) -> tuple[dict[str, Any], dict[str, str]]:
-    """The keys of every section, merged: (key -> value, key -> "section.key", the
-    latter for the cross-key checks); unknown sections and keys are errors."""
+    """The keys of every section, merged under their StudyConfig names (`_PREFIX`):
+    (name -> value, name -> "section.key", the latter for the errors); unknown sections
+    and keys are errors."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a TOML table")
     for section in data:
@@ -186,8 +218,9 @@ def _collect(data, source) -> tuple[dict[str, Any], dict[str, str]]:
         for key, value in table.items():
             if key not in keys:
                 _fail(f"{section}.{key}", value, f"unknown key; expected one of {list(keys)}")
-            kw[key] = value
-            given[key] = f"{section}.{key}"
+            name = _PREFIX.get(section, "") + key
+            kw[name] = value
+            given[name] = f"{section}.{key}"
     return kw, given
 
 
@@ -238,6 +271,8 @@ def _value(key: str, full: str, value: Any) -> Any:
         if value % 2 == 0:
             _fail(full, value, "must be odd (composite Gauss-Lobatto nodes)")
         return value
+    if key in FRICTION_DEFAULTS:  # >= 0; the Stribeck speed > 0 (jg.Friction's ranges)
+        return float(_num(full, value, 0.0, strict_lo=key == "friction_stribeck_speed"))
     if key in ("adaptive", "refine", "electrical"):
         if not isinstance(value, bool):
             _fail(full, value, "must be true or false")
@@ -268,6 +303,10 @@ def _check_consistent(data, out, given, source) -> None:
             if key in out:
                 _fail(given[key], out[key], "the clearance envelope belongs to the physical "
                       "constraint set, which is not chosen; choose it or drop this")  # fmt: skip
+    if out.get("friction_stribeck_speed") is not None and not out.get("friction_static_excess"):
+        _fail(given["friction_stribeck_speed"], out["friction_stribeck_speed"], "a Stribeck "
+              "speed says nothing without a Stribeck excess static_excess > 0; set both or "
+              "drop it")  # fmt: skip
     if "radii" in out:
         why = "study.radii sets the knees and their radii; give one or the other"
         for key in ("knees", "r1", "r2"):

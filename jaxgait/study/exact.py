@@ -19,7 +19,7 @@ import numpy as np
 
 import jaxgait as jg
 
-from .problems import FIELDS, dense_eval, dominance_violations
+from .problems import FIELDS, dense_eval, dominance_violations, friction_extra
 from .records import GaitRecord, to_plain
 
 CERTIFIED_KKT = jg.KKT_TOL  # certified: feasible and a KKT residual at most this
@@ -118,7 +118,7 @@ def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
     """One exact solve of problem `pr` from p0, as the memo keeps it (`_summary`), with
     the sensitivities of a certified full solve where `sens`."""
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
-    act = jg.hydroid_actuators(pr.coulomb)
+    act = pr.actuators()  # (its friction models too)
     res = jg.solve_exact(robot, act, p0, pr.speed, pr.constraints, n_samples,
                          maxiter=maxiter, **({"outer": 1} if quick else {}), electrical=electrical,
                          certify=not quick, **pr.limits())  # fmt: skip
@@ -143,8 +143,8 @@ def solve_problem(pr, i: int, rec: GaitRecord, x: np.ndarray, f: np.ndarray, cfg
 def precompile(pr, p, n_samples: int, electrical: bool, part: str) -> None:
     """`jg.precompile_exact` for problem pr's shapes (in a worker)."""
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
-    jg.precompile_exact(robot, jg.hydroid_actuators(pr.coulomb), p, pr.speed, pr.constraints,
-                        n_samples, electrical=electrical, part=part)  # fmt: skip
+    jg.precompile_exact(robot, pr.actuators(), p, pr.speed, pr.constraints, n_samples,
+                        electrical=electrical, part=part)  # fmt: skip
 
 
 def n_workers(cfg, n_problems: int) -> int:
@@ -410,9 +410,8 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg,
     loss per metre of that gait (C_imp = C + impact), its certificate and agreement, and
     where it came from (`source`: "exact", or "exact-cross" from another problem's)."""
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
-    act = jg.hydroid_actuators(pr.coulomb)
-    ev = jg.evaluate(robot, act, np.asarray(full["p"]), pr.speed, cfg.n_samples, pr.cons(),
-                     dense=False)  # fmt: skip
+    ev = jg.evaluate(robot, pr.actuators(), np.asarray(full["p"]), pr.speed, cfg.n_samples,
+                     pr.cons(), dense=False)  # fmt: skip
     best = float(full["criterion"]) if full["feasible"] else float("inf")
     agree = _agreeing(quick_vals, best, cfg.agree_tol)
     certified = bool(full["feasible"] and full["kkt_residual"] <= CERTIFIED_KKT)
@@ -420,6 +419,7 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg,
         "criterion": float(full["criterion"]),
         "criterion_C": float(ev.criterion),
         "impact_loss_per_m": float(ev.impact_loss_per_m),
+        **friction_extra(pr, {"transmission": ev.transmission}),  # with friction models
         "feasible": bool(full["feasible"]),
         "kkt_residual": float(full["kkt_residual"]),
         "certified": certified,
@@ -433,13 +433,18 @@ def _electrical_record(pr, full: dict, quick_vals: np.ndarray, cfg,
 
 
 def _refresh(problems, records: list[GaitRecord], cfg) -> list[GaitRecord]:
-    """The records with their derived fields (problems.FIELDS) re-evaluated at their gaits."""
+    """The records with their derived fields (problems.FIELDS, and the transmission loss
+    of a problem with friction models) re-evaluated at their gaits."""
     idx = np.arange(len(records))
     xs = np.array([r.p for r in records], float)
     ev = dense_eval(problems, idx, xs, cfg.n_samples, max(64, min(cfg.batch, 1024)))
-    return [dataclasses.replace(r, **{k: bool(ev[k][i]) if k == "feasible" else float(ev[k][i])
-                                      for k in FIELDS})
-            for i, r in enumerate(records)]  # fmt: skip
+    out = []
+    for i, r in enumerate(records):
+        more = friction_extra(problems[i], {k: v[i] for k, v in ev.items()})
+        out.append(dataclasses.replace(r.with_extra(**more) if more else r,
+                                       **{k: bool(ev[k][i]) if k == "feasible"
+                                          else float(ev[k][i]) for k in FIELDS}))  # fmt: skip
+    return out
 
 
 def _plain_sensitivities(s: dict | None, rec: GaitRecord) -> dict | None:

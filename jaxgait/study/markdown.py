@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from .config import friction_on
 from .discussion import differences
 from .figures import CAPTIONS, FIGURE_SAMPLES, FIGURES, radius_subset
 from .records import SETS, TABLE_SPEED, dedup
@@ -65,6 +66,29 @@ def _settings_line(settings: Mapping[str, Any]) -> str:
     if flags:
         parts.append("with " + ", ".join(flags))
     return "; ".join(parts) if parts else "(no settings recorded)"
+
+
+def friction_line(settings: Mapping[str, Any], records=()) -> str | None:
+    """The report's line on the transmission's friction models (docs/friction.md) that
+    the study's settings set, with the range of the optima's transmission loss among
+    `records` (GaitRecords); None for the study's model."""
+    if not friction_on(settings):
+        return None
+    mu, back = num(settings.get("friction_load")), num(settings.get("friction_load_back"))
+    excess = num(settings.get("friction_static_excess"))
+    parts = []
+    if mu > 0 or back > 0:
+        parts.append(f"load-dependent, mu = {mu:g} driving and mu_back = {back:g} driven")
+    if excess > 0:
+        vs = num(settings.get("friction_stribeck_speed"))
+        parts.append(f"Stribeck, Cst - Cs = {excess:g} N m and v_s = {vs:g} rad/s")
+    text = ("Transmission friction (docs/friction.md; every joint alike, part of C): "
+            + "; ".join(parts))  # fmt: skip
+    loss = [float(r.extra["transmission"]) for r in records
+            if r.extra.get("transmission") is not None]  # fmt: skip
+    if loss:
+        text += f"; its loss at the optima {min(loss):.3g} to {max(loss):.3g} J/m"
+    return text + "."
 
 
 def _problem_cells(b) -> list[str]:
@@ -411,10 +435,11 @@ def _figures_section(summary, written, skipped) -> list[str]:
 # the whole report
 
 
-def _header(run_info, summary) -> list[str]:
+def _header(run_info, summary, records=()) -> list[str]:
     import jaxgait as jg
 
     settings = run_info.get("settings") or {}
+    friction = friction_line(settings, records)
     return [
         title(settings.get("name", "study"), summary),
         "",
@@ -425,6 +450,7 @@ def _header(run_info, summary) -> list[str]:
         "",
         f"Settings: {_settings_line(settings)}.",
         "",
+        *([friction, ""] if friction else []),
     ]
 
 
@@ -493,7 +519,7 @@ def report_text(records, run_info, summary, written, skipped, gaits) -> str:
     """report.md's text. `records`: GaitRecords; `summary`: summarize(records, run_info)
     (None without records); `written` / `skipped`: the figures drawn ({name: file}) and
     not drawn ({name: reason}); `gaits`: a GaitCache for re-evaluating gaits."""
-    lines = _header(run_info, summary)
+    lines = _header(run_info, summary, dedup(records) if records else ())
     if not records:
         return "\n".join([*lines, "No records: nothing was optimised.", ""])
     records = dedup(records)

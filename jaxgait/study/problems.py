@@ -17,11 +17,19 @@ import numpy as np
 
 import jaxgait as jg
 
-from .config import DEFAULT_CLEARANCE, DEFAULT_CLEARANCE_POWER, LIMIT_DEFAULTS, StudyConfig
-from .records import GaitRecord
+from .config import (
+    DEFAULT_CLEARANCE,
+    DEFAULT_CLEARANCE_POWER,
+    FRICTION_DEFAULTS,
+    LIMIT_DEFAULTS,
+    StudyConfig,
+    friction_on,
+)
+from .records import GaitRecord, study_actuators
 
-__all__ = ["Problem", "build_problems", "problem_batch", "robot_of", "FIELDS", "dense_eval",
-           "dominance_pairs", "dominance_violations", "problem_key"]  # fmt: skip
+__all__ = ["Problem", "build_problems", "problem_batch", "robot_of", "FIELDS",
+           "FRICTION_FIELDS", "friction_extra", "dense_eval", "dominance_pairs",
+           "dominance_violations", "problem_key"]  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,6 +47,12 @@ class Problem:
     hip_max: float = 0.0
     clearance: float = DEFAULT_CLEARANCE
     clearance_power: float = DEFAULT_CLEARANCE_POWER
+    # the transmission's friction models (StudyConfig's friction_*, docs/friction.md); the
+    # study's model while load, load_back and static_excess are 0
+    friction_load: float = FRICTION_DEFAULTS["friction_load"]
+    friction_load_back: float = FRICTION_DEFAULTS["friction_load_back"]
+    friction_static_excess: float = FRICTION_DEFAULTS["friction_static_excess"]
+    friction_stribeck_speed: float = FRICTION_DEFAULTS["friction_stribeck_speed"]
 
     def key(self) -> tuple:
         return (self.knee, self.r1, self.r2, self.coulomb, self.constraints, self.prescribed_step)
@@ -54,12 +68,27 @@ class Problem:
         """Its `jg.Constraints` (the set and its gait limits), with `margin`."""
         return jg.constraint_set(self.constraints, margin=margin, **self.limits())
 
+    @property
+    def friction(self) -> dict[str, float] | None:
+        """Its friction models' settings (FRICTION_DEFAULTS' keys), None for the study's
+        model."""
+        d = {k: getattr(self, k) for k in FRICTION_DEFAULTS}
+        return d if friction_on(d) else None
+
+    def actuators(self) -> jg.Actuators:
+        """Its `jg.Actuators`: HYDROID's, its Coulomb setting, its friction models."""
+        return study_actuators(self.coulomb, self.friction)
+
     def record_fields(self) -> dict:
         """Its fields as a record keeps them: the gait limits only where they differ from
-        the defaults (so that records of studies without them are unchanged)."""
+        the defaults, the friction models' settings (all four) only where one is set (so
+        that records of studies without them are unchanged)."""
         d = dataclasses.asdict(self)
         for name, default in LIMIT_DEFAULTS.items():
             if d[name] == default:
+                del d[name]
+        if self.friction is None:
+            for name in FRICTION_DEFAULTS:
                 del d[name]
         return d
 
@@ -79,6 +108,7 @@ def build_problems(cfg: StudyConfig) -> list[Problem]:
     else:
         legs = [(k, 0.0, 0.0) if k == "ck" else (k, cfg.r1, cfg.r2) for k in cfg.knees]
     lim = {k: getattr(cfg, k) for k in LIMIT_DEFAULTS}
+    lim.update(cfg.friction or {})
     return [
         Problem(knee, r1, r2, c, s, v, L, **lim)
         for knee, r1, r2 in legs
@@ -95,10 +125,11 @@ def robot_of(pr: Problem) -> jg.Robot:
 
 
 def problem_batch(problems: list[Problem], margin: float = 0.0):
-    """Stacked Robot, Actuators, Constraints pytrees and speeds, one entry per problem.
+    """Stacked Robot, Actuators, Constraints pytrees and speeds, one entry per problem
+    (the Actuators with the problems' friction models, which one study's share).
     `margin` tightens the constraints inside the search's penalty (jg.Constraints)."""
     robots = jg.stack([robot_of(p) for p in problems])
-    acts = jg.stack([jg.hydroid_actuators(p.coulomb) for p in problems])
+    acts = jg.stack([p.actuators() for p in problems])
     cons = jg.stack([p.cons(margin) for p in problems])
     speeds = jnp.asarray([p.speed for p in problems])
     return robots, acts, cons, speeds
@@ -107,14 +138,17 @@ def problem_batch(problems: list[Problem], margin: float = 0.0):
 # the fields of a record that an evaluation of its gait gives
 FIELDS = ("criterion", "penalized", "cost_of_transport", "feasible", "impact_loss_per_m",
           "step_length", "period", "max_violation")  # fmt: skip
+# and what a record of a problem with friction models keeps in its `extra` besides: the
+# transmission's extra friction per metre [J/m] (part of the criterion)
+FRICTION_FIELDS = ("transmission",)
 
 
 def dense_eval(problems, idx, xs, n_samples: int, size: int) -> dict[str, np.ndarray]:
-    """Every field of FIELDS for gaits xs (N, 16) judged as problems[idx] (N,), with the
-    margin-free constraints and `jg.evaluate`'s refined feasibility grid, in calls of
-    `size` (one compiled shape)."""
+    """Every field of FIELDS and FRICTION_FIELDS for gaits xs (N, 16) judged as
+    problems[idx] (N,), with the margin-free constraints and `jg.evaluate`'s refined
+    feasibility grid, in calls of `size` (one compiled shape)."""
     robots, acts, cons, speeds = problem_batch(problems)
-    out: dict[str, list] = {k: [] for k in FIELDS}
+    out: dict[str, list] = {k: [] for k in FIELDS + FRICTION_FIELDS}
     for k in range(0, len(idx), size):
         i, x = idx[k : k + size], xs[k : k + size]
         m = len(i)
@@ -123,9 +157,18 @@ def dense_eval(problems, idx, xs, n_samples: int, size: int) -> dict[str, np.nda
         take = lambda t: jax.tree.map(lambda a: a[i], t)  # noqa: B023
         ev = jg.evaluate_many(take(robots), take(acts), jnp.asarray(x), speeds[i], n_samples,
                               take(cons), traces=False)  # fmt: skip
-        for name in FIELDS:
+        for name in out:
             out[name].append(np.asarray(getattr(ev, name))[:m])
     return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def friction_extra(problem: Problem, values) -> dict[str, float]:
+    """What a record of `problem` keeps of FRICTION_FIELDS from one gait's `dense_eval`
+    values ({name: value}): {"transmission": J/m} where the problem has friction models,
+    {} otherwise."""
+    if problem.friction is None:
+        return {}
+    return {k: float(values[k]) for k in FRICTION_FIELDS}
 
 
 def problem_key(r) -> tuple:

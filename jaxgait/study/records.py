@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import LIMIT_DEFAULTS
+from .config import FRICTION_DEFAULTS, LIMIT_DEFAULTS, friction_on
 
 __all__ = [
     "GaitRecord",
@@ -35,6 +35,8 @@ __all__ = [
     "reference_rk_radii",
     "rk_pairs",
     "evaluate_record",
+    "study_actuators",
+    "record_friction",
     "swing_foot_heights",
     "GaitCache",
     "TABLE_SPEED",
@@ -138,7 +140,9 @@ class GaitRecord:
     Optional fields are None when the record does not carry them; `extra` keeps every
     key this model does not know, so `to_dict` gives back what `from_dict` read: the
     problem's prescribed_step [m] and its gait limits where not the defaults (hip_min,
-    hip_max, clearance, clearance_power), the search's cross_pending, lineages (every
+    hip_max, clearance, clearance_power), its friction models where set (friction_load,
+    friction_load_back, friction_static_excess, friction_stribeck_speed) and then the
+    optimum's transmission loss [J/m], the search's cross_pending, lineages (every
     lineage's feasible final criterion) and stage_best, the exact stage's exact
     {search_criterion, solves, improved} and active [{name, t, multiplier}], and
     gaits.json's seed and jaxgait_version. (They stay in `extra`, not typed, so that
@@ -377,11 +381,38 @@ def find_record(records, knee, constraints="physical", coulomb=True, speed=TABLE
 # re-evaluating a record's gait (the public jaxgait API)
 
 
+def study_actuators(coulomb: bool, friction: Mapping[str, float] | None = None):
+    """HYDROID's `jg.Actuators` with Coulomb friction on or off and, where `friction`
+    ({friction_load, friction_load_back, friction_static_excess, friction_stribeck_speed},
+    the study's keys) is given, the transmission's friction models (`jg.Friction`, the
+    same coefficients at every joint); None: the study's model."""
+    import jaxgait as jg
+
+    act = jg.hydroid_actuators(coulomb)
+    if friction is None:
+        return act
+    fr = {k: float(friction.get(k, d)) for k, d in FRICTION_DEFAULTS.items()}
+    return act.replace(friction=jg.Friction(
+        load=fr["friction_load"], load_back=fr["friction_load_back"],
+        static_excess=fr["friction_static_excess"],
+        stribeck_speed=fr["friction_stribeck_speed"]))  # fmt: skip
+
+
+def record_friction(record) -> dict[str, float] | None:
+    """The friction models' settings a record carries (FRICTION_DEFAULTS' keys, the
+    defaults for any it lacks), None for the study's model (a record without them)."""
+    (r,) = as_records([record])
+    if not friction_on(r.extra):
+        return None
+    return {k: float(r.extra.get(k, d)) for k, d in FRICTION_DEFAULTS.items()}
+
+
 def evaluate_record(
     record, n_samples: int | None = None, constraints: str | None = None, dense: bool = True
 ):
     """(robot, ev): the record's gait re-evaluated with `jg.evaluate` (its knee and radii,
-    its Coulomb setting, its constraint set unless `constraints` is given), on
+    its Coulomb setting and friction models, its constraint set unless `constraints` is
+    given), on
     `n_samples` nodes (default `jg.DEFAULT_SAMPLES`, odd; `dense=False` skips the dense
     feasibility resampling). `record`: a GaitRecord or a gaits.json dict."""
     import jax.numpy as jnp
@@ -392,7 +423,7 @@ def evaluate_record(
     if r.p is None:
         raise ValueError("the record has no gait parameters p")
     robot = jg.hydroid(r.knee, r1=r.r1, r2=r.r2)
-    act = jg.hydroid_actuators(coulomb=r.coulomb)
+    act = study_actuators(r.coulomb, record_friction(r))
     step = r.prescribed_step  # [m]; 0: free
     limits = {k: float(r.extra[k]) for k in LIMIT_DEFAULTS if r.extra.get(k) is not None}
     ev = jg.evaluate(

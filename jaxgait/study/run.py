@@ -31,16 +31,18 @@ import numpy as np
 import jaxgait as jg
 
 from .checkpoint import Checkpoint
-from .config import LIMIT_DEFAULTS, StudyConfig
+from .config import FRICTION_DEFAULTS, LIMIT_DEFAULTS, StudyConfig
 from .errors import StudyError
 from .exact import exact_stage
 from .lock import hold
 from .problems import (
     FIELDS,
+    FRICTION_FIELDS,
     Problem,
     build_problems,
     dense_eval,
     dominance_violations,
+    friction_extra,
     problem_batch,
 )
 from .problems import robot_of as _robot
@@ -77,6 +79,9 @@ def fingerprint(cfg: StudyConfig) -> str:
         d.pop("step_lengths", None)
     for key, default in LIMIT_DEFAULTS.items():
         if d.get(key) == default:
+            d.pop(key, None)
+    if cfg.friction is None:  # the study's model: the fingerprint of earlier studies
+        for key in FRICTION_DEFAULTS:
             d.pop(key, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -199,11 +204,11 @@ def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> li
         j = mine[np.argmin(crit_f[mine])]
         take_foreign = crit_f[j] < c_own * (1 - 1e-9) or not np.isfinite(c_own)
         if take_foreign and np.isfinite(crit_f[j]):
-            pick = {k: evf[k][j] for k in FIELDS}
+            pick = {k: evf[k][j] for k in FIELDS + FRICTION_FIELDS}
             x = fx[j]
             source = "start" if fsrc[j] < 0 else "final-check"
         else:
-            pick = {k: ev[k][i * K + own[i]] for k in FIELDS}
+            pick = {k: ev[k][i * K + own[i]] for k in FIELDS + FRICTION_FIELDS}
             x = best_x[i]
             source = ORIGINS[lin.origin[i, own[i]]]
             source = {"table": "multistart", "design": "multistart",
@@ -246,7 +251,8 @@ def _record(problem, x, pick, source, crit_i, i, outcome, starts, cfg) -> GaitRe
             n_feasible=int(ok.sum()),
         ),
         extra={
-            **at,  # prescribed_step, the gait limits where not the defaults
+            **at,  # prescribed_step, the gait limits where not the defaults, friction
+            **friction_extra(problem, pick),  # its transmission loss, if any
             "cross_pending": bool(outcome.pending[i]),
             "lineages": sorted(float(t) for t in crit_i[ok]),
             "stage_best": {k: float(s[i]) for k, s in outcome.stage_best.items()},
