@@ -37,8 +37,9 @@ from .._gait.constraints import (
 )
 from .._gait.feasibility import END_POINTS
 from .._gait.feasibility import grid_traces as _grid_traces
-from .._gait.step import lobatto_nodes, step_from_posture
-from .._gait.terms import DEFAULT_SAMPLES, per_metre, sample_terms, step_constraints
+from .._gait.step import joint_total_variation, lobatto_nodes, step_from_posture
+from .._gait.terms import DEFAULT_SAMPLES, sample_terms, step_constraints
+from .._model.dynamics import joint_matrix
 from .._runtime.jit import one_gait_program
 from .certificate import KKT_TOL as KKT_TOL
 from .certificate import Certificate, binding_list, kkt_certificate
@@ -47,6 +48,7 @@ from .dips import dips, low_points
 from .knee import _bounds, _from_u, _to_u, posture_from_knees
 from .knee import to_knee_coordinates as to_knee_coordinates  # (benchmarks' old path)
 
+_S7 = np.asarray(joint_matrix())[:, :7]  # theta = S7 q
 N_GRID = 257  # uniform samples of the SSP traces (plus END_POINTS and the added points)
 N_EXTRA = 48  # slots for points added where a trace dips between samples
 # solves at most, each with the points added where the last one's traces dip between its
@@ -98,7 +100,14 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     w = jnp.asarray(w_nodes)
     _, (joule_i, viscous_i, _) = sample_terms(step.a, step.b, 1.0 / T, robot, act, cons,
                                               n_samples, False)  # fmt: skip
-    C = per_metre(step, act, jnp.sum(w * joule_i), jnp.sum(w * viscous_i), electrical).criterion
+    # NOTE: C as `terms.per_metre` assembles it, but in the order of the sums that certified
+    # the committed optima, with autodiff through the total variation: SLSQP's path here
+    # turns on rounding at 1e-14 (per_metre's order left `jaxgait optimize`'s RK optimum
+    # at KKT 3.3e-6 instead of 1.3e-10, 1.5e-6 J/m higher)
+    tv = jnp.sum(act.coulomb * joint_total_variation(step, _S7))
+    C = (T * jnp.sum(w * (joule_i + viscous_i)) + tv) / L
+    if electrical:
+        C = C + step.impact_loss / L
     s = jnp.concatenate([jnp.asarray(_grid(n_grid)), s_extra])
     psi = _grid_traces(robot, cons, step, s)[:, np.asarray(ssp)]
     psi = psi / jnp.asarray(SCALE["ssp"][list(ssp)])
