@@ -187,12 +187,13 @@ class PerMetre(NamedTuple):
 
 
 def per_metre(step, act, joule_sum, viscous_sum, electrical: bool) -> PerMetre:
-    """The criterion from one step's quadrature sums, the one place C is assembled:
-    joule_sum, viscous_sum are sum_k w_k f(s_k) of the integrands over s = t/T in
-    [0, 1] (times T, their time integrals); the Coulomb term is exact (Cs . the total
-    variation of theta, `coulomb_total_variation`); the impact loss is the landing's
-    kinetic energy lost. C = joule + coulomb + viscous (+ impact_loss with
-    `electrical`: the criterion C_imp)."""
+    """The criterion from one step's quadrature sums, as `evaluate` and the search
+    objective assemble it (the exact solve sums the same terms in its own order,
+    `_solvers/exact._values`): joule_sum, viscous_sum are sum_k w_k f(s_k) of the
+    integrands over s = t/T in [0, 1] (times T, their time integrals); the Coulomb term
+    is exact (Cs . the total variation of theta, `coulomb_total_variation`); the impact
+    loss is the landing's kinetic energy lost. C = joule + coulomb + viscous (+
+    impact_loss with `electrical`: the criterion C_imp)."""
     T, L = step.period, step.step_length
     joule, viscous = T * joule_sum / L, T * viscous_sum / L
     coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
