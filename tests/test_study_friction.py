@@ -212,6 +212,8 @@ def test_a_tiny_study_with_friction_pays_its_transmission_loss(tmp_path):
         res = run_study(parse_config(doc), output=tmp_path / name, progress=False,
                         report=name == "friction")  # fmt: skip
         (recs[name],) = as_records(res["records"])
+        settings = res["run_info"]["settings"]  # gaits.json's: the models only where set
+        assert (set(FRICTION_DEFAULTS) <= set(settings)) == bool(friction)
     plain, r = recs["plain"], recs["friction"]
     assert "transmission" not in plain.extra and "friction_load" not in plain.extra
     assert {k: r.extra[k] for k in FRICTION_DEFAULTS} == {f"friction_{k}": v

@@ -300,8 +300,12 @@ def _run_info(cfg, records: list[GaitRecord], ckpt, resumed, wall, search: Searc
     stages: dict = {}
     for r in records:
         stages[r.source] = stages.get(r.source, 0) + 1
+    settings = cfg.to_dict()
+    if cfg.friction is None:  # the study's model: the settings of earlier studies
+        for key in FRICTION_DEFAULTS:
+            del settings[key]
     return {
-        "settings": cfg.to_dict(),
+        "settings": settings,
         "seed": cfg.seed,
         "jaxgait_version": jg.__version__,
         "wall_time_s": wall,
