@@ -28,7 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
-CONS_FIELDS = ("hip_min", "hip_max", "clearance", "clearance_power")
+# the gait limits and the transmission friction a record carries (in `extra`) when set
+CONS_FIELDS = (
+    "hip_min",
+    "hip_max",
+    "clearance",
+    "clearance_power",
+    "friction_load",
+    "friction_load_back",
+    "friction_static_excess",
+    "friction_stribeck_speed",
+)
 
 
 def _config(settings: dict):
@@ -41,7 +51,7 @@ def _config(settings: dict):
 
 
 def _problem(r):
-    """The problem of a GaitRecord (its gait limits from `extra`)."""
+    """The problem of a GaitRecord (its gait limits and friction models from `extra`)."""
     from jaxgait.study.run import Problem
 
     limits = {k: float(r.extra[k]) for k in CONS_FIELDS if r.extra.get(k) is not None}

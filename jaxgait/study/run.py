@@ -158,7 +158,7 @@ class Progress:
 
 # ----------------------------------------------------------------------------------
 # The final check: every lineage, and the same-speed problems' best gaits, on the
-# refined grid with each problem's own settings.
+# dense check grid with each problem's own settings.
 
 
 def _same_speed(problems) -> list[list[int]]:
@@ -172,7 +172,7 @@ def _same_speed(problems) -> list[list[int]]:
 
 
 def final_check(problems, outcome: SearchOutcome, starts: np.ndarray, cfg) -> list[GaitRecord]:
-    """Judge every lineage on the refined grid, pick each problem's best feasible gait
+    """Judge every lineage on the dense check grid, pick each problem's best feasible gait
     (its own lineages, the stored start, and the same-speed problems' best gaits, so that
     the dominance relations hold by construction), and read off the evidence."""
     lin = outcome.lineages
@@ -407,8 +407,8 @@ def search_stage(problems, cfg, ckpt, bar: Progress) -> Search:
 
 def check_stage(problems, search: Search, cfg, bar: Progress) -> list[GaitRecord]:
     """The search's lineages -> one record per problem (`final_check`)."""
-    bar.set("final check of every lineage on the refined grid (compiling first)")
-    bar.say("final check of every lineage on the refined grid")
+    bar.set("final check of every lineage on the dense check grid (compiling first)")
+    bar.say("final check of every lineage on the dense check grid")
     return final_check(problems, search.outcome, search.starts, cfg)
 
 
