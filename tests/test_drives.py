@@ -196,3 +196,88 @@ def test_screw_drive_joule_from_motor_and_screw_constants():
         args.update(bad)
         with pytest.raises(ValueError, match=next(iter(bad))):
             screw_drive_joule(**args)
+
+
+# --------------------------------------------------------------------------------------
+# Linear drives in the criterion: Actuators.drives
+
+
+from oracles.generic_gaits import GAITS  # noqa: E402
+
+ACT = jg.hydroid_actuators(True)
+PG = jnp.asarray(GAITS[("ck", True, "physical")][1.0])  # a gait with slack
+L1 = float(CK.tibia_length)
+# a knee drive with HYDROID's knee coefficients in its own units at r0 = 8 cm
+KNEE = LinearDrive(1, 1, 2, [-0.08, L1 - 0.2], [-0.08, 0.15], joule=0.039 * 0.08**2,
+                   coulomb=1.26 / 0.08, viscous=0.207 / 0.08**2)  # fmt: skip
+
+
+def test_no_drives_leave_the_criterion_bit_for_bit():
+    a = ACT.replace(drives=())
+    ev, ev0 = jg.evaluate(CK, a, PG, 1.0), jg.evaluate(CK, ACT, PG, 1.0)
+    assert float(ev.criterion) == float(ev0.criterion)
+    assert float(ev.penalized) == float(ev0.penalized)
+
+
+def test_a_knee_drive_costs_what_its_losses_integrate_to():
+    """C with the knee drive minus C with the knee's rotary coefficients at zero (no
+    drive) against the drive's own losses on 20,001 samples: kJ_lin (Gamma / r)^2 and
+    Fv_lin (r dtheta)^2 by the trapezoid rule, Cs_lin times the length's variation summed
+    over the samples (the criterion's is exact)."""
+    zero = ACT.replace(joule=ACT.joule.at[1].set(0.0), coulomb=ACT.coulomb.at[1].set(0.0),
+                       viscous=ACT.viscous.at[1].set(0.0))  # fmt: skip
+    with_drive = zero.replace(drives=(KNEE,))
+    added = float(jg.evaluate(CK, with_drive, PG, 1.0).criterion
+                  - jg.evaluate(CK, zero, PG, 1.0).criterion)  # fmt: skip
+    step = jg.build_step(CK, PG, 1.0)
+    s = np.linspace(0.0, 1.0, 20001)
+    q, dq, ddq = jg.sample_step(step, jnp.asarray(s))
+    gamma = jax.vmap(lambda a, b, c: jg.ssp_inverse_dynamics(CK, a, b, c).torque[1])(q, dq, ddq)
+    r = jax.vmap(lambda x: moment_arms(CK, KNEE, x)[1])(q)
+    ell = jax.vmap(lambda x: drive_length(CK, KNEE, x))(q)
+    rate = (dq @ S7.T)[:, 1]
+    t = s * float(step.period)
+    power = KNEE.joule * (gamma / r) ** 2 + KNEE.viscous * (r * rate) ** 2
+    variation = np.sum(np.abs(np.diff(np.asarray(ell))))
+    dense = (np.trapezoid(np.asarray(power), t) + float(KNEE.coulomb) * variation) / float(
+        step.step_length
+    )
+    assert abs(added - dense) < 1e-5 * dense, (added, dense)
+
+
+def test_the_search_objective_with_a_drive_and_its_gradient():
+    a = ACT.replace(drives=(KNEE,))
+    cons = jg.constraint_set("physical")
+    f = jg.objective(jg.DEFAULT_SAMPLES)
+    assert (
+        abs(float(f(PG, CK, a, cons, 1.0)) - float(jg.evaluate(CK, a, PG, 1.0).penalized))
+        < 1e-9 * 50
+    )
+    added = lambda p: f(p, CK, a, cons, 1.0) - f(p, CK, ACT, cons, 1.0)  # noqa: E731
+    g = np.asarray(jax.grad(added)(PG))
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        d = rng.normal(size=16)
+        d /= np.linalg.norm(d)
+        h = 1e-8
+        fd = (float(added(PG + h * d)) - float(added(PG - h * d))) / (2 * h)
+        assert abs(g @ d - fd) < 1e-5 * max(1.0, abs(fd)), (g @ d, fd)
+
+
+def test_actuators_refuse_drives_they_cannot_take():
+    both = LinearDrive(1, 1, 6, [0.07, L1 - 0.15], [0.08, 0.10], joule=0.4)  # hip and knee
+    with pytest.raises(ValueError, match=r"drives\[0\] spans joints \[1, 2\]"):
+        ACT.replace(drives=(both,))
+    with pytest.raises(ValueError, match="two drives for joint 1"):
+        ACT.replace(drives=(KNEE, KNEE))
+    with pytest.raises(ValueError, match=r"drives\[0\] must be a LinearDrive"):
+        ACT.replace(drives=(0.1,))
+
+
+@pytest.mark.slow
+def test_the_exact_solve_with_a_knee_drive_certifies():
+    a = ACT.replace(drives=(KNEE,))
+    p = jg.initial_params(CK, 1.0, True, "physical")
+    res = jg.solve_exact(CK, a, p, 1.0, "physical")
+    assert res.certified, (res.result, float(res.certificate.kkt_residual))
+    assert bool(jg.check_feasible(CK, a, res.p, 1.0, "physical")[0])

@@ -165,7 +165,7 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     inv_T = 1.0 / T
     J, V, E = sample_sums(step.a, step.b, inv_T, robot, act, cons, n_samples,
                           joule_on_motor)  # fmt: skip
-    terms = per_metre(step, act, J, V, electrical)
+    terms = per_metre(step, act, J, V, electrical, robot)
     C, coulomb = terms.criterion, terms.coulomb
     transmission = (_transmission(step, inv_T, robot, act, cons, n_samples)
                     if act.friction is not None else jnp.zeros_like(C))  # fmt: skip

@@ -76,7 +76,7 @@ def sample_sums(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
         s, w = nodes[i], weights[i]
         q, dq, ddq, _, _ = _sample_state(first, second, inv_T, s)
         psi, torque, _ = point_terms(robot, cons, table, G, q, dq, ddq, s)
-        joule, viscous = power_terms(act, torque, dq, joule_on_motor)
+        joule, viscous = power_terms(act, torque, dq, joule_on_motor, robot, q)
         pen = sample_penalty(cons, psi, (i == 0) | (i == n_samples - 1))
         E = E + w * (joule + viscous + K_PENALTY * pen)
         return J + w * joule, V + w * viscous, E

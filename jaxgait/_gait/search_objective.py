@@ -81,7 +81,7 @@ def _sample_value(q, dq, ddq, i, robot, act, cons, n_samples, joule_on_motor, ke
     psi, torque, _ = point_terms(robot, cons, table, G, q, dq, ddq, s)
     if keep is not None:
         psi, torque = [keep(x) for x in psi], [keep(x) for x in torque]
-    joule, viscous = power_terms(act, torque, dq, joule_on_motor)
+    joule, viscous = power_terms(act, torque, dq, joule_on_motor, robot, q)
     pen = sample_penalty(cons, psi, (i == 0) | (i == n_samples - 1))
     return w * (joule + viscous + K_PENALTY * pen)
 
@@ -204,7 +204,7 @@ def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, elec
     T = step.period
     integral = _sample_sum(step.a, step.b, 1.0 / T, robot, act, cons, n_samples, joule_on_motor)
     # the integral holds the penalties' samples too: C here is C_E before `finish`
-    C = per_metre(step, act, integral, 0.0, electrical).criterion
+    C = per_metre(step, act, integral, 0.0, electrical, robot).criterion
     _, _, gait_pen, _ = gait_penalties(robot, cons, step, T_raw)
     return finish(C, gait_pen, p_finite)
 

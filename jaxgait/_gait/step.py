@@ -188,17 +188,9 @@ def _tv_cubic_half(c):
     return _tv_cubic(c[..., 0], c[..., 1], c[..., 2], c[..., 3])
 
 
-def _tv_cubic(c0, c1, c2, c3, with_grad=False):
-    """`_tv_cubic_half` with the four coefficients as separate (broadcasting) arrays.
-    `with_grad`: also the derivatives w.r.t. c1, c2, c3 (that w.r.t. c0 is 0).
-
-    NOTE: the variation is summed between the interval ends and the real roots of the
-    derivative (clipped into the interval; a spurious point on a monotone piece adds
-    nothing), so it is exact, and differentiable wherever no root sits on a boundary.
-    There the points' own motion does not change the sum (the derivative of the cubic
-    vanishes at an interior root; a clipped point is fixed), so the gradient is the sum
-    of sign(v_k - v_{k-1}) (x_k^n - x_{k-1}^n) over the pieces.
-    """
+def _turning_values(c0, c1, c2, c3):
+    """The cubic's piece boundaries on [0, 1/2] (the ends and its turning points, clipped
+    and sorted: 4 points xs) and its values v there; between two of them it is monotone."""
     qa, qb, qc = 3 * c3, 2 * c2, c1
     disc = qb**2 - 4 * qa * qc
     real = disc > 0
@@ -212,6 +204,21 @@ def _tv_cubic(c0, c1, c2, c3, with_grad=False):
     x1, x2 = jnp.clip(root1, 0, 0.5), jnp.clip(root2, 0, 0.5)
     xs = (0.0, jnp.minimum(x1, x2), jnp.maximum(x1, x2), 0.5)
     v = [c0 + x * (c1 + x * (c2 + x * c3)) for x in xs]
+    return xs, v
+
+
+def _tv_cubic(c0, c1, c2, c3, with_grad=False):
+    """`_tv_cubic_half` with the four coefficients as separate (broadcasting) arrays.
+    `with_grad`: also the derivatives w.r.t. c1, c2, c3 (that w.r.t. c0 is 0).
+
+    NOTE: the variation is summed between the interval ends and the real roots of the
+    derivative (clipped into the interval; a spurious point on a monotone piece adds
+    nothing), so it is exact, and differentiable wherever no root sits on a boundary.
+    There the points' own motion does not change the sum (the derivative of the cubic
+    vanishes at an interior root; a clipped point is fixed), so the gradient is the sum
+    of sign(v_k - v_{k-1}) (x_k^n - x_{k-1}^n) over the pieces.
+    """
+    xs, v = _turning_values(c0, c1, c2, c3)
     tv = jnp.abs(v[1] - v[0]) + jnp.abs(v[2] - v[1]) + jnp.abs(v[3] - v[2])
     if not with_grad:
         return tv
@@ -223,6 +230,19 @@ def _tv_cubic(c0, c1, c2, c3, with_grad=False):
 def joint_total_variation(step: Step, S7: Float[Array, "6 7"]) -> Float[Array, "6"]:
     """Exact total variation of each joint angle theta_j = S7 q over the step [rad]."""
     return _tv_cubic_half(S7 @ step.a) + _tv_cubic_half(S7 @ step.b)
+
+
+def mapped_total_variation(a, b, joint: int, fn):
+    """The total variation over the step of fn(theta_joint(t)) for a function fn monotone
+    in the joint angle (a linear drive's length l(theta)), exactly: theta is monotone
+    between its turning points, so the variation is sum_k |fn(v_k+1) - fn(v_k)| over them."""
+    total = 0.0
+    for c in (a, b):
+        cj = _S7[joint] @ c
+        _, v = _turning_values(cj[0], cj[1], cj[2], cj[3])
+        f = [fn(x) for x in v]
+        total = total + jnp.abs(f[1] - f[0]) + jnp.abs(f[2] - f[1]) + jnp.abs(f[3] - f[2])
+    return total
 
 
 _S7 = np.asarray(joint_matrix())[:, :7]  # theta = S7 q

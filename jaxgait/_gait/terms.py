@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from .._model.drives import drive_power_terms, length_of_angle
 from .._model.dynamics import SSPWrench, _safe_div
 from .._model.friction import joint_extra_power
 from .._model.kinematics import frames, tables
@@ -32,7 +33,14 @@ from .constraints import (
     values,
     zero_at_ends,
 )
-from .step import N_PARAMS, build_step, coulomb_total_variation, lobatto_nodes, sample_coefficients
+from .step import (
+    N_PARAMS,
+    build_step,
+    coulomb_total_variation,
+    lobatto_nodes,
+    mapped_total_variation,
+    sample_coefficients,
+)
 
 K_PENALTY = 1e6
 T_MIN = 1e-2  # s: shorter periods are penalised (and clamped) to keep C_E finite
@@ -81,14 +89,21 @@ def joint_rates(dq):
     return [d[1] - d[0], d[2] - d[1], d[6] - d[2], d[6] - d[3], d[3] - d[4], d[4] - d[5]]
 
 
-def power_terms(act, torque, dq, joule_on_motor):
+def power_terms(act, torque, dq, joule_on_motor, robot=None, q=None):
     """Joule and rate integrands sum_j kJ Gamma_j^2 and sum_j Fv dtheta_j^2 (+ the
     transmission's extra friction, `transmission_terms`, when `act.friction` is set),
     unrolled over the joints so that they fuse with the sample's arithmetic; torque: 6
-    entries."""
+    entries. A joint with a linear drive (`act.drives`: robot and q needed) loses the
+    drive's terms instead (`drive_power_terms`)."""
     dtheta = joint_rates(dq)
     joule = viscous = 0.0
+    driven = {d.joint: d for d in act.drives}
+    theta = joint_rates(q) if driven else None
     for j in range(6):
+        if j in driven:
+            dj, dv = _drive_terms(robot, driven[j], theta[j], torque[j], dtheta[j])
+            joule, viscous = joule + dj, viscous + dv
+            continue
         gamma = torque[j]
         if joule_on_motor:  # Joule losses on the motor torque Gamma_m (docs/model.md §4)
             gamma = gamma + act.viscous[j] * dtheta[j] + act.coulomb[j] * jnp.sign(dtheta[j])
@@ -97,6 +112,28 @@ def power_terms(act, torque, dq, joule_on_motor):
     if act.friction is not None:
         viscous = viscous + transmission_terms(act.friction, torque, dtheta)
     return joule, viscous
+
+
+def _drive_terms(robot, drive, theta, torque, rate):
+    """`drive_power_terms` at one sample or elementwise over arrays of samples."""
+    fn = jnp.vectorize(lambda t, g, w: drive_power_terms(robot, drive, t, g, w))
+    return fn(theta, torque, rate)
+
+
+def rotary_coulomb(act):
+    """The rotary Coulomb coefficients, zero at the joints with a linear drive."""
+    if not act.drives:
+        return act.coulomb
+    mask = np.isin(np.arange(6), [d.joint for d in act.drives])
+    return jnp.where(mask, 0.0, act.coulomb)
+
+
+def drive_coulomb(robot, a, b, act):
+    """sum over the linear drives of Cs_lin x the total variation of their length over
+    the step [J], exact (`mapped_total_variation`: l is monotone in its joint's angle)."""
+    return sum(d.coulomb * mapped_total_variation(
+                   a, b, d.joint, lambda t, d=d: length_of_angle(robot, d, t))
+               for d in act.drives)  # fmt: skip
 
 
 def transmission_terms(friction, torque, dtheta):
@@ -186,7 +223,7 @@ class PerMetre(NamedTuple):
     criterion: Array
 
 
-def per_metre(step, act, joule_sum, viscous_sum, electrical: bool) -> PerMetre:
+def per_metre(step, act, joule_sum, viscous_sum, electrical: bool, robot=None) -> PerMetre:
     """The criterion from one step's quadrature sums, as `evaluate` and the search
     objective assemble it (the exact solve sums the same terms in its own order,
     `_solvers/exact._values`): joule_sum, viscous_sum are sum_k w_k f(s_k) of the
@@ -196,7 +233,9 @@ def per_metre(step, act, joule_sum, viscous_sum, electrical: bool) -> PerMetre:
     impact_loss with `electrical`: the criterion C_imp)."""
     T, L = step.period, step.step_length
     joule, viscous = T * joule_sum / L, T * viscous_sum / L
-    coulomb = coulomb_total_variation(step.a, step.b, act.coulomb) / L
+    coulomb = coulomb_total_variation(step.a, step.b, rotary_coulomb(act)) / L
+    if act.drives:
+        coulomb = coulomb + drive_coulomb(robot, step.a, step.b, act) / L
     impact_loss = step.impact_loss / L
     C = joule + coulomb + viscous + (impact_loss if electrical else 0.0)
     return PerMetre(joule, coulomb, viscous, impact_loss, C)
@@ -217,7 +256,7 @@ def sample_terms(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     s = jnp.asarray(lobatto_nodes(n_samples)[0])
     q, dq, ddq = sample_coefficients(a, b, inv_T, s)
     psi, wrench = traces(robot, cons, table, G, q, dq, ddq, s)
-    joule_i, viscous_i = power_terms(act, list(wrench.torque.T), dq, joule_on_motor)
+    joule_i, viscous_i = power_terms(act, list(wrench.torque.T), dq, joule_on_motor, robot, q)
     ends = zero_at_ends(lobatto_nodes(n_samples)[0])
     shift = jnp.where(jnp.asarray(ends), 0.0, cons.shift("ssp"))
     pen = jnp.sum(jnp.where(cons.active, penalty(psi - shift), 0.0), axis=-1)

@@ -205,3 +205,28 @@ def screw_drive_joule(resistance: float, torque_constant: float, lead: float,
     if efficiency > 1:
         raise ValueError(f"efficiency must be <= 1, got {efficiency!r}")
     return resistance * (lead / (2 * math.pi * efficiency * torque_constant)) ** 2
+
+
+# q for a unit angle of each joint alone (q0 = 0): l(theta_j) = l(theta_j * this row)
+_JOINT_DIRECTIONS = np.stack(
+    [np.concatenate([[0.0], np.linalg.solve(_S7[:, 1:], e)]) for e in np.eye(6)]
+)
+# |r| below which the drive's force F = Gamma / r is taken at this moment arm (finite
+# losses for a drive the gait turns past its dead point; check_drive refuses such drives
+# beforehand, on the joint's range)
+MOMENT_ARM_FLOOR = 1e-3  # m
+
+
+def length_of_angle(robot: Robot, drive: LinearDrive, theta) -> Array:
+    """l [m] of a drive that spans its joint alone, as a function of that joint's angle
+    theta [rad] (it depends on no other angle)."""
+    return drive_length(robot, drive, theta * _JOINT_DIRECTIONS[drive.joint])
+
+
+def drive_power_terms(robot: Robot, drive: LinearDrive, theta, torque, rate):
+    """(Joule, viscous) loss power [W] of the drive at one sample from its joint's angle,
+    torque and rate: kJ_lin (Gamma / r)^2 and Fv_lin (r dtheta)^2, r = dl/dtheta (its
+    Coulomb loss Cs_lin |dl/dt| is integrated exactly, `mapped_total_variation`)."""
+    r = jax.grad(lambda t: length_of_angle(robot, drive, t))(theta)
+    r2 = jnp.maximum(r * r, MOMENT_ARM_FLOOR**2)
+    return drive.joule * torque**2 / r2, drive.viscous * r2 * rate**2

@@ -197,6 +197,26 @@ class Friction(eqx.Module):
                 raise ValueError(f"Friction.{n} must be >= 0, got {text}")
 
 
+def _checked_drives(drives) -> tuple:
+    """`drives` as a tuple of linear drives, at most one per joint, each spanning its joint
+    alone, or a ValueError naming the entry."""
+    if not isinstance(drives, tuple | list):
+        raise ValueError(f"Actuators.drives must be a tuple of LinearDrive, got {drives!r}")
+    seen = set()
+    for k, d in enumerate(drives):
+        if type(d).__name__ != "LinearDrive":
+            raise ValueError(f"Actuators.drives[{k}] must be a LinearDrive, got {d!r}")
+        if tuple(d.joints) != (d.joint,):
+            raise ValueError(
+                f"Actuators.drives[{k}] spans joints {list(d.joints)}: a drive across two "
+                "joints (trunk-tibia) is not yet a criterion option; mount it on one joint"
+            )
+        if d.joint in seen:
+            raise ValueError(f"Actuators.drives has two drives for joint {d.joint}")
+        seen.add(d.joint)
+    return tuple(drives)
+
+
 class Actuators(eqx.Module):
     """Per-joint actuator and friction coefficients, in the theta order of docs/model.md §1.
 
@@ -204,7 +224,10 @@ class Actuators(eqx.Module):
     for [support ankle, support knee, support hip, swing hip, swing knee, swing ankle].
 
     `friction`: the transmission's extra friction models (`Friction`: load-dependent,
-    Stribeck; docs/friction.md) or None, the study's model (the default).
+    Stribeck; docs/friction.md) or None, the study's model (the default). `drives`: linear
+    drives (`LinearDrive`, docs/drives.md), at most one per joint, each spanning its joint
+    alone; a joint with one loses the drive's Joule, viscous and Coulomb terms instead of
+    its rotary coefficients here (which are then ignored).
 
     Every coefficient must be finite and >= 0. Change fields with
     `act.replace(joule=...)`, which validates the result like the constructor. NOTE:
@@ -216,8 +239,9 @@ class Actuators(eqx.Module):
     coulomb: Float[Array, "*batch 6"]
     viscous: Float[Array, "*batch 6"]
     friction: Friction | None
+    drives: tuple
 
-    def __init__(self, joule, coulomb, viscous, friction=None):
+    def __init__(self, joule, coulomb, viscous, friction=None, drives=()):
         self.joule = _as_leaf("joule", joule)
         self.coulomb = _as_leaf("coulomb", coulomb)
         self.viscous = _as_leaf("viscous", viscous)
@@ -226,6 +250,7 @@ class Actuators(eqx.Module):
                 f"Actuators.friction must be a jaxgait Friction or None, got {friction!r}"
             )
         self.friction = friction
+        self.drives = _checked_drives(drives)
 
     def __check_init__(self):
         for n in ("joule", "coulomb", "viscous"):
@@ -246,9 +271,9 @@ class Actuators(eqx.Module):
             raise ValueError(f"Actuators fields must have the same shape, got {shapes}")
 
     def replace(self, **changes) -> Actuators:
-        """A copy with some of `joule`, `coulomb`, `viscous`, `friction` changed,
+        """A copy with some of `joule`, `coulomb`, `viscous`, `friction`, `drives` changed,
         validated like new Actuators (finite, >= 0, shape (..., 6))."""
-        names = ("joule", "coulomb", "viscous", "friction")
+        names = ("joule", "coulomb", "viscous", "friction", "drives")
         unknown = [n for n in changes if n not in names]
         if unknown:
             raise ValueError(

@@ -38,7 +38,13 @@ from .._gait.constraints import (
 from .._gait.feasibility import END_POINTS
 from .._gait.feasibility import grid_traces as _grid_traces
 from .._gait.step import joint_total_variation, lobatto_nodes, step_from_posture
-from .._gait.terms import DEFAULT_SAMPLES, sample_terms, step_constraints
+from .._gait.terms import (
+    DEFAULT_SAMPLES,
+    drive_coulomb,
+    rotary_coulomb,
+    sample_terms,
+    step_constraints,
+)
 from .._model.dynamics import joint_matrix
 from .._runtime.jit import one_gait_program
 from .certificate import KKT_TOL as KKT_TOL
@@ -104,7 +110,9 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     # the committed optima, with autodiff through the total variation: SLSQP's path here
     # turns on rounding at 1e-14 (per_metre's order left `jaxgait optimize`'s RK optimum
     # at KKT 3.3e-6 instead of 1.3e-10, 1.5e-6 J/m higher)
-    tv = jnp.sum(act.coulomb * joint_total_variation(step, _S7))
+    tv = jnp.sum(rotary_coulomb(act) * joint_total_variation(step, _S7))
+    if act.drives:  # linear drives: their Coulomb term on their length
+        tv = tv + drive_coulomb(robot, step.a, step.b, act)
     C = (T * jnp.sum(w * (joule_i + viscous_i)) + tv) / L
     if electrical:
         C = C + step.impact_loss / L
