@@ -36,9 +36,12 @@ from ._model import Actuators as Actuators
 from ._model import Friction as Friction
 from ._model import Impact as Impact
 from ._model import LegIK as LegIK
+from ._model import LinearDrive as LinearDrive
 from ._model import Robot as Robot
 from ._model import SSPWrench as SSPWrench
+from ._model import check_drive as check_drive
 from ._model import coriolis_forces as coriolis_forces
+from ._model import drive_length as drive_length
 from ._model import energy as energy
 from ._model import generalized_forces as generalized_forces
 from ._model import gravity_forces as gravity_forces
@@ -49,6 +52,7 @@ from ._model import joint_angles as joint_angles
 from ._model import joint_matrix as joint_matrix
 from ._model import leg_inverse_geometry as leg_inverse_geometry
 from ._model import mass_matrix as mass_matrix
+from ._model import moment_arms as moment_arms
 from ._model import points as points
 from ._model import relabel as relabel
 from ._model import ssp_coordinates as ssp_coordinates
