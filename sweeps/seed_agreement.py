@@ -69,7 +69,7 @@ def main(argv=None) -> int:
         cfg = load_config(args.config, {"study": {"seed": s}})
         out = Path(base.output).parent / f"{base.name}_seed{s}"
         res = run_study(cfg, output=out, progress=not args.quiet)
-        runs.append(res["records"])
+        runs.append([r.to_dict() for r in res["records"]])  # GaitRecords as gaits.json keeps them
         walls.append(res["run_info"]["wall_time_s"])
         print(f"seed {s}: {res['run_info']['n_converged']} of {len(res['records'])} converged, "
               f"{walls[-1]:.0f} s -> {out}")  # fmt: skip

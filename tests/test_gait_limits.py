@@ -202,9 +202,9 @@ def test_a_study_with_a_hip_floor_meets_it_and_costs_no_less(tmp_path):
         cfg = parse_config({"study": {**base, **extra}, "search": search})
         (recs[name],) = run_study(cfg, output=tmp_path / name, progress=False,
                                   report=False)["records"]  # fmt: skip
-    r = recs["floor"]
-    assert r["hip_min"] == floor and r["feasible"] and r["certified"]
-    assert r["criterion"] >= recs["free"]["criterion"] * (1 - 1e-9)
+    r = recs["floor"]  # a GaitRecord (its gait limits in `extra`)
+    assert r.extra["hip_min"] == floor and r.feasible and r.certified
+    assert r.criterion >= recs["free"].criterion * (1 - 1e-9)
     _, ev = evaluate_record(r)
     assert bool(ev.feasible)  # judged with the record's own floor
     assert float(np.min(np.asarray(ev.psi_dense)[:, HIP])) >= -1e-9  # hip - floor >= 0

@@ -102,10 +102,10 @@ def test_a_prescribed_step_study_is_never_below_the_free_optimum(tmp_path):
                                    "restart_rounds": 1, "cross_rounds": 1, "lanes": 32,
                                    "batch": 64}})  # fmt: skip
     recs = run_study(cfg, output=tmp_path, progress=False, report=False)["records"]
-    free, fixed = sorted(recs, key=lambda r: r["prescribed_step"])
-    assert fixed["feasible"] and abs(fixed["step_length"] - 0.45) <= jg.STEP_TOL * (1 + 1e-6)
-    assert fixed["criterion"] >= free["criterion"] * (1 - 1e-9)
-    assert fixed["certified"]
+    free, fixed = sorted(recs, key=lambda r: r.prescribed_step)  # GaitRecords
+    assert fixed.feasible and abs(fixed.step_length - 0.45) <= jg.STEP_TOL * (1 + 1e-6)
+    assert fixed.criterion >= free.criterion * (1 - 1e-9)
+    assert fixed.certified
 
 
 def test_the_quadrature_choice_reproduces_the_criterion_on_lobatto_nodes():
