@@ -281,3 +281,40 @@ def test_the_exact_solve_with_a_knee_drive_certifies():
     res = jg.solve_exact(CK, a, p, 1.0, "physical")
     assert res.certified, (res.result, float(res.certificate.kkt_residual))
     assert bool(jg.check_feasible(CK, a, res.p, 1.0, "physical")[0])
+
+
+def test_sensitivities_without_drives_have_none():
+    p = jg.initial_params(CK, 1.0, True, "physical")
+    res = jg.solve_exact(CK, ACT, p, 1.0, "physical")
+    s = jg.sensitivities(CK, ACT, res, 1.0, "physical")
+    assert s.drives == () and "drives" not in s.as_dict()
+
+
+@pytest.mark.slow
+def test_what_moving_a_mounting_point_costs_is_the_resolved_difference():
+    """dC*/d(the thigh point's height) by the envelope theorem against central
+    differences of C* re-solved from the optimum (h = 1 mm), and the drive's other
+    derivatives finite; as_dict carries them."""
+
+    def drive(dz):
+        return LinearDrive(1, 1, 2, [-0.08, L1 - 0.2], [-0.08, 0.15 + dz], joule=KNEE.joule,
+                           coulomb=KNEE.coulomb, viscous=KNEE.viscous)  # fmt: skip
+
+    p = jg.initial_params(CK, 1.0, True, "physical")
+    a = ACT.replace(drives=(drive(0.0),))
+    res = jg.solve_exact(CK, a, p, 1.0, "physical")
+    s = jg.sensitivities(CK, a, res, 1.0, "physical")
+    h = 1e-3
+    solve = lambda x: jg.solve_exact(CK, ACT.replace(drives=(drive(x),)), res.p, 1.0, "physical")  # noqa: E731
+    c = [float(solve(x).criterion) for x in (h, -h)]
+    fd = (c[0] - c[1]) / (2 * h)
+    assert abs(float(s.drives[0]["tip_point"][1]) - fd) < 1e-3 * max(1.0, abs(fd)), fd
+    # dC*/dCs_lin is the length's variation per metre (the constraints do not depend on
+    # the drive): against the variation summed over 20,001 samples of the optimum
+    step = jg.build_step(CK, jnp.asarray(res.p), 1.0)
+    q, _, _ = jg.sample_step(step, jnp.linspace(0.0, 1.0, 20001))
+    ell = np.asarray(jax.vmap(lambda x: drive_length(CK, drive(0.0), x))(q))
+    variation = np.sum(np.abs(np.diff(ell))) / float(step.step_length)
+    assert abs(s.drives[0]["coulomb"] - variation) < 1e-6 * variation
+    assert s.as_dict()["drives"][0]["tip_point"][1] == float(s.drives[0]["tip_point"][1])
+    assert float(s.Cs[1]) == 0.0  # the knee's rotary Coulomb coefficient is not used

@@ -70,12 +70,18 @@ class Sensitivities(NamedTuple):
     step_length: float = float("nan")
     hip_min: float = float("nan")
     hip_max: float = float("nan")
+    drives: tuple = ()
 
     def as_dict(self) -> dict:
-        """Plain floats and lists (gaits.json's `sensitivities`; NaN as None)."""
+        """Plain floats and lists (gaits.json's `sensitivities`; NaN as None); `drives`
+        only when the actuators have some."""
         plain = lambda v: None if np.isnan(v) else float(v)  # noqa: E731
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else plain(v))
-                for k, v in self._asdict().items()}  # fmt: skip
+        out = {k: (v.tolist() if isinstance(v, np.ndarray) else plain(v))
+               for k, v in self._asdict().items() if k != "drives"}  # fmt: skip
+        if self.drives:
+            out["drives"] = [{k: np.asarray(v).tolist() for k, v in d.items()}
+                             for d in self.drives]  # fmt: skip
+        return out
 
 
 MASS_FIELDS = ("foot_mass", "tibia_mass", "thigh_mass", "trunk_mass")
@@ -93,12 +99,18 @@ def body_masses(pairs):
 _LAGRANGE: dict = {}
 
 
+DRIVE_FIELDS = ("base_point", "tip_point", "joule", "coulomb", "viscous")  # 7 numbers each
+
+
 def _theta(robot, act, cons):
-    """The parameters of `Sensitivities`, as one vector (29,)."""
+    """The parameters of `Sensitivities`, as one vector (29 + 7 per linear drive)."""
+    drives = [jnp.concatenate([jnp.ravel(jnp.asarray(getattr(d, f), float)) for f in DRIVE_FIELDS])
+              for d in act.drives]  # fmt: skip
     return jnp.concatenate([act.coulomb, act.viscous, act.joule,
                             jnp.stack([getattr(robot, f) for f in MASS_FIELDS]),
                             jnp.stack([robot.r1, robot.r2] + [getattr(cons, f)
-                                                              for f in CONS_FIELDS])])  # fmt: skip
+                                                              for f in CONS_FIELDS]),
+                            *drives])  # fmt: skip
 
 
 def _with_theta(robot, act, cons, th):
@@ -110,7 +122,18 @@ def _with_theta(robot, act, cons, th):
                         tuple(th[18 + k] for k in range(6)))  # fmt: skip
     cons = eqx.tree_at(lambda c: tuple(getattr(c, f) for f in CONS_FIELDS), cons,
                        tuple(th[24 + k] for k in range(len(CONS_FIELDS))))  # fmt: skip
+    if act.drives:
+        drives = tuple(
+            _with_drive(d, th[29 + 7 * k : 36 + 7 * k]) for k, d in enumerate(act.drives)
+        )
+        act = eqx.tree_at(lambda a: a.drives, act, drives)
     return robot, act, cons
+
+
+def _with_drive(drive, t):
+    """`drive` with its 7 parameters of `_theta` replaced by t (traced)."""
+    return eqx.tree_at(lambda d: tuple(getattr(d, f) for f in DRIVE_FIELDS), drive,
+                       (t[0:2], t[2:4], t[4], t[5], t[6]))  # fmt: skip
 
 
 def sensitivities(
@@ -161,11 +184,19 @@ def sensitivities(
     d = _lagrangian_derivative(robot, actuators, cons, result.u, speed, stats.grid_added,
                                stats.grid_added_on, cert.binding_index, cert.multipliers,
                                n_samples, electrical)  # fmt: skip
-    return _sensitivities(robot, d, constraints == "physical", step_length, hip_min, hip_max)
+    out = _sensitivities(robot, d, constraints == "physical", step_length, hip_min, hip_max)
+    return out._replace(drives=_drive_sensitivities(d[29:], len(actuators.drives)))
+
+
+def _drive_sensitivities(d, n: int) -> tuple:
+    """`Sensitivities.drives` from the derivative's tail (7 numbers per drive)."""
+    parts = [d[7 * k : 7 * k + 7] for k in range(n)]
+    return tuple({"base_point": t[0:2], "tip_point": t[2:4], "joule": float(t[4]),
+                  "coulomb": float(t[5]), "viscous": float(t[6])} for t in parts)  # fmt: skip
 
 
 def _sensitivities(robot, d, phys, step_length, hip_min, hip_max) -> Sensitivities:
-    """`Sensitivities` of the Lagrangian's derivative d (29,) (`_theta`'s order)."""
+    """`Sensitivities` of the Lagrangian's derivative d (`_theta`'s order)."""
     ck = not isinstance(robot.r1, jax.core.Tracer) and float(robot.r1) == float(robot.r2) == 0
     return Sensitivities(
         Cs=d[0:6],
