@@ -318,3 +318,25 @@ def test_what_moving_a_mounting_point_costs_is_the_resolved_difference():
     assert abs(s.drives[0]["coulomb"] - variation) < 1e-6 * variation
     assert s.as_dict()["drives"][0]["tip_point"][1] == float(s.drives[0]["tip_point"][1])
     assert float(s.Cs[1]) == 0.0  # the knee's rotary Coulomb coefficient is not used
+
+
+def test_check_drive_says_when_the_moment_arm_changes_sign():
+    across = LinearDrive(1, 1, 2, [-0.12, L1 - 0.1], [-0.12, 0.08], joule=0.4)
+    with pytest.raises(ValueError, match="its moment arm changes sign near theta"):
+        check_drive(CK, across, 0.0, 1.5)
+
+
+@pytest.mark.slow
+def test_the_gradient_design_of_the_mounting_points_beats_a_grid():
+    """jaxgait.study.drive_codesign at 1 m/s (CK, Coulomb on, physical): L-BFGS-B on the
+    envelope gradient ends at least as low as the best of a grid of thigh points (the
+    tibia point at its start), and below the start itself."""
+    from jaxgait.study import drive_codesign as dc
+
+    designer = dc.DriveDesigner(CK, [1.0], say=lambda s: None)
+    start = designer.solve(np.asarray(dc.START), keep=False)["J"]
+    opt = dc.optimise(designer, maxiter=4)["best"]["J"]
+    lo, hi = dc.BOX[2], dc.BOX[3]
+    grid = [designer.solve(np.array([*dc.START[:2], x, z]), keep=False)["J"]
+            for x in lo for z in hi]  # fmt: skip
+    assert opt <= min(grid) * (1 + 1e-6) and opt < start

@@ -177,10 +177,17 @@ def check_drive(robot: Robot, drive: LinearDrive, theta_min: float, theta_max: f
     r = np.asarray(jax.vmap(lambda q: moment_arms(robot, drive, q))(qs))[:, drive.joint]
     ell = np.asarray(jax.vmap(lambda q: drive_length(robot, drive, q))(qs))
     k = int(np.argmin(np.abs(r)))
-    if abs(r[k]) < MIN_MOMENT_ARM or np.any(np.sign(r) != np.sign(r[0])):
+    if abs(r[k]) < MIN_MOMENT_ARM:
         raise ValueError(
             f"LinearDrive for joint {drive.joint}: moment arm {r[k]:.3g} m at theta = "
             f"{grid[k]:.3g} rad (|r| must stay >= {MIN_MOMENT_ARM} m over "
+            f"[{theta_min:g}, {theta_max:g}] rad): move base_point or tip_point off the joint"
+        )
+    flips = np.flatnonzero(np.sign(r) != np.sign(r[0]))
+    if flips.size:
+        raise ValueError(
+            f"LinearDrive for joint {drive.joint}: its moment arm changes sign near theta = "
+            f"{grid[flips[0]]:.3g} rad (the drive's line passes through the joint there, on "
             f"[{theta_min:g}, {theta_max:g}] rad): move base_point or tip_point off the joint"
         )
     lo, hi = float(ell.min()), float(ell.max())
