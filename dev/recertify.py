@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 # the gait limits and the transmission friction a record carries (in `extra`) when set
-CONS_FIELDS = (
+PROBLEM_EXTRAS = (
     "hip_min",
     "hip_max",
     "clearance",
@@ -54,7 +54,7 @@ def _problem(r):
     """The problem of a GaitRecord (its gait limits and friction models from `extra`)."""
     from jaxgait.study.run import Problem
 
-    limits = {k: float(r.extra[k]) for k in CONS_FIELDS if r.extra.get(k) is not None}
+    limits = {k: float(r.extra[k]) for k in PROBLEM_EXTRAS if r.extra.get(k) is not None}
     return Problem(r.knee, r.r1, r.r2, r.coulomb, r.constraints, r.speed, r.prescribed_step,
                    **limits)  # fmt: skip
 

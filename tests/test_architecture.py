@@ -67,32 +67,49 @@ def graph() -> dict[str, set[str]]:
 
 
 def test_the_stages_import_what_the_picture_draws():
-    actual: dict[str, set[str]] = {}
-    for m, deps in graph().items():
-        for d in deps:
-            if stage(d) != stage(m):
-                actual.setdefault(stage(m), set()).add(stage(d))
+    actual = arrows(graph())
     assert actual["_solvers"] >= {"_gait"}  # the reader sees imports at all
     assert actual == drawn_arrows()
+
+
+def find_cycle(g: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle of the graph g (module -> the modules it imports), or None."""
+    done, path = set(), []
+
+    def visit(m):
+        if m in path:
+            return path[path.index(m) :] + [m]
+        if m in done:
+            return None
+        path.append(m)
+        for d in sorted(g.get(m, ())):
+            if cycle := visit(d):
+                return cycle
+        path.pop()
+        done.add(m)
+        return None
+
+    for m in sorted(g):
+        if cycle := visit(m):
+            return cycle
+    return None
+
+
+def arrows(g: dict[str, set[str]]) -> dict[str, set[str]]:
+    """The stage-to-stage arrows of a module graph."""
+    out: dict[str, set[str]] = {}
+    for m, deps in g.items():
+        for d in deps:
+            if stage(d) != stage(m):
+                out.setdefault(stage(m), set()).add(stage(d))
+    return out
 
 
 def test_no_module_imports_itself_through_a_chain():
     g = graph()
     assert len(g) > 40 and g["jaxgait._solvers.exact"]
-    done, path = set(), []
-
-    def visit(m):
-        assert m not in path, f"import cycle: {' -> '.join(path[path.index(m) :] + [m])}"
-        if m in done:
-            return
-        path.append(m)
-        for d in sorted(g[m]):
-            visit(d)
-        path.pop()
-        done.add(m)
-
-    for m in sorted(g):
-        visit(m)
+    cycle = find_cycle(g)
+    assert cycle is None, f"import cycle: {' -> '.join(cycle)}"
 
 
 def test_the_checker_sees_a_cycle_and_an_undrawn_arrow(tmp_path):
@@ -109,6 +126,13 @@ def test_the_checker_sees_a_cycle_and_an_undrawn_arrow(tmp_path):
     finally:
         ROOT = old
     assert stage("jaxgait.study.run") == "study" and stage("jaxgait_cli._commands") == "cli"
+    # the function-level import closes a cycle a -> b -> a; b's import of the study is an
+    # arrow _model -> study that the picture does not draw
+    g = {"jaxgait._model.a": {"jaxgait._model.b"},
+         "jaxgait._model.b": {"jaxgait._model.a", "jaxgait.study.run"}}  # fmt: skip
+    assert find_cycle(g) == ["jaxgait._model.a", "jaxgait._model.b", "jaxgait._model.a"]
+    assert find_cycle({"x": {"y"}, "y": set()}) is None
+    assert arrows(g) == {"_model": {"study"}} and arrows(g) != drawn_arrows()
 
 
 MAX_MODULE_LINES, MAX_FUNCTION_LINES = 600, 60

@@ -13,7 +13,7 @@ from jaxgait._model.drives import (
     LinearDrive,
     check_drive,
     drive_length,
-    joint_coefficients,
+    drive_power_terms,
     joint_posture,
     moment_arms,
     screw_drive_joule,
@@ -120,21 +120,22 @@ def test_the_rolling_contact_changes_the_knee_drive_moment_arm():
     assert abs(ck - rk) > 1e-3
 
 
-def test_joint_coefficients_turn_the_drives_losses_into_joint_units():
-    """kJ Gamma^2 = kJ_lin F^2, Cs |dtheta| = Cs_lin |dl/dt|, Fv dtheta^2 = Fv_lin
-    (dl/dt)^2 for the drive's joint moving alone, dl/dt by central differences."""
-    d = LinearDrive(1, 1, 2, [0.06, 0.27], [0.06, 0.10], joule=0.4, coulomb=12.0, viscous=30.0)
-    q = joint_posture(0.7, 1)
+def test_the_drives_losses_at_a_sample_are_its_own_units_losses():
+    """`drive_power_terms` (what the criterion samples): kJ_lin F^2 with F = Gamma / r
+    and Fv_lin (dl/dt)^2, with r from `moment_arms` (itself checked against differences)
+    and dl/dt by central differences of l along the joint's motion alone."""
+    d = LinearDrive(1, 1, 2, [-0.08, L1 - 0.2], [-0.08, 0.15], joule=0.4, viscous=30.0)
+    theta, gamma, rate = 0.7, 5.0, 1.3  # rad, N m, rad/s
+    q = joint_posture(theta, 1)
     dq = np.concatenate([[0.0], np.linalg.solve(S7[:, 1:], np.eye(6)[1])])  # dtheta_1 = 1
     h = 1e-6
-    ldot = (float(drive_length(CK, d, jnp.asarray(q + h * dq)))
-            - float(drive_length(CK, d, jnp.asarray(q - h * dq)))) / (2 * h)  # fmt: skip
-    kj, cs, fv = (float(x) for x in joint_coefficients(CK, d, jnp.asarray(q)))
-    gamma = 5.0  # N m
+    ldot = rate * (float(drive_length(CK, d, jnp.asarray(q + h * dq)))
+                   - float(drive_length(CK, d, jnp.asarray(q - h * dq)))) / (2 * h)  # fmt: skip
     force = gamma / float(moment_arms(CK, d, jnp.asarray(q))[1])
-    assert abs(kj * gamma**2 - 0.4 * force**2) < 1e-9 * 0.4 * force**2
-    assert abs(cs - 12.0 * abs(ldot)) < 1e-7
-    assert abs(fv - 30.0 * ldot**2) < 1e-7
+    joule, viscous = (float(x) for x in drive_power_terms(CK, d, theta, gamma, rate))
+    assert abs(joule - 0.4 * force**2) < 1e-9 * 0.4 * force**2
+    assert abs(viscous - 30.0 * ldot**2) < 1e-7 * max(1.0, 30.0 * ldot**2)
+    assert np.allclose(joint_posture(theta, 1) @ S7.T, theta * np.eye(6)[1], atol=1e-15)
 
 
 def test_drives_batch_under_vmap_and_jit():

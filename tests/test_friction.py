@@ -129,7 +129,7 @@ def test_the_transmission_term_is_the_readable_references():
 def test_the_transmission_term_against_a_dense_quadrature():
     """The 33 Lobatto nodes against the trapezoid rule on 20,001 points of the same
     gait (torques from `jg.ssp_inverse_dynamics`): the kinks where a rate or a power
-    crosses zero cost the nodes' rule its spectral accuracy; measured within 0.5 %."""
+    crosses zero cost the nodes' rule its spectral accuracy; measured -0.14 %."""
     ev = jg.evaluate(ROBOT, BASE.replace(friction=GEAR), P, 1.0)
     step = jg.build_step(ROBOT, P, 1.0)
     s = np.linspace(0.0, 1.0, 20001)  # normalised time t / T
@@ -139,7 +139,7 @@ def test_the_transmission_term_against_a_dense_quadrature():
     rates = dq @ np.asarray(jg.joint_matrix())[:, :7].T
     power = np.sum(np.asarray(jax.vmap(lambda g, d: extra_power(GEAR, g, d))(torque, rates)), 1)
     dense = np.trapezoid(power, t) / float(step.step_length)
-    assert abs(float(ev.transmission) - dense) < 5e-3 * dense, (float(ev.transmission), dense)
+    assert abs(float(ev.transmission) - dense) < 3e-3 * dense, (float(ev.transmission), dense)
 
 
 def test_the_search_objective_and_its_gradient_see_the_transmission():

@@ -1,5 +1,5 @@
 """Linear drives: a drive between two attachment points on two bodies, its length, its
-moment arms and what its losses are in joint units (docs/drives.md).
+moment arms and its losses at one sample (docs/drives.md).
 
 A point of body i is given in the body's own frame, origin at the body's lower joint
 (the ankle for a tibia and a foot, the thigh's rolling-surface centre C2 for a thigh,
@@ -144,23 +144,16 @@ def moment_arms(robot: Robot, drive: LinearDrive, q: Float[Array, "7"]) -> Float
     return jnp.linalg.solve(_S7 @ _S7.T, _S7 @ dl_dq)
 
 
-def joint_coefficients(robot: Robot, drive: LinearDrive, q) -> tuple[Array, Array, Array]:
-    """The drive's losses in its joint's units at the angles q: a torque Gamma_j on the
-    joint needs F = Gamma_j / r_j, so kJ_lin F^2 = (kJ_lin / r_j^2) Gamma_j^2, and the
-    stroke speed is r_j dtheta_j: Coulomb |r_j| Cs_lin, viscous r_j^2 Fv_lin
-    (joule [W/(N m)^2], coulomb [N m], viscous [N m s]). A rotary drive is the limit
-    of a constant moment arm."""
-    r = moment_arms(robot, drive, q)[drive.joint]
-    return drive.joule / r**2, drive.coulomb * jnp.abs(r), drive.viscous * r**2
+# q for a unit angle of each joint alone (q0 = 0): l(theta_j) = l(theta_j * this row)
+_JOINT_DIRECTIONS = np.stack(
+    [np.concatenate([[0.0], np.linalg.solve(_S7[:, 1:], e)]) for e in np.eye(6)]
+)
 
 
 def joint_posture(theta_j: float, joint: int) -> np.ndarray:
     """Absolute angles q (7,) with every joint angle 0 but `joint`'s, theta_j [rad] (the
-    bodies beyond the joint from the support foot turned by it)."""
-    theta = np.zeros(6)
-    theta[joint] = theta_j
-    # theta = S7 q with q0 = 0: the other six angles solve a square system
-    return np.concatenate([[0.0], np.linalg.solve(_S7[:, 1:], theta)])
+    bodies beyond the joint from the support foot turned by it; theta = S7 q, q0 = 0)."""
+    return theta_j * _JOINT_DIRECTIONS[joint]
 
 
 def check_drive(robot: Robot, drive: LinearDrive, theta_min: float, theta_max: float,
@@ -214,10 +207,6 @@ def screw_drive_joule(resistance: float, torque_constant: float, lead: float,
     return resistance * (lead / (2 * math.pi * efficiency * torque_constant)) ** 2
 
 
-# q for a unit angle of each joint alone (q0 = 0): l(theta_j) = l(theta_j * this row)
-_JOINT_DIRECTIONS = np.stack(
-    [np.concatenate([[0.0], np.linalg.solve(_S7[:, 1:], e)]) for e in np.eye(6)]
-)
 # |r| below which the drive's force F = Gamma / r is taken at this moment arm (finite
 # losses for a drive the gait turns past its dead point; check_drive refuses such drives
 # beforehand, on the joint's range)
