@@ -72,6 +72,28 @@ def test_every_change_of_signature_is_a_new_file(folder):
     assert len(list(folder.iterdir())) == 5
 
 
+def test_one_object_gives_each_signature_its_own_program(folder):
+    """Calls after the first look their program up by a quick key (`_quick_key`): in one
+    object, alternating signatures and values, every result is jax.jit's and each
+    signature is traced once; a static scalar (filter mode) is part of the key by value."""
+    f, plain = _fresh(), jax.jit(_scaled, static_argnames=("power",))
+    x = jnp.linspace(0.5, 1.5, 4)
+    calls = [((x, 2.0), 2), ((x, 3.0), 2), ((x, 2.0), 3), ((jnp.ones(3), 2.0), 2),
+             ((x.astype(jnp.float32), 2.0), 2), ((np.asarray(x), 4.0), 2), ((x, 5), 2)]  # fmt: skip
+    wants = [plain(*args, power=power) for args, power in calls]
+    TRACED.clear()
+    for _ in range(2):
+        for (args, power), want in zip(calls, wants, strict=True):
+            got = f(*args, power=power)
+            for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+                assert a.dtype == b.dtype and a.shape == b.shape
+                np.testing.assert_array_equal(a, b)
+    assert len(TRACED) == len(list(folder.iterdir())) == 5  # 2.0/3.0/4.0: one signature
+    g = tc.trace_cached(lambda x, n: x * n, name="times", filter=True)
+    for n in (2, 3, 2, 3.0):
+        np.testing.assert_array_equal(g(x, n), x * n)
+
+
 def test_bypass_where_no_signature_names_the_program(folder, monkeypatch):
     x = jnp.arange(3.0)
     f = _fresh()

@@ -124,6 +124,7 @@ class TraceCached:
             self._jitted = jax.jit(fn, static_argnames=static_argnames,
                                    compiler_options=compiler_options)  # fmt: skip
         self._programs: dict = {}
+        self._known: dict = {}  # quick key -> (program, dynamic leaves' positions) or _BYPASS
         functools.update_wrapper(self, fn)
 
     def _cache_size(self) -> int:
@@ -161,22 +162,62 @@ class TraceCached:
                 out[i] = x
             return jax.tree.unflatten(tree, out), static
 
-        return (tree, tuple(parts), skeys), dynamic, rebuild
+        return (tree, tuple(parts), skeys), dynamic, rebuild, positions
 
     def __call__(self, *args, **kwargs):
         folder = _folder()
-        split = None if folder is None else self._split(args, kwargs)
-        if split is None:
+        if folder is None:
             return self._jitted(*args, **kwargs)
-        key, dynamic, rebuild = split
+        leaves, tree = jax.tree.flatten(args)
+        quick = self._quick_key(tree, leaves, kwargs)
+        known = self._known.get(quick) if quick is not None else None
+        if known is None:
+            known = self._resolve(folder, args, kwargs)
+            if quick is not None:
+                self._known[quick] = known
+        if known is _BYPASS:
+            return self._jitted(*args, **kwargs)
+        (call, out_tree), positions = known
+        return jax.tree.unflatten(out_tree, call(*[leaves[i] for i in positions]))
+
+    def _quick_key(self, tree, leaves, kwargs):
+        """What the signature depends on, read off the flattened call cheaply, or None
+        (an unhashable static value): a call with the same quick key has the same
+        signature (or bypasses the cache as well), so its program is looked up without
+        `_split`'s checks and conversions."""
+        try:
+            skeys = tuple(sorted((k, _static_key(v)) for k, v in kwargs.items()))
+            key = (tree, tuple(map(self._leaf_key, leaves)), skeys)
+            hash(key)
+        except TypeError:
+            return None
+        return key
+
+    def _leaf_key(self, x):
+        """A leaf's part of the quick key: an array's type, shape, dtype, weak type and
+        placement; a Python scalar's type (and its value where it is static); any other
+        leaf's static key (None: it bypasses)."""
+        if isinstance(x, jax.core.Tracer):
+            return (type(x),)
+        if isinstance(x, jax.Array):
+            return (type(x), x.shape, x.dtype, x.weak_type, x.sharding)
+        if isinstance(x, np.ndarray | np.generic):
+            return (type(x), x.shape, x.dtype)
+        if isinstance(x, _SCALARS):
+            return (type(x), x) if self._filter else (type(x),)
+        return (type(x), _static_key(x))
+
+    def _resolve(self, folder, args, kwargs):
+        """(program, positions of the dynamic leaves) of a call, or _BYPASS."""
+        split = self._split(args, kwargs)
+        if split is None:
+            return _BYPASS
+        key, dynamic, rebuild, positions = split
         entry = self._programs.get(key)
         if entry is None:
             entry = self._load_or_export(folder, key, dynamic, rebuild)
             self._programs[key] = entry
-        if entry is _BYPASS:
-            return self._jitted(*args, **kwargs)
-        call, out_tree = entry
-        return jax.tree.unflatten(out_tree, call(*dynamic))
+        return _BYPASS if entry is _BYPASS else (entry, positions)
 
     def _file(self, folder, key) -> Path:
         tree, parts, skeys = key
