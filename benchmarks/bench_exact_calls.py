@@ -94,6 +94,20 @@ def measure(tree: Path, where: Path, code: str) -> dict:
     return run_child(tree, code, cache)
 
 
+FIGURES = (
+    ("value_ms", "exact solve: one call of the values, ms"),
+    ("value_and_jacobian_ms", "exact solve: one call of the values and Jacobians, ms"),
+    ("quick_solves_s", f"exact solve: {QUICK} quick solves (L = 0.55 m, 1.4 m/s), s"),
+)
+
+
+def summary_rows(res: dict) -> list[dict]:
+    """This benchmark's rows of `make bench`'s summary table, from its JSON `res`."""
+    old, new = res["old"], res["new"]
+    note = f"baseline: commit {res['baseline']}; bit for bit the same: {res['same']}"
+    return [cm.row(label, new[k], old[k], old[k] / new[k], note) for k, label in FIGURES]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--baseline", default=BASELINE)
@@ -114,12 +128,9 @@ def main() -> None:
     same = old["criteria"] == new["criteria"] and old["calls"] == new["calls"]
     print(f"baseline {args.baseline} (old) against this checkout (new); load before: {load}, "
           f"after: {cm.uptime()}")  # fmt: skip
-    print(f"{'figure':58s} {'old':>9s} {'new':>9s} {'new/old':>8s}")
-    figures = (("value_ms", "one call of the values [ms]"),
-               ("value_and_jacobian_ms", "one call of the values and Jacobians [ms]"),
-               ("quick_solves_s", f"{QUICK} quick solves, L = 0.55 m, 1.4 m/s [s]"))  # fmt: skip
-    for key, text in figures:
-        print(f"{text:58s} {old[key]:9.3f} {new[key]:9.3f} {new[key] / old[key]:8.2f}")
+    print(f"{'figure':62s} {'old':>9s} {'new':>9s} {'new/old':>8s}")
+    for key, text in FIGURES:
+        print(f"{text:62s} {old[key]:9.3f} {new[key]:9.3f} {new[key] / old[key]:8.2f}")
     print(f"the solves' criteria and call counts bit for bit the same: {same} "
           f"({sum(new['calls'])} calls)")  # fmt: skip
     cm.write_json("bench_exact_calls.json", {"meta": cm.meta(), "baseline": args.baseline,

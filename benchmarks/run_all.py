@@ -12,9 +12,10 @@ cores), prints its own table and writes its JSON to results/bench/ (git-ignored;
 bench_criterion.py --float32 (with JAXGAIT_X64=0 set before jaxgait is imported),
 bench_nelder_mead.py, bench_nm_efficiency.py, bench_study.py, bench_compile.py,
 bench_warm_start.py, bench_program.py (program sizes and compile times against the
-scalar-unrolled model's commit). This script then prints one table of the figures side
-by side, each benchmark's rows from its own `summary_rows(result)`, and writes it, with
-the per-script results, to bench.json in the same folder. A run never rewrites
+scalar-unrolled model's commit), bench_exact_calls.py (the exact solve's calls against
+the commit before the trace cache's quick key). This script then prints one table of
+the figures side by side, each benchmark's rows from its own `summary_rows(result)`,
+and writes it, with the per-script results, to bench.json in the same folder. A run never rewrites
 benchmarks/results/, the committed snapshot that docs/benchmarks.md cites. How each
 figure is measured: docs/benchmarks.md. The benchmarks import a copy of
 jaxgait/ taken when this script starts (first on PYTHONPATH), so that all of them
@@ -53,6 +54,7 @@ RUNS = (  # (name, script, arguments, extra environment, JSON it writes)
     ("compile", "bench_compile.py", [], {}, "bench_compile.json"),
     ("warm_start", "bench_warm_start.py", [], {}, "bench_warm_start.json"),
     ("program", "bench_program.py", [], {}, "bench_program.json"),
+    ("exact_calls", "bench_exact_calls.py", [], {}, "bench_exact_calls.json"),
 )
 
 
