@@ -6,7 +6,7 @@ criterion (41) with K = 1e6, the simplex method of its reference [11]).
   the robot's leg, chosen without the energy criterion: the step length of dynamically
   similar human walking (Alexander's relative stride, stride / leg = 2.3 Fr^0.3, with
   the Froude number Fr = v^2 / (g leg)), the hip mid-way between the feet at KNEE_FLEX
-  of the straight-leg height, the trunk upright, and a swing that meets the physical
+  of the straight-leg height, the trunk upright, and a swing made to meet the physical
   constraint set (2 cm of foot clearance, no slip, a landing impact) — docs/model.md,
   "Why the published numbers are higher", gives the construction step by step.
 * `replay(...)`: scipy's Nelder-Mead with its default options, which are those of
@@ -143,8 +143,12 @@ def _start_cost(robot, speed):
 def human_like_start(robot, speed: float) -> Start:
     """The human-like start at `speed` [m/s] (module doc). Deterministic: a continuation
     from the stored gait's posture (`jg.initial_params`, Coulomb off, physical set) to
-    the human one in STAGES L-BFGS-B solves of the 12 free parameters, then a
-    Nelder-Mead solve with POSTURE_ROOM that drives the shortfalls to 0."""
+    the human one in STAGES L-BFGS-B solves of the 12 free parameters, then
+    POLISH_ROUNDS Nelder-Mead solves with POSTURE_ROOM that lower the shortfalls, stopping
+    early only once they are 0 and the start passes `jg.check_feasible`. In the three
+    measured (CK 1.0, RK 0.6, CK 1.4 m/s) none stops early: the shortfalls end at 4e-5 to
+    1e-4. Of the 26 starts of `make published`, 23 pass the check and 3 (CK 0.2 and 0.3
+    m/s, RK 0.2 m/s) miss it by at most 0.035 scaled units, which `Start` reports."""
     if not (isinstance(speed, int | float) and np.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be a finite number > 0 m/s, got {speed!r}")
     target = human_posture(robot, speed)
@@ -162,7 +166,7 @@ def human_like_start(robot, speed: float) -> Start:
     bounds += [(None, None)] * 12
     T = jnp.asarray(target[3])
     act = jg.hydroid_actuators(False)
-    for _ in range(POLISH_ROUNDS):  # Nelder-Mead restarted until every margin is met
+    for _ in range(POLISH_ROUNDS):  # Nelder-Mead restarted while a margin is unmet
         res = minimize(lambda x: float(cost15(jnp.asarray(x), T)), x15, method="Nelder-Mead",
                        bounds=bounds, options={"maxfev": 4000, "adaptive": True,
                                                "fatol": 1e-14, "xatol": 1e-10})  # fmt: skip
