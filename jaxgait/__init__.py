@@ -52,6 +52,7 @@ from ._model import joint_angles as joint_angles
 from ._model import joint_matrix as joint_matrix
 from ._model import leg_inverse_geometry as leg_inverse_geometry
 from ._model import mass_matrix as mass_matrix
+from ._model import mirrored_drive as mirrored_drive
 from ._model import moment_arms as moment_arms
 from ._model import points as points
 from ._model import relabel as relabel

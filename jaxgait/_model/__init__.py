@@ -14,6 +14,7 @@ from .contacts import contact_jacobian as contact_jacobian
 from .drives import LinearDrive as LinearDrive
 from .drives import check_drive as check_drive
 from .drives import drive_length as drive_length
+from .drives import mirrored_drive as mirrored_drive
 from .drives import moment_arms as moment_arms
 from .drives import screw_drive_joule as screw_drive_joule
 from .dynamics import Impact as Impact

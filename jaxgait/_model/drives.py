@@ -150,6 +150,23 @@ _JOINT_DIRECTIONS = np.stack(
 )
 
 
+# the other leg's body of each body (the trunk is its own): a step's relabelling
+OTHER_LEG = (5, 4, 3, 2, 1, 0, 6)
+
+
+def mirrored_drive(drive: LinearDrive) -> LinearDrive:
+    """The same drive on the other leg: joint j -> 5 - j, each body to its counterpart
+    (support tibia <-> swing tibia, ...), the same points in the bodies' own frames and
+    the same coefficients. A physical robot's drive serves one joint of each role in
+    turn (the support knee in one step, the swing knee in the next), so a leg's drive is
+    the pair (drive, mirrored_drive(drive)): at equal joint angles the two have the same length
+    and moment arm."""
+    return LinearDrive(5 - drive.joint, OTHER_LEG[drive.base], OTHER_LEG[drive.tip],
+                       drive.base_point, drive.tip_point, drive.joule, drive.coulomb,
+                       drive.viscous, drive.stroke_min, drive.stroke_max,
+                       drive.force_max)  # fmt: skip
+
+
 def joint_posture(theta_j: float, joint: int) -> np.ndarray:
     """Absolute angles q (7,) with every joint angle 0 but `joint`'s, theta_j [rad] (the
     bodies beyond the joint from the support foot turned by it; theta = S7 q, q0 = 0)."""

@@ -1,10 +1,11 @@
-"""Mounting points of a linear knee drive by gradient, jointly with the optimal gaits of
+"""Mounting points of linear knee drives by gradient, jointly with the optimal gaits of
 several speeds (docs/drives.md, "Co-design of the mounting points").
 
     python -m jaxgait.study.drive_codesign [--speeds 0.6 1.0 1.4] [--knee ck]
 
-The design is the drive's two attachment points, the tibia's (x, z) and the thigh's
-(x, z) in their bodies' frames. J = sum_v w_v C*_v, the speed-weighted mean of the exact
+The design is a knee drive's two attachment points, the tibia's (x, z) and the thigh's
+(x, z) in their bodies' frames, the same in both knees (the support knee's drive and its
+mirror on the swing knee). J = sum_v w_v C*_v, the speed-weighted mean of the exact
 optima (`jg.solve_exact`, Coulomb on, "physical"), is minimised over a box by L-BFGS-B
 (scipy) with the gradient from the envelope theorem (`jg.sensitivities(...).drives`).
 Every evaluation re-solves each speed from its last optimum, and refuses (J = +inf) a
@@ -34,11 +35,20 @@ KNEE_RANGE = (0.0, 1.5)  # rad: the knee angles a design must keep a moment arm 
 
 
 def knee_drive(robot, design) -> jg.LinearDrive:
-    """The knee drive of a design (tibia x, z below the knee; thigh x, z above it)."""
+    """The support knee's drive of a design (tibia x, z below the knee; thigh x, z above
+    it)."""
     tx, tz, hx, hz = (float(v) for v in design)
     lp = float(robot.tibia_length - robot.r1)  # the tibia frame's origin is the ankle
     return jg.LinearDrive(1, 1, 2, [tx, lp + tz], [hx, hz], joule=0.039 * R0**2,
                           coulomb=1.26 / R0, viscous=0.207 / R0**2)  # fmt: skip
+
+
+def knee_drives(robot, design) -> tuple[jg.LinearDrive, jg.LinearDrive]:
+    """Both knees' drives of a design: the support knee's and the same drive on the swing
+    knee (`jg.mirrored_drive`), as a robot with a linear drive in each knee has them (each
+    knee is the support knee in one step and the swing knee in the next)."""
+    drive = knee_drive(robot, design)
+    return drive, jg.mirrored_drive(drive)
 
 
 class DriveDesigner:
@@ -53,28 +63,33 @@ class DriveDesigner:
         self.say, self.history = say, []
 
     def solve(self, design, keep=True) -> dict:
-        drive = knee_drive(self.robot, design)
+        drives = knee_drives(self.robot, design)
         try:
-            jg.check_drive(self.robot, drive, *KNEE_RANGE)
+            for drive in drives:
+                jg.check_drive(self.robot, drive, *KNEE_RANGE)
         except ValueError as e:
             self.say(f"design {np.round(design, 4).tolist()} refused: {e}")
             return {"design": list(map(float, design)), "J": float("inf"), "grad": [0.0] * 4}
-        act = self.base.replace(drives=(drive,))
-        crit, grads = [], []
+        act = self.base.replace(drives=drives)
+        crit, grads, certified = [], [], []
         for v in self.speeds:
             res = jg.solve_exact(self.robot, act, self.last[v], v, "physical")
             crit.append(float(res.criterion) if res.certificate.feasible else float("inf"))
+            certified.append(bool(res.certified))
             s = jg.sensitivities(self.robot, act, res, v, "physical") if res.certified else None
-            g = s.drives[0] if s else None
-            grads.append([*g["base_point"], *g["tip_point"]] if g else [np.nan] * 4)
+            # both drives have the design's points: J's gradient is the sum of theirs
+            pts = ("base_point", "tip_point")
+            g = [sum(np.asarray(d[k], float) for d in s.drives) for k in pts] if s else None
+            grads.append([*g[0], *g[1]] if g else [np.nan] * 4)
             if keep and res.certificate.feasible:
                 self.last[v] = np.asarray(res.p)
         J = float(np.dot(self.w, crit))
         grad = np.nansum(self.w[:, None] * np.asarray(grads, float), axis=0)
         out = {"design": list(map(float, design)), "J": J, "grad": grad.tolist(),
-               "per_speed": crit}  # fmt: skip
+               "per_speed": crit, "certified": certified}  # fmt: skip
         self.history.append(out)
-        self.say(f"design {np.round(design, 4).tolist()}: J = {J:.4f} J/m")
+        note = "" if all(certified) else " (not certified: a KKT residual above jg.KKT_TOL)"
+        self.say(f"design {np.round(design, 4).tolist()}: J = {J:.4f} J/m{note}")
         return out
 
 
@@ -117,9 +132,10 @@ def main(argv=None) -> int:
     }
     Path(args.output).mkdir(parents=True, exist_ok=True)
     (Path(args.output) / "drive_codesign.json").write_text(json.dumps(out, indent=1))
+    cert = lambda o: "" if all(o.get("certified", [])) else " (not certified)"  # noqa: E731
     print(
-        f"gradient design J = {opt['best']['J']:.4f} J/m at {opt['best']['design']}; "
-        f"grid best {gbest['J']:.4f} J/m at {gbest['design']}"
+        f"gradient design J = {opt['best']['J']:.4f} J/m at {opt['best']['design']}"
+        f"{cert(opt['best'])}; grid best {gbest['J']:.4f} J/m at {gbest['design']}{cert(gbest)}"
     )
     return 0 if out["at_least_as_good_as_grid"] else 1
 
