@@ -8,6 +8,11 @@ when satisfied). Everything else is derived from the table: the public name list
 masks of a set (`Constraints.mask`), the scales, the penalty's margin shift, the counts.
 Adding a constraint is one row here (plus a variable in `SSPVars`, `ImpactVars` or
 `EndVars` if it needs one the others do not provide).
+
+A linear drive's limits (docs/drives.md, "Limits as constraints") are rows too:
+`DRIVE_ROWS` holds them once, and each drive of `Constraints.drives` whose limit is finite
+adds its rows after the SSP rows, evaluated at every sample like them (`sample_rows`):
+a set without drives has exactly the SSP rows.
 """
 
 from __future__ import annotations
@@ -20,6 +25,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
+
+from .._model.drives import MIN_MOMENT_ARM
+from .._model.robot import JOINTS
 
 EXP_CLIP = 600.0  # float64; float32 (JAXGAIT_X64=0) clips at EXP_CLIP_32
 EXP_CLIP_32 = 50.0
@@ -84,6 +92,21 @@ class EndVars(NamedTuple):
     target: Array = 0.0
 
 
+class DriveVars(NamedTuple):
+    """What a linear drive's rows read at one sample: its length l [m], its moment arm
+    r = dl/dtheta [m] on its joint, its force F = Gamma / r [N] (positive pushing its
+    points apart), the sign its moment arm has at the joint's zero angle (+1 or -1) and
+    its limits (stroke_min, stroke_max [m], force_max [N])."""
+
+    length: Array
+    arm: Array
+    force: Array
+    sign: Array
+    stroke_min: Array
+    stroke_max: Array
+    force_max: Array
+
+
 class Row(NamedTuple):
     """One constraint: value(vars) >= 0 when satisfied.
 
@@ -142,6 +165,26 @@ ROWS = (
     Row("step_length_max", "end", STEP_SCALE, False, False,
         lambda v: (v.target + STEP_TOL) - v.step_length, "step_length"),
 )  # fmt: skip
+# A linear drive's limits, each row with the LinearDrive field whose finite value (> 0 for
+# stroke_min: a length is never negative) creates it (`LinearDrive.limits`); evaluated at
+# every sample, in both sets. Units: 1 mm of stroke and of moment arm, 100 N of force.
+# The moment arm's row comes with the force limit: F = Gamma / r is bounded only where r
+# stays away from 0, and it keeps r on the sign it has at the joint's zero angle (the
+# start of a knee's range), so that l is monotone in the angle (the Coulomb term's exact
+# integral) and the force is smooth.
+DRIVE_ROWS = (
+    ("stroke_min", Row("drive_stroke_min", "ssp", 1e-3, False, False,
+                       lambda v: v.length - v.stroke_min)),
+    ("stroke_max", Row("drive_stroke_max", "ssp", 1e-3, False, False,
+                       lambda v: v.stroke_max - v.length)),
+    ("force_max", Row("drive_force_max", "ssp", 100.0, False, False,
+                      lambda v: v.force_max - v.force)),  # F <= force_max (pushing)
+    ("force_max", Row("drive_force_min", "ssp", 100.0, False, False,
+                      lambda v: v.force + v.force_max)),  # F >= -force_max (pulling)
+    ("force_max", Row("drive_moment_arm", "ssp", 1e-3, False, False,
+                      lambda v: v.sign * v.arm - MIN_MOMENT_ARM)),
+)  # fmt: skip
+DRIVE_CONSTRAINTS = tuple(r.name for _, r in DRIVE_ROWS)
 WHERE = ("ssp", "impact", "end")
 _by_where = {w: tuple(r for r in ROWS if r.where == w) for w in WHERE}
 SSP_ROWS, IMPACT_ROWS, END_ROWS = (_by_where[w] for w in WHERE)
@@ -161,13 +204,40 @@ END_ZERO = np.array([r.zero_at_ends for r in SSP_ROWS])  # identically 0 at s = 
 SSP_ZERO_AT_ENDS = END_ZERO  # (its public name)
 
 
-def zero_at_ends(s) -> np.ndarray:
-    """(len(s), N_SSP) bool: True for the rows identically zero at the step's ends
+def zero_at_ends(s, drives=()) -> np.ndarray:
+    """(len(s), rows) bool: True for the rows identically zero at the step's ends
     (`END_ZERO`: the swing foot's heights) at the times s = t/T that are 0 or 1. They
     hold with equality there by construction, so the margin and the checks exempt them;
-    the one place that exemption is written (s: concrete times)."""
+    the one place that exemption is written (s: concrete times). The rows: the SSP rows,
+    then those of the `drives`' limits (never zero at the ends)."""
     s = np.asarray(s, dtype=float)
-    return END_ZERO[None, :] & ((s == 0.0) | (s == 1.0))[:, None]
+    return sample_zero(drives)[None, :] & ((s == 0.0) | (s == 1.0))[:, None]
+
+
+def sample_zero(drives=()) -> np.ndarray:
+    """`END_ZERO` over `sample_rows(drives)` (the drives' rows are never zero at the ends)."""
+    if not drives:
+        return END_ZERO
+    return np.array([r.zero_at_ends for r in sample_rows(drives)])
+
+
+def drive_rows(drives) -> tuple:
+    """The rows of the drives' limits, in order (drive by drive, `DRIVE_ROWS` order), each
+    (k, Row) with k the drive's index and the row named for its joint, e.g.
+    "drive_force_max[support knee]"; only the limits each drive has (`LinearDrive.limits`)."""
+    return tuple((k, r._replace(name=f"{r.name}[{JOINTS[d.joint]}]"))
+                 for k, d in enumerate(drives) for field, r in DRIVE_ROWS
+                 if field in d.limits)  # fmt: skip
+
+
+def sample_rows(drives=()) -> tuple:
+    """The rows evaluated at every sample: the SSP rows, then the drives' (`drive_rows`)."""
+    return SSP_ROWS + tuple(r for _, r in drive_rows(drives))
+
+
+def sample_names(drives=()) -> tuple:
+    """The names of `sample_rows`: `SSP_CONSTRAINTS`, then the drives' rows'."""
+    return tuple(r.name for r in sample_rows(drives))
 
 
 if any(r.zero_at_ends for r in ROWS if r.where != "ssp"):
@@ -188,6 +258,11 @@ class Constraints(eqx.Module):
     switches on rows when > 0 (0, the default, leaves the gait free): `step_length` [m]
     prescribes L = v T to within +-STEP_TOL (two once-per-step rows); `hip_min`,
     `hip_max` [m] bound the hip's height above the support sole at every sample.
+
+    `drives`: the linear drives whose finite limits are rows of the set (`drive_rows`,
+    after the SSP rows: `mask("ssp")`, `scale("ssp")` and the traces include them). Left
+    empty, they are filled from `Actuators.drives` by `evaluate`, `check_feasible`,
+    `solve_exact` and the search objective (`with_drives`): set drives on the Actuators.
     """
 
     physical: Float[Array, "*batch"]
@@ -198,9 +273,10 @@ class Constraints(eqx.Module):
     hip_min: Float[Array, "*batch"]
     hip_max: Float[Array, "*batch"]
     clearance_power: Float[Array, "*batch"]
+    drives: tuple
 
     def __init__(self, physical, clearance=0.02, mu=0.8, margin=0.0, step_length=0.0,
-                 hip_min=0.0, hip_max=0.0, clearance_power=CLEARANCE_POWER):  # fmt: skip
+                 hip_min=0.0, hip_max=0.0, clearance_power=CLEARANCE_POWER, drives=()):  # fmt: skip
         self.physical = jnp.asarray(physical, dtype=float)
         self.clearance = jnp.asarray(clearance, dtype=float)
         self.mu = jnp.asarray(mu, dtype=float)
@@ -209,6 +285,7 @@ class Constraints(eqx.Module):
         self.hip_min = jnp.asarray(hip_min, dtype=float)
         self.hip_max = jnp.asarray(hip_max, dtype=float)
         self.clearance_power = jnp.asarray(clearance_power, dtype=float)
+        self.drives = tuple(drives)
 
     def __check_init__(self):
         for n in FIELDS:
@@ -232,14 +309,23 @@ class Constraints(eqx.Module):
                                  f"{MIN_CLEARANCE_POWER}, got {self.clearance_power}")  # fmt: skip
 
     def mask(self, where: str) -> Bool[Array, "*batch k"]:
-        """Which rows of `where` ("ssp", "impact" or "end", in table order) this set
-        enforces."""
+        """Which rows of `where` ("ssp", "impact" or "end", in table order; "ssp": then
+        the drives' rows, always enforced) this set enforces."""
         on = (self.physical > 0.5)[..., None]
         mask = jnp.where(jnp.asarray(PHYSICAL_ONLY[where]), on, True)
         for o in OPTIONS:
             mask = jnp.where(jnp.asarray(OPTION_ROWS[o][where]), (getattr(self, o) > 0)[..., None],
                              mask)  # fmt: skip
+        n_drive = len(drive_rows(self.drives)) if where == "ssp" else 0
+        if n_drive:
+            mask = jnp.concatenate([mask, jnp.ones(mask.shape[:-1] + (n_drive,), bool)], -1)
         return mask
+
+    def scale(self, where: str) -> np.ndarray:
+        """The scales [SI] of the rows of `where` (`SCALE`; "ssp": then the drives')."""
+        if where != "ssp" or not self.drives:
+            return SCALE[where]
+        return np.array([r.scale for r in sample_rows(self.drives)])
 
     @property
     def active(self) -> Bool[Array, "*batch 11"]:
@@ -248,7 +334,7 @@ class Constraints(eqx.Module):
 
     def shift(self, where: str):
         """The penalty's margin shift of the rows of `where` [SI]: margin x scale."""
-        return self.margin[..., None] * jnp.asarray(SCALE[where])
+        return self.margin[..., None] * jnp.asarray(self.scale(where))
 
 
 def constraint_set(
@@ -273,6 +359,15 @@ def constraint_set(
     return Constraints(physical=float(name == "physical"), clearance=clearance, mu=mu,
                        margin=margin, step_length=step_length, hip_min=hip_min,
                        hip_max=hip_max, clearance_power=clearance_power)  # fmt: skip
+
+
+def with_drives(cons: Constraints, drives) -> Constraints:
+    """`cons` with the linear drives `drives` (`Actuators.drives`: their limits become rows
+    of the set); `cons` itself when there are none."""
+    if not drives and not cons.drives:
+        return cons
+    fields = {n: getattr(cons, n) for n in FIELDS}
+    return Constraints(**fields, drives=tuple(drives))
 
 
 def check_step_length(step_length) -> float:
@@ -306,6 +401,8 @@ def sample_penalty(cons: Constraints, psi: list, at_end) -> Array:
     for k, row in enumerate(SSP_ROWS):
         sh = jnp.where(at_end, 0.0, shift[k]) if row.zero_at_ends else shift[k]
         pen = pen + enforced(cons, row, penalty(psi[k] - sh))
+    for k, (_, row) in enumerate(drive_rows(cons.drives), start=N_SSP):  # always enforced
+        pen = pen + penalty(psi[k] - cons.margin * row.scale)
     return pen
 
 
@@ -327,8 +424,10 @@ def once_penalty(cons: Constraints, where: str, c) -> Array:
     return jnp.sum(jnp.where(cons.mask(where), term, 0.0), axis=-1)
 
 
-def violation(where: str, c, active) -> Array:
+def violation(where: str, c, active, scale=None) -> Array:
     """How far each value c (..., k) [SI] falls below FEAS_TOL, in its row's scale (0 where
-    it holds or the set does not enforce the row)."""
-    v = jnp.where(c >= FEAS_TOL, 0.0, -c / jnp.asarray(SCALE[where]))
+    it holds or the set does not enforce the row); scale: the rows' (default `SCALE[where]`;
+    `Constraints.scale` for a set with drives)."""
+    scale = SCALE[where] if scale is None else scale
+    v = jnp.where(c >= FEAS_TOL, 0.0, -c / jnp.asarray(scale))
     return jnp.where(active, v, 0.0)

@@ -38,7 +38,7 @@ from .._runtime.jit import (
     one_gait_or_batch,
     one_gait_program,
 )
-from .constraints import constraint_set
+from .constraints import constraint_set, with_drives
 from .feasibility import dense_size, grid_min, grid_worst, judge
 from .sample_sums import sample_sums
 from .step import N_PARAMS, lobatto_nodes, sample_coefficients
@@ -77,13 +77,14 @@ class Evaluation(NamedTuple):
       angle beyond the range in units of 0.1 rad); 0 exactly when feasible
       [dimensionless]. Neither ``feasible`` nor ``max_violation`` carries a derivative
       (their check loop is cut from the tangents; differentiate ``psi_min*``).
-    - ``active``: (11,) which SSP constraints (`jg.SSP_CONSTRAINTS` order) the set
-      enforces [bool].
-    - ``psi_min``: (11,) each SSP constraint's minimum over the N nodes [its SI unit:
+    - ``active``: (K,) which SSP constraints (`jg.SSP_CONSTRAINTS` order, then the rows
+      of the linear drives' limits, `jg.sample_constraints(actuators)`; K = 13 without
+      drives) the set enforces [bool].
+    - ``psi_min``: (K,) each SSP constraint's minimum over the N nodes [its SI unit:
       N, m, rad].
-    - ``psi_min_dense``: (11,) its minimum over the nodes and the N_d uniform points
+    - ``psi_min_dense``: (K,) its minimum over the nodes and the N_d uniform points
       (``psi_min`` when ``dense=False``) [SI].
-    - ``psi_min_ends``: (11,) its minimum over `END_POINTS` (``psi_min`` when
+    - ``psi_min_ends``: (K,) its minimum over `END_POINTS` (``psi_min`` when
       ``dense=False``) [SI].
     - ``impact_psi``: (5,) the impact conditions (`jg.IMPACT_CONSTRAINTS`) [N s, N m s].
     - ``end_psi``: (6,) the end rows (`jg.END_CONSTRAINTS`): the four end conditions
@@ -110,8 +111,9 @@ class Evaluation(NamedTuple):
     - ``torque``: (N, 6) the joint torques Gamma [N m].
     - ``force``: (N, 3) the ground wrench [Fx N, Fz N, My N m about O0].
     - ``zmp``: (N,) the ZMP's x from O0 [m].
-    - ``psi``: (N, 11) the SSP constraint traces (`jg.SSP_CONSTRAINTS` order) [SI].
-    - ``psi_dense``: (N_d, 11) the traces on the uniform check grid (``psi`` when
+    - ``psi``: (N, K) the SSP constraint traces (`jg.SSP_CONSTRAINTS` order, then the
+      drives' rows: a drive's stroke [m], force [N], moment arm [m] margins) [SI].
+    - ``psi_dense``: (N_d, K) the traces on the uniform check grid (``psi`` when
       ``dense=False``) [SI].
     """
 
@@ -160,6 +162,7 @@ def _no_tangent(tree):
 def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical,
               traces=True):  # fmt: skip
     """One gait's `Evaluation` (traced: the inputs are not checked; `evaluate` checks)."""
+    cons = with_drives(cons, act.drives)  # the drives' limits: rows after the SSP rows
     step, T_raw, p_finite = prepare(robot, p, speed)
     T, L = step.period, step.step_length
     inv_T = 1.0 / T

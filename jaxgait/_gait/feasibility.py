@@ -17,14 +17,16 @@ from .._model.ssp_kernel import sample_table
 from .._runtime.fusion import materialize
 from .._runtime.jit import array_jit, one_gait_or_batch, one_gait_program
 from .constraints import (
-    END_ZERO,
     FEAS_TOL,
     N_SSP,
     SSP_ROWS,
     SSP_SCALE,
     constraint_set,
+    drive_rows,
     enforced,
+    sample_zero,
     violation,
+    with_drives,
 )
 from .sample_sums import reference_derivative
 from .search_objective import _coefficient_rows, _sample_state
@@ -57,8 +59,9 @@ def grid_points(segment) -> np.ndarray:
 @functools.partial(jax.custom_jvp, nondiff_argnums=(5,))
 def grid_min(a, b, inv_T, robot, cons, grid):
     """Each SSP constraint's minimum [SI] over each segment of `grid` (a tuple of
-    `grid_points` segments): (len(grid), N_SSP), from the spline coefficients a, b (7, 4)
-    and 1/T. One loop over all the segments' points, nothing stored per point."""
+    `grid_points` segments): (len(grid), N_SSP + the drives' rows), from the spline
+    coefficients a, b (7, 4) and 1/T. One loop over all the segments' points, nothing
+    stored per point."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
     table, G = sample_table(robot)
     parts = [grid_points(g) for g in grid]
@@ -78,7 +81,8 @@ def grid_min(a, b, inv_T, robot, cons, grid):
             lo = int(hi)
         return out
 
-    start = [[jnp.full_like(inv_T, jnp.inf)] * N_SSP for _ in grid]
+    n_rows = N_SSP + len(drive_rows(cons.drives))
+    start = [[jnp.full_like(inv_T, jnp.inf)] * n_rows for _ in grid]
     lows = jax.lax.fori_loop(0, len(pts), body, start)
     return jnp.stack([jnp.stack(low) for low in lows])
 
@@ -103,7 +107,8 @@ grid_min.defjvp(_grid_min_jvp, symbolic_zeros=True)
 
 
 def grid_traces(robot, cons, step, s):
-    """The SSP traces (len(s), N_SSP) [SI] at normalised times s (vectorised)."""
+    """The SSP traces (len(s), N_SSP + the drives' rows) [SI] at normalised times s
+    (vectorised)."""
     q, dq, ddq = sample(step, s)
     psi, _ = sample_traces(robot, cons, *sample_table(robot), q, dq, ddq, s)
     return psi
@@ -168,7 +173,8 @@ class _LowsGrid(NamedTuple):
 def grid_lows(a, b, inv_T, robot, cons, grid):
     """Each SSP row's minimum [SI] over [0, 1] and where it lies (s), from the points of
     `grid` (a tuple of `grid_points` segments) refined around the lowest local minima
-    (the REFINE_* constants above): (low (N_SSP,), at (N_SSP,)). From the spline
+    (the REFINE_* constants above): (low (n,), at (n,); n = N_SSP + the drives' rows,
+    `Constraints.drives`). From the spline
     coefficients a, b (7, 4) and 1/T; one loop over the grid's points in s order (and one
     past the last, to close the last run) and the refinement's, nothing stored per point."""
     first, second = _coefficient_rows(a), _coefficient_rows(b)
@@ -180,18 +186,19 @@ def grid_lows(a, b, inv_T, robot, cons, grid):
     half = gap * (2.0 / (m - 1)) ** np.arange(REFINE_LEVELS)
     offsets = jnp.asarray(half[:, None] * np.linspace(-1.0, 1.0, m)[None, :])  # (levels, m)
     per_level, f0 = K * m, n_c + 1  # the refinement starts after the closing point
-    scale, on, rows = jnp.asarray(SSP_SCALE), cons.mask("ssp"), jnp.arange(N_SSP)
+    n_rows = N_SSP + len(drive_rows(cons.drives))  # the drives' rows after the SSP rows
+    scale, on, rows = jnp.asarray(cons.scale("ssp")), cons.mask("ssp"), jnp.arange(n_rows)
     dt = inv_T.dtype
-    big = jnp.full(N_SSP, jnp.inf, dt)
-    ends = jnp.asarray(END_ZERO)
+    big = jnp.full(n_rows, jnp.inf, dt)
+    ends = jnp.asarray(sample_zero(cons.drives))
     start = _Lows(
         psi1=big,
         nrm1=big,
         nrm2=big,
-        s1=jnp.zeros(N_SSP, dt),
-        min_nrm=jnp.full((N_SSP, kept), jnp.inf, dt),
-        min_raw=jnp.full((N_SSP, kept), jnp.inf, dt),
-        min_s=jnp.zeros((N_SSP, kept), dt),
+        s1=jnp.zeros(n_rows, dt),
+        min_nrm=jnp.full((n_rows, kept), jnp.inf, dt),
+        min_raw=jnp.full((n_rows, kept), jnp.inf, dt),
+        min_s=jnp.zeros((n_rows, kept), dt),
         cand_row=jnp.zeros(K, int),
         cand_mid=jnp.zeros(K, dt),
         cand_low=jnp.full(K, jnp.inf, dt),
@@ -292,6 +299,8 @@ def ssp_violation(cons, psi):
     for k, row in enumerate(SSP_ROWS):
         v = jnp.where(psi[k] >= FEAS_TOL, 0.0, -psi[k] / SSP_SCALE[k])
         worst = jnp.maximum(worst, enforced(cons, row, v))
+    for k, (_, row) in enumerate(drive_rows(cons.drives), start=N_SSP):  # always enforced
+        worst = jnp.maximum(worst, jnp.where(psi[k] >= FEAS_TOL, 0.0, -psi[k] / row.scale))
     return worst
 
 
@@ -316,8 +325,9 @@ def grid_worst(a, b, inv_T, robot, cons, grid):
 
 
 def lows_worst(cons, low):
-    """The largest `violation` among the enforced rows' minima `low` (N_SSP,) [SI]."""
-    return jnp.max(violation("ssp", low, cons.mask("ssp")))
+    """The largest `violation` among the enforced rows' minima `low` (the SSP rows and
+    the drives') [SI]."""
+    return jnp.max(violation("ssp", low, cons.mask("ssp"), cons.scale("ssp")))
 
 
 def judge(cons, step, T_raw, p_finite, ang, ssp_worst, imp_psi, end_psi):
@@ -364,13 +374,13 @@ def check_feasible(robot, actuators, p, speed, constraints="physical", n_uniform
     ~1e-7 in t/T, so that the verdict holds on any grid), with the impact and end
     conditions and the reach — the same rules, and the same units of max_violation, as
     `evaluate`'s `feasible` on its 8x grid (which judges its grid's points alone: a gait
-    feasible here is feasible there, not always the other way round). `actuators` does not
-    enter (it is taken so that the call reads like `evaluate`'s). One gait; jit- and
-    vmap-able."""
+    feasible here is feasible there, not always the other way round). Of `actuators`
+    only the linear drives' limits enter (`Actuators.drives`: rows after the SSP rows,
+    docs/drives.md). One gait; jit- and vmap-able."""
     check_inputs(robot, actuators, p, speed, DEFAULT_SAMPLES)
     if isinstance(n_uniform, bool) or not isinstance(n_uniform, int | np.integer) or n_uniform < 2:
         raise ValueError(f"n_uniform must be an integer >= 2, got {n_uniform!r}")
-    cons = constraint_set(constraints)
+    cons = with_drives(constraint_set(constraints), actuators.drives)
     fn = one_gait_or_batch(
         _check_feasible_one, _check_feasible_inline, _check_feasible_jit, robot, cons, p, speed
     )

@@ -22,7 +22,7 @@ from .._runtime.jit import (
     one_gait_or_batch,
     one_gait_program,
 )
-from .constraints import Constraints, constraint_set, sample_penalty
+from .constraints import Constraints, constraint_set, sample_penalty, with_drives
 from .step import coefficient_lists, lobatto_nodes
 from .terms import (
     DEFAULT_SAMPLES,
@@ -200,6 +200,7 @@ _sample_sum.defjvp(_sample_sum_jvp, symbolic_zeros=True)
 
 def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, electrical=False):
     """C_E alone, the search objective: equal to `_evaluate(...).penalized` to rounding."""
+    cons = with_drives(cons, act.drives)  # the drives' limits: rows after the SSP rows
     step, T_raw, p_finite = prepare(robot, p, speed)
     T = step.period
     integral = _sample_sum(step.a, step.b, 1.0 / T, robot, act, cons, n_samples, joule_on_motor)

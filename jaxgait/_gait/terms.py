@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from .._model.drives import drive_power_terms, length_of_angle
+from .._model.drives import MOMENT_ARM_FLOOR, drive_power_terms, length_of_angle
 from .._model.dynamics import SSPWrench, _safe_div
 from .._model.friction import joint_extra_power
 from .._model.kinematics import frames, tables
@@ -22,9 +22,11 @@ from .._model.ssp_kernel import end_velocities_scalar, sample_dynamics, sample_t
 from .._model.trig import ANGLE_MAX
 from .._runtime.form import array_form
 from .constraints import (
+    DRIVE_ROWS,
     END_ROWS,
     IMPACT_ROWS,
     SSP_ROWS,
+    DriveVars,
     EndVars,
     ImpactVars,
     SSPVars,
@@ -47,13 +49,15 @@ T_MIN = 1e-2  # s: shorter periods are penalised (and clamped) to keep C_E finit
 BIG = 1e300  # C_E's cap in float64; float32 (JAXGAIT_X64=0) caps at BIG_32
 BIG_32 = 1e37
 DEFAULT_SAMPLES = 33
+LIMIT_CAP = 1e9  # a drive's limit is read as at most this (an infinite one among finite ones)
 
 
 def point_terms(robot, cons, table, G, q, dq, ddq, s, keep=None):
-    """The SSP constraint values (a list in SSP_CONSTRAINTS order), torques (6) and
-    [Fx, Fz, My] at one sample (q, dq, ddq: 7 angles each; s = t/T). `keep`
-    (`_fusion.materialize`, for loops with many outputs) is applied to the wrench and the
-    swing foot's heights, which every constraint reads."""
+    """The SSP constraint values (a list in SSP_CONSTRAINTS order, then the rows of the
+    drives' limits, `drive_values`), torques (6) and [Fx, Fz, My] at one sample (q, dq,
+    ddq: 7 angles each; s = t/T). `keep` (`_fusion.materialize`, for loops with many
+    outputs) is applied to the wrench and the swing foot's heights, which every
+    constraint reads."""
     torque, force, heights = sample_dynamics(robot, table, G, q, dq, ddq)
     torque, (fx, fz, my) = [torque[j] for j in range(6)], [force[j] for j in range(3)]
     heel, toe, hip = (heights[j] for j in range(3))
@@ -63,7 +67,38 @@ def point_terms(robot, cons, table, G, q, dq, ddq, s, keep=None):
     env = cons.clearance * envelope(s, cons.clearance_power)
     v = SSPVars(fx, fz, my, fz_safe, q, heel, toe, env, robot.heel_to_ankle,
                 robot.foot_length, cons.mu, hip, cons.hip_min, cons.hip_max)  # fmt: skip
-    return values(SSP_ROWS, v), torque, [fx, fz, my]
+    psi = values(SSP_ROWS, v)
+    if cons.drives:
+        psi = psi + drive_values(robot, cons.drives, q, torque)
+    return psi, torque, [fx, fz, my]
+
+
+def drive_state(robot, drive, theta, torque):
+    """(l [m], r = dl/dtheta [m], F = Gamma / r [N], the sign of r at the joint's zero
+    angle) of a linear drive at its joint's angle theta and torque Gamma [N m]; F with
+    |r| floored at `MOMENT_ARM_FLOOR` (finite where a gait turns the drive past its dead
+    point; the moment arm's row is violated there)."""
+    ell_of = lambda t: length_of_angle(robot, drive, t)  # noqa: E731
+    ell, r = jax.jvp(ell_of, (theta,), (jnp.ones_like(theta),))
+    sign = jnp.where(jax.grad(ell_of)(jnp.zeros_like(theta)) < 0, -1.0, 1.0)
+    r_safe = jnp.where(jnp.abs(r) >= MOMENT_ARM_FLOOR, r, sign * MOMENT_ARM_FLOOR)
+    return ell, r, torque / r_safe, sign
+
+
+def drive_values(robot, drives, q, torque) -> list:
+    """The rows of the drives' limits at one sample (`constraints.drive_rows` order) [SI],
+    from the 7 angles q and the 6 joint torques Gamma (lists or arrays)."""
+    theta = joint_rates(q)
+    out = []
+    for d in drives:
+        if not d.limits:
+            continue
+        j = d.joint
+        ell, r, force, sign = drive_state(robot, d, jnp.asarray(theta[j], float), torque[j])
+        cap = lambda x: jnp.minimum(x, LIMIT_CAP)  # noqa: E731
+        v = DriveVars(ell, r, force, sign, d.stroke_min, cap(d.stroke_max), cap(d.force_max))
+        out += [row.value(v) for field, row in DRIVE_ROWS if field in d.limits]
+    return out
 
 
 def envelope(s, power):
@@ -74,7 +109,8 @@ def envelope(s, power):
 
 
 def traces(robot, cons, table, G, q, dq, ddq, s):
-    """SSP constraint traces (n, N_SSP) and the wrench at the samples (q, dq, ddq: (n, 7))."""
+    """SSP constraint traces (n, N_SSP + the drives' rows) and the wrench at the samples
+    (q, dq, ddq: (n, 7))."""
     psi, torque, force = jax.vmap(
         lambda a, b, c, t: point_terms(robot, cons, table, G, a, b, c, t)
     )(q, dq, ddq, s)
@@ -257,7 +293,7 @@ def sample_terms(a, b, inv_T, robot, act, cons, n_samples, joule_on_motor):
     q, dq, ddq = sample_coefficients(a, b, inv_T, s)
     psi, wrench = traces(robot, cons, table, G, q, dq, ddq, s)
     joule_i, viscous_i = power_terms(act, list(wrench.torque.T), dq, joule_on_motor, robot, q)
-    ends = zero_at_ends(lobatto_nodes(n_samples)[0])
+    ends = zero_at_ends(lobatto_nodes(n_samples)[0], cons.drives)
     shift = jnp.where(jnp.asarray(ends), 0.0, cons.shift("ssp"))
     pen = jnp.sum(jnp.where(cons.active, penalty(psi - shift), 0.0), axis=-1)
     return (q, dq, ddq, psi, wrench), (joule_i, viscous_i, pen)

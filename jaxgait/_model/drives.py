@@ -59,6 +59,12 @@ class LinearDrive(eqx.Module):
     two bodies must differ and the drive must span its joint. Whether its attachment
     points give it a moment arm over the joint's range, and whether its stroke reaches,
     depends on the robot: `check_drive`.
+
+    `limits` (static, read here from the values given): the limits that are constraints
+    of a gait (docs/drives.md): "stroke_min" when stroke_min > 0, "stroke_max" and
+    "force_max" when finite (a traced value counts as a limit). A drive with none adds
+    no constraint. NOTE: `eqx.tree_at` keeps `limits` as it was; build a new drive to
+    add or remove a limit.
     """
 
     joint: int = eqx.field(static=True)
@@ -72,6 +78,7 @@ class LinearDrive(eqx.Module):
     stroke_min: Array
     stroke_max: Array
     force_max: Array
+    limits: tuple = eqx.field(static=True)
 
     def __init__(self, joint, base, tip, base_point, tip_point, joule, coulomb=0.0,
                  viscous=0.0, stroke_min=0.0, stroke_max=math.inf, force_max=math.inf):  # fmt: skip
@@ -93,6 +100,7 @@ class LinearDrive(eqx.Module):
                         ("stroke_min", stroke_min), ("stroke_max", stroke_max),
                         ("force_max", force_max)):  # fmt: skip
             setattr(self, name, _as_leaf(name, v))
+        self.limits = _limits(self.stroke_min, self.stroke_max, self.force_max)
 
     def __check_init__(self):
         for n in ("base_point", "tip_point"):
@@ -118,6 +126,18 @@ class LinearDrive(eqx.Module):
     def joints(self) -> tuple[int, ...]:
         """The joints the drive spans (it gives each a torque F r_j)."""
         return spanned_joints(self.base, self.tip)
+
+
+def _limits(stroke_min, stroke_max, force_max) -> tuple[str, ...]:
+    """`LinearDrive.limits` from its values (traced values count as limits)."""
+
+    def on(v, test):
+        return not _is_concrete(v) or bool(np.any(test(np.asarray(v))))
+
+    return tuple(n for n, v, test in (("stroke_min", stroke_min, lambda x: x > 0),
+                                      ("stroke_max", stroke_max, np.isfinite),
+                                      ("force_max", force_max, np.isfinite))
+                 if on(v, test))  # fmt: skip
 
 
 def _point(robot: Robot, q, body: int, xz) -> Float[Array, "2"]:

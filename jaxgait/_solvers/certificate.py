@@ -92,8 +92,11 @@ _NAMES = {"ssp": [r.name for r in SSP_ROWS], "impact": [r.name for r in IMPACT_R
 
 def row_label(layout, n_ssp, s_all, i):
     """(name, t/T or None) of entry i of the solve's constraint vector (`layout`: its
-    `_Layout`; n_ssp SSP rows at each of the times s_all)."""
-    name = _NAMES[str(layout.kind[i])][int(layout.row[i])]
+    `_Layout`; n_ssp per-sample rows, the SSP rows then the drives' limits, at each of
+    the times s_all)."""
+    kind = str(layout.kind[i])
+    names = layout.ssp_names if kind == "ssp" else _NAMES[kind]
+    name = names[int(layout.row[i])]
     return name, (float(s_all[i // n_ssp]) if i < s_all.size * n_ssp else None)
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .._gait.constraints import END_ZERO, SCALE, zero_at_ends
+from .._gait.constraints import sample_zero, zero_at_ends
 from .._gait.feasibility import grid_traces as _grid_traces
 from .._runtime.jit import one_gait_program
 
@@ -21,8 +21,8 @@ def low_points(cons, low, at, known, below):
     trace that dips between the grid's points below the solve's margin gets a point at
     its lowest, so that the next solve holds it there. known: the grid's points."""
     near = 4.0 * at * (1.0 - at)
-    g = low / SCALE["ssp"]
-    g = np.where(END_ZERO, g / np.maximum(near, 1e-300), g)
+    g = low / cons.scale("ssp")
+    g = np.where(sample_zero(cons.drives), g / np.maximum(near, 1e-300), g)
     pick = np.asarray(cons.mask("ssp")) & (g < below) & (near > 0)
     s = np.unique(at[pick])
     return s[[np.min(np.abs(known - x)) > 1e-12 for x in s]] if s.size else s
@@ -34,9 +34,9 @@ def dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):
     gives its lowest point, located again on a fine local grid."""
     s = np.linspace(0.0, 1.0, n_check)
     psi = np.asarray(_traces_at(robot, cons, jnp.asarray(p), speed, jnp.asarray(s)))
-    psi = psi[:, list(rows[0])] / SCALE["ssp"][list(rows[0])]  # scaled units
+    psi = psi[:, list(rows[0])] / cons.scale("ssp")[list(rows[0])]  # scaled units
     psi[:, ~np.asarray(cons.mask("ssp"))[list(rows[0])]] = 1.0  # rows the set leaves off
-    psi[zero_at_ends(s)[:, list(rows[0])]] = 1.0  # identically 0 at s = 0, 1
+    psi[zero_at_ends(s, cons.drives)[:, list(rows[0])]] = 1.0  # identically 0 at s = 0, 1
     h = s[1] - s[0]
     found = []  # (row, s of the run's lowest check point)
     for k in range(psi.shape[1]):
@@ -58,7 +58,8 @@ def dips(robot, cons, p, speed, rows, n_check=2001, below=0.0):
 
 
 def _traces_at(robot, cons, p, speed, s):
-    """The SSP traces (len(s), 11) of gait p at normalised times s."""
+    """The SSP traces (len(s), 13 + the drives' rows of cons) of gait p at normalised
+    times s."""
     from .._gait.terms import prepare
 
     step, _, _ = prepare(robot, p, speed)

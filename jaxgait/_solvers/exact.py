@@ -17,6 +17,7 @@ certificate of the point kept) and `_stats`, which make the `ExactResult`.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from typing import NamedTuple
 
@@ -27,12 +28,13 @@ import numpy as np
 from .._gait.constraints import (
     CLEARANCE_POWER,
     END_ROWS,
-    END_ZERO,
     IMPACT_ROWS,
     SCALE,
-    SSP_ROWS,
     check_step_length,
     constraint_set,
+    sample_names,
+    sample_zero,
+    with_drives,
     zero_at_ends,
 )
 from .._gait.feasibility import END_POINTS
@@ -71,23 +73,29 @@ POLISH_STEPS = 4  # Newton steps on the binding set's KKT equations after SLSQP 
 POLISH_H = 1e-5  # relative step of the Hessian's central differences in the polish
 
 
-def _rows():
-    """The rows of the constraint vector: every SSP, impact and end row (those a set does
-    not enforce are a constant `OFF`, so both sets share one compiled program)."""
-    return tuple(range(len(SSP_ROWS))), tuple(range(len(IMPACT_ROWS))), tuple(range(len(END_ROWS)))
+def _rows(n_ssp=None):
+    """The rows of the constraint vector: every SSP row (with n_ssp: that many, the SSP
+    rows and then the linear drives' limits, `sample_names`), every impact and end row
+    (those a set does not enforce are a constant `OFF`, so both sets share one compiled
+    program)."""
+    n_ssp = len(sample_names()) if n_ssp is None else n_ssp
+    return tuple(range(n_ssp)), tuple(range(len(IMPACT_ROWS))), tuple(range(len(END_ROWS)))
 
 
+SSP_NAMES = sample_names()  # the per-sample rows of a problem without drives
 OFF = 10.0  # the value of a row the set does not enforce (above KEEP: never in SLSQP's set)
 
 
 class _Layout(NamedTuple):
     """Where each entry of the constraint vector comes from: kind ("ssp", "impact",
     "end", "reach"), the row's index in its table, and the normalised time (NaN for
-    once-per-step rows)."""
+    once-per-step rows); ssp_names: the names of the per-sample rows (the SSP rows, then
+    the drives' limits)."""
 
     kind: np.ndarray
     row: np.ndarray
     s: np.ndarray
+    ssp_names: tuple = SSP_NAMES
 
 
 def _grid(n_grid):
@@ -96,6 +104,7 @@ def _grid(n_grid):
 
 def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, rows, electrical):
     """(C [J/m], g (m,) scaled constraint values, >= 0 when satisfied)."""
+    cons = with_drives(cons, act.drives)  # the drives' limits: per-sample rows after the SSP's
     ssp, imp, end = rows
     T = u[15]
     L = speed * T
@@ -118,15 +127,15 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
         C = C + step.impact_loss / L
     s = jnp.concatenate([jnp.asarray(_grid(n_grid)), s_extra])
     psi = _grid_traces(robot, cons, step, s)[:, np.asarray(ssp)]
-    psi = psi / jnp.asarray(SCALE["ssp"][list(ssp)])
+    psi = psi / jnp.asarray(cons.scale("ssp")[list(ssp)])
     # rows identically 0 at the ends (heights) are divided by 4 s (1 - s): the same sign,
     # but O(1) values and gradients next to the ends (a height there ~ its speed x t)
-    zero_rows = END_ZERO[list(ssp)]
+    zero_rows = sample_zero(cons.drives)[list(ssp)]
     near = 4.0 * s * (1.0 - s)
     psi = jnp.where(jnp.asarray(zero_rows)[None, :], psi / jnp.maximum(near, 1e-300)[:, None],
                     psi)  # fmt: skip
     keep = np.ones((_grid(n_grid).size + s_extra.shape[0], len(ssp)), bool)
-    keep[: _grid(n_grid).size] = ~zero_at_ends(_grid(n_grid))[:, list(ssp)]
+    keep[: _grid(n_grid).size] = ~zero_at_ends(_grid(n_grid), cons.drives)[:, list(ssp)]
     on = jnp.concatenate([jnp.ones(_grid(n_grid).size, bool), extra_on])[:, None]
     g_ssp = jnp.where(jnp.asarray(keep) & on, psi, 1.0)
     g_ssp = jnp.where(cons.mask("ssp")[None, :], g_ssp, OFF)
@@ -140,23 +149,27 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     return C, g - SOLVE_MARGIN
 
 
-def _layout(n_grid, n_extra, rows) -> _Layout:
+def _layout(n_grid, n_extra, rows, names) -> _Layout:
     ssp, imp, end = rows
     s = np.concatenate([_grid(n_grid), np.full(n_extra, np.nan)])
     kind = ["ssp"] * (s.size * len(ssp)) + ["impact"] * len(imp) + ["end"] * len(end)
     kind += ["geometry"]
     row = list(np.tile(np.asarray(ssp), s.size)) + list(imp) + list(end) + [0]
     ss = list(np.repeat(s, len(ssp))) + [np.nan] * (len(imp) + len(end) + 1)
-    return _Layout(np.asarray(kind), np.asarray(row), np.asarray(ss))
+    return _Layout(np.asarray(kind), np.asarray(row), np.asarray(ss), names)
 
 
 _FNS: dict = {}
 
 
-def _compiled(n_samples, n_grid, n_extra, electrical):
+def _compiled(n_samples, n_grid, n_extra, electrical, names=SSP_NAMES):
+    """(values with Jacobians, values, layout, rows) of a problem whose per-sample rows
+    are `names` (`sample_names`: the SSP rows, then its drives' limits)."""
     key = (n_samples, n_grid, n_extra, electrical)
+    if names != SSP_NAMES:  # (a problem with drives: its own programs)
+        key = key + (names,)
     if key not in _FNS:
-        rows = _rows()
+        rows = _rows(len(names))
 
         def both(robot, act, cons, u, speed, s_extra, extra_on):
             f = lambda x: _values(robot, act, cons, x, speed, s_extra, extra_on, n_samples,
@@ -170,10 +183,12 @@ def _compiled(n_samples, n_grid, n_extra, electrical):
             return _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid,
                            rows, electrical)  # fmt: skip
 
-        tag = "-".join(map(str, key))  # the closures' only inputs besides the code: the key
+        tag = "-".join(map(str, key[:4]))  # the closures' inputs besides the code: the key
+        if len(key) > 4:  # (the drives' rows, hashed: names hold spaces and brackets)
+            tag += "-drives" + hashlib.sha256(repr(names).encode()).hexdigest()[:12]
         _FNS[key] = (one_gait_program(both, name=f"exact_both-{tag}"),
                      one_gait_program(value, name=f"exact_value-{tag}"),
-                     _layout(n_grid, n_extra, rows), rows)  # fmt: skip
+                     _layout(n_grid, n_extra, rows, names), rows)  # fmt: skip
     return _FNS[key]
 
 
@@ -264,12 +279,13 @@ class _Solve:
     evaluation."""
 
     def __init__(self, robot, act, cons, speed, n_samples, electrical):
+        cons = with_drives(cons, act.drives)  # the drives' limits: rows after the SSP rows
         self.robot, self.act, self.cons = robot, act, cons
         self.args = (robot, act, cons)
         self.speed = speed
         self.n_samples, self.electrical = int(n_samples), bool(electrical)
         self.fn, self.fn_value, self.layout, self.rows = _compiled(
-            int(n_samples), N_GRID, N_EXTRA, bool(electrical)
+            int(n_samples), N_GRID, N_EXTRA, bool(electrical), sample_names(cons.drives)
         )
         self.s_extra = np.full(N_EXTRA, 0.5)
         self.extra_on = np.zeros(N_EXTRA, bool)

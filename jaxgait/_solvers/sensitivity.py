@@ -11,6 +11,7 @@ sensitivities run.
 
 from __future__ import annotations
 
+import hashlib
 from typing import NamedTuple
 
 import equinox as eqx
@@ -18,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._gait.constraints import CLEARANCE_POWER
+from .._gait.constraints import CLEARANCE_POWER, sample_names
 from .._gait.terms import DEFAULT_SAMPLES
 from .._runtime.jit import one_gait_program
 from .certificate import KKT_TOL, free_residual, row_label
@@ -264,8 +265,11 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
     """d/dtheta [C(u) - lambda^T g_binding(u)] (`sensitivities`), one compiled program per
     (n_samples, electrical)."""
     key = (int(n_samples), bool(electrical))
+    names = sample_names(actuators.drives)  # the per-sample rows: SSP, then the drives'
+    if names != sample_names():
+        key = key + (names,)
     if key not in _LAGRANGE:
-        rows = _rows()
+        rows = _rows(len(names))
 
         def lagrangian(th, robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
             r, a, c = _with_theta(robot, act, cons, th)
@@ -277,7 +281,9 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
             f = lambda t: lagrangian(t, *args)
             return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
 
-        tag = "-".join(map(str, key))  # the closure's only inputs besides the code: the key
+        tag = "-".join(map(str, key[:2]))  # the closure's inputs besides the code: the key
+        if len(key) > 2:  # (the drives' rows, hashed: names hold spaces and brackets)
+            tag += "-drives" + hashlib.sha256(repr(names).encode()).hexdigest()[:12]
         _LAGRANGE[key] = one_gait_program(derivative, name=f"sensitivities-{tag}")
     # pad the binding set to a fixed size (one compile): padded entries carry lambda = 0
     binding = np.asarray(binding, int)
@@ -342,8 +348,8 @@ def precompile_exact(
         sv.get(u)
         np.asarray(_from_u(robot, jnp.asarray(u), speed))
     if part in ("all", "check"):
-        dips(robot, cons, p, speed, sv.rows, below=-np.inf)  # (no dips: the coarse call)
+        dips(robot, sv.cons, p, speed, sv.rows, below=-np.inf)  # (no dips: the coarse call)
         local = np.tile(0.5 + np.linspace(-5e-4, 5e-4, 201), MAX_DIPS)  # the fine calls
-        np.asarray(_traces_at(robot, cons, p, speed, jnp.asarray(local)))
+        np.asarray(_traces_at(robot, sv.cons, p, speed, jnp.asarray(local)))
         _lagrangian_derivative(robot, actuators, cons, u, speed, sv.s_extra, sv.extra_on,
                                np.zeros(0, int), np.zeros(0), n_samples, electrical)  # fmt: skip
