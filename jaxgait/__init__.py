@@ -30,6 +30,7 @@ import jax as _jax
 if _env.X64:
     _jax.config.update("jax_enable_x64", True)
 
+from ._model import DRIVE_BODIES as DRIVE_BODIES
 from ._model import JOINTS as JOINTS
 from ._model import POINTS as POINTS
 from ._model import Actuators as Actuators
@@ -61,6 +62,7 @@ from ._model import stack as stack
 
 __version__ = "0.1.0"
 from ._gait import DEFAULT_SAMPLES as DEFAULT_SAMPLES
+from ._gait import DRIVE_CONSTRAINTS as DRIVE_CONSTRAINTS
 from ._gait import END_CONSTRAINTS as END_CONSTRAINTS
 from ._gait import END_POINTS as END_POINTS
 from ._gait import END_SCALE as END_SCALE
@@ -77,6 +79,7 @@ from ._gait import SSP_SCALE as SSP_SCALE
 from ._gait import SSP_ZERO_AT_ENDS as SSP_ZERO_AT_ENDS
 from ._gait import STEP_TOL as STEP_TOL
 from ._gait import Constraints as Constraints
+from ._gait import DriveTrace as DriveTrace
 from ._gait import Evaluation as Evaluation
 from ._gait import ExtrapolationWarning as ExtrapolationWarning
 from ._gait import Objective as Objective
@@ -84,12 +87,14 @@ from ._gait import Supply as Supply
 from ._gait import build_step as build_step
 from ._gait import check_feasible as check_feasible
 from ._gait import constraint_set as constraint_set
+from ._gait import drive_traces as drive_traces
 from ._gait import evaluate as evaluate
 from ._gait import evaluate_many as evaluate_many
 from ._gait import initial_params as initial_params
 from ._gait import lobatto_nodes as lobatto_nodes
 from ._gait import objective as objective
 from ._gait import penalized as penalized
+from ._gait import sample_constraints as sample_constraints
 from ._gait import sample_step as sample_step
 from ._gait import supply_energy as supply_energy
 from ._runtime import batch_mesh as batch_mesh

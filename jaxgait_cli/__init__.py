@@ -1,7 +1,7 @@
 """The `jaxgait` command line: study, optimize, show.
 
     jaxgait study sweeps/friction_study.toml [--output DIR] [--fresh] [--quiet]
-    jaxgait optimize --knee rk --speed 1.0 --coulomb on [--constraints physical]
+    jaxgait optimize --knee rk --speed 1.0 --coulomb on [--constraints physical] [--drive SPEC]
     jaxgait show results/friction_study
 
 This package imports no JAX, so that `--help`, argument and configuration errors and
@@ -28,6 +28,7 @@ import types
 import warnings
 from pathlib import Path
 
+from . import _drives
 from ._common import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError, say
 
 _EPILOG = """\
@@ -172,6 +173,7 @@ def _optimize_parser(sub) -> None:
                     "s = t/T, P >= 1: smaller is wider; physical constraints only "
                     "(default: 2)")  # fmt: skip
     _friction_options(op)
+    _drives.add_option(op)
     op.add_argument("--starts", type=_count(1), default=48, metavar="N",
                     help="starting gaits: the stored ones (this configuration, the others "
                     "at this speed, the neighbouring speeds) and a seeded Latin hypercube "
@@ -312,8 +314,10 @@ def _study(args) -> int:
     return study(args, out)
 
 
-def optimize_document(args) -> dict:
-    """The study document (as a TOML file would give it) of one optimize problem."""
+def optimize_document(args, config=None) -> dict:
+    """The study document (as a TOML file would give it) of one optimize problem
+    (`config`: the config module, which reads the --drive options; default
+    `config_module()`)."""
     if args.knee == "ck" and (args.r1 is not None or args.r2 is not None):
         given = " and ".join(f"--{n} {getattr(args, n):g}" for n in ("r1", "r2")
                              if getattr(args, n) is not None)  # fmt: skip
@@ -337,6 +341,9 @@ def optimize_document(args) -> dict:
         doc["search"] = _search_table(args.search)
     if friction:
         doc["friction"] = friction
+    drives = _drives.tables(args, config or config_module())
+    if drives:
+        doc["drives"] = drives
     return doc
 
 
@@ -373,6 +380,9 @@ _OPTIONS = {"study.speeds": "--speed", "study.r1": "--r1", "study.r2": "--r2",
 
 def option_message(message: str, args) -> str:
     """A ConfigError about the optimize document, in terms of the options given."""
+    drive = _drives.message(message, args)
+    if drive is not None:
+        return drive
     key, sep, rest = message.partition(" = ")
     if sep and key in _OPTIONS:
         value = rest.partition(": ")[0].strip("[]")
@@ -396,7 +406,7 @@ def default_output(args) -> str:
     step += "".join(f"_{tags[n]}{getattr(args, n):g}" for n in (*LIMIT_OPTIONS, *FRICTION_OPTIONS)
                     if getattr(args, n) is not None)  # fmt: skip
     return (f"results/optimize_{knee}_{args.speed:g}_{'on' if args.coulomb else 'off'}"
-            f"_{args.constraints}{step}")  # fmt: skip
+            f"_{args.constraints}{step}{_drives.output_tag(args)}")  # fmt: skip
 
 
 def _limits_text(args) -> str:
@@ -416,9 +426,15 @@ def _limits_text(args) -> str:
                    if getattr(args, n) is not None)  # fmt: skip
 
 
+def _drive_text(doc) -> str:
+    """The linear drives given, as the progress line names them."""
+    return "".join(f", a linear drive at the {d['joint'].replace('_', ' ')}"
+                   for d in doc.get("drives", []))  # fmt: skip
+
+
 def _optimize(args) -> int:
     C = config_module()
-    doc = optimize_document(args)
+    doc = optimize_document(args, C)
     try:
         C.parse_config(doc, "the arguments")
     except C.ConfigError as e:
@@ -433,7 +449,7 @@ def _optimize(args) -> int:
     say(args, f"{args.knee.upper()}{r} at {args.speed:g} m/s, Coulomb "
         f"{'on' if args.coulomb else 'off'}, {args.constraints} constraints"
         f"{'' if args.step_length is None else f', step length {args.step_length:g} m'}"
-        f"{_limits_text(args)} -> {out}; "
+        f"{_limits_text(args)}{_drive_text(doc)} -> {out}; "
         f"{_compiling(1, args.starts)}")  # fmt: skip
     from ._commands import optimize
 

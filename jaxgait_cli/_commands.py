@@ -84,14 +84,55 @@ def optimize(args, doc: dict, out: str) -> int:
         # so no dense feasibility grid
         robot, ev = evaluate_record(rec, FIGURE_SAMPLES, dense=False)
         plots.gait_figure(robot, ev, path=folder / "gait.png")
+        ranges = drive_ranges(rec)
+        if ranges:
+            rec["drive_ranges"] = ranges
         _write_json(folder / "gait.json", rec)
         # a fresh run's checkpoint is never resumed: the folder keeps the two results only
         (folder / "checkpoint.npz").unlink(missing_ok=True)
     print("\n".join(gait_lines(rec, f"{folder / 'gait.json'}, {folder / 'gait.png'}")))
+    for line in drive_lines(rec.get("drive_ranges", [])):
+        print(line)
     bad = verdict(rec)
     for line in bad:
         print(line, file=sys.stderr)
     return EXIT_NOT_CONVERGED if bad else EXIT_OK
+
+
+DRIVE_SAMPLES = 2001  # uniform times of the step at which a drive's ranges are read
+
+
+def drive_ranges(rec: dict) -> list[dict]:
+    """Each linear drive's stroke [m], force [N] and moment arm [m] ranges over the gait
+    of an optimize record (min and max on `DRIVE_SAMPLES` times), with its limits."""
+    from jaxgait.study.records import record_actuators, record_drives
+
+    specs = record_drives(rec)
+    if not specs or rec.get("p") is None:
+        return []
+    robot = jg.hydroid(rec["knee"], r1=float(rec["r1"]), r2=float(rec["r2"]))
+    traces = jg.drive_traces(robot, record_actuators(rec), rec["p"], float(rec["speed"]),
+                             n=DRIVE_SAMPLES)  # fmt: skip
+    span = lambda x: [float(min(x)), float(max(x))]  # noqa: E731
+    return [{"joint": t.name, "stroke": span(t.length), "force": span(t.force),
+             "moment_arm": span(t.moment_arm),
+             "limits": {k: v for k, v in d.to_dict().items()
+                        if k in ("stroke_min", "stroke_max", "force_max")}}
+            for d, t in zip(specs, traces, strict=True)]  # fmt: skip
+
+
+def drive_lines(ranges: list[dict]) -> list[str]:
+    """The drives' ranges (`drive_ranges`) as the result block's lines."""
+    out = []
+    for r in ranges:
+        lim = r["limits"]
+        hi = "inf" if lim["stroke_max"] is None else f"{lim['stroke_max']:.4g}"
+        fmax = "none" if lim["force_max"] is None else f"|F| <= {lim['force_max']:.4g} N"
+        out += [f"  drive {r['joint']}: stroke {r['stroke'][0]:.4f} to {r['stroke'][1]:.4f} m "
+                f"(limits {lim['stroke_min']:.4g} to {hi} m), force {r['force'][0]:.1f} to "
+                f"{r['force'][1]:.1f} N (limit: {fmax}), moment arm {r['moment_arm'][0]:.4f} "
+                f"to {r['moment_arm'][1]:.4f} m"]  # fmt: skip
+    return out
 
 
 def show(args) -> int:

@@ -5,6 +5,7 @@ search objective (`search_objective`, `sample_sums`), feasibility on any grid (`
 starting gaits (`initial`, `initial_table`).
 docs/model.md 6-7, docs/gait.md."""
 
+from .constraints import DRIVE_CONSTRAINTS as DRIVE_CONSTRAINTS
 from .constraints import END_CONSTRAINTS as END_CONSTRAINTS
 from .constraints import END_SCALE as END_SCALE
 from .constraints import IMPACT_CONSTRAINTS as IMPACT_CONSTRAINTS
@@ -15,6 +16,9 @@ from .constraints import SSP_ZERO_AT_ENDS as SSP_ZERO_AT_ENDS
 from .constraints import STEP_TOL as STEP_TOL
 from .constraints import Constraints as Constraints
 from .constraints import constraint_set as constraint_set
+from .drive_traces import DriveTrace as DriveTrace
+from .drive_traces import drive_traces as drive_traces
+from .drive_traces import sample_constraints as sample_constraints
 from .evaluation import Evaluation as Evaluation
 from .evaluation import evaluate as evaluate
 from .evaluation import evaluate_many as evaluate_many

@@ -352,11 +352,20 @@ def evaluate_many(
         return jnp.broadcast_to(x, batch + tail).reshape((size,) + tail)
 
     r = jax.tree.map(flat, robot)
-    a = jax.tree.map(lambda x: flat(x, (6,)), actuators)
+    a = jax.tree_util.tree_map_with_path(lambda k, x: flat(x, _actuator_tail(k)), actuators)
     c = jax.tree.map(flat, cons)
     fn = _evaluate_many_small if size <= SMALL_BATCH else _evaluate_many_large
     out = fn(r, a, c, flat(p, (N_PARAMS,)), flat(speed), n_samples=int(n_samples), **flags)
     return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
+
+
+def _actuator_tail(path) -> tuple:
+    """A leaf's shape of one problem in `Actuators`, from its path: (6,) per joint, a
+    linear drive's (2,) for a point, () for a coefficient or limit."""
+    names = [getattr(k, "name", None) for k in path]
+    if "drives" not in names:
+        return (6,)
+    return (2,) if names[-1] in ("base_point", "tip_point") else ()
 
 
 def _evaluate_batch(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical, traces):

@@ -11,6 +11,7 @@ from .contacts import contact_conditions as contact_conditions
 from .contacts import contact_impact as contact_impact
 from .contacts import contact_inverse_dynamics as contact_inverse_dynamics
 from .contacts import contact_jacobian as contact_jacobian
+from .drives import DRIVE_BODIES as DRIVE_BODIES
 from .drives import LinearDrive as LinearDrive
 from .drives import check_drive as check_drive
 from .drives import drive_length as drive_length

@@ -35,6 +35,7 @@ from .robot import Robot, _as_leaf, _is_concrete, _value_text, check_single
 
 BODIES = ("support foot", "support tibia", "support thigh", "swing thigh", "swing tibia",
           "swing foot", "trunk")  # fmt: skip
+DRIVE_BODIES = BODIES  # (its public name)
 # the origin of each body's frame: its lower joint (a point of the kinematic table)
 ORIGINS = ("ankle0", "ankle0", "knee_c2", "knee_c2_swing", "ankle5", "ankle5", "hip")
 CHAIN = (0, 1, 2, 6, 3, 4, 5)  # joint j lies between CHAIN[j] and CHAIN[j + 1]

@@ -4,8 +4,9 @@ Unknown keys and bad values raise `ConfigError` (errors.py) naming the key and t
 the command line turns it into exit code 2. So does a file that says nothing to run: an empty
 file, or one without a `[study]` table (a full default sweep is never started by accident).
 
-NOTE: this module imports only the standard library and `errors.py`: the command line
-(`jaxgait_cli.config_module`) loads the two before JAX, to reject a bad file at once.
+NOTE: this module imports only the standard library, `errors.py` and `drive_spec.py`
+(which imports only those): the command line (`jaxgait_cli.config_module`) loads them
+before JAX, to reject a bad file at once.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from .drive_spec import DriveSpec, parse_drives
 from .errors import ConfigError
 
 
@@ -67,10 +69,18 @@ class StudyConfig:
     refine_maxiter: int = 200
     electrical: bool = False
     exact_workers: int = 0  # worker processes of the exact stage; 0: one per core (<= 8)
+    # [[drives]]: linear drives (docs/drives.md), every problem's; empty: rotary joints
+    drives: tuple[DriveSpec, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain values (lists, the drives as `DriveSpec.to_dict`); `drives` only where
+        there are some (the settings and fingerprints of studies without them unchanged)."""
         d = dataclasses.asdict(self)
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+        d = {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+        d["drives"] = [x.to_dict() for x in self.drives]
+        if not self.drives:
+            del d["drives"]
+        return d
 
     @property
     def friction(self) -> dict[str, float] | None:
@@ -192,12 +202,16 @@ def _choices(key, value, allowed, kind=str):
 
 def parse_config(data: dict[str, Any], source: str = "config") -> StudyConfig:
     """Validate a parsed TOML document and build a StudyConfig."""
+    drives = ()
+    if isinstance(data, dict) and "drives" in data:  # [[drives]]: an array of tables
+        data = dict(data)
+        drives = parse_drives(data.pop("drives"))
     kw, given = _collect(data, source)
     out: dict[str, Any] = {}
     for key, value in kw.items():
         out[key] = _value(key, given[key], value)
     _check_consistent(data, out, given, source)
-    return StudyConfig(**out)
+    return StudyConfig(**out, drives=drives)
 
 
 def _collect(data, source) -> tuple[dict[str, Any], dict[str, str]]:
@@ -208,7 +222,8 @@ def _collect(data, source) -> tuple[dict[str, Any], dict[str, str]]:
         raise ConfigError(f"{source}: expected a TOML table")
     for section in data:
         if section not in _SECTIONS:
-            _fail(section, data[section], f"unknown section; expected {list(_SECTIONS)}")
+            _fail(section, data[section], f"unknown section; expected {list(_SECTIONS)} "
+                  "or [[drives]]")  # fmt: skip
     kw: dict[str, Any] = {}
     given: dict[str, str] = {}
     for section, keys in _SECTIONS.items():

@@ -53,6 +53,8 @@ class Problem:
     friction_load_back: float = FRICTION_DEFAULTS["friction_load_back"]
     friction_static_excess: float = FRICTION_DEFAULTS["friction_static_excess"]
     friction_stribeck_speed: float = FRICTION_DEFAULTS["friction_stribeck_speed"]
+    # linear drives (StudyConfig.drives, `DriveSpec`s; docs/drives.md): () rotary joints
+    drives: tuple = ()
 
     def key(self) -> tuple:
         return (self.knee, self.r1, self.r2, self.coulomb, self.constraints, self.prescribed_step)
@@ -76,14 +78,19 @@ class Problem:
         return d if friction_on(d) else None
 
     def actuators(self) -> jg.Actuators:
-        """Its `jg.Actuators`: HYDROID's, its Coulomb setting, its friction models."""
-        return study_actuators(self.coulomb, self.friction)
+        """Its `jg.Actuators`: HYDROID's, its Coulomb setting, its friction models, its
+        linear drives."""
+        return study_actuators(self.coulomb, self.friction, self.drives)
 
     def record_fields(self) -> dict:
         """Its fields as a record keeps them: the gait limits only where they differ from
-        the defaults, the friction models' settings (all four) only where one is set (so
-        that records of studies without them are unchanged)."""
+        the defaults, the friction models' settings (all four) only where one is set, the
+        drives only where there are some (so that records of studies without them are
+        unchanged)."""
         d = dataclasses.asdict(self)
+        d["drives"] = [x.to_dict() for x in self.drives]
+        if not self.drives:
+            del d["drives"]
         for name, default in LIMIT_DEFAULTS.items():
             if d[name] == default:
                 del d[name]
@@ -110,7 +117,7 @@ def build_problems(cfg: StudyConfig) -> list[Problem]:
     lim = {k: getattr(cfg, k) for k in LIMIT_DEFAULTS}
     lim.update(cfg.friction or {})
     return [
-        Problem(knee, r1, r2, c, s, v, L, **lim)
+        Problem(knee, r1, r2, c, s, v, L, **lim, drives=cfg.drives)
         for knee, r1, r2 in legs
         for c in cfg.coulomb
         for s in cfg.constraints

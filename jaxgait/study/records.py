@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .config import FRICTION_DEFAULTS, LIMIT_DEFAULTS, friction_on
+from .drive_spec import parse_drives
 
 __all__ = [
     "GaitRecord",
@@ -36,6 +37,8 @@ __all__ = [
     "rk_pairs",
     "evaluate_record",
     "study_actuators",
+    "record_actuators",
+    "record_drives",
     "record_friction",
     "swing_foot_heights",
     "GaitCache",
@@ -381,14 +384,17 @@ def find_record(records, knee, constraints="physical", coulomb=True, speed=TABLE
 # re-evaluating a record's gait (the public jaxgait API)
 
 
-def study_actuators(coulomb: bool, friction: Mapping[str, float] | None = None):
+def study_actuators(coulomb: bool, friction: Mapping[str, float] | None = None, drives=()):
     """HYDROID's `jg.Actuators` with Coulomb friction on or off and, where `friction`
     ({friction_load, friction_load_back, friction_static_excess, friction_stribeck_speed},
     the study's keys) is given, the transmission's friction models (`jg.Friction`, the
-    same coefficients at every joint); None: the study's model."""
+    same coefficients at every joint); None: the study's model. `drives`: linear drives
+    (`DriveSpec`s, docs/drives.md)."""
     import jaxgait as jg
 
     act = jg.hydroid_actuators(coulomb)
+    if drives:
+        act = act.replace(drives=tuple(jg.LinearDrive(**d.linear_drive_args()) for d in drives))
     if friction is None:
         return act
     fr = {k: float(friction.get(k, d)) for k, d in FRICTION_DEFAULTS.items()}
@@ -396,6 +402,19 @@ def study_actuators(coulomb: bool, friction: Mapping[str, float] | None = None):
         load=fr["friction_load"], load_back=fr["friction_load_back"],
         static_excess=fr["friction_static_excess"],
         stribeck_speed=fr["friction_stribeck_speed"]))  # fmt: skip
+
+
+def record_drives(record) -> tuple:
+    """The linear drives a record carries (`DriveSpec`s; () for rotary joints)."""
+    (r,) = as_records([record])
+    return parse_drives(list(r.extra.get("drives") or []))
+
+
+def record_actuators(record):
+    """The `jg.Actuators` of a record's problem: its Coulomb setting, friction models and
+    linear drives."""
+    (r,) = as_records([record])
+    return study_actuators(r.coulomb, record_friction(r), record_drives(r))
 
 
 def record_friction(record) -> dict[str, float] | None:
@@ -423,7 +442,7 @@ def evaluate_record(
     if r.p is None:
         raise ValueError("the record has no gait parameters p")
     robot = jg.hydroid(r.knee, r1=r.r1, r2=r.r2)
-    act = study_actuators(r.coulomb, record_friction(r))
+    act = record_actuators(r)
     step = r.prescribed_step  # [m]; 0: free
     limits = {k: float(r.extra[k]) for k in LIMIT_DEFAULTS if r.extra.get(k) is not None}
     ev = jg.evaluate(
