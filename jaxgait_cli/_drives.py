@@ -20,7 +20,8 @@ from ._common import UsageError
 HELP = ("a linear drive for one joint, JOINT:BASE=X,Z:TIP=X,Z[:KEY=VALUE...], e.g. "
         "support_knee:tibia=-0.08,0.19:thigh=-0.08,0.15:joule=2.5e-4:force_max=800 "
         "(points in m in each body's frame; KEY: joule W/N^2, coulomb N, viscous N s/m, "
-        "stroke_min, stroke_max m, force_max N); repeatable; docs/drives.md")  # fmt: skip
+        "stroke_min, stroke_max m, force_max N; unset limits: none); repeatable, one per "
+        "joint; docs/drives.md (default: rotary joints, no drive)")  # fmt: skip
 
 
 def add_option(op) -> None:

@@ -125,20 +125,24 @@ def test_a_violated_limit_is_infeasible_everywhere_and_penalised():
 
 @pytest.mark.slow
 def test_the_search_objectives_gradient_with_a_violated_limit():
-    """Against central differences, a force limit 0.5 % below the largest force (the
-    penalty's exponential stays moderate)."""
-    (t,) = jg.drive_traces(CK, ACT.replace(drives=(knee(),)), PG, 1.0, n=2001)
-    act = ACT.replace(drives=(knee(force_max=0.995 * float(np.max(np.abs(t.force)))),))
+    """Against central differences (h = 1e-8, as tests/test_drives.py), a force limit 5 %
+    below the largest force on the nodes (the penalty's exponential stays moderate)."""
+    ev = jg.evaluate(CK, ACT.replace(drives=(knee(),)), PG, 1.0)
+    gamma = np.asarray(ev.torque[:, 1])
+    r = np.array([hand_arm(knee(), np.asarray(x)) for x in ev.q])
+    act = ACT.replace(drives=(knee(force_max=0.95 * float(np.max(np.abs(gamma / r)))),))
     cons = jg.constraint_set("physical")
     f = jg.objective()
+    assert float(f(PG, CK, act, cons, 1.0)) > float(ev.penalized) + 1e-3  # violated
     g = np.asarray(jax.grad(lambda p: f(p, CK, act, cons, 1.0))(PG))
-    d = np.random.default_rng(3).normal(size=16)
-    d /= np.linalg.norm(d)
-    h = 1e-7
-    fd = (float(f(PG + h * d, CK, act, cons, 1.0)) - float(f(PG - h * d, CK, act, cons, 1.0))) / (
-        2 * h
-    )
-    assert abs(g @ d - fd) < 1e-5 * max(1.0, abs(fd)), (g @ d, fd)
+    rng = np.random.default_rng(3)
+    for _ in range(2):
+        d = rng.normal(size=16)
+        d /= np.linalg.norm(d)
+        h = 1e-8
+        fd = float(f(PG + h * d, CK, act, cons, 1.0)) - float(f(PG - h * d, CK, act, cons, 1.0))
+        fd /= 2 * h
+        assert abs(g @ d - fd) < 1e-5 * max(1.0, abs(fd)), (g @ d, fd)
 
 
 def test_drive_traces_match_the_rows_and_refuse_bad_input():
