@@ -91,8 +91,6 @@ def optimize(args, doc: dict, out: str) -> int:
         # a fresh run's checkpoint is never resumed: the folder keeps the two results only
         (folder / "checkpoint.npz").unlink(missing_ok=True)
     print("\n".join(gait_lines(rec, f"{folder / 'gait.json'}, {folder / 'gait.png'}")))
-    for line in drive_lines(rec.get("drive_ranges", [])):
-        print(line)
     bad = verdict(rec)
     for line in bad:
         print(line, file=sys.stderr)
@@ -119,20 +117,6 @@ def drive_ranges(rec: dict) -> list[dict]:
              "limits": {k: v for k, v in d.to_dict().items()
                         if k in ("stroke_min", "stroke_max", "force_max")}}
             for d, t in zip(specs, traces, strict=True)]  # fmt: skip
-
-
-def drive_lines(ranges: list[dict]) -> list[str]:
-    """The drives' ranges (`drive_ranges`) as the result block's lines."""
-    out = []
-    for r in ranges:
-        lim = r["limits"]
-        hi = "inf" if lim["stroke_max"] is None else f"{lim['stroke_max']:.4g}"
-        fmax = "none" if lim["force_max"] is None else f"|F| <= {lim['force_max']:.4g} N"
-        out += [f"  drive {r['joint']}: stroke {r['stroke'][0]:.4f} to {r['stroke'][1]:.4f} m "
-                f"(limits {lim['stroke_min']:.4g} to {hi} m), force {r['force'][0]:.1f} to "
-                f"{r['force'][1]:.1f} N (limit: {fmax}), moment arm {r['moment_arm'][0]:.4f} "
-                f"to {r['moment_arm'][1]:.4f} m"]  # fmt: skip
-    return out
 
 
 def show(args) -> int:

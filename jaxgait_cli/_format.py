@@ -74,7 +74,7 @@ def _agreement(rec: dict) -> str:
 
 def gait_lines(rec: dict, saved: str) -> list[str]:
     """The result block: problem, criterion (and the transmission loss, with friction
-    models), cost of transport, feasible, converged, files."""
+    models), cost of transport, feasible, converged, the linear drives' ranges, files."""
     conv = rec.get("converged")
     feasible = "yes" if rec["feasible"] else "NO"
     if not rec["feasible"] and rec.get("max_violation") is not None:
@@ -90,8 +90,24 @@ def gait_lines(rec: dict, saved: str) -> list[str]:
         f"  feasible           {feasible}",
         f"  converged          {'unknown' if conv is None else 'yes' if conv else 'NO'}"
         f"{_agreement(rec)}",
+        *drive_lines(rec.get("drive_ranges") or []),
         f"  saved              {saved}",
     ]
+
+
+def drive_lines(ranges: list[dict]) -> list[str]:
+    """The linear drives' ranges at the optimum (gait.json's `drive_ranges`, written by
+    `_commands.drive_ranges`) as the result block's lines."""
+    out = []
+    for r in ranges:
+        lim = r["limits"]
+        hi = "inf" if lim["stroke_max"] is None else f"{lim['stroke_max']:.4g}"
+        fmax = "none" if lim["force_max"] is None else f"|F| <= {lim['force_max']:.4g} N"
+        out += [f"  drive {r['joint']}: stroke {r['stroke'][0]:.4f} to {r['stroke'][1]:.4f} m "
+                f"(limits {lim['stroke_min']:.4g} to {hi} m), force {r['force'][0]:.1f} to "
+                f"{r['force'][1]:.1f} N (limit: {fmax}), moment arm {r['moment_arm'][0]:.4f} "
+                f"to {r['moment_arm'][1]:.4f} m"]  # fmt: skip
+    return out
 
 
 def verdict(rec: dict) -> list[str]:

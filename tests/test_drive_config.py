@@ -154,3 +154,21 @@ def test_optimize_with_a_drive_prints_its_ranges(tmp_path):
     assert rec["drives"][0]["force_max"] == 60.0
     if rec["feasible"]:
         assert max(abs(x) for x in rng["force"]) <= 60.0 * (1 + 1e-6)
+
+
+def test_show_prints_an_optimize_gaits_drive_ranges(tmp_path, capsys):
+    rec = {"knee": "ck", "r1": 0.0, "r2": 0.0, "coulomb": True, "constraints": "paper",
+           "speed": 1.0, "p": [0.1] * 16, "criterion": 28.8, "penalized": 28.8,
+           "cost_of_transport": 0.065, "feasible": True, "converged": True,
+           "source": "exact",
+           "drive_ranges": [{"joint": "support knee", "stroke": [0.3398, 0.352],
+                             "force": [-60.0, 51.76], "moment_arm": [-0.092, -0.08],
+                             "limits": {"stroke_min": 0.0, "stroke_max": None,
+                                        "force_max": 60.0}}]}  # fmt: skip
+    (tmp_path / "gait.json").write_text(json.dumps(rec))
+    assert main(["show", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[5] == ("  drive support knee: stroke 0.3398 to 0.3520 m (limits 0 to inf m), "
+                      "force -60.0 to 51.8 N (limit: |F| <= 60 N), moment arm -0.0920 to "
+                      "-0.0800 m")  # fmt: skip
+    assert out[6].startswith("  saved")
