@@ -176,7 +176,7 @@ def test_the_exact_solve_meets_a_binding_limit_and_names_it(limit):
     """A knee drive whose force (0.9 of the largest the unlimited drive needs at the
     rotary optimum) or stroke (2 mm short of the straight knee's length) binds: the
     solve certifies, its drive rows hold to 1e-6 on the dense grid and the 2,001-sample
-    check, and the certificate names the row."""
+    check, the certificate names the row, and dC*/d(the limit) is its multipliers'."""
     p0 = _committed_optimum()
     (t,) = jg.drive_traces(CK, ACT.replace(drives=(knee(),)), p0, 1.0, n=2001)
     if limit == "force":
@@ -196,3 +196,11 @@ def test_the_exact_solve_meets_a_binding_limit_and_names_it(limit):
         assert float(np.max(np.abs(t1.force))) <= float(d.force_max) * (1 + 1e-6)
     else:
         assert float(np.max(t1.length)) <= float(d.stroke_max) + 1e-6
+    # what the limit costs (the envelope theorem): minus the binding rows' multipliers
+    # over their scale; NaN for the limits the drive does not have
+    sens = jg.sensitivities(CK, act, res, 1.0, "physical").drives[0]
+    key = "force_max" if limit == "force" else "stroke_max"
+    lam = sum(m for n, _, m in res.certificate.binding if n.startswith(row))
+    np.testing.assert_allclose(sens[key], -lam / unit, rtol=1e-6)
+    assert sens[key] < 0 and np.isnan(sens["stroke_min"])
+    assert np.isnan(sens["stroke_max" if limit == "force" else "force_max"])

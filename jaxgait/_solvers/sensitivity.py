@@ -56,6 +56,10 @@ class Sensitivities(NamedTuple):
     the "physical" set only; 0 for "paper"); step_length [per m]: the prescribed step
     length, dC*/dL0 (NaN when the solve left the step length free); hip_min, hip_max
     [per m]: the bounds on the hip's height (NaN where the solve had no such bound).
+    drives: per linear drive (`Actuators.drives`), {base_point, tip_point (2,) [per m of
+    each coordinate], joule [per W/N^2], coulomb [per N], viscous [per N s/m],
+    stroke_min, stroke_max [per m], force_max [per N]}; a limit's is NaN where the drive
+    has none (docs/drives.md).
     """
 
     Cs: np.ndarray
@@ -80,8 +84,8 @@ class Sensitivities(NamedTuple):
         out = {k: (v.tolist() if isinstance(v, np.ndarray) else plain(v))
                for k, v in self._asdict().items() if k != "drives"}  # fmt: skip
         if self.drives:
-            out["drives"] = [{k: np.asarray(v).tolist() for k, v in d.items()}
-                             for d in self.drives]  # fmt: skip
+            out["drives"] = [{k: plain(v) if np.ndim(v) == 0 else np.asarray(v).tolist()
+                              for k, v in d.items()} for d in self.drives]  # fmt: skip
         return out
 
 
@@ -100,11 +104,13 @@ def body_masses(pairs):
 _LAGRANGE: dict = {}
 
 
-DRIVE_FIELDS = ("base_point", "tip_point", "joule", "coulomb", "viscous")  # 7 numbers each
+DRIVE_FIELDS = ("base_point", "tip_point", "joule", "coulomb", "viscous", "stroke_min",
+                "stroke_max", "force_max")  # 10 numbers each  # fmt: skip
+DRIVE_LIMITS = ("stroke_min", "stroke_max", "force_max")
 
 
 def _theta(robot, act, cons):
-    """The parameters of `Sensitivities`, as one vector (29 + 7 per linear drive)."""
+    """The parameters of `Sensitivities`, as one vector (29 + 10 per linear drive)."""
     drives = [jnp.concatenate([jnp.ravel(jnp.asarray(getattr(d, f), float)) for f in DRIVE_FIELDS])
               for d in act.drives]  # fmt: skip
     return jnp.concatenate([act.coulomb, act.viscous, act.joule,
@@ -125,16 +131,16 @@ def _with_theta(robot, act, cons, th):
                        tuple(th[24 + k] for k in range(len(CONS_FIELDS))))  # fmt: skip
     if act.drives:
         drives = tuple(
-            _with_drive(d, th[29 + 7 * k : 36 + 7 * k]) for k, d in enumerate(act.drives)
+            _with_drive(d, th[29 + 10 * k : 39 + 10 * k]) for k, d in enumerate(act.drives)
         )
         act = eqx.tree_at(lambda a: a.drives, act, drives)
     return robot, act, cons
 
 
 def _with_drive(drive, t):
-    """`drive` with its 7 parameters of `_theta` replaced by t (traced)."""
+    """`drive` with its 10 parameters of `_theta` replaced by t (traced)."""
     return eqx.tree_at(lambda d: tuple(getattr(d, f) for f in DRIVE_FIELDS), drive,
-                       (t[0:2], t[2:4], t[4], t[5], t[6]))  # fmt: skip
+                       (t[0:2], t[2:4], *(t[k] for k in range(4, 10))))  # fmt: skip
 
 
 def sensitivities(
@@ -186,14 +192,21 @@ def sensitivities(
                                stats.grid_added_on, cert.binding_index, cert.multipliers,
                                n_samples, electrical)  # fmt: skip
     out = _sensitivities(robot, d, constraints == "physical", step_length, hip_min, hip_max)
-    return out._replace(drives=_drive_sensitivities(d[29:], len(actuators.drives)))
+    return out._replace(drives=_drive_sensitivities(d[29:], actuators.drives))
 
 
-def _drive_sensitivities(d, n: int) -> tuple:
-    """`Sensitivities.drives` from the derivative's tail (7 numbers per drive)."""
-    parts = [d[7 * k : 7 * k + 7] for k in range(n)]
-    return tuple({"base_point": t[0:2], "tip_point": t[2:4], "joule": float(t[4]),
-                  "coulomb": float(t[5]), "viscous": float(t[6])} for t in parts)  # fmt: skip
+def _drive_sensitivities(d, drives) -> tuple:
+    """`Sensitivities.drives` from the derivative's tail (10 numbers per drive): NaN for a
+    limit the drive does not have (`LinearDrive.limits`)."""
+    out = []
+    for k, drive in enumerate(drives):
+        t = d[10 * k : 10 * k + 10]
+        one = {"base_point": t[0:2], "tip_point": t[2:4]}
+        for i, f in enumerate(DRIVE_FIELDS[2:], start=4):
+            on = f not in DRIVE_LIMITS or f in drive.limits
+            one[f] = float(t[i]) if on else float("nan")
+        out.append(one)
+    return tuple(out)
 
 
 def _sensitivities(robot, d, phys, step_length, hip_min, hip_max) -> Sensitivities:
