@@ -204,3 +204,15 @@ def test_the_exact_solve_meets_a_binding_limit_and_names_it(limit):
     np.testing.assert_allclose(sens[key], -lam / unit, rtol=1e-6)
     assert sens[key] < 0 and np.isnan(sens["stroke_min"])
     assert np.isnan(sens["stroke_max" if limit == "force" else "force_max"])
+
+
+def test_a_constraint_set_takes_the_drives_of_the_actuators():
+    """`Constraints.drives` holds LinearDrives only; evaluate and check_feasible take the
+    actuators' (a set's own drives are replaced by them)."""
+    with pytest.raises(ValueError, match="Constraints.drives must be LinearDrives, got 0.3"):
+        jg.Constraints(1.0, drives=(0.3,))
+    cons = jg.Constraints(1.0, drives=(knee(force_max=1.0),))  # refused by these limits
+    assert bool(jg.evaluate(CK, ACT, PG, 1.0, constraints=cons, traces=False).feasible)
+    assert with_drives(cons, ()).drives == () and with_drives(cons, ()).mask("ssp").shape == (
+        N_SSP,
+    )

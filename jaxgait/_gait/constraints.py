@@ -295,6 +295,9 @@ class Constraints(eqx.Module):
             v = np.asarray(v)
             if not np.all(np.isfinite(v)) or not np.all(v >= 0):
                 raise ValueError(f"Constraints.{n} must be finite and >= 0, got {v}")
+        bad = [d for d in self.drives if type(d).__name__ != "LinearDrive"]
+        if bad:
+            raise ValueError(f"Constraints.drives must be LinearDrives, got {bad[0]!r}")
         if not isinstance(self.physical, jax.core.Tracer):
             if not np.all(np.isin(np.asarray(self.physical), (0.0, 1.0))):
                 raise ValueError(f"Constraints.physical must be 0 or 1, got {self.physical}")
