@@ -216,3 +216,16 @@ def test_a_constraint_set_takes_the_drives_of_the_actuators():
     assert with_drives(cons, ()).drives == () and with_drives(cons, ()).mask("ssp").shape == (
         N_SSP,
     )
+
+
+def test_evaluate_many_broadcasts_a_drives_leaves():
+    """A drive's points (2,) and limits () broadcast by their own shapes, as the study's
+    stacked problems need: the batch equals one evaluate per gait."""
+    act = ACT.replace(drives=(knee(force_max=500.0),))
+    ps = jnp.stack([PG, PG.at[15].mul(1.01)])
+    many = jg.evaluate_many(CK, act, ps, jnp.asarray([1.0, 1.0]), traces=False)
+    assert many.psi_min.shape == (2, N_SSP + 3)
+    for k in range(2):
+        one = jg.evaluate(CK, act, ps[k], 1.0, traces=False)
+        np.testing.assert_allclose(many.psi_min[k], one.psi_min, rtol=1e-12, atol=1e-12)
+        assert float(many.criterion[k]) == pytest.approx(float(one.criterion), rel=1e-13)
