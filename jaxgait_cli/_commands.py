@@ -83,7 +83,10 @@ def optimize(args, doc: dict, out: str) -> int:
         # record's own constraints (its set and gait limits); the verdict is the record's,
         # so no dense feasibility grid
         robot, ev = evaluate_record(rec, FIGURE_SAMPLES, dense=False)
-        plots.gait_figure(robot, ev, path=folder / "gait.png")
+        from jaxgait.study.records import record_actuators
+
+        names = jg.sample_constraints(record_actuators(rec))  # (the drives' rows named)
+        plots.gait_figure(robot, ev, path=folder / "gait.png", names=names)
         ranges = drive_ranges(rec)
         if ranges:
             rec["drive_ranges"] = ranges

@@ -229,3 +229,15 @@ def test_evaluate_many_broadcasts_a_drives_leaves():
         one = jg.evaluate(CK, act, ps[k], 1.0, traces=False)
         np.testing.assert_allclose(many.psi_min[k], one.psi_min, rtol=1e-12, atol=1e-12)
         assert float(many.criterion[k]) == pytest.approx(float(one.criterion), rel=1e-13)
+
+
+def test_the_gait_figure_draws_and_names_the_drive_rows():
+    from jaxgait import plots
+
+    act = ACT.replace(drives=(knee(stroke_max=0.4, force_max=500.0),))
+    ev = jg.evaluate(CK, act, PG, 1.0)
+    ax = plots.constraint_traces(ev, names=jg.sample_constraints(act))
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert "drive_force_max[support knee]" in labels and "drive_stroke_max[support knee]" in labels
+    ax = plots.constraint_traces(ev)  # without names: the columns beyond the SSP rows
+    assert "drive limit 0" in [line.get_label() for line in ax.get_lines()]

@@ -59,9 +59,11 @@ def torque_profiles(ev, ax=None, joints=None, normalized: bool = True):
     return ax
 
 
-def constraint_traces(ev, ax=None):
-    """The active SSP constraint traces Psi_i (`ev.active`, names `jg.SSP_CONSTRAINTS`),
-    each divided by its largest |value| over the step, against t/T, with the zero line.
+def constraint_traces(ev, ax=None, names=None):
+    """The active SSP constraint traces Psi_i (`ev.active`, names `jg.SSP_CONSTRAINTS`;
+    `names`: the columns' own, `jg.sample_constraints(actuators)` for a gait with linear
+    drives, whose limits' rows follow), each divided by its largest |value| over the
+    step, against t/T, with the zero line.
 
     All must be >= 0; samples where a trace is below -1e-9 (in its own unit) are marked
     with red crosses (gid "violated") and their time spans shaded. The title says how
@@ -72,7 +74,8 @@ def constraint_traces(ev, ax=None):
     t = floats(ev.t)
     s = t / t[-1]
     ax.axhline(0.0, color="k", lw=1.0, label="_nolegend_", gid="zero")
-    bad_any, n_bad, worst = _draw_traces(ax, s, floats(ev.psi), np.asarray(ev.active, bool))
+    bad_any, n_bad, worst = _draw_traces(ax, s, floats(ev.psi), np.asarray(ev.active, bool),
+                                         names)  # fmt: skip
     _shade_samples(ax, s, bad_any)
     if n_bad:
         ax.plot([], [], ls="none", marker="x", color="red", mew=1.5, label="< 0 (violated)")
@@ -87,16 +90,19 @@ def constraint_traces(ev, ax=None):
     return ax
 
 
-def _draw_traces(ax, s, psi, active):
-    """Each active trace of psi (N, N_SSP) against s, divided by its largest |value|,
-    with red crosses (gid "violated") at its samples below FEAS_TOL. Returns (the samples
-    where any trace is violated (N,), how many traces are, the worst raw value)."""
+def _draw_traces(ax, s, psi, active, names=None):
+    """Each active trace of psi (N, K) against s, divided by its largest |value|, with
+    red crosses (gid "violated") at its samples below FEAS_TOL (names: the K columns';
+    default `jg.SSP_CONSTRAINTS`, any further column "drive limit k"). Returns (the
+    samples where any trace is violated (N,), how many traces are, the worst raw value)."""
     import jaxgait as jg
 
     cmap = colormap("tab20")
     bad_any = np.zeros(len(s), bool)
     n_bad, worst = 0, 0.0
-    for i, name in enumerate(jg.SSP_CONSTRAINTS):
+    names = list(names or jg.SSP_CONSTRAINTS)
+    names += [f"drive limit {k}" for k in range(psi.shape[1] - len(names))]
+    for i, name in enumerate(names[: psi.shape[1]]):
         if not active[i]:
             continue
         y = psi[:, i]
@@ -123,9 +129,10 @@ def _shade_samples(ax, s, flagged):
         ax.axvspan(lo, hi, color="red", alpha=0.15, lw=0)
 
 
-def gait_figure(robot, ev, path=None):
+def gait_figure(robot, ev, path=None, names=None):
     """One figure of a gait: stick diagram (left), torque profiles and constraint traces
-    (right); the summary (knee, speed, L, T, C, feasibility) as its title. With `path`,
+    (right; `names`: as `constraint_traces`); the summary (knee, speed, L, T, C,
+    feasibility) as its title. With `path`,
     saved there as a PNG via `save` (which also closes it from pyplot). Evaluate the gait
     on a fine grid (e.g. `n_samples=201`, `jaxgait.study.report.FIGURE_SAMPLES`) for smooth
     torque curves. Returns the Figure."""
@@ -133,7 +140,7 @@ def gait_figure(robot, ev, path=None):
     gs = fig.add_gridspec(2, 2, width_ratios=[1.25, 1.0])
     stick_diagram(robot, ev, ax=fig.add_subplot(gs[:, 0]), title="")
     torque_profiles(ev, ax=fig.add_subplot(gs[0, 1]))
-    constraint_traces(ev, ax=fig.add_subplot(gs[1, 1]))
+    constraint_traces(ev, ax=fig.add_subplot(gs[1, 1]), names=names)
     extra = (
         f"; joule {float(ev.joule):.1f}, coulomb {float(ev.coulomb):.1f}, "
         f"viscous {float(ev.viscous):.1f} J/m; cost of transport "
