@@ -172,3 +172,15 @@ def test_show_prints_an_optimize_gaits_drive_ranges(tmp_path, capsys):
                       "force -60.0 to 51.8 N (limit: |F| <= 60 N), moment arm -0.0920 to "
                       "-0.0800 m")  # fmt: skip
     assert out[6].startswith("  saved")
+
+
+def test_the_report_names_the_drives():
+    from jaxgait.study.markdown import drives_line
+
+    d = parse_config({**STUDY, "drives": [{**KNEE, "stroke_max": 0.36}]}).to_dict()
+    assert drives_line(d) == (
+        "Linear drives (docs/drives.md; their limits are constraints): support knee: support "
+        "tibia (-0.08, 0.19) m to support thigh (-0.08, 0.15) m, kJ_lin 0.00025 W/N^2, Cs_lin "
+        "15.75 N, Fv_lin 0 N s/m, stroke 0 to 0.36 m, |F| <= 800 N."
+    )
+    assert drives_line(parse_config(STUDY).to_dict()) is None

@@ -91,6 +91,26 @@ def friction_line(settings: Mapping[str, Any], records=()) -> str | None:
     return text + "."
 
 
+def drives_line(settings: Mapping[str, Any]) -> str | None:
+    """The report's line on the study's linear drives (settings' `drives`, docs/drives.md),
+    None without any."""
+    drives = settings.get("drives") or []
+    if not drives:
+        return None
+
+    def limits(d):
+        lo, hi, f = d.get("stroke_min") or 0.0, d.get("stroke_max"), d.get("force_max")
+        out = [f"stroke {lo:g} to {'inf' if hi is None else f'{hi:g}'} m"] if lo or hi else []
+        return out + ([f"|F| <= {f:g} N"] if f is not None else [])
+
+    parts = [", ".join([f"{d['joint']}: {d['base']} ({d['base_point'][0]:g}, "
+                        f"{d['base_point'][1]:g}) m to {d['tip']} ({d['tip_point'][0]:g}, "
+                        f"{d['tip_point'][1]:g}) m, kJ_lin {d['joule']:g} W/N^2, Cs_lin "
+                        f"{d.get('coulomb', 0.0):g} N, Fv_lin {d.get('viscous', 0.0):g} N s/m",
+                        *limits(d)]) for d in drives]  # fmt: skip
+    return "Linear drives (docs/drives.md; their limits are constraints): " + "; ".join(parts) + "."
+
+
 def _problem_cells(b) -> list[str]:
     return [b["knee"].upper(), f"{num(b['r1']):g}, {num(b['r2']):g}", b["constraints"],
             onoff(b["coulomb"]), f"{num(b['speed']):g}"]  # fmt: skip
@@ -440,6 +460,7 @@ def _header(run_info, summary, records=()) -> list[str]:
 
     settings = run_info.get("settings") or {}
     friction = friction_line(settings, records)
+    drives = drives_line(settings)
     return [
         title(settings.get("name", "study"), summary),
         "",
@@ -451,6 +472,7 @@ def _header(run_info, summary, records=()) -> list[str]:
         f"Settings: {_settings_line(settings)}.",
         "",
         *([friction, ""] if friction else []),
+        *([drives, ""] if drives else []),
     ]
 
 
