@@ -57,3 +57,25 @@ def test_two_knee_drives_cost_the_sum_of_each_alone():
     want = C["support"] + C["swing"] - C["rotary"]
     assert abs(C["both"] - want) <= 1e-9 * C["rotary"]
     assert abs(C["swing"] - C["rotary"]) > 1e-3  # the swing knee's drive counts
+
+
+@pytest.mark.parametrize("robot", [CK, RK], ids=["ck", "rk"])
+def test_a_placement_measures_its_points_from_the_joint(robot):
+    """The co-design's designs are measured from the joint (`PLACEMENTS`): with every
+    joint angle 0 the bodies stand in one vertical line, so points on it 0.1 m either
+    side of the joint are 0.2 m apart (plus the rolling knee's r1 + r2 between the
+    surfaces' centres), and the design's x offsets behind the line keep that."""
+    gap = {"knee": float(robot.r1 + robot.r2), "hip": 0.0, "ankle": 0.0}
+    q = jnp.zeros(7)
+    for name in dc.PLACEMENTS:
+        for x in (0.0, -0.05):
+            drive = dc.joint_drive(robot, name, [x, -0.1 if name != "hip" else 0.1,
+                                                 x, 0.1 if name != "hip" else -0.1])  # fmt: skip
+            want = 0.2 + gap[name]
+            np.testing.assert_allclose(jg.drive_length(robot, drive, q), want, rtol=1e-12)
+            assert drive.joint == dc.PLACEMENTS[name].joint
+
+
+def test_a_designer_names_an_unknown_joint():
+    with pytest.raises(ValueError, match="joints must be distinct names of"):
+        dc.DriveDesigner(CK, [1.0], joints=("elbow",))
