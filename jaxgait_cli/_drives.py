@@ -3,7 +3,8 @@ into the `[[drives]]` tables of the optimize document before JAX is loaded.
 
     --drive JOINT:BASE=X,Z:TIP=X,Z[:KEY=VALUE...]     (repeatable, one per joint)
 
-JOINT a `jg.JOINTS` name with "_" for the space (support_knee); BASE and TIP the two
+JOINT a `jg.JOINTS` name with "_" for the space (support_knee), or knee, hip or ankle for
+the same drive in both legs (docs/drives.md, "Both legs"); BASE and TIP the two
 bodies the joint lies between, by name (support_tibia) or kind (tibia, thigh, foot,
 trunk), each with its attachment point (x, z) [m] in the body's frame; KEY one of joule
 [W/N^2], coulomb [N], viscous [N s/m], stroke_min, stroke_max [m], force_max [N] (inf:
@@ -20,8 +21,9 @@ from ._common import UsageError
 HELP = ("a linear drive for one joint, JOINT:BASE=X,Z:TIP=X,Z[:KEY=VALUE...], e.g. "
         "support_knee:tibia=-0.08,0.19:thigh=-0.08,0.15:joule=2.5e-4:force_max=800 "
         "(points in m in each body's frame; KEY: joule W/N^2, coulomb N, viscous N s/m, "
-        "stroke_min, stroke_max m, force_max N; unset limits: none); repeatable, one per "
-        "joint; docs/drives.md (default: rotary joints, no drive)")  # fmt: skip
+        "stroke_min, stroke_max m, force_max N; unset limits: none; JOINT knee, hip or "
+        "ankle: the same drive in both legs); repeatable, one per joint; docs/drives.md "
+        "(default: rotary joints, no drive)")  # fmt: skip
 
 
 def add_option(op) -> None:

@@ -38,6 +38,34 @@ def test_the_reader_knows_jaxgaits_names():
     assert drive_spec.CHAIN == model_drives.CHAIN
 
 
+def test_a_legs_joint_gives_the_drive_in_both_legs():
+    """A joint named without its role ("knee") is the same drive on the support and the
+    swing knee, the bodies on each leg (docs/drives.md, "Both legs"): the two problems'
+    drives are a drive and its `jg.mirrored_drive`, from a table and from a flag."""
+    cfg = parse_config({**STUDY, "drives": [{**KNEE, "joint": "knee"}]})
+    support, swing = cfg.drives
+    assert (swing.joint, swing.base, swing.tip) == ("swing knee", "swing tibia", "swing thigh")
+    assert support == parse_config({**STUDY, "drives": [KNEE]}).drives[0]
+    assert (swing.base_point, swing.force_max) == (support.base_point, support.force_max)
+    (pr,) = build_problems(cfg)
+    d0, d1 = pr.actuators().drives
+    m = jg.mirrored_drive(d0)
+    assert (d1.joint, d1.base, d1.tip, d1.limits) == (m.joint, m.base, m.tip, m.limits)
+    flag = drive_spec.parse_drives([drive_spec.parse_drive_flag(FLAG.replace("support_", ""))])
+    assert flag == cfg.drives
+    with pytest.raises(ConfigError, match=r"drives\[1\].joint = 'swing knee'.*drives\[0\] "
+                                          r"drives the swing knee already"):  # fmt: skip
+        parse_config(
+            {
+                **STUDY,
+                "drives": [
+                    {**KNEE, "joint": "knee"},
+                    {**KNEE, "joint": "swing knee", "tip": "thigh"},
+                ],
+            }
+        )
+
+
 def test_a_drive_from_a_table_and_from_a_flag():
     cfg = parse_config({**STUDY, "drives": [KNEE]})
     (spec,) = cfg.drives
@@ -71,7 +99,7 @@ def test_a_changed_drive_is_another_study():
 @pytest.mark.parametrize(
     "change, words",
     [
-        ({"joint": "knee"}, "drives[0].joint = 'knee': must be a joint"),
+        ({"joint": "elbow"}, "drives[0].joint = 'elbow': must be a joint"),
         ({"base": "trunk"}, "drives[0].base = 'trunk': must be one of the two bodies"),
         ({"tip": "tibia"}, "drives[0].tip = 'tibia': must be the other body"),
         ({"base_point": [0.1]}, "drives[0].base_point = [0.1]: must be two numbers"),
@@ -126,7 +154,7 @@ def test_two_drives_for_one_joint_name_the_second_flag(tmp_path, capsys):
     argv = ["optimize", "--drive", FLAG, "--drive", FLAG, "--output", str(tmp_path / "o")]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "drives[0] drives it already" in err
+    assert err.count("\n") == 0 and "drives[0] drives the support knee already" in err
 
 
 @pytest.mark.slow

@@ -2,7 +2,8 @@
 (`jaxgait optimize --drive`), validated before any work starts (docs/drives.md, "In a
 study and on the command line").
 
-A drive is a `DriveSpec`: its joint by name (`JOINTS`, as `jg.JOINTS`; "_" for a space),
+A drive is a `DriveSpec`: its joint by name (`JOINTS`, as `jg.JOINTS`; "_" for a space;
+"knee", "hip" or "ankle" for the same drive in both legs: two specs),
 its two bodies by name (`BODIES`, as `jg.DRIVE_BODIES`, or a short name, "foot", "tibia",
 "thigh" or "trunk": the body of that kind next to the joint), its attachment points and
 its coefficients and limits, the keyword arguments of `jg.LinearDrive`. Bad values raise
@@ -27,6 +28,7 @@ BODIES = ("support foot", "support tibia", "support thigh", "swing thigh", "swin
           "swing foot", "trunk")  # fmt: skip
 CHAIN = (0, 1, 2, 6, 3, 4, 5)  # joint j lies between bodies CHAIN[j] and CHAIN[j + 1]
 SHORT = ("foot", "tibia", "thigh", "trunk")
+LEGS = ("ankle", "knee", "hip")  # a joint named without its role: both legs' drives
 REQUIRED = ("joint", "base", "tip", "base_point", "tip_point", "joule")
 OPTIONAL = {"coulomb": 0.0, "viscous": 0.0, "stroke_min": 0.0, "stroke_max": math.inf,
             "force_max": math.inf}  # fmt: skip
@@ -88,7 +90,8 @@ def _fail(key, value, why):
 def _joint(key, value) -> str:
     name = value.replace("_", " ") if isinstance(value, str) else value
     if name not in JOINTS:
-        _fail(key, value, f"must be a joint, one of {list(JOINTS)} ('_' for the space)")
+        _fail(key, value, f"must be a joint, one of {list(JOINTS)} ('_' for the space), or "
+              f"one of {list(LEGS)} for the same drive in both legs")  # fmt: skip
     return name
 
 
@@ -161,18 +164,39 @@ def parse_drive(table: Any, where: str = "drives[0]") -> DriveSpec:
     return DriveSpec(**out)
 
 
+def _other_leg(body: str) -> str:
+    """The same body on the other leg (the trunk is its own)."""
+    role, _, kind = body.partition(" ")
+    return body if not kind else f"{'swing' if role == 'support' else 'support'} {kind}"
+
+
+def _tables_drives(table: Any, where: str) -> tuple[DriveSpec, ...]:
+    """The drives of one table: one, or for a leg's joint (`LEGS`: "knee", "hip",
+    "ankle") two, the support joint's and the same drive on the swing joint, the bodies
+    swapped to the other leg (each knee supports in one step and swings in the next:
+    docs/drives.md, "Both legs")."""
+    name = table.get("joint") if isinstance(table, dict) else None
+    if isinstance(name, str) and name in LEGS:
+        support = parse_drive({**table, "joint": f"support {name}"}, where)
+        base, tip = _other_leg(support.base), _other_leg(support.tip)
+        return support, dataclasses.replace(support, joint=f"swing {name}", base=base, tip=tip)
+    return (parse_drive(table, where),)
+
+
 def parse_drives(value: Any) -> tuple[DriveSpec, ...]:
-    """The `[[drives]]` array of tables: at most one drive per joint."""
+    """The `[[drives]]` array of tables: at most one drive per joint (a table for a leg's
+    joint, `LEGS`, gives both legs' drives)."""
     if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
         _fail("drives", value, "must be an array of tables, [[drives]]")
-    specs = tuple(parse_drive(t, f"drives[{k}]") for k, t in enumerate(value))
-    seen: dict[str, int] = {}
-    for k, s in enumerate(specs):
-        if s.joint in seen:
-            _fail(f"drives[{k}].joint", s.joint, f"drives[{seen[s.joint]}] drives it already "
-                  "(one drive per joint)")  # fmt: skip
-        seen[s.joint] = k
-    return specs
+    specs, seen = [], {}
+    for k, t in enumerate(value):
+        for s in _tables_drives(t, f"drives[{k}]"):
+            if s.joint in seen:
+                _fail(f"drives[{k}].joint", t.get("joint"), f"drives[{seen[s.joint]}] drives "
+                      f"the {s.joint} already (one drive per joint)")  # fmt: skip
+            seen[s.joint] = k
+            specs.append(s)
+    return tuple(specs)
 
 
 def parse_drive_flag(text: str) -> dict[str, Any]:
