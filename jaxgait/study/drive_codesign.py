@@ -17,7 +17,9 @@ joint's two drives). Every evaluation re-solves each speed from its last optimum
 refuses (J = +inf) a design whose moment arm falls below 5 mm or changes sign on its
 joint's range (`jg.check_drive`). The corners of each joint's box (the other joints'
 points at their starts) are solved the same way: the gradient's design must be at least
-as good as their best. A design whose optima are not all certified says so.
+as good as their best. The best design is solved once more from the stored gaits (not
+the chain of warm starts): that is the optimum reported, and a design whose optima are
+not all certified says so.
 """
 
 from __future__ import annotations
@@ -168,6 +170,17 @@ class DriveDesigner:
         self.say(f"design {np.round(design, 4).tolist()}: J = {J:.4f} J/m{note}")
         return out
 
+    def fresh(self, design) -> dict:
+        """The design solved again from the stored gaits (`jg.initial_params`), not from
+        the chain of warm starts: the optimum reported, with its certificates."""
+        last = self.last
+        self.last = {v: np.asarray(jg.initial_params(self.robot, v, True, "physical"))
+                     for v in self.speeds}  # fmt: skip
+        try:
+            return self.solve(design, keep=False)
+        finally:
+            self.last = last
+
     @staticmethod
     def _gradient(sens) -> list[float]:
         """dJ/d(design): each joint's two drives have its design's points (a translation
@@ -224,6 +237,7 @@ def main(argv=None) -> int:
     opt = optimise(designer, maxiter=args.maxiter)
     pts = grid(designer)
     gbest = min(pts, key=lambda o: o["J"])
+    final = designer.fresh(opt["best"]["design"])
     out = {
         "speeds": args.speeds,
         "knee": args.knee,
@@ -234,6 +248,7 @@ def main(argv=None) -> int:
         },  # fmt: skip
         "start": designer.history[0],
         "optimum": opt,
+        "final": final,
         "grid": pts,
         "at_least_as_good_as_grid": bool(opt["best"]["J"] <= gbest["J"] * (1 + 1e-6)),
     }
@@ -244,7 +259,8 @@ def main(argv=None) -> int:
         f"{args.knee.upper()} {'+'.join(args.joints)} drives: rotary J = "
         f"{out['rotary']['J']:.4f} J/m{cert(out['rotary'])}; start {out['start']['J']:.4f}; "
         f"gradient design J = {opt['best']['J']:.4f} J/m at "
-        f"{np.round(opt['best']['design'], 4).tolist()}{cert(opt['best'])}; corners' best "
+        f"{np.round(opt['best']['design'], 4).tolist()}{cert(opt['best'])}, solved again "
+        f"from the stored gaits {final['J']:.5f} J/m{cert(final)}; corners' best "
         f"{gbest['J']:.4f} J/m at {np.round(gbest['design'], 4).tolist()}{cert(gbest)}"
     )
     return 0 if out["at_least_as_good_as_grid"] else 1
