@@ -10,13 +10,15 @@ Three parts, each saved as it finishes (run the command again to resume):
    step_length_1ms/, step_length_speeds/;
 3. the model's interpretive choices, each against its alternative -> choices.json;
 
-then report.md and the figures (`published_report`).
+then report.md and the figures (`published_report`). Each part runs in a process of its
+own (`--part` runs one).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -152,10 +154,33 @@ def _row(choice, series, ours, ours_value, other, other_value, unit) -> dict:
             "alternative_value": float(other_value), "unit": unit}  # fmt: skip
 
 
+PARTS = ("replays", "sweeps", "report")
+
+
+def run_part(part: str, out: Path, say) -> None:
+    """One part, resumed from what `out` holds: the replays, the two step-length studies,
+    or the interpretive choices with report.md and the figures."""
+    jg.enable_compilation_cache()
+    if part == "replays":
+        run_replays(out, say)
+    elif part == "sweeps":
+        run_sweeps(out, say)
+    else:
+        from .published_report import write_report
+
+        replays = json.loads((out / "replays.json").read_text())
+        sweeps = {name: json.loads((out / name / "records.json").read_text()) for name in SWEEPS}
+        choices = run_choices(out, sweeps["step_length_1ms"], replays, say)
+        write_report(out, replays, sweeps, choices)
+        say(f"wrote {out / 'report.md'}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m jaxgait.study.published_run",
                                  description=__doc__.split("\n\n")[0])  # fmt: skip
     ap.add_argument("--output", default="docs/results/published", metavar="DIR")
+    ap.add_argument("--part", choices=PARTS, default=None,
+                    help="run one part (default: each in turn, each in a new process)")  # fmt: skip
     args = ap.parse_args(argv)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -164,14 +189,21 @@ def main(argv=None) -> int:
     def say(text):
         print(f"[{time.perf_counter() - t0:6.0f} s] {text}", file=sys.stderr, flush=True)
 
-    jg.enable_compilation_cache()
-    replays = run_replays(out, say)
-    sweeps = run_sweeps(out, say)
-    choices = run_choices(out, sweeps["step_length_1ms"], replays, say)
-    from .published_report import write_report
-
-    write_report(out, replays, sweeps, choices)
-    say(f"wrote {out / 'report.md'}")
+    if args.part:
+        run_part(args.part, out, say)
+        return 0
+    # NOTE: each part in a process of its own. Run after the replays in one process, the
+    # step-length studies' exact stage took 2.4x as long and ended at other rounding
+    # (KKT residuals 2.7e-8 against 6.9e-10 on the same search results), while a new
+    # process, even one reading the same caches, gives the study's own numbers
+    # (docs/benchmarks.md, "make published"); the cause was not found
+    for part in PARTS:
+        say(f"part {part}")
+        cmd = [sys.executable, "-m", "jaxgait.study.published_run", "--output", str(out),
+               "--part", part]  # fmt: skip
+        if subprocess.run(cmd).returncode:
+            say(f"part {part} failed; run the command again to resume")
+            return 1
     return 0
 
 
