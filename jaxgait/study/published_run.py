@@ -192,16 +192,18 @@ def main(argv=None) -> int:
     if args.part:
         run_part(args.part, out, say)
         return 0
-    # NOTE: each part in a process of its own. Run after the replays in one process, the
-    # step-length studies' exact stage took 2.4x as long and ended at other rounding
-    # (KKT residuals 2.7e-8 against 6.9e-10 on the same search results), while a new
-    # process, even one reading the same caches, gives the study's own numbers
-    # (docs/benchmarks.md, "make published"); the cause was not found
+    # NOTE: each part in a new process started with -c, not -m. When this module is the
+    # process's main module (python -m), the exact stage's worker processes, which
+    # import the main module before their start-up pins them to a core, took 2.4x as
+    # long and ended at other rounding (KKT residuals 2.7e-8 against 6.9e-10 on the same
+    # search results); the same call started with -c gives the study's own numbers and
+    # speed (docs/benchmarks.md, "make published"). Why the main module's import
+    # matters was not found.
     for part in PARTS:
         say(f"part {part}")
-        cmd = [sys.executable, "-m", "jaxgait.study.published_run", "--output", str(out),
-               "--part", part]  # fmt: skip
-        if subprocess.run(cmd).returncode:
+        argv = ["--output", str(out), "--part", part]
+        call = f"from jaxgait.study.published_run import main; raise SystemExit(main({argv!r}))"
+        if subprocess.run([sys.executable, "-c", call]).returncode:
             say(f"part {part} failed; run the command again to resume")
             return 1
     return 0
