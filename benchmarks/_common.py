@@ -218,3 +218,14 @@ def rates(fns: dict, one_run: dict | None = None, repeats: int = 3, min_s: float
                 jax.block_until_ready(fn())
             best[k] = min(best[k], (time.perf_counter() - t0) / calls[k])
     return {k: fns[k][1] / best[k] for k in fns}
+
+
+def child_result(code: str, tree, env: dict) -> dict:
+    """Run `code` with `python -c` in folder `tree` with environment `env` and return the
+    JSON of its "RESULT " line; a child that prints none raises, with its output's end."""
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tree, env=env, text=True,
+                          capture_output=True, timeout=1800)  # fmt: skip
+    for line in proc.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise RuntimeError(f"child failed in {tree}:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}")

@@ -23,7 +23,6 @@ import argparse
 import json
 import os
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -80,12 +79,7 @@ def run_child(tree: Path, code: str, cache: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR",
                                                             "PYTHONPATH")}  # fmt: skip
     env.update(PYTHONPATH=str(tree), JAXGAIT_CACHE=str(cache))
-    proc = subprocess.run([sys.executable, "-c", code], cwd=tree, env=env, text=True,
-                          capture_output=True, timeout=1800)  # fmt: skip
-    for line in proc.stdout.splitlines():
-        if line.startswith("RESULT "):
-            return json.loads(line[7:])
-    raise RuntimeError(f"child failed in {tree}:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}")
+    return cm.child_result(code, tree, env)
 
 
 def measure(tree: Path, where: Path, code: str) -> dict:

@@ -21,10 +21,8 @@ polynomial sin/cos against XLA's (the reason it is kept).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -173,12 +171,7 @@ def run_child(tree: Path, code: str) -> dict:
            if k not in ("JAX_COMPILATION_CACHE_DIR", "JAXGAIT_CACHE", "PYTHONPATH")}  # fmt: skip
     env["PYTHONPATH"] = str(tree)
     env["JAXGAIT_TRACE_CACHE"] = "0"
-    proc = subprocess.run([sys.executable, "-c", code], cwd=tree, env=env, text=True,
-                          capture_output=True, timeout=1800)  # fmt: skip
-    for line in proc.stdout.splitlines():
-        if line.startswith("RESULT "):
-            return json.loads(line[7:])
-    raise RuntimeError(f"child failed in {tree}:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}")
+    return cm.child_result(code, tree, env)
 
 
 def baseline_tree(commit: str, where: Path) -> Path:
