@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from oracles.directional import check_directional
 from oracles.generic_gaits import GAITS
 
 import jaxgait as jg
@@ -134,15 +135,7 @@ def test_the_search_objectives_gradient_with_a_violated_limit():
     cons = jg.constraint_set("physical")
     f = jg.objective()
     assert float(f(PG, CK, act, cons, 1.0)) > float(ev.penalized) + 1e-3  # violated
-    g = np.asarray(jax.grad(lambda p: f(p, CK, act, cons, 1.0))(PG))
-    rng = np.random.default_rng(3)
-    for _ in range(2):
-        d = rng.normal(size=16)
-        d /= np.linalg.norm(d)
-        h = 1e-8
-        fd = float(f(PG + h * d, CK, act, cons, 1.0)) - float(f(PG - h * d, CK, act, cons, 1.0))
-        fd /= 2 * h
-        assert abs(g @ d - fd) < 1e-5 * max(1.0, abs(fd)), (g @ d, fd)
+    check_directional(lambda p: f(p, CK, act, cons, 1.0), PG, seed=3, n=2)
 
 
 def test_drive_traces_match_the_rows_and_refuse_bad_input():

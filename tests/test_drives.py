@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from oracles.directional import check_directional
 
 import jaxgait as jg
 from jaxgait._model.drives import (
@@ -255,14 +256,7 @@ def test_the_search_objective_with_a_drive_and_its_gradient():
         < 1e-9 * 50
     )
     added = lambda p: f(p, CK, a, cons, 1.0) - f(p, CK, ACT, cons, 1.0)  # noqa: E731
-    g = np.asarray(jax.grad(added)(PG))
-    rng = np.random.default_rng(4)
-    for _ in range(3):
-        d = rng.normal(size=16)
-        d /= np.linalg.norm(d)
-        h = 1e-8
-        fd = (float(added(PG + h * d)) - float(added(PG - h * d))) / (2 * h)
-        assert abs(g @ d - fd) < 1e-5 * max(1.0, abs(fd)), (g @ d, fd)
+    check_directional(added, PG, seed=4)
 
 
 def test_actuators_refuse_drives_they_cannot_take():

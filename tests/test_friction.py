@@ -89,6 +89,7 @@ def test_bad_coefficients_name_the_field(kwargs, match):
 
 
 from oracles import evaluate_reference as er  # noqa: E402
+from oracles.directional import check_directional  # noqa: E402
 from oracles.generic_gaits import GAITS  # noqa: E402
 
 import jaxgait as jg  # noqa: E402
@@ -152,14 +153,8 @@ def test_the_search_objective_and_its_gradient_see_the_transmission():
     val = float(f(PG, ROBOT, act, cons, 1.0))
     assert abs(val - float(jg.evaluate(ROBOT, act, PG, 1.0).penalized)) < 1e-9 * val
     added = lambda p: f(p, ROBOT, act, cons, 1.0) - f(p, ROBOT, BASE, cons, 1.0)  # noqa: E731
-    g = np.asarray(jax.grad(added)(PG))
-    rng = np.random.default_rng(3)
-    for _ in range(3):
-        d = rng.normal(size=16)
-        d /= np.linalg.norm(d)
-        h = 1e-8  # the hip's coordinates curve the losses fast here (1e-6 is 0.4 % off)
-        fd = (float(added(PG + h * d)) - float(added(PG - h * d))) / (2 * h)
-        assert abs(g @ d - fd) < 1e-5 * max(1.0, abs(fd)), (g @ d, fd)
+    # h = 1e-8: the hip's coordinates curve the losses fast here (1e-6 is 0.4 % off)
+    check_directional(added, PG, seed=3)
 
 
 def test_actuators_refuse_a_friction_that_is_not_one():
