@@ -43,6 +43,10 @@ STAGES = 5  # continuation stages from the stored gait's posture to the human on
 # (+-0.1 rad) to make the start feasible: a human-like posture, not an exact one
 POSTURE_ROOM = ((-0.05, 0.05), (-0.02, 0.005), (-0.1, 0.1))
 POLISH_ROUNDS = 6
+# the replay's spread: at 1 m/s each series is replayed again from PERTURBED starts, the
+# human-like start with each parameter scaled by 1 + PERTURBATION z (z standard normal,
+# seeded 1..PERTURBED): a start defined to three digits, as a described walking gait is
+PERTURBED, PERTURBATION = 8, 1e-3
 
 
 MASS, G = 45.052, 9.81  # kg (the bodies of docs/model.md §3), m/s^2: CoT = C / (M g)
@@ -54,6 +58,21 @@ SERIES = tuple((k, c, s) for k in ("ck", "rk") for c in (False, True)
 def replay_key(knee, coulomb, cset, speed) -> str:
     """The name of a replay in replays.json."""
     return f"{knee}/{'on' if coulomb else 'off'}/{cset}/{speed:g}"
+
+
+def perturbed_start(p, k: int) -> np.ndarray:
+    """The start p (16,) with each parameter scaled by 1 + PERTURBATION z, z drawn with
+    seed k (a zero parameter stays zero, as it does in the replay's initial simplex)."""
+    z = np.random.default_rng(k).standard_normal(len(p))
+    return np.asarray(p, float) * (1.0 + PERTURBATION * z)
+
+
+def spread(replays: dict, knee, coulomb, cset, speed: float = 1.0) -> np.ndarray:
+    """The criteria [J/m] where the replay stops from the start and from each perturbed
+    start held in `replays` (the start's first)."""
+    key = replay_key(knee, coulomb, cset, speed)
+    keys = [key] + [f"{key}/start{k}" for k in range(1, PERTURBED + 1)]
+    return np.array([replays[k]["criterion"] for k in keys if k in replays])
 
 
 def curve(records, knee, coulomb, cset, speed):

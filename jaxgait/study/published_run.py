@@ -4,7 +4,8 @@ Three parts, each saved as it finishes (run the command again to resume):
 
 1. the study's procedure replayed (`published.replay` from `published.human_like_start`):
    the 8 series at 1 m/s (knee x Coulomb x set) and CK/RK x Coulomb off/on over the 13
-   speeds with the "paper" set -> replays.json;
+   speeds with the "paper" set, and at 1 m/s each series again from `published.PERTURBED`
+   perturbed starts (the spread of where the procedure stops) -> replays.json;
 2. the optimum against a prescribed step length, C*(L), solved and certified by the
    study's pipeline (sweeps/published_1ms.toml, sweeps/published_speeds.toml) ->
    step_length_1ms/, step_length_speeds/;
@@ -51,6 +52,18 @@ def replay_jobs() -> list[tuple[str, float, list]]:
     return [(k, v, series) for (k, v), series in jobs.items()]
 
 
+def job_keys(knee: str, speed: float, series: list) -> set[str]:
+    """The entries of replays.json that the job (knee, speed, series) writes."""
+    keys = {f"start/{knee}/{speed:g}"}
+    for c, s in series:
+        key = replay_key(knee, c, s, speed)
+        keys |= {key} | ({f"{key}/start{k}" for k in range(1, pb.PERTURBED + 1)}
+                         if speed == 1.0 else set())  # fmt: skip
+    if speed == 1.0:
+        keys |= {replay_key(knee, c, "paper", speed) + "/margin0.05" for c in (False, True)}
+    return keys
+
+
 def replay_job(knee: str, speed: float, series: list) -> dict:
     """The start at (knee, speed) and the replays of `series` from it (in a worker)."""
     robot = jg.hydroid(knee)
@@ -60,6 +73,10 @@ def replay_job(knee: str, speed: float, series: list) -> dict:
     for c, s in series:
         rep = pb.replay(robot, jg.hydroid_actuators(c), speed, start.p, s)
         out[replay_key(knee, c, s, speed)] = rep.as_dict()
+        for k in range(1, pb.PERTURBED + 1) if speed == 1.0 else ():  # the spread
+            rep = pb.replay(robot, jg.hydroid_actuators(c), speed,
+                            pb.perturbed_start(start.p, k), s)  # fmt: skip
+            out[replay_key(knee, c, s, speed) + f"/start{k}"] = rep.as_dict()
     if speed == 1.0:  # the margin's effect (choices.json): jaxgait's search margin
         for c in (False, True):
             rep = pb.replay(robot, jg.hydroid_actuators(c), speed, start.p, "paper", margin=0.05)
@@ -71,7 +88,7 @@ def run_replays(out: Path, say) -> dict:
     """Every replay job not yet in out/replays.json, on one worker per core."""
     path = out / "replays.json"
     done = json.loads(path.read_text()) if path.exists() else {}
-    todo = [j for j in replay_jobs() if f"start/{j[0]}/{j[1]:g}" not in done]
+    todo = [j for j in replay_jobs() if not job_keys(*j) <= done.keys()]
     say(f"replays: {len(todo)} of {len(replay_jobs())} (knee, speed) jobs to run")
     t0 = time.perf_counter()
     n = 2 if len(todo) >= 2 and len(usable_cores()) >= 2 else 0

@@ -9,6 +9,8 @@ from jaxgait import plots
 from .published import (
     KNEE_FLEX,
     MASS,
+    PERTURBATION,
+    PERTURBED,
     SERIES,
     STRIDE_COEF,
     STRIDE_EXP,
@@ -16,6 +18,7 @@ from .published import (
     curve,
     matched_length,
     replay_key,
+    spread,
 )
 
 PUBLISHED_TRENDS = {"rk_saving_off": 4.6, "rk_saving_on": 4.4}
@@ -27,9 +30,10 @@ def _f(x, nd=1):
 
 def _main_table(replays, recs) -> list[str]:
     lines = ["| series (1 m/s) | published C (CoT) | replayed procedure: C (CoT), L, feasible "
-             "on its samples / on 2,001 "
-             "| C*(L) reaches the published C at L = | jaxgait's optimum: C* (CoT), L |",
-             "|---|---:|---:|---:|---:|"]  # fmt: skip
+             f"on its samples / on 2,001 | the same from {PERTURBED + 1} starts: C median "
+             "[min, max] | C*(L) reaches the published C at L = "
+             "| jaxgait's optimum: C* (CoT), L |",
+             "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
     for knee, c, cset in SERIES:
         name = f"{knee.upper()}, Coulomb {'on' if c else 'off'}, {cset}"
         pub = plots.published_criterion(knee, c)
@@ -53,8 +57,40 @@ def _main_table(replays, recs) -> list[str]:
             if free
             else "-"
         )
-        lines.append(f"| {name} | {_f(pub)} ({pub / (MASS * G):.3f}) | {r} | {reach} | {fr} |")
+        lines.append(f"| {name} | {_f(pub)} ({pub / (MASS * G):.3f}) | {r} | "
+                     f"{_spread_cell(replays, knee, c, cset)} | {reach} | {fr} |")  # fmt: skip
     return lines
+
+
+def _spread_cell(replays, knee, c, cset) -> str:
+    C = spread(replays, knee, c, cset)
+    if len(C) < 2:
+        return "-"
+    return f"{_f(np.median(C))} [{_f(C.min())}, {_f(C.max())}]"
+
+
+def _spread_words(replays) -> str:
+    """How far apart the replays from nearly the same start stop, in words."""
+    runs = {(k, c, s): spread(replays, k, c, s) for k, c, s in SERIES}
+    if min(len(C) for C in runs.values()) < 2:
+        return ""
+    width = [C.max() / C.min() for C in runs.values()]
+    save = [100 * (1 - runs[("rk", c, "paper")] / runs[("ck", c, "paper")])
+            for c in (False, True)
+            if len(runs[("rk", c, "paper")]) == len(runs[("ck", c, "paper")])]  # fmt: skip
+    words = (
+        f"*From {PERTURBED + 1} starts*: the replay again from {PERTURBED} starts that "
+        f"differ from the human-like one by {PERTURBATION:.1%} per parameter (normal, "
+        f"seeded 1 to {PERTURBED}): within a series, the largest C is {min(width):.2f} to "
+        f"{max(width):.2f} times the smallest. Where the procedure stops is a draw, not a "
+        "number: the study's own runs are one draw each, and no difference between two "
+        "replays smaller than this spread is a finding."
+    )
+    if save:
+        s = np.concatenate(save)
+        words += (f" The RK saving at 1 m/s (\"paper\" set, start k of CK against start k "
+                  f"of RK) ranges from {s.min():.0f} % to {s.max():.0f} %.")  # fmt: skip
+    return words
 
 
 def _speed_table(replays) -> list[str]:
@@ -173,6 +209,8 @@ def report_text(replays, sweeps, choices, trends, ours) -> str:
         "prescribed (to 1e-7 m), solved and certified as the friction study's optima are "
         f"({n_conv} of {n_all} problems of the two step-length studies converged).",
         "",
+        _spread_words(replays),
+        "",
         _starts_line(replays),
         "",
         "![C*(L) at 1 m/s](c_star_vs_step_length_1.0.png)",
@@ -184,7 +222,7 @@ def report_text(replays, sweeps, choices, trends, ours) -> str:
         "",
         '## The replayed procedure across speeds ("paper" set)',
         "",
-        "C [J/m] where the replay stops:",
+        "C [J/m] where the replay stops (one start each; at 1 m/s the spread above):",
         "",
         *_speed_table(replays),
         "",
@@ -208,8 +246,9 @@ CONCLUSION = (
     "The model is not changed here; only the procedure and the gait are. Three things are "
     "shown. (1) The study's own procedure, a single Nelder-Mead search of at most 3,200 "
     "evaluations from a normal walking gait, stops at its evaluation budget, far above the "
-    "converged optimum, at criteria of the published magnitude: the budget and the start, "
-    "not the model, set the published numbers. (2) Walking with a human step length costs "
+    "converged optimum, at criteria of the published magnitude, and far from where it "
+    "stops from a start that differs by 0.1 %: the budget and the start, not the model, "
+    "set the published numbers. (2) Walking with a human step length costs "
     "more: the optimum with the step length prescribed rises with L; where it reaches the "
     "published value the table says so, and where it does not, a longer step alone does "
     "not explain the gap. (3) The interpretive choices (the mass, the distance d, the "
