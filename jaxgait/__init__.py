@@ -62,6 +62,7 @@ from ._model import ssp_inverse_dynamics as ssp_inverse_dynamics
 from ._model import stack as stack
 
 __version__ = "0.1.0"
+from ._gait import CRITERIA as CRITERIA
 from ._gait import DEFAULT_SAMPLES as DEFAULT_SAMPLES
 from ._gait import DRIVE_CONSTRAINTS as DRIVE_CONSTRAINTS
 from ._gait import END_CONSTRAINTS as END_CONSTRAINTS

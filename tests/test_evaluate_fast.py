@@ -66,16 +66,14 @@ def test_evaluate_equals_the_reference(knee, cons, margin):
     assert np.all(np.isfinite(np.asarray(ev.penalized)))
 
 
-@pytest.mark.parametrize(
-    "dense, joule_on_motor, electrical", [(False, True, True), (True, True, False)]
-)
+@pytest.mark.parametrize("dense, criterion", [(False, "supply"), (True, "C_motor")])
 @pytest.mark.slow
-def test_options_equal_the_reference(dense, joule_on_motor, electrical):
+def test_options_equal_the_reference(dense, criterion):
+    joule_on_motor, electrical = jg.CRITERIA[criterion]
     c = jg.constraint_set("physical", margin=0.05)
     p, v = gaits(RK, n=6, seed=1)
     ev = jax.vmap(lambda p, v: jg.evaluate(RK, ON, p, v, 17, c, dense=dense,
-                                           joule_on_motor=joule_on_motor,
-                                           electrical=electrical))(p, v)  # fmt: skip
+                                           criterion=criterion))(p, v)  # fmt: skip
     assert_same(ev, reference(RK, ON, c, p, v, 17, dense, joule_on_motor, electrical))
 
 
@@ -102,9 +100,11 @@ def test_scalars_without_traces_are_the_same():
 
 def test_flags_must_be_booleans():
     p = jg.initial_params(CK, 0.8)
-    for flag in ("traces", "dense", "joule_on_motor", "electrical"):
+    for flag in ("traces", "dense"):
         with pytest.raises(ValueError, match=f"{flag} must be True or False, got 'yes'"):
             jg.evaluate(CK, ON, p, 0.8, **{flag: "yes"})
+    with pytest.raises(ValueError, match="criterion must be one of .* got 'yes'"):
+        jg.evaluate_many(CK, ON, p[None], jnp.ones(1), criterion="yes")
     with pytest.raises(ValueError, match="traces must be True or False, got 1"):
         jg.evaluate_many(CK, ON, p[None], jnp.ones(1), traces=1)
 

@@ -209,7 +209,8 @@ def test_objective_is_one_cached_function():
     equal to jg.penalized."""
     f = jg.objective(33)
     assert f is jg.objective(33) and f is jg.objective()
-    assert f is not jg.objective(33, electrical=True)
+    assert f is not jg.objective(33, criterion="C_imp")
+    assert repr(jg.objective(33, "supply")) == "jaxgait.objective(n_samples=33, criterion='supply')"
     assert hash(f) == hash(jg.objective(33))
     cons = jg.constraint_set("physical", margin=0.05)
     p = generic_params(RK, 0.7)  # the penalty's rounding is smooth here (helpers)
@@ -219,8 +220,8 @@ def test_objective_is_one_cached_function():
     np.testing.assert_allclose(f(p, RK, ON, cons, 0.7), ref, rtol=1e-11)
     with pytest.raises(ValueError, match="n_samples"):
         jg.objective(32)
-    with pytest.raises(ValueError, match="electrical"):
-        jg.objective(33, electrical=1)
+    with pytest.raises(ValueError, match="criterion must be one of 'C', .* got 'C_E'"):
+        jg.objective(33, criterion="C_E")
     with pytest.raises(ValueError, match="n_uniform"):
         jg.check_feasible(CK, ON, p, 0.7, n_uniform=1)
 

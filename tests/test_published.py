@@ -1,7 +1,13 @@
 """`make published`'s parts: the prescribed step length through the study's configuration
 and the command line, the human-like start, the replay of the study's procedure (scipy's
-own Nelder-Mead, decision for decision), and a prescribed-step study against the free
-one."""
+own Nelder-Mead, decision for decision; the committed start and replays reproduced bit
+for bit), the replay's spread, and a prescribed-step study against the free one."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -16,6 +22,7 @@ from jaxgait.study.records import as_records
 from jaxgait.study.run import build_problems, dominance_violations
 
 CK = jg.hydroid("ck")
+RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results" / "published"
 
 
 def test_human_step_length_is_that_of_human_walking():
@@ -89,6 +96,42 @@ def test_the_start_is_human_like_and_feasible_and_the_replay_is_scipys():
     assert rep.criterion < rep.start_criterion
 
 
+_AGAIN = """
+import json, sys
+import numpy as np
+import jaxgait as jg
+from jaxgait.study import published as pb
+robot, act = jg.hydroid("ck"), jg.hydroid_actuators(False)
+start = pb.human_like_start(robot, 1.0)
+runs = [pb.replay(robot, act, 1.0, p, "paper").criterion
+        for p in (start.p, pb.perturbed_start(start.p, 1))]
+print(json.dumps({"p": [float(x) for x in start.p], "runs": runs}))
+"""
+
+
+@pytest.mark.slow
+def test_the_committed_start_and_replays_come_back_bit_for_bit():
+    """The committed results (docs/results/published) again in a new process with
+    XLA's default flags, as `make published` runs (this test session compiles with the
+    classic emitters, which round otherwise): the CK start at 1 m/s, its replay and the
+    replay from perturbed start 1, bit for bit. A machine that rounds otherwise shows
+    here: the replays reproduce from the same start and rounding only (docs/model.md §8b)."""
+    drop = ("XLA_FLAGS", "JAXGAIT_CACHE", "JAX_COMPILATION_CACHE_DIR")
+    env = {k: v for k, v in os.environ.items() if k not in drop}
+    out = subprocess.run([sys.executable, "-c", _AGAIN], env=env, capture_output=True,
+                         text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    done = json.loads((RESULTS / "replays.json").read_text())
+    msg = (
+        "not the committed result: this machine rounds otherwise; the replays are "
+        "reproducible from the same start and rounding only (docs/model.md §8b)"
+    )
+    np.testing.assert_array_equal(got["p"], done["start/ck/1"]["p"], err_msg=msg)
+    assert got["runs"] == [done["ck/off/paper/1"]["criterion"],
+                           done["ck/off/paper/1/start1"]["criterion"]], msg  # fmt: skip
+
+
 @pytest.mark.slow
 def test_a_prescribed_step_study_is_never_below_the_free_optimum(tmp_path):
     """A tiny study with the free step and one prescribed: the prescribed gait meets its
@@ -122,3 +165,47 @@ def test_the_quadrature_choice_reproduces_the_criterion_on_lobatto_nodes():
     coarse = pb.quadrature_criterion(CK, act, p, 1.0, *pb.trapezoid(33))
     np.testing.assert_allclose(fine, c, rtol=1e-6)
     assert abs(coarse - c) > 10 * abs(fine - c)
+
+
+def test_the_spread_replays_from_seeded_starts_and_reads_every_one():
+    """A perturbed start scales each parameter by 1 + PERTURBATION z with z of its seed
+    (a zero stays zero, seeds differ); `spread` reads the start's replay first, then each
+    perturbed one that exists; the report's words give the largest over the smallest C
+    of a series and the RK saving start by start."""
+    from jaxgait.study.published_run import job_keys, replay_jobs
+    from jaxgait.study.published_text import _spread_cell, _spread_words
+
+    p = np.linspace(-1.0, 1.0, 16)
+    p[7] = 0.0
+    a, b = pb.perturbed_start(p, 1), pb.perturbed_start(p, 2)
+    np.testing.assert_array_equal(a, pb.perturbed_start(p, 1))
+    assert a[7] == 0.0 and not np.array_equal(a, b)
+    rel = (a - p)[p != 0] / p[p != 0]
+    assert 0 < np.max(np.abs(rel)) < 5 * pb.PERTURBATION
+    z = np.random.default_rng(1).standard_normal(16)[p != 0]
+    np.testing.assert_allclose(rel, pb.PERTURBATION * z, rtol=1e-9)
+
+    n = pb.PERTURBED + 1
+    replays = {}
+    for i, (knee, c, s) in enumerate(pb.SERIES):
+        key = pb.replay_key(knee, c, s, 1.0)
+        C = 100.0 + np.arange(n) * (1 + i)  # CK series i: 100 .. 100 + 8 (1 + i)
+        for k, x in enumerate(C):
+            replays[key if k == 0 else f"{key}/start{k}"] = {
+                "criterion": float(x),
+                "feasible_on_samples": k % 2 == 0,
+            }
+    C = pb.spread(replays, "ck", False, "paper")
+    np.testing.assert_array_equal(C, 100.0 + np.arange(n))
+    del replays[pb.replay_key("ck", False, "paper", 1.0) + "/start3"]
+    assert len(pb.spread(replays, "ck", False, "paper")) == n - 1
+    cell = _spread_cell(replays, "ck", True, "paper")  # 100 + 3 k, k = 0..8, even k feasible
+    assert cell == "112.0 [100.0, 124.0], 5 of 9 feasible on their samples"
+    words = _spread_words(replays)
+    # RK off: 129.1 J/m within [100, 140] and [100, 148]; no other series reaches its own
+    assert "published C lies between the smallest and the largest in 2 of the 8" in words
+    assert "1.08 to 1.64 times" in words  # 108 / 100 (CK off paper) .. 164 / 100 (RK on phys.)
+    # Coulomb on only (off has a start missing): 1 - (100 + 7 k) / (100 + 3 k), k = 8 .. 0
+    assert "ranges from -26 % to 0 %" in words
+    jobs = {(k, v): job_keys(k, v, s) for k, v, s in replay_jobs()}
+    assert len(jobs[("ck", 1.0)]) == 1 + 4 * n + 2 and len(jobs[("rk", 0.2)]) == 1 + 2

@@ -63,3 +63,23 @@ def test_the_replays_stay_within_scipys_budget_and_the_report_names_every_series
     figs = ["c_star_vs_step_length_1.0.png"] + [stick_figure(*s) for s in SERIES]
     for fig in figs:
         assert (ROOT / fig).exists() and f"({fig})" in text
+
+
+def test_every_replay_job_is_complete_no_replay_beats_the_optimum_and_the_spread_is_shown():
+    """Every job's entries are in replays.json; no replay, from any start, stops below
+    the certified optimum of its series (a replay feasible on its samples cannot); the
+    report gives each series' median [min, max] over its starts."""
+    from jaxgait.study.published import PERTURBED, curve, spread
+    from jaxgait.study.published_run import job_keys, replay_jobs
+
+    replays = json.loads((ROOT / "replays.json").read_text())
+    for knee, v, series in replay_jobs():
+        assert job_keys(knee, v, series) <= replays.keys(), (knee, v)
+    text = (ROOT / "report.md").read_text()
+    recs = _records("step_length_1ms")
+    for knee, c, cset in SERIES:
+        C = spread(replays, knee, c, cset)
+        assert len(C) == PERTURBED + 1
+        free = curve(recs, knee, c, cset, 1.0)[3]
+        assert free["certified"] and C.min() > free["criterion"], (knee, c, cset)
+        assert f"{np.median(C):.1f} [{C.min():.1f}, {C.max():.1f}]" in text

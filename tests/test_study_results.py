@@ -125,7 +125,7 @@ def test_electrical_optima_are_consistent(study):
         e = r["electrical"]
         robot, act = _robot(r), jg.hydroid_actuators(r["coulomb"])
         ev = jg.evaluate(robot, act, np.asarray(e["p"]), r["speed"], n, r["constraints"],
-                         electrical=True)  # fmt: skip
+                         criterion="C_imp")  # fmt: skip
         assert float(ev.criterion) == pytest.approx(e["criterion"], rel=1e-9)
         ok, viol = jg.check_feasible(robot, act, np.asarray(e["p"]), r["speed"],
                                      r["constraints"], n_uniform=2001)  # fmt: skip

@@ -39,7 +39,7 @@ def test_the_regenerative_supply_energy_is_the_motors_power_integrated(coulomb):
     t = np.asarray(s) * float(step.period)
     dense = np.trapezoid(np.sum(np.asarray(P), axis=1), t) / float(step.step_length)
     assert abs(float(sup.regenerative) - dense) < 2e-3 * dense
-    ev = jg.evaluate(robot, act, p, 1.0, joule_on_motor=True)
+    ev = jg.evaluate(robot, act, p, 1.0, criterion="C_motor")
     assert abs(float(sup.regenerative) - float(ev.criterion + ev.impact_loss_per_m)) < 1e-12 * dense
 
 
@@ -47,7 +47,7 @@ def test_without_regeneration_the_supply_delivers_more():
     robot, act = jg.hydroid("rk"), jg.hydroid_actuators(True)
     p = jg.initial_params(robot, 1.0, True, "physical")
     sup = jg.supply_energy(robot, act, p, 1.0)
-    ev = jg.evaluate(robot, act, p, 1.0, joule_on_motor=True)
+    ev = jg.evaluate(robot, act, p, 1.0, criterion="C_motor")
     assert float(sup.no_regeneration) >= float(sup.regenerative) > float(ev.criterion)
     gear = act.replace(friction=jg.Friction(load=0.15, load_back=0.3))
     with_gear = jg.supply_energy(robot, gear, p, 1.0)
@@ -59,3 +59,52 @@ def test_a_bad_sample_count_is_refused():
     robot, act = jg.hydroid("ck"), jg.hydroid_actuators(True)
     with pytest.raises(ValueError, match="n_uniform must be an integer >= 3, got 2"):
         jg.supply_energy(robot, act, jg.initial_params(robot, 1.0), 1.0, n_uniform=2)
+
+
+def test_each_criterion_has_one_name_and_is_made_of_its_parts():
+    """`criterion=` of evaluate: "C_imp" is C plus the impact loss per metre, "supply" is
+    "C_motor" plus it and equals `supply_energy`'s regenerative energy; the search
+    objective takes the same names; a name that is not one is refused, naming it."""
+    robot, act = jg.hydroid("rk"), jg.hydroid_actuators(True)
+    p = jnp.asarray(jg.initial_params(robot, 1.0, True, "physical"))
+    ev = {c: jg.evaluate(robot, act, p, 1.0, criterion=c, traces=False) for c in jg.CRITERIA}
+    imp = float(ev["C"].impact_loss_per_m)
+    assert imp > 1.0
+    np.testing.assert_allclose(float(ev["C_imp"].criterion), float(ev["C"].criterion) + imp,
+                               rtol=1e-13)  # fmt: skip
+    np.testing.assert_allclose(float(ev["supply"].criterion),
+                               float(ev["C_motor"].criterion) + imp, rtol=1e-13)  # fmt: skip
+    assert float(ev["C_motor"].criterion) != float(ev["C"].criterion)
+    sup = jg.supply_energy(robot, act, p, 1.0)
+    assert float(sup.regenerative) == float(ev["supply"].criterion)
+    cons = jg.constraint_set("physical")
+    for c in jg.CRITERIA:  # the search objective's C_E: the same criterion, penalised
+        f = jg.objective(33, c)  # (eager: the scalar form, which rounds otherwise)
+        np.testing.assert_allclose(float(f(p, robot, act, cons, 1.0)),
+                                   float(ev[c].penalized), rtol=1e-8)  # fmt: skip
+    for bad in ("electrical", True, None):
+        with pytest.raises(ValueError, match=f"criterion must be one of 'C', .*got {bad!r}"):
+            jg.evaluate(robot, act, p, 1.0, criterion=bad)
+
+
+@pytest.mark.slow
+def test_the_exact_solve_minimises_the_supply_energy_and_certifies_it():
+    """solve_exact(criterion="supply") from the C optimum: certified, never above the
+    supply energy of its start, equal to `supply_energy` at its gait, at least the
+    C_motor of that gait (the impact loss is >= 0), and its sensitivities exist."""
+    robot, act = jg.hydroid("ck"), jg.hydroid_actuators(True)
+    p0 = jg.initial_params(robot, 1.0, True, "physical")
+    c_opt = jg.solve_exact(robot, act, p0, 1.0, "physical")
+    assert c_opt.certified
+    res = jg.solve_exact(robot, act, c_opt.p, 1.0, "physical", criterion="supply")
+    assert res.certified, res.certificate
+    start = float(jg.supply_energy(robot, act, c_opt.p, 1.0).regenerative)
+    assert res.criterion <= start * (1 + 1e-12)
+    at = jg.evaluate(robot, act, res.p, 1.0, criterion="supply", traces=False)
+    np.testing.assert_allclose(res.criterion, float(at.criterion), rtol=1e-9)
+    motor = jg.evaluate(robot, act, res.p, 1.0, criterion="C_motor", traces=False)
+    assert res.criterion >= float(motor.criterion)
+    sens = jg.sensitivities(robot, act, res, 1.0, "physical", criterion="supply")
+    assert np.all(np.isfinite(sens.kJ)) and np.all(sens.kJ > 0)  # more winding loss costs more
+    with pytest.raises(ValueError, match="criterion must be one of"):
+        jg.solve_exact(robot, act, c_opt.p, 1.0, "physical", criterion="supply_no_regen")

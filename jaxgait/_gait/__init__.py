@@ -40,4 +40,5 @@ from .step import lobatto_nodes as lobatto_nodes
 from .step import sample_step as sample_step
 from .supply import Supply as Supply
 from .supply import supply_energy as supply_energy
+from .terms import CRITERIA as CRITERIA
 from .terms import DEFAULT_SAMPLES as DEFAULT_SAMPLES

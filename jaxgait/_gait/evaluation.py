@@ -45,6 +45,7 @@ from .step import N_PARAMS, lobatto_nodes, sample_coefficients
 from .terms import (
     DEFAULT_SAMPLES,
     check_inputs,
+    criterion_flags,
     finish,
     gait_penalties,
     joint_rates,
@@ -62,8 +63,8 @@ class Evaluation(NamedTuple):
     N = n_samples (the quadrature nodes, 0 and T included); N_d = 8 (N - 1) + 1 (the
     uniform check grid). Scalars, always computed (`evaluate`'s sample loops):
 
-    - ``criterion``: C = joule + coulomb + viscous + transmission (+ impact_loss_per_m when
-      ``electrical``) [J/m].
+    - ``criterion``: C = joule + coulomb + viscous + transmission (+ impact_loss_per_m for
+      the criteria "C_imp" and "supply", `jg.CRITERIA`) [J/m].
     - ``penalized``: C_E = C + the penalties (docs/model.md §7) [J/m]; never NaN, +inf for
       non-finite input under jit.
     - ``cost_of_transport``: C / (M g) [dimensionless].
@@ -263,6 +264,13 @@ def _flag(name, x):
     return bool(x)
 
 
+def _flags(dense, criterion, traces) -> dict:
+    """The static flags of `_evaluate` from the public arguments (each checked)."""
+    joule_on_motor, electrical = criterion_flags(criterion)
+    return {"dense": _flag("dense", dense), "joule_on_motor": joule_on_motor,
+            "electrical": electrical, "traces": _flag("traces", traces)}  # fmt: skip
+
+
 def evaluate(
     robot: Robot,
     actuators: Actuators,
@@ -272,8 +280,7 @@ def evaluate(
     constraints="physical",
     *,
     dense: bool = True,
-    joule_on_motor: bool = False,
-    electrical: bool = False,
+    criterion: str = "C",
     traces: bool = True,
 ) -> Evaluation:
     """Evaluate one gait: criterion, penalised criterion, feasibility, constraints and, by
@@ -284,9 +291,11 @@ def evaluate(
     (composite Gauss-Lobatto, 0 and T included); constraints: "paper", "physical" or a
     `Constraints`. `dense=False` skips the check grid behind `feasible` (cheaper:
     `feasible` then reads the samples, and `psi_min_dense`, `psi_min_ends` equal
-    `psi_min`). `joule_on_motor` charges Joule losses on the motor torque
-    Gamma + Fv dtheta + Cs sign(dtheta) instead of Gamma; `electrical` adds the impact's
-    kinetic-energy loss per metre to C (docs/model.md §7b). `traces=False` leaves the
+    `psi_min`). `criterion` names what `criterion` holds (`jg.CRITERIA`): "C", the
+    study's losses; "C_motor", C with the Joule losses on the motor torque
+    Gamma + Fv dtheta + Cs sign(dtheta) instead of Gamma; "C_imp", C plus the impact's
+    kinetic-energy loss per metre (docs/model.md §7b); "supply", the supply's energy per
+    metre with regeneration (both; `jg.supply_energy`). `traces=False` leaves the
     traces (t, q, dq, ddq, torque, force, zmp, psi, psi_dense) as None and computes the
     scalars only; under jit, fields the caller does not use are not computed either way.
 
@@ -294,9 +303,7 @@ def evaluate(
     values cannot be inspected, C_E = +inf (worst for searches).
     """
     check_inputs(robot, actuators, p, speed, n_samples)
-    named = (("dense", dense), ("joule_on_motor", joule_on_motor), ("electrical", electrical),
-             ("traces", traces))  # fmt: skip
-    flags = {k: _flag(k, v) for k, v in named}
+    flags = _flags(dense, criterion, traces)
     cons = constraint_set(constraints)
     fn = one_gait_or_batch(
         _evaluate_one, _evaluate_inline, _evaluate_jit, robot, actuators, cons, p, speed
@@ -313,8 +320,7 @@ def evaluate_many(
     constraints="physical",
     *,
     dense: bool = True,
-    joule_on_motor: bool = False,
-    electrical: bool = False,
+    criterion: str = "C",
     traces: bool = True,
 ):
     """`evaluate` over broadcast batches, NumPy style, in one jitted call.
@@ -334,9 +340,7 @@ def evaluate_many(
     if p.ndim == 0 or p.shape[-1] != N_PARAMS:
         raise ValueError(f"p must have shape (..., {N_PARAMS}), got {p.shape}")
     check_inputs(robot, actuators, p, speed, n_samples)
-    named = (("dense", dense), ("joule_on_motor", joule_on_motor), ("electrical", electrical),
-             ("traces", traces))  # fmt: skip
-    flags = {k: _flag(k, v) for k, v in named}
+    flags = _flags(dense, criterion, traces)
     shapes = [jnp.shape(robot.r1), jnp.shape(actuators.joule)[:-1], p.shape[:-1], speed.shape,
               jnp.shape(cons.physical)]  # fmt: skip
     try:

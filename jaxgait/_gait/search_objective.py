@@ -25,9 +25,11 @@ from .._runtime.jit import (
 from .constraints import Constraints, constraint_set, sample_penalty, with_drives
 from .step import coefficient_lists, lobatto_nodes
 from .terms import (
+    CRITERIA,
     DEFAULT_SAMPLES,
     K_PENALTY,
     check_inputs,
+    criterion_flags,
     finish,
     gait_penalties,
     per_metre,
@@ -269,9 +271,8 @@ class Objective:
         return isinstance(other, Objective) and self._key() == other._key()
 
     def __repr__(self):
-        return "jaxgait.objective(n_samples={}, joule_on_motor={}, electrical={})".format(
-            *self._key()
-        )
+        name = next(k for k, v in CRITERIA.items() if v == self._key()[1:])
+        return f"jaxgait.objective(n_samples={self.n_samples}, criterion={name!r})"
 
 
 def _batch(f, p, robot, actuators, constraints, speed):
@@ -286,18 +287,13 @@ def _objective(n_samples, joule_on_motor, electrical):
     return Objective(n_samples, joule_on_motor, electrical)
 
 
-def objective(
-    n_samples: int = DEFAULT_SAMPLES, joule_on_motor: bool = False, electrical: bool = False
-) -> Objective:
+def objective(n_samples: int = DEFAULT_SAMPLES, criterion: str = "C") -> Objective:
     """The search objective C_E as a function `f(p, robot, actuators, constraints, speed)`
     (the fast sample loop of `penalized`; `jax.grad`/`jax.jacfwd` of it work).
 
     The same function object for the same configuration. n_samples: odd >= 5;
-    joule_on_motor, electrical: as in `evaluate`."""
+    criterion: the criterion's name, as in `evaluate` (`jg.CRITERIA`)."""
     if not isinstance(n_samples, int) or isinstance(n_samples, bool):
         raise ValueError(f"n_samples must be an odd integer >= 5, got {n_samples!r}")
     lobatto_nodes(n_samples)  # ValueError naming n_samples when it is not odd >= 5
-    for name, x in (("joule_on_motor", joule_on_motor), ("electrical", electrical)):
-        if not isinstance(x, bool):
-            raise ValueError(f"{name} must be True or False, got {x!r}")
-    return _objective(n_samples, joule_on_motor, electrical)
+    return _objective(n_samples, *criterion_flags(criterion))

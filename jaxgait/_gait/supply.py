@@ -14,8 +14,9 @@ delivers int sum_j P_j dt; without it (a drive that cannot take power back) it d
 int sum_j max(P_j, 0) dt. Over a cyclic step the joints' work int Gamma . dtheta dt
 equals the kinetic energy the landing takes away (the step starts where it ended, the
 ground does no work on the flat support foot), so the regenerative supply energy is the
-criterion with the Joule loss on the motor torque plus the impact loss per metre: C_imp
-with `joule_on_motor=True`.
+criterion with the Joule loss on the motor torque plus the impact loss per metre: the
+criterion "supply" (`jg.CRITERIA`), which `evaluate`, the search objective and
+`solve_exact` take.
 """
 
 from __future__ import annotations
@@ -71,8 +72,8 @@ def supply_energy(robot, actuators, p, speed, constraints="physical", n_uniform:
         raise ValueError(f"n_uniform must be an integer >= 3, got {n_uniform!r}")
     p = jnp.asarray(p, dtype=float)
     cons = constraint_set(constraints) if isinstance(constraints, str) else constraints
-    ev = evaluate(robot, actuators, p, speed, constraints=cons, joule_on_motor=True,
-                  electrical=True, traces=False)  # fmt: skip
+    ev = evaluate(robot, actuators, p, speed, constraints=cons, criterion="supply",
+                  traces=False)  # fmt: skip
     step, s, P, work = _motor_powers(robot, actuators, p, speed, n_uniform)
     t = np.asarray(s) * float(step.period)
     per_m = lambda y: float(np.trapezoid(np.asarray(y), t)) / float(step.step_length)  # noqa: E731

@@ -52,6 +52,26 @@ DEFAULT_SAMPLES = 33
 LIMIT_CAP = 1e9  # a drive's limit is read as at most this (an infinite one among finite ones)
 
 
+# each criterion's one name, and what it is made of: (Joule losses on the motor torque
+# Gamma + Fv dtheta + Cs sign(dtheta) instead of the joint torque Gamma, the landing's
+# kinetic-energy loss per metre added); docs/model.md §7b, docs/friction.md
+CRITERIA = {
+    "C": (False, False),  # the study's criterion: the actuators' losses per metre
+    "C_motor": (True, False),  # C with the Joule losses on the motor torque
+    "C_imp": (False, True),  # C + the impact loss per metre
+    "supply": (True, True),  # the supply's energy per metre, with regeneration
+}
+
+
+def criterion_flags(criterion) -> tuple[bool, bool]:
+    """(joule_on_motor, impact) of a criterion's name (`CRITERIA`); a ValueError naming
+    the value otherwise."""
+    if not isinstance(criterion, str) or criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {', '.join(map(repr, CRITERIA))}, "
+                         f"got {criterion!r}")  # fmt: skip
+    return CRITERIA[criterion]
+
+
 def point_terms(robot, cons, table, G, q, dq, ddq, s, keep=None):
     """The SSP constraint values (a list in SSP_CONSTRAINTS order, then the rows of the
     drives' limits, `drive_values`), torques (6) and [Fx, Fz, My] at one sample (q, dq,

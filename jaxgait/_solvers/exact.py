@@ -42,6 +42,7 @@ from .._gait.feasibility import grid_traces as _grid_traces
 from .._gait.step import joint_total_variation, lobatto_nodes, step_from_posture
 from .._gait.terms import (
     DEFAULT_SAMPLES,
+    criterion_flags,
     drive_coulomb,
     rotary_coulomb,
     sample_terms,
@@ -102,7 +103,8 @@ def _grid(n_grid):
     return np.concatenate([np.linspace(0.0, 1.0, n_grid), END_POINTS])
 
 
-def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, rows, electrical):
+def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, rows, electrical,
+            joule_on_motor=False):  # fmt: skip
     """(C [J/m], g (m,) scaled constraint values, >= 0 when satisfied)."""
     cons = with_drives(cons, act.drives)  # the drives' limits: per-sample rows after the SSP's
     ssp, imp, end = rows
@@ -114,7 +116,7 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     _, w_nodes = lobatto_nodes(n_samples)
     w = jnp.asarray(w_nodes)
     _, (joule_i, viscous_i, _) = sample_terms(step.a, step.b, 1.0 / T, robot, act, cons,
-                                              n_samples, False)  # fmt: skip
+                                              n_samples, joule_on_motor)  # fmt: skip
     # NOTE: C as `terms.per_metre` assembles it, but in the order of the sums that certified
     # the committed optima, with autodiff through the total variation: SLSQP's path here
     # turns on rounding at 1e-14 (per_metre's order left `jaxgait optimize`'s RK optimum
@@ -162,10 +164,13 @@ def _layout(n_grid, n_extra, rows, names) -> _Layout:
 _FNS: dict = {}
 
 
-def _compiled(n_samples, n_grid, n_extra, electrical, names=SSP_NAMES):
-    """(values with Jacobians, values, layout, rows) of a problem whose per-sample rows
-    are `names` (`sample_names`: the SSP rows, then its drives' limits)."""
-    key = (n_samples, n_grid, n_extra, electrical)
+def _compiled(n_samples, n_grid, n_extra, criterion, names=SSP_NAMES):
+    """(values with Jacobians, values, layout, rows) of a problem for `criterion`
+    (`jg.CRITERIA`) whose per-sample rows are `names` (`sample_names`: the SSP rows, then
+    its drives' limits)."""
+    joule_on_motor, electrical = criterion_flags(criterion)
+    # (the programs' names and keys before "supply": joule_on_motor only appended)
+    key = (n_samples, n_grid, n_extra, electrical) + ("joule_on_motor",) * joule_on_motor
     if names != SSP_NAMES:  # (a problem with drives: its own programs)
         key = key + (names,)
     if key not in _FNS:
@@ -173,7 +178,7 @@ def _compiled(n_samples, n_grid, n_extra, electrical, names=SSP_NAMES):
 
         def both(robot, act, cons, u, speed, s_extra, extra_on):
             f = lambda x: _values(robot, act, cons, x, speed, s_extra, extra_on, n_samples,
-                                  n_grid, rows, electrical)  # fmt: skip
+                                  n_grid, rows, electrical, joule_on_motor)  # fmt: skip
             primal, tangents = jax.vmap(lambda t: jax.jvp(f, (u,), (t,)), out_axes=(None, 0))(
                 jnp.eye(u.shape[0], dtype=u.dtype)
             )
@@ -181,10 +186,11 @@ def _compiled(n_samples, n_grid, n_extra, electrical, names=SSP_NAMES):
 
         def value(robot, act, cons, u, speed, s_extra, extra_on):
             return _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid,
-                           rows, electrical)  # fmt: skip
+                           rows, electrical, joule_on_motor)  # fmt: skip
 
         tag = "-".join(map(str, key[:4]))  # the closures' inputs besides the code: the key
-        if len(key) > 4:  # (the drives' rows, hashed: names hold spaces and brackets)
+        tag += "-motor" * joule_on_motor
+        if names != SSP_NAMES:  # (the drives' rows, hashed: names hold spaces and brackets)
             tag += "-drives" + hashlib.sha256(repr(names).encode()).hexdigest()[:12]
         _FNS[key] = (one_gait_program(both, name=f"exact_both-{tag}"),
                      one_gait_program(value, name=f"exact_value-{tag}"),
@@ -278,14 +284,14 @@ class _Solve:
     and a one-entry cache, so that SLSQP's value and Jacobian calls at a point share one
     evaluation."""
 
-    def __init__(self, robot, act, cons, speed, n_samples, electrical):
+    def __init__(self, robot, act, cons, speed, n_samples, criterion):
         cons = with_drives(cons, act.drives)  # the drives' limits: rows after the SSP rows
         self.robot, self.act, self.cons = robot, act, cons
         self.args = (robot, act, cons)
         self.speed = speed
-        self.n_samples, self.electrical = int(n_samples), bool(electrical)
+        self.n_samples, self.criterion = int(n_samples), criterion
         self.fn, self.fn_value, self.layout, self.rows = _compiled(
-            int(n_samples), N_GRID, N_EXTRA, bool(electrical), sample_names(cons.drives)
+            int(n_samples), N_GRID, N_EXTRA, criterion, sample_names(cons.drives)
         )
         self.s_extra = np.full(N_EXTRA, 0.5)
         self.extra_on = np.zeros(N_EXTRA, bool)
@@ -315,7 +321,7 @@ class _Solve:
         from .._gait.feasibility import check_lows
 
         ev = evaluate(self.robot, self.act, jnp.asarray(p), self.speed, self.n_samples,
-                      self.cons, dense=False, electrical=self.electrical)  # fmt: skip
+                      self.cons, dense=False, criterion=self.criterion)  # fmt: skip
         ok, viol, low, at = check_lows(self.robot, self.cons, jnp.asarray(p), self.speed)
         self.lows = (np.asarray(low), np.asarray(at))
         return float(ev.criterion), bool(ok), float(viol)
@@ -546,7 +552,7 @@ def solve_exact(
     *,
     maxiter: int = 300,
     outer: int = OUTER,
-    electrical: bool = False,
+    criterion: str = "C",
     clearance: float = 0.02,
     mu: float = 0.8,
     polish: bool = True,
@@ -557,7 +563,8 @@ def solve_exact(
     hip_max: float = 0.0,
     clearance_power: float = CLEARANCE_POWER,
 ) -> ExactResult:
-    """Minimise C subject to the exact constraints of the set, from p0, and certify it.
+    """Minimise the criterion (`criterion`, named as in `jg.CRITERIA`: the study's C by
+    default) subject to the exact constraints of the set, from p0, and certify it.
 
     The constraints hold at every point of the solve's grid (`N_GRID` uniform samples,
     `END_POINTS`, and the points added where the 2,001-sample check found a trace dipping
@@ -574,7 +581,8 @@ def solve_exact(
                              hip_min=hip_min, hip_max=hip_max,
                              clearance_power=clearance_power)  # fmt: skip
     t0 = time.perf_counter()
-    sv = _Solve(robot, actuators, cons, float(speed), n_samples, electrical)
+    criterion_flags(criterion)  # a ValueError naming a criterion that is not one
+    sv = _Solve(robot, actuators, cons, float(speed), n_samples, criterion)
     start = _start(sv, p0)
     best, u_last, res, n_outer = _rounds(sv, start, outer, maxiter, verbose)
     last = sv.get(u_last, False)  # (C, g) of the last solve's point, before the polish

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._gait.constraints import CLEARANCE_POWER, sample_names
-from .._gait.terms import DEFAULT_SAMPLES
+from .._gait.terms import DEFAULT_SAMPLES, criterion_flags
 from .._runtime.jit import one_gait_program
 from .certificate import KKT_TOL, free_residual, row_label
 from .dips import MAX_DIPS, _traces_at, dips
@@ -151,7 +151,7 @@ def sensitivities(
     constraints: str = "physical",
     n_samples: int = DEFAULT_SAMPLES,
     *,
-    electrical: bool = False,
+    criterion: str = "C",
     clearance: float = 0.02,
     mu: float = 0.8,
     step_length: float = 0.0,
@@ -169,7 +169,7 @@ def sensitivities(
     (`ExactResult.certified`: away from a KKT point the envelope theorem does not give
     dC*/dtheta) is refused, and so is a problem other than the result's where that shows
     at u*: a binding row off or away from 0, a constraint violated, or the multipliers
-    no longer stationary (another speed, robot, `electrical` or `n_samples`)."""
+    no longer stationary (another speed, robot, `criterion` or `n_samples`)."""
     if isinstance(constraints, (int, float)) and not isinstance(constraints, bool):
         raise ValueError(f"constraints must be 'paper' or 'physical', got {constraints!r} "
                          "(sensitivities take the problem as solve_exact does: the set "
@@ -184,13 +184,14 @@ def sensitivities(
             f"this one has feasible = {cert.feasible}, kkt_residual = "
             f"{cert.kkt_residual:.3g}: solve again from its gait or another start"
         )
-    problem = dict(constraints=constraints, n_samples=n_samples, electrical=electrical,
+    criterion_flags(criterion)  # a ValueError naming a criterion that is not one
+    problem = dict(constraints=constraints, n_samples=n_samples, criterion=criterion,
                    clearance=clearance, mu=mu, step_length=step_length, hip_min=hip_min,
                    hip_max=hip_max, clearance_power=clearance_power)  # fmt: skip
     _check_problem(robot, actuators, cons, result, float(speed), problem)
     d = _lagrangian_derivative(robot, actuators, cons, result.u, speed, stats.grid_added,
                                stats.grid_added_on, cert.binding_index, cert.multipliers,
-                               n_samples, electrical)  # fmt: skip
+                               n_samples, criterion)  # fmt: skip
     out = _sensitivities(robot, d, constraints == "physical", step_length, hip_min, hip_max)
     return out._replace(drives=_drive_sensitivities(d[29:], actuators.drives))
 
@@ -244,7 +245,7 @@ def _check_problem(robot, actuators, cons, result, speed, problem) -> None:
     if u.shape != (16,) or np.shape(stats.grid_added) != (N_EXTRA,):
         raise ValueError(f"result.u must be (16,) and result.stats.grid_added ({N_EXTRA},), "
                          f"got {u.shape} and {np.shape(stats.grid_added)}")  # fmt: skip
-    sv = _Solve(robot, actuators, cons, speed, problem["n_samples"], problem["electrical"])
+    sv = _Solve(robot, actuators, cons, speed, problem["n_samples"], problem["criterion"])
     sv.s_extra[:] = stats.grid_added
     sv.extra_on[:] = stats.grid_added_on
     _, g, dC, dg = sv.get(u)
@@ -274,10 +275,13 @@ def _check_problem(robot, actuators, cons, result, speed, problem) -> None:
 
 
 def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, binding,
-                           multipliers, n_samples, electrical) -> np.ndarray:  # fmt: skip
+                           multipliers, n_samples, criterion) -> np.ndarray:  # fmt: skip
     """d/dtheta [C(u) - lambda^T g_binding(u)] (`sensitivities`), one compiled program per
-    (n_samples, electrical)."""
-    key = (int(n_samples), bool(electrical))
+    (n_samples, criterion)."""
+    joule_on_motor, electrical = criterion_flags(criterion)
+    key = (int(n_samples), electrical)  # (the programs' names before "supply")
+    if joule_on_motor:
+        key = key + ("joule_on_motor",)
     names = sample_names(actuators.drives)  # the per-sample rows: SSP, then the drives'
     if names != sample_names():
         key = key + (names,)
@@ -286,7 +290,8 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
 
         def lagrangian(th, robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
             r, a, c = _with_theta(robot, act, cons, th)
-            C, g = _values(r, a, c, u, speed, s_extra, extra_on, key[0], N_GRID, rows, key[1])
+            C, g = _values(r, a, c, u, speed, s_extra, extra_on, key[0], N_GRID, rows, key[1],
+                           joule_on_motor)  # fmt: skip
             return C - jnp.sum(lam * g[idx])
 
         def derivative(*args):
@@ -295,7 +300,9 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
             return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
 
         tag = "-".join(map(str, key[:2]))  # the closure's inputs besides the code: the key
-        if len(key) > 2:  # (the drives' rows, hashed: names hold spaces and brackets)
+        if joule_on_motor:
+            tag += "-motor"
+        if names != sample_names():  # (the drives' rows, hashed: names hold spaces, brackets)
             tag += "-drives" + hashlib.sha256(repr(names).encode()).hexdigest()[:12]
         _LAGRANGE[key] = one_gait_program(derivative, name=f"sensitivities-{tag}")
     # pad the binding set to a fixed size (one compile): padded entries carry lambda = 0
@@ -322,13 +329,13 @@ def precompile_exact(
     constraints: str = "physical",
     n_samples: int = DEFAULT_SAMPLES,
     *,
-    electrical: bool = False,
+    criterion: str = "C",
     clearance: float = 0.02,
     mu: float = 0.8,
     part: str = "all",
 ) -> None:
     """Compile the programs that `solve_exact` and `sensitivities` run for this problem's
-    shapes (n_samples, electrical), by calling each once at gait p, so that the first
+    shapes (n_samples, criterion), by calling each once at gait p, so that the first
     solve does not pay for them; with the persistent compilation cache on
     (`jg.enable_compilation_cache`) other processes then read them from the cache.
     part: "all"; "solve" (the criterion and constraint values with their Jacobian, the
@@ -352,10 +359,10 @@ def precompile_exact(
     )
     speed = float(speed)
     p = jnp.asarray(np.asarray(p, dtype=float))
-    sv = _Solve(robot, actuators, cons, speed, n_samples, electrical)
+    sv = _Solve(robot, actuators, cons, speed, n_samples, criterion)
     u = np.asarray(_to_u(robot, p, speed))
     if part in ("all", "solve"):  # in the order a solve needs them
-        evaluate(robot, actuators, p, speed, n_samples, cons, dense=False, electrical=electrical)
+        evaluate(robot, actuators, p, speed, n_samples, cons, dense=False, criterion=criterion)
         check_feasible(robot, actuators, p, speed, cons)
         sv.get(u, jac=False)
         sv.get(u)
@@ -365,4 +372,4 @@ def precompile_exact(
         local = np.tile(0.5 + np.linspace(-5e-4, 5e-4, 201), MAX_DIPS)  # the fine calls
         np.asarray(_traces_at(robot, sv.cons, p, speed, jnp.asarray(local)))
         _lagrangian_derivative(robot, actuators, cons, u, speed, sv.s_extra, sv.extra_on,
-                               np.zeros(0, int), np.zeros(0), n_samples, electrical)  # fmt: skip
+                               np.zeros(0, int), np.zeros(0), n_samples, criterion)  # fmt: skip

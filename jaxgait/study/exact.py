@@ -113,6 +113,11 @@ class ExactStage:
         return self.memo[key]
 
 
+def _criterion(electrical: bool) -> str:
+    """The criterion a solve minimises: the electrical stage's C_imp, else C."""
+    return "C_imp" if electrical else "C"
+
+
 def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
               maxiter: int) -> dict:  # fmt: skip
     """One exact solve of problem `pr` from p0, as the memo keeps it (`_summary`), with
@@ -120,12 +125,13 @@ def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
     act = pr.actuators()  # (its friction models too)
     res = jg.solve_exact(robot, act, p0, pr.speed, pr.constraints, n_samples,
-                         maxiter=maxiter, **({"outer": 1} if quick else {}), electrical=electrical,
-                         certify=not quick, **pr.limits())  # fmt: skip
+                         maxiter=maxiter, **({"outer": 1} if quick else {}),
+                         criterion=_criterion(electrical), certify=not quick,
+                         **pr.limits())  # fmt: skip
     out = _summary(res)
     if sens and res.certified:  # (the problem as solve_exact was given it)
         out["sensitivities"] = jg.sensitivities(robot, act, res, pr.speed, pr.constraints,
-                                                n_samples, electrical=electrical,
+                                                n_samples, criterion=_criterion(electrical),
                                                 **pr.limits()).as_dict()  # fmt: skip
     return out
 
@@ -144,7 +150,7 @@ def precompile(pr, p, n_samples: int, electrical: bool, part: str) -> None:
     """`jg.precompile_exact` for problem pr's shapes (in a worker)."""
     robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
     jg.precompile_exact(robot, pr.actuators(), p, pr.speed, pr.constraints, n_samples,
-                        electrical=electrical, part=part)  # fmt: skip
+                        criterion=_criterion(electrical), part=part)  # fmt: skip
 
 
 def n_workers(cfg, n_problems: int) -> int:

@@ -67,12 +67,12 @@ def perturbed_start(p, k: int) -> np.ndarray:
     return np.asarray(p, float) * (1.0 + PERTURBATION * z)
 
 
-def spread(replays: dict, knee, coulomb, cset, speed: float = 1.0) -> np.ndarray:
-    """The criteria [J/m] where the replay stops from the start and from each perturbed
-    start held in `replays` (the start's first)."""
+def spread(replays: dict, knee, coulomb, cset, speed: float = 1.0, field: str = "criterion"):
+    """`field` (the criterion [J/m] by default) of the replays from the start and from
+    each perturbed start held in `replays` (the start's first), as an array."""
     key = replay_key(knee, coulomb, cset, speed)
     keys = [key] + [f"{key}/start{k}" for k in range(1, PERTURBED + 1)]
-    return np.array([replays[k]["criterion"] for k in keys if k in replays])
+    return np.array([replays[k][field] for k in keys if k in replays])
 
 
 def curve(records, knee, coulomb, cset, speed):

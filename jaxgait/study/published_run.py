@@ -152,7 +152,7 @@ def run_choices(out: Path, records: list, replays: dict, say) -> list[dict]:
                          "equally spaced, trapezoid rule (same gait: first order, envelope)",
                          quadrature_criterion(robot, act, r["p"], 1.0, s_t, w_t),
                          "C* [J/m]"))  # fmt: skip
-        ev = jg.evaluate(robot, act, np.asarray(r["p"]), 1.0, 33, "paper", joule_on_motor=True)
+        ev = jg.evaluate(robot, act, np.asarray(r["p"]), 1.0, 33, "paper", criterion="C_motor")
         rows.append(_row("Joule losses on", name, "the joint torque", C,
                          "the motor torque (same gait: an upper bound)", float(ev.criterion),
                          "C* [J/m]"))  # fmt: skip

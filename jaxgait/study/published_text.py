@@ -66,7 +66,9 @@ def _spread_cell(replays, knee, c, cset) -> str:
     C = spread(replays, knee, c, cset)
     if len(C) < 2:
         return "-"
-    return f"{_f(np.median(C))} [{_f(C.min())}, {_f(C.max())}]"
+    ok = spread(replays, knee, c, cset, field="feasible_on_samples")
+    return (f"{_f(np.median(C))} [{_f(C.min())}, {_f(C.max())}], {int(np.sum(ok))} of "
+            f"{len(C)} feasible on their samples")  # fmt: skip
 
 
 def _spread_words(replays) -> str:
@@ -75,6 +77,8 @@ def _spread_words(replays) -> str:
     if min(len(C) for C in runs.values()) < 2:
         return ""
     width = [C.max() / C.min() for C in runs.values()]
+    inside = sum(C.min() <= plots.published_criterion(k, c) <= C.max()
+                 for (k, c, _), C in runs.items())  # fmt: skip
     save = [100 * (1 - runs[("rk", c, "paper")] / runs[("ck", c, "paper")])
             for c in (False, True)
             if len(runs[("rk", c, "paper")]) == len(runs[("ck", c, "paper")])]  # fmt: skip
@@ -82,9 +86,11 @@ def _spread_words(replays) -> str:
         f"*From {PERTURBED + 1} starts*: the replay again from {PERTURBED} starts that "
         f"differ from the human-like one by {PERTURBATION:.1%} per parameter (normal, "
         f"seeded 1 to {PERTURBED}): within a series, the largest C is {min(width):.2f} to "
-        f"{max(width):.2f} times the smallest. Where the procedure stops is a draw, not a "
-        "number: the study's own runs are one draw each, and no difference between two "
-        "replays smaller than this spread is a finding."
+        f"{max(width):.2f} times the smallest, and the published C lies between the "
+        f"smallest and the largest in {inside} of the {len(runs)} series. Where the "
+        "procedure stops is a draw, not a number: the study's own runs are one draw each, "
+        "and no difference between two replays smaller than this spread is a finding. "
+        "From the same start the replay is the same bit for bit (tests/test_published.py)."
     )
     if save:
         s = np.concatenate(save)
