@@ -119,7 +119,7 @@ def test_sensitivities_refuse_a_problem_other_than_the_results(solved):
         jg.sensitivities(robot, act, res, V, N)  # (the old order: n_samples fifth)
     with pytest.raises(ValueError, match="constraints must be 'paper' or 'physical'"):
         jg.sensitivities(robot, act, res, V, "bogus", N)
-    for kw in ({"constraints": "paper"}, {"electrical": True}, {"clearance": 0.03}):
+    for kw in ({"constraints": "paper"}, {"criterion": "C_imp"}, {"clearance": 0.03}):
         args = {"constraints": "physical", **kw}
         ((k, v),) = kw.items()
         with pytest.raises(ValueError, match=rf"{k}={v!r}.* not the one this result solved"):
@@ -136,7 +136,7 @@ def test_kkt_holds_with_finite_difference_gradients(solved):
     from jaxgait._solvers.exact import N_EXTRA, N_GRID, _bounds, _compiled
 
     robot, act, _, res = solved
-    _, value, _, _ = _compiled(N, N_GRID, N_EXTRA, False)
+    _, value, _, _ = _compiled(N, N_GRID, N_EXTRA, "C")
     cons = jg.constraint_set("physical")
     args = (jnp.asarray(res.stats.grid_added), jnp.asarray(res.stats.grid_added_on))
 
@@ -315,13 +315,14 @@ def test_precompile_compiles_what_a_solve_and_its_sensitivities_run(solved):
     would add one), and a solve after it adds none either."""
     from jaxgait._gait import evaluation as _criterion
     from jaxgait._gait import feasibility as _feasibility
+    from jaxgait._solvers import dips as _dips
     from jaxgait._solvers import exact as _kkt
     from jaxgait._solvers import sensitivity as _sensitivity
 
     robot, act, _, res = solved
     jg.sensitivities(robot, act, res, V, "physical", N)
-    both, value = _kkt._compiled(N, _kkt.N_GRID, _kkt.N_EXTRA, False)[:2]
-    jitted = [both, value, _kkt._traces_at, _kkt._to_u, _kkt._from_u,
+    both, value = _kkt._compiled(N, _kkt.N_GRID, _kkt.N_EXTRA, "C")[:2]
+    jitted = [both, value, _dips._traces_at, _kkt._to_u, _kkt._from_u,
               _sensitivity._LAGRANGE[(N, False)], _criterion._evaluate_one,
               _feasibility._check_feasible_one]  # fmt: skip
     sizes = lambda: [f._cache_size() for f in jitted]  # noqa: E731

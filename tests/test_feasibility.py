@@ -232,7 +232,7 @@ def test_check_feasible_finds_a_dip_between_its_points():
     minimum refined between the points) does not, by the excess, at the scan's place."""
     from jaxgait._gait.feasibility import check_lows, grid_worst
     from jaxgait._gait.terms import prepare
-    from jaxgait._solvers.exact import _traces_at
+    from jaxgait._solvers.dips import _traces_at
 
     act, v = jg.hydroid_actuators(False), 1.0
     p = jnp.asarray(jg.initial_params(CK, v, False, "paper"))

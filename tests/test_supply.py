@@ -6,6 +6,8 @@ the integral of the motors' electrical power; without regeneration it can only b
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import generic_params
+from oracles.directional import check_directional
 
 import jaxgait as jg
 from jaxgait._gait.supply import _motor_powers
@@ -87,11 +89,33 @@ def test_each_criterion_has_one_name_and_is_made_of_its_parts():
             jg.evaluate(robot, act, p, 1.0, criterion=bad)
 
 
+@pytest.mark.parametrize("knee, coulomb", [("ck", True), ("rk", False)])
+def test_the_supply_energy_without_regeneration_is_a_criterion(knee, coulomb):
+    """criterion="supply_no_regen" on 33 Gauss-Lobatto nodes (its kinks smoothed) against
+    `supply_energy`'s exact max(P, 0) on 40,001 equally spaced samples (0.1 %); never
+    below the regenerative energy by more than its smoothing; the search objective is
+    `evaluate`'s C_E, and its gradient matches central differences."""
+    robot, act = jg.hydroid(knee), jg.hydroid_actuators(coulomb)
+    p = jnp.asarray(jg.initial_params(robot, 1.0, coulomb, "physical"))
+    ev = jg.evaluate(robot, act, p, 1.0, criterion="supply_no_regen", traces=False)
+    sup = jg.supply_energy(robot, act, p, 1.0, n_uniform=40001)
+    assert abs(float(ev.criterion) / float(sup.no_regeneration) - 1) < 1e-3
+    assert float(ev.criterion) > float(sup.regenerative) * (1 - 1e-3)
+    cons = jg.constraint_set("physical")  # (eager, f rounds as the scalar form does)
+    f = jg.objective(33, "supply_no_regen")
+    np.testing.assert_allclose(float(f(p, robot, act, cons, 1.0)), float(ev.penalized),
+                               rtol=1e-8)  # fmt: skip
+    pg = generic_params(robot, 1.0)  # (where the penalties are smooth)
+    check_directional(lambda x: f(x, robot, act, cons, 1.0), pg, seed=5, n=2, h=1e-7,
+                      rtol=1e-3)  # (curved: the smoothed kinks; 1e-4 at h = 1e-7)  # fmt: skip
+
+
 @pytest.mark.slow
 def test_the_exact_solve_minimises_the_supply_energy_and_certifies_it():
     """solve_exact(criterion="supply") from the C optimum: certified, never above the
     supply energy of its start, equal to `supply_energy` at its gait, at least the
-    C_motor of that gait (the impact loss is >= 0), and its sensitivities exist."""
+    C_motor of that gait (the impact loss is >= 0), and its sensitivities exist; the same
+    for "supply_no_regen"."""
     robot, act = jg.hydroid("ck"), jg.hydroid_actuators(True)
     p0 = jg.initial_params(robot, 1.0, True, "physical")
     c_opt = jg.solve_exact(robot, act, p0, 1.0, "physical")
@@ -106,5 +130,16 @@ def test_the_exact_solve_minimises_the_supply_energy_and_certifies_it():
     assert res.criterion >= float(motor.criterion)
     sens = jg.sensitivities(robot, act, res, 1.0, "physical", criterion="supply")
     assert np.all(np.isfinite(sens.kJ)) and np.all(sens.kJ > 0)  # more winding loss costs more
-    with pytest.raises(ValueError, match="criterion must be one of"):
-        jg.solve_exact(robot, act, c_opt.p, 1.0, "physical", criterion="supply_no_regen")
+    # without regeneration: certified, within 0.1 % of the exact max(P, 0) on 40,001
+    # samples at its gait, never above its start, and at least the regenerative energy
+    nr = jg.solve_exact(robot, act, c_opt.p, 1.0, "physical", criterion="supply_no_regen")
+    assert nr.certified, nr.certificate
+    dense = jg.supply_energy(robot, act, nr.p, 1.0, n_uniform=40001)
+    assert abs(nr.criterion / float(dense.no_regeneration) - 1) < 1e-3
+    at_start = jg.evaluate(robot, act, c_opt.p, 1.0, criterion="supply_no_regen", traces=False)
+    assert nr.criterion <= float(at_start.criterion) * (1 + 1e-12)
+    assert nr.criterion >= res.criterion * (1 - 1e-3)  # min no-regen >= min regen
+    sens = jg.sensitivities(robot, act, nr, 1.0, "physical", criterion="supply_no_regen")
+    assert np.all(np.isfinite(sens.kJ)) and np.all(sens.kJ >= 0)
+    with pytest.raises(ValueError, match="criterion must be one of .*got 'supply_regen'"):
+        jg.solve_exact(robot, act, c_opt.p, 1.0, "physical", criterion="supply_regen")

@@ -44,11 +44,13 @@ from .sample_sums import sample_sums
 from .step import N_PARAMS, lobatto_nodes, sample_coefficients
 from .terms import (
     DEFAULT_SAMPLES,
+    NO_REGEN,
     check_inputs,
     criterion_flags,
     finish,
     gait_penalties,
     joint_rates,
+    no_regen_criterion,
     per_metre,
     prepare,
     sample_terms,
@@ -161,7 +163,7 @@ def _no_tangent(tree):
 
 
 def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, electrical,
-              traces=True):  # fmt: skip
+              traces=True, no_regen=False):  # fmt: skip
     """One gait's `Evaluation` (traced: the inputs are not checked; `evaluate` checks)."""
     cons = with_drives(cons, act.drives)  # the drives' limits: rows after the SSP rows
     step, T_raw, p_finite = prepare(robot, p, speed)
@@ -177,6 +179,9 @@ def _evaluate(robot, act, cons, p, speed, n_samples, dense, joule_on_motor, elec
     # penalties (docs/model.md §7): SSP integral, impact and end conditions, reach, T, angles
     imp_psi, end_psi, gait_pen, ang = gait_penalties(robot, cons, step, T_raw)
     CE = finish(T * E / L + coulomb + extra, gait_pen, p_finite)
+    if no_regen:  # the supply's energy without regeneration: its own integrand, in C and C_E
+        C_nr = no_regen_criterion(robot, act, step, n_samples)
+        CE, C = finish(C_nr + T * (E - J - V) / L, gait_pen, p_finite), C_nr
     judged = _verdict(robot, cons, step, inv_T, T_raw, p_finite, n_samples, dense, ang,
                      imp_psi, end_psi)  # fmt: skip
     sampled = _traces(robot, cons, step, inv_T, n_samples, dense) if traces else _NO_TRACES
@@ -250,7 +255,7 @@ def _traces(robot, cons, step, inv_T, n_samples, dense):
                 psi_dense=psi_dense)  # fmt: skip
 
 
-_STATIC = ("n_samples", "dense", "joule_on_motor", "electrical", "traces")
+_STATIC = ("n_samples", "dense", "joule_on_motor", "electrical", "traces", "no_regen")
 _evaluate_jit = jax.jit(_evaluate, static_argnames=_STATIC)
 # a concrete gait (its traced programs kept on disk, jaxgait/_runtime/trace_cache.py)
 _evaluate_one = one_gait_program(_evaluate, name="evaluate", static_argnames=_STATIC)
@@ -267,8 +272,11 @@ def _flag(name, x):
 def _flags(dense, criterion, traces) -> dict:
     """The static flags of `_evaluate` from the public arguments (each checked)."""
     joule_on_motor, electrical = criterion_flags(criterion)
-    return {"dense": _flag("dense", dense), "joule_on_motor": joule_on_motor,
-            "electrical": electrical, "traces": _flag("traces", traces)}  # fmt: skip
+    flags = {"dense": _flag("dense", dense), "joule_on_motor": joule_on_motor,
+             "electrical": electrical, "traces": _flag("traces", traces)}  # fmt: skip
+    if criterion == NO_REGEN:  # (the programs of the other criteria keep their keys)
+        flags["no_regen"] = True
+    return flags
 
 
 def evaluate(
@@ -372,9 +380,10 @@ def _actuator_tail(path) -> tuple:
     return (2,) if names[-1] in ("base_point", "tip_point") else ()
 
 
-def _evaluate_batch(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical, traces):
+def _evaluate_batch(r, a, c, p, v, n_samples, dense, joule_on_motor, electrical, traces,
+                    no_regen=False):  # fmt: skip
     fn = lambda r, a, c, p, v: _evaluate(r, a, c, p, v, n_samples, dense, joule_on_motor,
-                                         electrical, traces)  # fmt: skip
+                                         electrical, traces, no_regen)  # fmt: skip
     return jax.vmap(fn)(r, a, c, p, v)
 
 

@@ -28,10 +28,12 @@ from .terms import (
     CRITERIA,
     DEFAULT_SAMPLES,
     K_PENALTY,
+    NO_REGEN,
     check_inputs,
     criterion_flags,
     finish,
     gait_penalties,
+    no_regen_criterion,
     per_metre,
     point_terms,
     power_terms,
@@ -200,11 +202,18 @@ def _sample_sum_jvp(n_samples, joule_on_motor, primals, tangents):
 _sample_sum.defjvp(_sample_sum_jvp, symbolic_zeros=True)
 
 
-def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, electrical=False):
+def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, electrical=False,
+               no_regen=False):  # fmt: skip
     """C_E alone, the search objective: equal to `_evaluate(...).penalized` to rounding."""
     cons = with_drives(cons, act.drives)  # the drives' limits: rows after the SSP rows
     step, T_raw, p_finite = prepare(robot, p, speed)
     T = step.period
+    if no_regen:  # the supply's energy without regeneration (vectorised samples)
+        _, (_, _, pen) = sample_terms(step.a, step.b, 1.0 / T, robot, act, cons, n_samples, True)
+        w = jnp.asarray(lobatto_nodes(n_samples)[1])
+        C = no_regen_criterion(robot, act, step, n_samples)
+        C = C + T * jnp.sum(w * K_PENALTY * pen) / step.step_length
+        return finish(C, gait_penalties(robot, cons, step, T_raw)[2], p_finite)
     integral = _sample_sum(step.a, step.b, 1.0 / T, robot, act, cons, n_samples, joule_on_motor)
     # the integral holds the penalties' samples too: C here is C_E before `finish`
     C = per_metre(step, act, integral, 0.0, electrical, robot).criterion
@@ -212,7 +221,7 @@ def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, elec
     return finish(C, gait_pen, p_finite)
 
 
-_STATIC = ("n_samples", "joule_on_motor", "electrical")
+_STATIC = ("n_samples", "joule_on_motor", "electrical", "no_regen")
 _penalized_jit = jax.jit(_penalized, static_argnames=_STATIC)
 # a concrete gait (its traced programs kept on disk, jaxgait/_runtime/trace_cache.py)
 _penalized_one = one_gait_program(_penalized, name="penalized", static_argnames=_STATIC)
@@ -240,15 +249,17 @@ class Objective:
     which returns the same object for the same configuration (so a jitted search that
     hashes f compiles once). Hashable and comparable by its configuration."""
 
-    def __init__(self, n_samples: int, joule_on_motor: bool, electrical: bool):
+    def __init__(self, n_samples: int, joule_on_motor: bool, electrical: bool,
+                 no_regen: bool = False):  # fmt: skip
         self.n_samples, self.joule_on_motor, self.electrical = n_samples, joule_on_motor, electrical
+        self.no_regen = no_regen
 
     def __call__(self, p, robot, actuators, constraints: Constraints, speed):
         return _penalized(robot, actuators, constraints, p, speed, self.n_samples,
-                          self.joule_on_motor, self.electrical)  # fmt: skip
+                          self.joule_on_motor, self.electrical, self.no_regen)  # fmt: skip
 
-    def _key(self):
-        return (self.n_samples, self.joule_on_motor, self.electrical)
+    def _key(self):  # (as before NO_REGEN, which is appended)
+        return (self.n_samples, self.joule_on_motor, self.electrical) + (True,) * self.no_regen
 
     def _trace_key(self):  # what identifies it in a kept trace (jaxgait/_runtime/trace_cache.py)
         return repr(self._key())
@@ -271,7 +282,8 @@ class Objective:
         return isinstance(other, Objective) and self._key() == other._key()
 
     def __repr__(self):
-        name = next(k for k, v in CRITERIA.items() if v == self._key()[1:])
+        name = NO_REGEN if self.no_regen else next(k for k, v in CRITERIA.items()
+                                                   if v == self._key()[1:])  # fmt: skip
         return f"jaxgait.objective(n_samples={self.n_samples}, criterion={name!r})"
 
 
@@ -283,8 +295,8 @@ _batched_small, _batched_large = batch_programs(_batch, name="objective_batch", 
 
 
 @functools.cache
-def _objective(n_samples, joule_on_motor, electrical):
-    return Objective(n_samples, joule_on_motor, electrical)
+def _objective(n_samples, joule_on_motor, electrical, no_regen=False):
+    return Objective(n_samples, joule_on_motor, electrical, no_regen)
 
 
 def objective(n_samples: int = DEFAULT_SAMPLES, criterion: str = "C") -> Objective:
@@ -296,4 +308,4 @@ def objective(n_samples: int = DEFAULT_SAMPLES, criterion: str = "C") -> Objecti
     if not isinstance(n_samples, int) or isinstance(n_samples, bool):
         raise ValueError(f"n_samples must be an odd integer >= 5, got {n_samples!r}")
     lobatto_nodes(n_samples)  # ValueError naming n_samples when it is not odd >= 5
-    return _objective(n_samples, *criterion_flags(criterion))
+    return _objective(n_samples, *criterion_flags(criterion), criterion == NO_REGEN)

@@ -15,7 +15,7 @@ from jaxtyping import Array
 
 from .._model.drives import MOMENT_ARM_FLOOR, drive_power_terms, length_of_angle
 from .._model.dynamics import SSPWrench, _safe_div
-from .._model.friction import joint_extra_power
+from .._model.friction import POWER_SMOOTHING, RATE_SMOOTHING, joint_extra_power
 from .._model.kinematics import frames, tables
 from .._model.robot import Actuators, Robot, check_single
 from .._model.ssp_kernel import end_velocities_scalar, sample_dynamics, sample_table
@@ -60,16 +60,75 @@ CRITERIA = {
     "C_motor": (True, False),  # C with the Joule losses on the motor torque
     "C_imp": (False, True),  # C + the impact loss per metre
     "supply": (True, True),  # the supply's energy per metre, with regeneration
+    "supply_no_regen": (True, True),  # ... without: int sum_j max(P_j, 0) dt / L
 }
+NO_REGEN = "supply_no_regen"
 
 
 def criterion_flags(criterion) -> tuple[bool, bool]:
     """(joule_on_motor, impact) of a criterion's name (`CRITERIA`); a ValueError naming
-    the value otherwise."""
+    the value otherwise. (NO_REGEN has the flags of "supply" and its own integrand,
+    `no_regen_powers`: callers test `criterion == NO_REGEN`.)"""
     if not isinstance(criterion, str) or criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {', '.join(map(repr, CRITERIA))}, "
                          f"got {criterion!r}")  # fmt: skip
     return CRITERIA[criterion]
+
+
+def no_regen_criterion(robot, act, step, n_samples: int):
+    """The supply's energy without regeneration, int sum_j max(P_j, 0) dt / L [J/m]
+    (`no_regen_powers`) on the n_samples Gauss-Lobatto nodes of the step."""
+    table, G = sample_table(robot)
+    s, w = lobatto_nodes(n_samples)
+    q, dq, ddq = sample_coefficients(step.a, step.b, 1.0 / step.period, jnp.asarray(s))
+
+    def torque(a, b, c):
+        g = sample_dynamics(robot, table, G, a, b, c)[0]
+        return jnp.stack([g[j] for j in range(6)])
+
+    tau = jax.vmap(torque)(q, dq, ddq)
+    P = no_regen_powers(act, [tau[:, j] for j in range(6)], dq, robot, q)
+    return step.period * jnp.sum(jnp.asarray(w) * P) / step.step_length
+
+
+def _smooth_sign(x, eps):
+    return x / jnp.sqrt(x * x + eps * eps)
+
+
+def no_regen_powers(act, torque, dq, robot=None, q=None):
+    """sum_j max(P_j, 0) [W] at a sample (or elementwise over samples; torque: 6 entries,
+    dq, q: 7), P_j the electrical power of joint j's drive (docs/friction.md): a rotary
+    drive's kJ Gamma_m^2 + Gamma_m dtheta with Gamma_m = Gamma + Fv dtheta + Cs sign
+    (dtheta) (+ the transmission's extra friction power), a linear drive's
+    kJ_lin F^2 + Gamma dtheta + Cs_lin |dl/dt| + Fv_lin (dl/dt)^2 (F = Gamma / r,
+    dl/dt = r dtheta). The kinks are smoothed as the friction models' are: sign(x) as
+    x / sqrt(x^2 + eps^2) with eps = RATE_SMOOTHING, max(P, 0) as
+    (P + sqrt(P^2 + eps^2) - eps) / 2 with eps = POWER_SMOOTHING (below max(P, 0) by at
+    most eps / 2 per joint)."""
+    dtheta = joint_rates(dq)
+    driven = {d.joint: d for d in act.drives}
+    theta = joint_rates(q) if driven else None
+    total = 0.0
+    for j in range(6):
+        g, w = torque[j], dtheta[j]
+        if j in driven:
+            d = driven[j]
+            _, r, force, _ = jnp.vectorize(lambda t, x, d=d: drive_state(robot, d, t, x))(
+                jnp.asarray(theta[j], float), g
+            )
+            rate = r * w
+            P = (d.joule * force**2 + g * w + d.viscous * rate**2
+                 + d.coulomb * rate * _smooth_sign(rate, RATE_SMOOTHING))  # fmt: skip
+        else:
+            gm = g + act.viscous[j] * w + act.coulomb[j] * _smooth_sign(w, RATE_SMOOTHING)
+            P = act.joule[j] * gm**2 + gm * w
+            if act.friction is not None:
+                fr = act.friction
+                P = P + joint_extra_power(fr.load[j], fr.load_back[j], fr.static_excess[j],
+                                          fr.stribeck_speed[j], g, w)  # fmt: skip
+        e = POWER_SMOOTHING
+        total = total + 0.5 * (P + jnp.sqrt(P * P + e * e) - e)
+    return total
 
 
 def point_terms(robot, cons, table, G, q, dq, ddq, s, keep=None):

@@ -42,8 +42,10 @@ from .._gait.feasibility import grid_traces as _grid_traces
 from .._gait.step import joint_total_variation, lobatto_nodes, step_from_posture
 from .._gait.terms import (
     DEFAULT_SAMPLES,
+    NO_REGEN,
     criterion_flags,
     drive_coulomb,
+    no_regen_criterion,
     rotary_coulomb,
     sample_terms,
     step_constraints,
@@ -52,7 +54,6 @@ from .._model.dynamics import joint_matrix
 from .._runtime.jit import one_gait_program
 from .certificate import KKT_TOL as KKT_TOL
 from .certificate import Certificate, binding_list, kkt_certificate
-from .dips import _traces_at as _traces_at  # (its old path)
 from .dips import dips, low_points
 from .knee import _bounds, _from_u, _to_u, posture_from_knees
 from .knee import to_knee_coordinates as to_knee_coordinates  # (benchmarks' old path)
@@ -104,7 +105,7 @@ def _grid(n_grid):
 
 
 def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, rows, electrical,
-            joule_on_motor=False):  # fmt: skip
+            joule_on_motor=False, no_regen=False):  # fmt: skip
     """(C [J/m], g (m,) scaled constraint values, >= 0 when satisfied)."""
     cons = with_drives(cons, act.drives)  # the drives' limits: per-sample rows after the SSP's
     ssp, imp, end = rows
@@ -127,6 +128,8 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     C = (T * jnp.sum(w * (joule_i + viscous_i)) + tv) / L
     if electrical:
         C = C + step.impact_loss / L
+    if no_regen:  # the supply's energy without regeneration: its own integrand
+        C = no_regen_criterion(robot, act, step, n_samples)
     s = jnp.concatenate([jnp.asarray(_grid(n_grid)), s_extra])
     psi = _grid_traces(robot, cons, step, s)[:, np.asarray(ssp)]
     psi = psi / jnp.asarray(cons.scale("ssp")[list(ssp)])
@@ -165,12 +168,12 @@ _FNS: dict = {}
 
 
 def _compiled(n_samples, n_grid, n_extra, criterion, names=SSP_NAMES):
-    """(values with Jacobians, values, layout, rows) of a problem for `criterion`
-    (`jg.CRITERIA`) whose per-sample rows are `names` (`sample_names`: the SSP rows, then
-    its drives' limits)."""
+    """(values with Jacobians, values, layout, rows) for `criterion` (`jg.CRITERIA`) and
+    the per-sample rows `names` (`sample_names`: the SSP rows, then its drives' limits)."""
     joule_on_motor, electrical = criterion_flags(criterion)
-    # (the programs' names and keys before "supply": joule_on_motor only appended)
-    key = (n_samples, n_grid, n_extra, electrical) + ("joule_on_motor",) * joule_on_motor
+    no_regen = criterion == NO_REGEN  # (keys and names as before "supply", these appended:)
+    key = (n_samples, n_grid, n_extra, electrical) + ("motor",) * joule_on_motor
+    key = key + ("nr",) * no_regen
     if names != SSP_NAMES:  # (a problem with drives: its own programs)
         key = key + (names,)
     if key not in _FNS:
@@ -178,7 +181,7 @@ def _compiled(n_samples, n_grid, n_extra, criterion, names=SSP_NAMES):
 
         def both(robot, act, cons, u, speed, s_extra, extra_on):
             f = lambda x: _values(robot, act, cons, x, speed, s_extra, extra_on, n_samples,
-                                  n_grid, rows, electrical, joule_on_motor)  # fmt: skip
+                                  n_grid, rows, electrical, joule_on_motor, no_regen)  # fmt: skip
             primal, tangents = jax.vmap(lambda t: jax.jvp(f, (u,), (t,)), out_axes=(None, 0))(
                 jnp.eye(u.shape[0], dtype=u.dtype)
             )
@@ -186,10 +189,10 @@ def _compiled(n_samples, n_grid, n_extra, criterion, names=SSP_NAMES):
 
         def value(robot, act, cons, u, speed, s_extra, extra_on):
             return _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid,
-                           rows, electrical, joule_on_motor)  # fmt: skip
+                           rows, electrical, joule_on_motor, no_regen)  # fmt: skip
 
         tag = "-".join(map(str, key[:4]))  # the closures' inputs besides the code: the key
-        tag += "-motor" * joule_on_motor
+        tag += "-motor" * joule_on_motor + "-noregen" * no_regen
         if names != SSP_NAMES:  # (the drives' rows, hashed: names hold spaces and brackets)
             tag += "-drives" + hashlib.sha256(repr(names).encode()).hexdigest()[:12]
         _FNS[key] = (one_gait_program(both, name=f"exact_both-{tag}"),

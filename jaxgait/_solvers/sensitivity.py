@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._gait.constraints import CLEARANCE_POWER, sample_names
-from .._gait.terms import DEFAULT_SAMPLES, criterion_flags
+from .._gait.terms import DEFAULT_SAMPLES, NO_REGEN, criterion_flags
 from .._runtime.jit import one_gait_program
 from .certificate import KKT_TOL, free_residual, row_label
 from .dips import MAX_DIPS, _traces_at, dips
@@ -279,9 +279,8 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
     """d/dtheta [C(u) - lambda^T g_binding(u)] (`sensitivities`), one compiled program per
     (n_samples, criterion)."""
     joule_on_motor, electrical = criterion_flags(criterion)
-    key = (int(n_samples), electrical)  # (the programs' names before "supply")
-    if joule_on_motor:
-        key = key + ("joule_on_motor",)
+    no_regen = criterion == NO_REGEN  # (keys and names as before "supply", these appended:)
+    key = (int(n_samples), electrical) + ("motor",) * joule_on_motor + ("nr",) * no_regen
     names = sample_names(actuators.drives)  # the per-sample rows: SSP, then the drives'
     if names != sample_names():
         key = key + (names,)
@@ -291,7 +290,7 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
         def lagrangian(th, robot, act, cons, u, speed, s_extra, extra_on, idx, lam):
             r, a, c = _with_theta(robot, act, cons, th)
             C, g = _values(r, a, c, u, speed, s_extra, extra_on, key[0], N_GRID, rows, key[1],
-                           joule_on_motor)  # fmt: skip
+                           joule_on_motor, no_regen)  # fmt: skip
             return C - jnp.sum(lam * g[idx])
 
         def derivative(*args):
@@ -300,8 +299,7 @@ def _lagrangian_derivative(robot, actuators, cons, u, speed, s_extra, extra_on, 
             return jax.vmap(lambda e: jax.jvp(f, (th,), (e,))[1])(jnp.eye(th.size, dtype=th.dtype))
 
         tag = "-".join(map(str, key[:2]))  # the closure's inputs besides the code: the key
-        if joule_on_motor:
-            tag += "-motor"
+        tag += "-motor" * joule_on_motor + "-noregen" * no_regen
         if names != sample_names():  # (the drives' rows, hashed: names hold spaces, brackets)
             tag += "-drives" + hashlib.sha256(repr(names).encode()).hexdigest()[:12]
         _LAGRANGE[key] = one_gait_program(derivative, name=f"sensitivities-{tag}")
