@@ -100,7 +100,7 @@ def test_a_changed_drive_is_another_study():
     "change, words",
     [
         ({"joint": "elbow"}, "drives[0].joint = 'elbow': must be a joint"),
-        ({"base": "trunk"}, "drives[0].base = 'trunk': must be one of the two bodies"),
+        ({"base": "trunk"}, "drives[0].tip = 'thigh': the support knee is not between trunk"),
         ({"tip": "tibia"}, "drives[0].tip = 'tibia': must be the other body"),
         ({"base_point": [0.1]}, "drives[0].base_point = [0.1]: must be two numbers"),
         ({"joule": -1.0}, "drives[0].joule = -1.0: must be >= 0"),
@@ -135,7 +135,11 @@ def test_a_drive_table_needs_its_keys_and_one_drive_per_joint():
         ("support_knee:tibia=a,0:thigh=0,0.1:joule=1", ["base_point = 'a' is not a number"]),
         ("support_knee:tibia=0,0.1:thigh=0,0.1:jole=1", ["'jole=1': expected KEY=VALUE"]),
         ("support_knee:tibia=0,0.1:thigh=0,0.1:joule=-1", ["joule = -1.0: must be >= 0"]),
-        ("support_knee:tibia=0,0.1:trunk=0,0.1:joule=1", ["tip = 'trunk'", "lies between"]),
+        (
+            "support_knee:thigh=0,0.1:trunk=0,0.1:joule=1",
+            ["tip = 'trunk'", "the support knee is not between support thigh and trunk"],
+        ),
+        ("support_hip:foot=0,0.1:thigh=0,0.1:joule=1", ["base = 'foot'", "is no body next"]),
         ("support_knee:tibia=0,0.1:thigh=0,0.1:joule=1:force_max=nan", ["force_max = nan"]),
         ("swing_elbow:tibia=0,0.1:thigh=0,0.1:joule=1", ["joint = 'swing_elbow'"]),
     ],
@@ -212,3 +216,19 @@ def test_the_report_names_the_drives():
         "15.75 N, Fv_lin 0 N s/m, stroke 0 to 0.36 m, |F| <= 800 N."
     )
     assert drives_line(parse_config(STUDY).to_dict()) is None
+
+
+def test_a_knee_drive_may_span_the_hip_too():
+    """tibia-trunk for the knee (bi-articular) parses, in both legs the same drive."""
+    from jaxgait.study.drive_spec import parse_drive_flag, parse_drives
+
+    (spec,) = parse_drives([parse_drive_flag("support_knee:tibia=-0.07,0.2:trunk=-0.08,-0.05:"
+                                             "joule=2.5e-4")])  # fmt: skip
+    assert (spec.base, spec.tip) == ("support tibia", "trunk")
+    both = parse_drives([{"joint": "knee", "base": "tibia", "tip": "trunk",
+                          "base_point": [-0.07, 0.2], "tip_point": [-0.08, -0.05],
+                          "joule": 2.5e-4}])  # fmt: skip
+    assert [(b.joint, b.base, b.tip) for b in both] == [
+        ("support knee", "support tibia", "trunk"),
+        ("swing knee", "swing tibia", "trunk"),
+    ]

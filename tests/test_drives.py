@@ -259,10 +259,83 @@ def test_the_search_objective_with_a_drive_and_its_gradient():
     check_directional(added, PG, seed=4)
 
 
+# a trunk-tibia knee drive (bi-articular: it spans the hip and the knee), the same
+# coefficients, its tibia point behind the shank and its trunk point behind the hip
+ACROSS = LinearDrive(1, 1, 6, [-0.07, L1 - 0.15], [-0.08, -0.05], joule=0.039 * 0.08**2,
+                     coulomb=1.26 / 0.08, viscous=0.207 / 0.08**2)  # fmt: skip
+
+
+def _dense_added(act_drive, drive, n=20001):
+    """C with `drive` on the knee minus C without the knee's rotary terms, from first
+    principles on n uniform samples: the drive's own losses at F = Gamma_knee / r_knee
+    (`moment_arms` on all of q) and its rate sum_k r_k dtheta_k, and for the other joints
+    it spans, their rotary Joule losses on Gamma_k - F r_k instead of Gamma_k."""
+    step = jg.build_step(CK, PG, 1.0)
+    s = np.linspace(0.0, 1.0, n)
+    q, dq, ddq = jg.sample_step(step, jnp.asarray(s))
+    gamma = np.asarray(jax.vmap(lambda a, b, c: jg.ssp_inverse_dynamics(CK, a, b, c).torque)(
+        q, dq, ddq))  # fmt: skip
+    r = np.asarray(jax.vmap(lambda x: moment_arms(CK, drive, x))(q))
+    ell = np.asarray(jax.vmap(lambda x: drive_length(CK, drive, x))(q))
+    rates = np.asarray(dq @ S7.T)
+    force = gamma[:, 1] / r[:, 1]
+    power = drive.joule * force**2 + drive.viscous * np.sum(r * rates, axis=1) ** 2
+    for k in (k for k in drive.joints if k != 1):
+        power = power + act_drive.joule[k] * ((gamma[:, k] - force * r[:, k]) ** 2
+                                              - gamma[:, k] ** 2)  # fmt: skip
+    t = s * float(step.period)
+    work = np.trapezoid(power, t) + float(drive.coulomb) * np.sum(np.abs(np.diff(ell)))
+    return work / float(step.step_length)
+
+
+def test_a_drive_across_the_hip_and_the_knee_costs_what_its_losses_integrate_to():
+    """A trunk-tibia knee drive: C's change against `_dense_added` (1e-5; the length's
+    variation is sampled in both), its force on its knee and hip is the joint torque it
+    takes (F r_knee = Gamma_knee), the drive traces agree, and the search objective is
+    evaluate's C_E with a gradient that matches central differences."""
+    zero = ACT.replace(joule=ACT.joule.at[1].set(0.0), coulomb=ACT.coulomb.at[1].set(0.0),
+                       viscous=ACT.viscous.at[1].set(0.0))  # fmt: skip
+    a = zero.replace(drives=(ACROSS,))
+    added = float(jg.evaluate(CK, a, PG, 1.0, 129).criterion
+                  - jg.evaluate(CK, zero, PG, 1.0, 129).criterion)  # fmt: skip
+    dense = _dense_added(a, ACROSS)
+    assert abs(added - dense) < 1e-5 * abs(dense), (added, dense)
+    (tr,) = jg.drive_traces(CK, a, PG, 1.0, n=5)
+    step = jg.build_step(CK, PG, 1.0)
+    q, dq, ddq = jg.sample_step(step, tr.s)
+    gamma = jax.vmap(lambda x, y, z: jg.ssp_inverse_dynamics(CK, x, y, z).torque[1])(q, dq, ddq)
+    np.testing.assert_allclose(tr.force * tr.moment_arm, gamma, rtol=1e-12)
+    # with a trunk-thigh hip drive too, the hip drive gives what the knee's does not
+    hip = LinearDrive(2, 2, 6, [-0.07, 0.25], [-0.08, -0.05], joule=0.4)
+    knee, hip_tr = jg.drive_traces(CK, a.replace(drives=(ACROSS, hip)), PG, 1.0, n=5)
+    g_hip = jax.vmap(lambda x, y, z: jg.ssp_inverse_dynamics(CK, x, y, z).torque[2])(q, dq, ddq)
+    r_hip = jax.vmap(lambda x: moment_arms(CK, ACROSS, x)[2])(q)
+    np.testing.assert_allclose(hip_tr.force * hip_tr.moment_arm + knee.force * r_hip, g_hip,
+                               rtol=1e-10, atol=1e-9)  # fmt: skip
+    # its limit rows read its own force, length and moment arm on the knee
+    lim = ACROSS.__class__(1, 1, 6, ACROSS.base_point, ACROSS.tip_point, ACROSS.joule,
+                           stroke_max=1.0, force_max=5e3)  # fmt: skip
+    b = zero.replace(drives=(lim,))
+    names = jg.sample_constraints(b)
+    ev = jg.evaluate(CK, b, PG, 1.0, 33, dense=False)
+    (tl,) = jg.drive_traces(CK, b, PG, 1.0, n=3)  # s = 0, 1/2, 1: Lobatto nodes of 33
+    mid = ev.psi[16]
+    np.testing.assert_allclose(mid[names.index("drive_force_max[support knee]")],
+                               5e3 - tl.force[1], rtol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(mid[names.index("drive_stroke_max[support knee]")],
+                               1.0 - tl.length[1], rtol=1e-9)  # fmt: skip
+    cons = jg.constraint_set("physical")
+    f = jg.objective(jg.DEFAULT_SAMPLES)
+    ev = jg.evaluate(CK, a, PG, 1.0)
+    np.testing.assert_allclose(float(f(PG, CK, a, cons, 1.0)), float(ev.penalized), rtol=1e-9)
+    check_directional(lambda p: f(p, CK, a, cons, 1.0) - f(p, CK, zero, cons, 1.0), PG,
+                      seed=4)  # fmt: skip
+
+
 def test_actuators_refuse_drives_they_cannot_take():
-    both = LinearDrive(1, 1, 6, [0.07, L1 - 0.15], [0.08, 0.10], joule=0.4)  # hip and knee
-    with pytest.raises(ValueError, match=r"drives\[0\] spans joints \[1, 2\]"):
-        ACT.replace(drives=(both,))
+    hip = LinearDrive(2, 1, 6, [-0.07, L1 - 0.15], [0.08, -0.05], joule=0.4)  # hip and knee
+    with pytest.raises(ValueError, match=r"drives\[1\] and drives\[0\] both span joint 1"):
+        ACT.replace(drives=(ACROSS, hip))
     with pytest.raises(ValueError, match="two drives for joint 1"):
         ACT.replace(drives=(KNEE, KNEE))
     with pytest.raises(ValueError, match=r"drives\[0\] must be a LinearDrive"):
@@ -270,8 +343,9 @@ def test_actuators_refuse_drives_they_cannot_take():
 
 
 @pytest.mark.slow
-def test_the_exact_solve_with_a_knee_drive_certifies():
-    a = ACT.replace(drives=(KNEE,))
+@pytest.mark.parametrize("drive", [KNEE, ACROSS], ids=["thigh-tibia", "trunk-tibia"])
+def test_the_exact_solve_with_a_knee_drive_certifies(drive):
+    a = ACT.replace(drives=(drive,))
     p = jg.initial_params(CK, 1.0, True, "physical")
     res = jg.solve_exact(CK, a, p, 1.0, "physical")
     assert res.certified, (res.result, float(res.certificate.kkt_residual))

@@ -15,7 +15,7 @@ from .._model.robot import JOINTS, Actuators
 from .._model.ssp_kernel import sample_table
 from .constraints import constraint_set, sample_names
 from .step import sample_coefficients
-from .terms import check_inputs, drive_state, joint_rates, prepare, traces
+from .terms import actuator_torques, check_inputs, drive_state, joint_rates, prepare, traces
 
 
 class DriveTrace(NamedTuple):
@@ -37,12 +37,18 @@ def _drive_traces(robot, act, p, speed, n):
     q, dq, ddq = sample_coefficients(step.a, step.b, 1.0 / step.period, s)
     _, wrench = traces(robot, constraint_set("paper"), *sample_table(robot), q, dq, ddq, s)
     theta = jnp.stack(joint_rates(q), axis=-1)
+    # each actuator's own torque, and the states of the drives across several joints
+    own, states = actuator_torques(robot, act, list(theta.T), list(wrench.torque.T))
     out = []
     for d in act.drives:
         j = d.joint
-        ell, r, force, _ = jax.vmap(lambda t, g, d=d, j=j: drive_state(robot, d, t, g))(
-            theta[:, j], wrench.torque[:, j]
-        )
+        if j in states:
+            ell, force, _, r = states[j]
+            r = r[d.joints.index(j)]
+        else:
+            ell, r, force, _ = jax.vmap(lambda t, g, d=d: drive_state(robot, d, t, g))(
+                theta[:, j], own[j]
+            )
         out.append((s, ell, r, force))
     return out
 

@@ -6,6 +6,7 @@ constraint variables at a sample, the power integrands, the once-per-step constr
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import jax
@@ -13,7 +14,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from .._model.drives import MOMENT_ARM_FLOOR, drive_power_terms, length_of_angle
+from .._model.drives import (
+    MOMENT_ARM_FLOOR,
+    drive_length,
+    drive_power_terms,
+    length_of_angle,
+    length_of_angles,
+)
 from .._model.dynamics import SSPWrench, _safe_div
 from .._model.friction import POWER_SMOOTHING, RATE_SMOOTHING, joint_extra_power
 from .._model.kinematics import frames, tables
@@ -108,10 +115,18 @@ def no_regen_powers(act, torque, dq, robot=None, q=None):
     dtheta = joint_rates(dq)
     driven = {d.joint: d for d in act.drives}
     theta = joint_rates(q) if driven else None
+    states = {}
+    if multi_drives(act):  # each actuator's own torque (`actuator_torques`)
+        torque, states = actuator_torques(robot, act, theta, torque)
     total = 0.0
     for j in range(6):
         g, w = torque[j], dtheta[j]
-        if j in driven:
+        if j in states:  # a drive across several joints: its force on its length's rate
+            d, (_, force, _, r) = driven[j], states[j]
+            rate = sum(r[i] * dtheta[k] for i, k in enumerate(d.joints))
+            P = (d.joule * force**2 + force * rate + d.viscous * rate**2
+                 + d.coulomb * rate * _smooth_sign(rate, RATE_SMOOTHING))  # fmt: skip
+        elif j in driven:
             d = driven[j]
             _, r, force, _ = jnp.vectorize(lambda t, x, d=d: drive_state(robot, d, t, x))(
                 jnp.asarray(theta[j], float), g
@@ -164,16 +179,64 @@ def drive_state(robot, drive, theta, torque):
     return ell, r, torque / r_safe, sign
 
 
+def multi_drives(act) -> tuple:
+    """The linear drives that span several joints (bi-articular: a trunk-tibia knee drive
+    spans the hip and the knee)."""
+    return tuple(d for d in act.drives if len(d.joints) > 1)
+
+
+def multi_state(robot, drive, theta, torque):
+    """(l [m], F [N], r: the moment arms on `drive.joints` [m]) of a drive that spans
+    several joints, at the joints' angles theta (6 entries) and its own joint's torque
+    (scalars or arrays of samples): F = Gamma_own / r_own, |r_own| floored at
+    `MOMENT_ARM_FLOOR` as for a drive on one joint."""
+    J, own = drive.joints, drive.joints.index(drive.joint)
+
+    def one(*args):
+        th = jnp.stack(args[:-1])
+        ell_of = lambda t: length_of_angles(robot, drive, t)  # noqa: E731
+        ell, r = jax.value_and_grad(ell_of)(th)
+        sign = jnp.where(jax.grad(ell_of)(jnp.zeros_like(th))[own] < 0, -1.0, 1.0)
+        r_own = jnp.where(jnp.abs(r[own]) >= MOMENT_ARM_FLOOR, r[own], sign * MOMENT_ARM_FLOOR)
+        return (ell, args[-1] / r_own, sign, *(r[i] for i in range(len(J))))
+
+    out = jnp.vectorize(one)(*(jnp.asarray(theta[j], float) for j in J),
+                             jnp.asarray(torque, float))  # fmt: skip
+    return out[0], out[1], out[2], out[3:]
+
+
+def actuator_torques(robot, act, theta, torque):
+    """(the torque each joint's own actuator gives (6 entries), {own joint: (l, F, sign,
+    r) of each drive across several joints}): such a drive gives its own joint the whole
+    torque, F r_own = Gamma_own, and each other joint k it spans F r_k, which k's own
+    actuator does not then give (Gamma_k - F r_k). Without such drives: the torques."""
+    torque, states = list(torque), {}
+    for d in multi_drives(act):
+        ell, F, sign, r = multi_state(robot, d, theta, torque[d.joint])
+        for i, k in enumerate(d.joints):
+            if k != d.joint:
+                torque[k] = torque[k] - F * r[i]
+        states[d.joint] = (ell, F, sign, r)
+    return torque, states
+
+
 def drive_values(robot, drives, q, torque) -> list:
     """The rows of the drives' limits at one sample (`constraints.drive_rows` order) [SI],
     from the 7 angles q and the 6 joint torques Gamma (lists or arrays)."""
     theta = joint_rates(q)
     out = []
+    multi = any(len(d.joints) > 1 for d in drives)
+    if multi:  # (the actuators' own torques; the drives across several joints' states)
+        torque, states = actuator_torques(robot, SimpleNamespace(drives=drives), theta, torque)
     for d in drives:
         if not d.limits:
             continue
         j = d.joint
-        ell, r, force, sign = drive_state(robot, d, jnp.asarray(theta[j], float), torque[j])
+        if multi and j in states:
+            ell, force, sign, r = states[j]
+            r = r[d.joints.index(j)]
+        else:
+            ell, r, force, sign = drive_state(robot, d, jnp.asarray(theta[j], float), torque[j])
         cap = lambda x: jnp.minimum(x, LIMIT_CAP)  # noqa: E731
         v = DriveVars(ell, r, force, sign, d.stroke_min, cap(d.stroke_max), cap(d.force_max))
         out += [row.value(v) for field, row in DRIVE_ROWS if field in d.limits]
@@ -214,7 +277,15 @@ def power_terms(act, torque, dq, joule_on_motor, robot=None, q=None):
     joule = viscous = 0.0
     driven = {d.joint: d for d in act.drives}
     theta = joint_rates(q) if driven else None
+    states = {}
+    if multi_drives(act):  # each actuator's own torque (`actuator_torques`)
+        torque, states = actuator_torques(robot, act, theta, torque)
     for j in range(6):
+        if j in states:  # a drive across several joints: kJ_lin F^2, Fv_lin (dl/dt)^2
+            d, (_, force, _, r) = driven[j], states[j]
+            rate = sum(r[i] * dtheta[k] for i, k in enumerate(d.joints))
+            joule, viscous = joule + d.joule * force**2, viscous + d.viscous * rate**2
+            continue
         if j in driven:
             dj, dv = _drive_terms(robot, driven[j], theta[j], torque[j], dtheta[j])
             joule, viscous = joule + dj, viscous + dv
@@ -243,12 +314,28 @@ def rotary_coulomb(act):
     return jnp.where(mask, 0.0, act.coulomb)
 
 
+MULTI_TV_SAMPLES = 1025  # the length of a drive across several joints is sampled this often
+MULTI_TV_EPS = 1e-8  # m: each |l(s_i+1) - l(s_i)| smoothed as sqrt(dl^2 + eps^2)
+
+
 def drive_coulomb(robot, a, b, act):
     """sum over the linear drives of Cs_lin x the total variation of their length over
-    the step [J], exact (`mapped_total_variation`: l is monotone in its joint's angle)."""
-    return sum(d.coulomb * mapped_total_variation(
-                   a, b, d.joint, lambda t, d=d: length_of_angle(robot, d, t))
-               for d in act.drives)  # fmt: skip
+    the step [J]: exact for a drive on one joint (`mapped_total_variation`: l is monotone
+    in its joint's angle), sum |l(s_i+1) - l(s_i)| on MULTI_TV_SAMPLES uniform samples
+    for a drive across several joints, each |dl| as sqrt(dl^2 + MULTI_TV_EPS^2) (below the
+    exact variation by O(h^2) per turning point of l; the smoothing adds eps^2 / 2|dl|
+    to a sample's |dl|, at most eps where dl ~ 0)."""
+    total = 0.0
+    for d in act.drives:
+        if len(d.joints) > 1:
+            q = sample_coefficients(a, b, 1.0, jnp.linspace(0.0, 1.0, MULTI_TV_SAMPLES))[0]
+            ell = jax.vmap(lambda x, d=d: drive_length(robot, d, x))(q)
+            dl = jnp.diff(ell)  # |dl| smoothed (MULTI_TV_EPS): SLSQP's certificate needs it
+            total = total + d.coulomb * jnp.sum(jnp.sqrt(dl * dl + MULTI_TV_EPS**2))
+        else:
+            total = total + d.coulomb * mapped_total_variation(
+                a, b, d.joint, lambda t, d=d: length_of_angle(robot, d, t))  # fmt: skip
+    return total
 
 
 def transmission_terms(friction, torque, dtheta):

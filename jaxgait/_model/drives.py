@@ -257,6 +257,13 @@ def length_of_angle(robot: Robot, drive: LinearDrive, theta) -> Array:
     return drive_length(robot, drive, theta * _JOINT_DIRECTIONS[drive.joint])
 
 
+def length_of_angles(robot: Robot, drive: LinearDrive, theta) -> Array:
+    """l [m] of any drive as a function of the angles theta (len(drive.joints),) [rad] of
+    the joints it spans (`LinearDrive.joints` order; it depends on no other angle)."""
+    q = sum(theta[i] * _JOINT_DIRECTIONS[j] for i, j in enumerate(drive.joints))
+    return drive_length(robot, drive, q)
+
+
 def drive_power_terms(robot: Robot, drive: LinearDrive, theta, torque, rate):
     """(Joule, viscous) loss power [W] of the drive at one sample from its joint's angle,
     torque and rate: kJ_lin (Gamma / r)^2 and Fv_lin (r dtheta)^2, r = dl/dtheta (its

@@ -198,22 +198,26 @@ class Friction(eqx.Module):
 
 
 def _checked_drives(drives) -> tuple:
-    """`drives` as a tuple of linear drives, at most one per joint, each spanning its joint
-    alone, or a ValueError naming the entry."""
+    """`drives` as a tuple of linear drives, at most one per joint, no joint spanned by
+    two drives that each span several (a bi-articular drive gives its other joints a
+    torque that their own actuators then take up: docs/drives.md), or a ValueError naming
+    the entry."""
     if not isinstance(drives, tuple | list):
         raise ValueError(f"Actuators.drives must be a tuple of LinearDrive, got {drives!r}")
-    seen = set()
+    seen, spanned = set(), {}
     for k, d in enumerate(drives):
         if type(d).__name__ != "LinearDrive":
             raise ValueError(f"Actuators.drives[{k}] must be a LinearDrive, got {d!r}")
-        if tuple(d.joints) != (d.joint,):
-            raise ValueError(
-                f"Actuators.drives[{k}] spans joints {list(d.joints)}: a drive across two "
-                "joints (trunk-tibia) is not yet a criterion option; mount it on one joint"
-            )
         if d.joint in seen:
             raise ValueError(f"Actuators.drives has two drives for joint {d.joint}")
         seen.add(d.joint)
+        for j in d.joints if len(d.joints) > 1 else ():
+            if j in spanned:
+                raise ValueError(
+                    f"Actuators.drives[{k}] and drives[{spanned[j]}] both span joint {j} and "
+                    "other joints: at most one drive across several joints per joint"
+                )
+            spanned[j] = k
     return tuple(drives)
 
 

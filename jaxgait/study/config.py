@@ -67,7 +67,7 @@ class StudyConfig:
     refine: bool = True
     refine_starts: int = 3
     refine_maxiter: int = 200
-    electrical: bool = False
+    electrical: bool | str = False  # true = "C_imp"; or "supply", "supply_no_regen"
     exact_workers: int = 0  # worker processes of the exact stage; 0: one per core (<= 8)
     # [[drives]]: linear drives (docs/drives.md), every problem's; empty: rotary joints
     drives: tuple[DriveSpec, ...] = ()
@@ -288,13 +288,20 @@ def _value(key: str, full: str, value: Any) -> Any:
         return value
     if key in FRICTION_DEFAULTS:  # >= 0; the Stribeck speed > 0 (jg.Friction's ranges)
         return float(_num(full, value, 0.0, strict_lo=key == "friction_stribeck_speed"))
-    if key in ("adaptive", "refine", "electrical"):
+    if key == "electrical":  # the electrical stage's criterion (jg.CRITERIA's names)
+        if value in ELECTRICAL or isinstance(value, bool):
+            return value
+        _fail(full, value, f"must be true or false, or a criterion's name, one of "
+              f"{list(ELECTRICAL)}")  # fmt: skip
+    if key in ("adaptive", "refine"):
         if not isinstance(value, bool):
             _fail(full, value, "must be true or false")
         return value
     return float(_num(full, value, 0.0, _REAL_MAX[key]))  # the other keys: reals >= 0
 
 
+# what the electrical stage may minimise (`jg.CRITERIA`: true is "C_imp")
+ELECTRICAL = ("C_imp", "supply", "supply_no_regen")
 _REAL_MAX = {"restart_tol": 1.0, "restart_scale": 1.0, "agree_tol": 1.0, "margin": 10.0,
              "start_spread": 5.0, "xatol": None, "fatol": None}  # fmt: skip
 
@@ -308,8 +315,8 @@ def _check_consistent(data, out, given, source) -> None:
             "lists every key"
         )
     if out.get("electrical") and out.get("refine") is False:
-        _fail(given["electrical"], True, "the electrical criterion is solved by the exact "
-              "stage; it needs search.refine = true")  # fmt: skip
+        _fail(given["electrical"], out["electrical"], "the electrical criterion is solved "
+              "by the exact stage; it needs search.refine = true")  # fmt: skip
     lo, hi = out.get("hip_min", 0.0), out.get("hip_max", 0.0)
     if lo > 0 and hi > 0 and hi <= lo:
         _fail(given["hip_max"], hi, f"must exceed the lower bound hip_min = {lo} (0: no bound)")

@@ -97,20 +97,29 @@ def _joint(key, value) -> str:
 
 def _body(key, value, joint: str) -> str:
     """A body's full name: a full name or a short one (the body of that kind next to the
-    joint); it must be one of the two bodies the joint lies between."""
+    joint; "trunk" is the trunk)."""
     j = JOINTS.index(joint)
     near = [BODIES[CHAIN[j]], BODIES[CHAIN[j + 1]]]
     name = value.replace("_", " ") if isinstance(value, str) else value
     if name in SHORT:
-        match = [b for b in near if b.split()[-1] == name]
-        name = match[0] if match else name
-    if name not in BODIES and name not in SHORT:
+        match = [b for b in near + ["trunk"] if b.split()[-1] == name]
+        if not match:
+            _fail(key, value, f"is no body next to the {joint} ({near}): give its full name, "
+                  f"one of {list(BODIES)}")  # fmt: skip
+        name = match[0]
+    if name not in BODIES:
         _fail(key, value, f"must be a body, one of {list(BODIES)} or a short name "
               f"{list(SHORT)}")  # fmt: skip
-    if name not in near:
-        _fail(key, value, f"must be one of the two bodies the {joint} lies between, {near} "
-              "(a drive spans one joint)")  # fmt: skip
     return name
+
+
+def _spans(key, value, joint: str, base: str, tip: str) -> None:
+    """The joint must lie between the two bodies on the chain (a drive may span more
+    joints, e.g. a trunk-tibia knee drive spans the hip too)."""
+    a, b = sorted((CHAIN.index(BODIES.index(base)), CHAIN.index(BODIES.index(tip))))
+    if not a <= JOINTS.index(joint) < b:
+        _fail(key, value, f"the {joint} is not between {base} and {tip} (they span "
+              f"{[JOINTS[k] for k in range(a, b)]})")  # fmt: skip
 
 
 def _number(key, value, finite=True, positive=False) -> float:
@@ -151,6 +160,7 @@ def parse_drive(table: Any, where: str = "drives[0]") -> DriveSpec:
     tip = _body(f"{where}.tip", table["tip"], joint)
     if base == tip:
         _fail(f"{where}.tip", table["tip"], f"must be the other body than base ({base})")
+    _spans(f"{where}.tip", table["tip"], joint, base, tip)
     out: dict[str, Any] = {"joint": joint, "base": base, "tip": tip}
     for k in ("base_point", "tip_point"):
         out[k] = _point(f"{where}.{k}", table[k])

@@ -19,7 +19,7 @@ import numpy as np
 
 import jaxgait as jg
 
-from .problems import FIELDS, dense_eval, dominance_violations, friction_extra
+from .problems import FIELDS, ORDERED, dense_eval, dominance_violations, friction_extra
 from .records import GaitRecord, to_plain
 
 CERTIFIED_KKT = jg.KKT_TOL  # certified: feasible and a KKT residual at most this
@@ -113,9 +113,17 @@ class ExactStage:
         return self.memo[key]
 
 
-def _criterion(electrical: bool) -> str:
-    """The criterion a solve minimises: the electrical stage's C_imp, else C."""
+def _criterion(electrical) -> str:
+    """The criterion a solve minimises: the electrical stage's (`search.electrical`: true
+    is "C_imp", or a criterion's name), else C."""
+    if isinstance(electrical, str):
+        return electrical
     return "C_imp" if electrical else "C"
+
+
+def _prefix(name: str) -> str:
+    """The electrical stage's memo prefix for criterion `name` (C_imp's as before)."""
+    return "E" if name == "C_imp" else f"E:{name}:"
 
 
 def solve_one(pr, p0, quick: bool, sens: bool, electrical: bool, n_samples: int,
@@ -316,21 +324,25 @@ def electrical_stage(problems, records: list[GaitRecord], lineages, cfg, stage: 
     P = len(problems)
     t0 = time.perf_counter()
     out = list(records)
+    name = _criterion(cfg.electrical)
+    pre = _prefix(name)
     # (from the C optimum first)
-    for i, full, vals in _each_problem(stage, records, lineages, cfg, "E", False, True, status):
+    for i, full, vals in _each_problem(stage, records, lineages, cfg, pre, False, name, status):
         pr, rec = problems[i], records[i]
-        at_c = float(rec.criterion) + float(rec.impact_loss_per_m)  # C_imp of C's optimum
+        at_c = _at_c_optimum(pr, rec, name, cfg)  # the criterion at C's optimum
         if not (full["feasible"] and full["criterion"] <= at_c * (1 + 1e-9)):
             # worse than the C optimum itself (whose quick solve ended off its grid):
             # solved to the end from there
-            again = stage.solve(f"E{i}/fromC", i, rec.p, quick=False, electrical=True)
+            again = stage.solve(f"{pre}{i}/fromC", i, rec.p, quick=False, electrical=name)
             if again["feasible"] and (not full["feasible"] or
                                       again["criterion"] < full["criterion"]):  # fmt: skip
                 full = again
         e = _electrical_record(pr, full, vals, cfg)
+        if name != "C_imp":  # (C_imp's entries as the committed studies wrote them)
+            e = {**e, "criterion_name": name, "at_c_optimum": at_c}
         out[i] = dataclasses.replace(rec, electrical=e)
         say(f"electrical {i + 1}/{P} {pr.knee} Coulomb {'on' if pr.coulomb else 'off'} "
-            f"{pr.constraints} {pr.speed:g} m/s: C_imp {e['criterion']:.4g} J/m (C "
+            f"{pr.constraints} {pr.speed:g} m/s: {name} {e['criterion']:.4g} J/m (C "
             f"{e['criterion_C']:.4g} + impact {e['impact_loss_per_m']:.4g}), "
             f"{e['n_agree']} of {e['n_exact']} agree, KKT {e['kkt_residual']:.1e} "
             f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
@@ -338,9 +350,22 @@ def electrical_stage(problems, records: list[GaitRecord], lineages, cfg, stage: 
     return _repair_electrical(problems, out, stage, cfg, say)
 
 
+def _at_c_optimum(pr, rec: GaitRecord, name: str, cfg) -> float:
+    """The electrical criterion `name` at the C optimum's gait [J/m]."""
+    if name == "C_imp":  # (as the committed studies computed it)
+        return float(rec.criterion) + float(rec.impact_loss_per_m)
+    robot = jg.hydroid(pr.knee, r1=pr.r1, r2=pr.r2)
+    ev = jg.evaluate(robot, pr.actuators(), np.asarray(rec.p), pr.speed, cfg.n_samples,
+                     pr.cons(), dense=False, criterion=name, traces=False)  # fmt: skip
+    return float(ev.criterion)
+
+
 def _with_electrical(records: list[GaitRecord], i: int, e: dict) -> None:
-    """records[i] (a list of the stage's own) replaced by a record with `electrical` e."""
-    records[i] = dataclasses.replace(records[i], electrical=e)
+    """records[i] (a list of the stage's own) replaced by a record with `electrical` e
+    (the criterion's name and its value at the C optimum carried over)."""
+    old = records[i].electrical or {}
+    keep = {k: old[k] for k in ("criterion_name", "at_c_optimum") if k in old}
+    records[i] = dataclasses.replace(records[i], electrical={**e, **keep})
 
 
 def _cross_electrical(problems, records, stage: ExactStage, cfg, say, status):
@@ -349,6 +374,8 @@ def _cross_electrical(problems, records, stage: ExactStage, cfg, say, status):
     their own starts are C's optima and search results, which may all lie in C's basin.
     Returns the records, the problems solved again with their new `electrical`."""
     records = list(records)
+    name = _criterion(cfg.electrical)
+    pre = _prefix(name)
     todo = [i for i, r in enumerate(records) if not r.electrical["converged"]]
     for n, i in enumerate(todo):
         status(f"electrical criterion, cross round: problem {n + 1}/{len(todo)}")
@@ -358,15 +385,15 @@ def _cross_electrical(problems, records, stage: ExactStage, cfg, say, status):
             for j, q in enumerate(problems)
             if j != i and (q.speed, q.prescribed_step) == (pr.speed, pr.prescribed_step)
         ]
-        quick = [stage.solve(f"E{i}/x{j}", i, records[j].electrical["p"], quick=True,
-                             electrical=True) for j in others]  # fmt: skip
+        quick = [stage.solve(f"{pre}{i}/x{j}", i, records[j].electrical["p"], quick=True,
+                             electrical=name) for j in others]  # fmt: skip
         vals = np.array([q["solve_criterion"] if q["solve_feasible"] else np.inf for q in quick])
         all_vals = np.concatenate([np.asarray(old["solves"], float), vals])
         if not np.isfinite(vals).any() or vals.min() >= old["criterion"] * (1 - 1e-6):
             e = _electrical_record(pr, _as_full(old), all_vals, cfg, old.get("source", "exact"))
         else:
-            full = stage.solve(f"E{i}/xfull", i, quick[int(np.argmin(vals))]["p"],
-                               quick=False, electrical=True)  # fmt: skip
+            full = stage.solve(f"{pre}{i}/xfull", i, quick[int(np.argmin(vals))]["p"],
+                               quick=False, electrical=name)  # fmt: skip
             better = full["feasible"] and full["criterion"] < old["criterion"]
             source = "exact-cross" if better else old.get("source", "exact")
             e = _electrical_record(pr, full if better else _as_full(old), all_vals, cfg, source)
@@ -388,11 +415,12 @@ def _repair_electrical(problems, records, stage: ExactStage, cfg, say, rounds: i
     as for C (`run.dominance_violations` on the records' C_imp* entries): the dominated
     problem solved again from the dominating gait. Returns the records."""
     records = list(records)
+    name = _criterion(cfg.electrical)
     for rnd in range(rounds):
         proxies = [dataclasses.replace(r, criterion=float(r.electrical["criterion"]),
                                        feasible=bool(r.electrical["feasible"]),
                                        p=tuple(r.electrical["p"])) for r in records]  # fmt: skip
-        bad = dominance_violations(proxies)
+        bad = dominance_violations(proxies, kinds=ORDERED[name])
         if not bad:
             break
         say(f"electrical: {len(bad)} dominance violations; solving the dominated problems "
@@ -400,8 +428,8 @@ def _repair_electrical(problems, records, stage: ExactStage, cfg, say, rounds: i
         index = {id(x): i for i, x in enumerate(proxies)}
         for cheap, dear in bad:
             j = index[id(dear)]
-            full = stage.solve(f"E{j}/from{index[id(cheap)]}r{rnd}", j, cheap.p,
-                               quick=False, electrical=True)  # fmt: skip
+            full = stage.solve(f"{_prefix(name)}{j}/from{index[id(cheap)]}r{rnd}", j, cheap.p,
+                               quick=False, electrical=name)  # fmt: skip
             lo = records[j].electrical
             if full["feasible"] and (not lo["feasible"] or full["criterion"] < lo["criterion"]):
                 vals = np.asarray(lo["solves"], float)  # judged against the new best

@@ -106,7 +106,8 @@ def _fig3_electrical(main):
                 v = [r.speed for r in pick]
                 name = f"{knee.upper()}, Coulomb {'on' if coulomb else 'off'}"
                 ce = [r.electrical["criterion"] for r in pick]
-                ax.plot(v, ce, "o-", ms=3, color=f"C{n}", label=f"{name}: C_imp*",
+                crit = pick[0].electrical.get("criterion_name", "C_imp")
+                ax.plot(v, ce, "o-", ms=3, color=f"C{n}", label=f"{name}: {crit}*",
                         markevery=[bool(r.electrical.get("converged")) for r in pick])  # fmt: skip
                 weak = [(x, y) for x, y, r in zip(v, ce, pick, strict=True)
                         if not r.electrical.get("converged")]  # fmt: skip

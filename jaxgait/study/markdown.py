@@ -20,7 +20,7 @@ from .discussion import differences
 from .figures import CAPTIONS, FIGURE_SAMPLES, FIGURES, radius_subset
 from .records import SETS, TABLE_SPEED, dedup
 from .summary import DOMINANCE_TOL
-from .text import band, fmt, md_table, num, onoff
+from .text import band, fmt, md_table, num, onoff, supply_section
 
 __all__ = ["report_text", "title"]
 
@@ -223,7 +223,12 @@ def _dominance_section(summary) -> list[str]:
     ]
     if dom.get("run") is not None:
         lines[0] += f" The run reported {dom['run']}."
-    if any(row[c] and row[c].get("electrical") for row in summary["table1"] for c in SETS):
+    if summary.get("electrical", {}).get("name", "C_imp") != "C_imp":
+        lines[0] += (f" The electrical criterion {summary['electrical']['name']}* obeys the "
+                     "physical >= paper and the step relations (not Coulomb on >= off: its "
+                     "Joule term on the motor torque may fall with friction); those pairs "
+                     "are counted too.")  # fmt: skip
+    elif any(row[c] and row[c].get("electrical") for row in summary["table1"] for c in SETS):
         lines[0] += (" With the electrical criterion, C_imp* >= C* for every problem (the impact "
                      "loss is >= 0 under the same constraints) and C_imp* obeys the same two "
                      "relations; those pairs are counted too.")  # fmt: skip
@@ -236,6 +241,7 @@ def _dominance_section(summary) -> list[str]:
                 "electrical coulomb": "C_imp*: Coulomb on < off",
                 "electrical constraints": "C_imp*: physical < paper",
                 "electrical step": "C_imp*: prescribed step < free"}[v["kind"]]  # fmt: skip
+        what = what.replace("C_imp", summary.get("electrical", {}).get("name", "C_imp"))
         hi, lo = v["expected_higher"], v["lower"]
         rows.append([*_problem_cells(v), what,
                      fmt(hi["criterion"], 2) + ("" if hi["feasible"] else " (infeasible)"),
@@ -521,6 +527,8 @@ def _electrical_section(summary) -> list[str]:
     conv = summary["electrical"]
     weak = [f"{b['knee'].upper()} {b['constraints']} Coulomb {onoff(b['coulomb'])} "
             f"{b['speed']:g} m/s" for b in conv["not_converged"]]  # fmt: skip
+    if conv.get("name", "C_imp") != "C_imp":
+        return supply_section(conv, weak, rows)
     return [
         "## Table I, electrical criterion", "",
         f"{conv['n_converged']} of {conv['n']} C_imp* optima converged (certified, and at "

@@ -215,9 +215,18 @@ def dominance_pairs(records, key=problem_key) -> list[tuple[str, Any, Any]]:
     return out
 
 
-def dominance_violations(records, rel: float = 1e-3) -> list[tuple[Any, Any]]:
+# the dominance relations each electrical criterion's optima must obey (`dominance_pairs`
+# kinds): all for C_imp; "coulomb" not for the supply's energies, whose Joule term on the
+# motor torque Gamma + Cs sign(dtheta) may fall when Coulomb friction is added
+ORDERED = {"C_imp": None, "supply": ("step", "constraints"),
+           "supply_no_regen": ("step", "constraints")}  # fmt: skip
+
+
+def dominance_violations(records, rel: float = 1e-3, kinds=None) -> list[tuple[Any, Any]]:
     """Pairs (cheaper, dearer) of `records` (GaitRecords, or gaits.json dicts) that
     contradict optimality (`dominance_pairs`: the record expected higher is cheaper than
-    the other by more than `rel`). Infeasible records count as +inf."""
-    return [(hi, lo) for _, hi, lo in dominance_pairs(records)
-            if _optimum(lo) > _optimum(hi) * (1 + rel)]  # fmt: skip
+    the other by more than `rel`), of the `kinds` given (None: all). Infeasible records
+    count as +inf."""
+    return [(hi, lo) for kind, hi, lo in dominance_pairs(records)
+            if (kinds is None or kind in kinds)
+            and _optimum(lo) > _optimum(hi) * (1 + rel)]  # fmt: skip

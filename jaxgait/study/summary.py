@@ -25,7 +25,7 @@ from ..plots import (
     PUBLISHED_RK_SAVING,
     published_criterion,
 )
-from .problems import dominance_pairs
+from .problems import ORDERED, dominance_pairs
 from .records import (
     SERIES,
     SETS,
@@ -91,7 +91,7 @@ def _electrical_point(r: GaitRecord) -> dict[str, Any] | None:
     e = r.electrical
     if not e:
         return None
-    at_c = r.criterion + _num(r.impact_loss_per_m)
+    at_c = _num(e.get("at_c_optimum", r.criterion + _num(r.impact_loss_per_m)))
     return {
         "criterion": _num(e.get("criterion")), "criterion_C": _num(e.get("criterion_C")),
         "impact_loss_per_m": _num(e.get("impact_loss_per_m")),
@@ -192,11 +192,15 @@ def dominance(records, tol: float = DOMINANCE_TOL) -> dict[str, Any]:
     +inf."""
     recs = sorted(dedup(records), key=lambda r: r.key)
     pairs = []  # (kind, the record expected higher, its (value, feasible), the lower's)
+    name = electrical_name(recs)
     for prefix, value in (("", _c_value), ("electrical ", _e_value)):
         valued = [r for r in recs if value(r) is not None]
+        kinds = ORDERED[name] if prefix else None  # (what this criterion's optima obey)
         pairs += [(prefix + kind, hi, value(hi), value(lo))
-                  for kind, hi, lo in dominance_pairs(valued)]  # fmt: skip
-    pairs += [("electrical >= C", r, _e_value(r), _c_value(r)) for r in recs if r.electrical]
+                  for kind, hi, lo in dominance_pairs(valued)
+                  if kinds is None or kind in kinds]  # fmt: skip
+    if name == "C_imp":  # (C + an impact loss >= 0 under the same constraints)
+        pairs += [("electrical >= C", r, _e_value(r), _c_value(r)) for r in recs if r.electrical]
     violations = []
     for kind, hi, (c_hi, f_hi), (c_lo, f_lo) in pairs:
         o_hi, o_lo = (c_hi if f_hi else math.inf), (c_lo if f_lo else math.inf)
@@ -303,11 +307,19 @@ def _infeasible(records) -> list[dict[str, Any]]:
     ]
 
 
+def electrical_name(records) -> str:
+    """The criterion the records' electrical entries hold ("C_imp" unless they say)."""
+    names = {r.electrical.get("criterion_name", "C_imp") for r in records if r.electrical}
+    return names.pop() if len(names) == 1 else "C_imp"
+
+
 def _electrical(records) -> dict[str, Any]:
-    """Counts of the records with a C_imp* optimum, certified and converged, and the
-    problems whose C_imp* did not converge."""
+    """Counts of the records with an electrical optimum (C_imp* or the criterion named),
+    certified and converged, the problems whose optimum did not converge, its name."""
     ordered = sorted(records, key=lambda r: r.key)
+    name = electrical_name(records)
     return {
+        **({"name": name} if name != "C_imp" else {}),  # (C_imp's summary as before)
         "n": sum(bool(r.electrical) for r in records),
         "n_certified": sum(bool(r.electrical and r.electrical.get("certified")) for r in records),
         "n_converged": sum(bool(r.electrical and r.electrical.get("converged")) for r in records),

@@ -43,3 +43,30 @@ def md_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
     return lines
+
+
+SUPPLY_WORDS = {
+    "supply": "the energy the supply delivers per metre, with regeneration (the criterion "
+              "with the Joule losses on the motor torque plus the impact loss per metre)",
+    "supply_no_regen": "the energy the supply delivers per metre without regeneration "
+                       "(int sum_j max(P_j, 0) dt / L)",
+}  # fmt: skip
+
+
+def supply_section(conv, weak, rows) -> list[str]:
+    """The electrical section when the stage minimised a supply energy (`search.electrical
+    = "supply"` or `"supply_no_regen"`, docs/friction.md)."""
+    name = conv["name"]
+    return [
+        f"## Table I, electrical criterion: {name}", "",
+        f"{conv['n_converged']} of {conv['n']} {name}* optima converged (certified, and at "
+        f"least 3 exact solves from distinct starts within 1 %), {conv['n_certified']} "
+        "certified" + (f"; not converged: {', '.join(weak)}." if weak else "."), "",
+        f"{name}: {SUPPLY_WORDS[name]} (`search.electrical = \"{name}\"`; docs/friction.md). "
+        f"{name}* is solved for on its own (exact solves from the C optimum and the search's "
+        f"next best gaits); beside it, C* and {name} of the C optimum, then C and the impact "
+        f"loss of the {name}* gait.", "",
+        *md_table(["series", "set", "v [m/s]", "C* [J/m]", f"{name} of the C optimum [J/m]",
+                   f"{name}* [J/m]", "its gait's C [J/m]", "its impact loss [J/m]",
+                   f"impact / {name}*"], rows),
+    ]  # fmt: skip
