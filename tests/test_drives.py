@@ -290,9 +290,8 @@ def _dense_added(act_drive, drive, n=20001):
 
 def test_a_drive_across_the_hip_and_the_knee_costs_what_its_losses_integrate_to():
     """A trunk-tibia knee drive: C's change against `_dense_added` (1e-5; the length's
-    variation is sampled in both), its force on its knee and hip is the joint torque it
-    takes (F r_knee = Gamma_knee), the drive traces agree, and the search objective is
-    evaluate's C_E with a gradient that matches central differences."""
+    variation is sampled in both) and its force on its knee is the joint torque it takes
+    (F r_knee = Gamma_knee)."""
     zero = ACT.replace(joule=ACT.joule.at[1].set(0.0), coulomb=ACT.coulomb.at[1].set(0.0),
                        viscous=ACT.viscous.at[1].set(0.0))  # fmt: skip
     a = zero.replace(drives=(ACROSS,))
@@ -305,7 +304,18 @@ def test_a_drive_across_the_hip_and_the_knee_costs_what_its_losses_integrate_to(
     q, dq, ddq = jg.sample_step(step, tr.s)
     gamma = jax.vmap(lambda x, y, z: jg.ssp_inverse_dynamics(CK, x, y, z).torque[1])(q, dq, ddq)
     np.testing.assert_allclose(tr.force * tr.moment_arm, gamma, rtol=1e-12)
-    # with a trunk-thigh hip drive too, the hip drive gives what the knee's does not
+
+
+@pytest.mark.slow  # (several drive sets: a program each)
+def test_a_drive_across_the_hip_and_the_knee_shares_the_hip_and_has_its_limits():
+    """With a trunk-thigh hip drive too, the two drives' torques at the hip sum to the
+    hip's torque; the limit rows read the drive's own force and length; the search
+    objective is evaluate's C_E with a gradient that matches central differences."""
+    zero = ACT.replace(joule=ACT.joule.at[1].set(0.0), coulomb=ACT.coulomb.at[1].set(0.0),
+                       viscous=ACT.viscous.at[1].set(0.0))  # fmt: skip
+    a = zero.replace(drives=(ACROSS,))
+    step = jg.build_step(CK, PG, 1.0)
+    q, dq, ddq = jg.sample_step(step, jnp.linspace(0.0, 1.0, 5))
     hip = LinearDrive(2, 2, 6, [-0.07, 0.25], [-0.08, -0.05], joule=0.4)
     knee, hip_tr = jg.drive_traces(CK, a.replace(drives=(ACROSS, hip)), PG, 1.0, n=5)
     g_hip = jax.vmap(lambda x, y, z: jg.ssp_inverse_dynamics(CK, x, y, z).torque[2])(q, dq, ddq)

@@ -105,6 +105,8 @@ def test_the_supply_energy_without_regeneration_is_a_criterion(knee, coulomb):
     f = jg.objective(33, "supply_no_regen")
     np.testing.assert_allclose(float(f(p, robot, act, cons, 1.0)), float(ev.penalized),
                                rtol=1e-8)  # fmt: skip
+    if knee == "rk":  # (the gradient's check once: a program of its own)
+        return
     pg = generic_params(robot, 1.0)  # (where the penalties are smooth)
     check_directional(lambda x: f(x, robot, act, cons, 1.0), pg, seed=5, n=2, h=1e-7,
                       rtol=1e-3)  # (curved: the smoothed kinks; 1e-4 at h = 1e-7)  # fmt: skip
