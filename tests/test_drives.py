@@ -288,6 +288,7 @@ def _dense_added(act_drive, drive, n=20001):
     return work / float(step.step_length)
 
 
+@pytest.mark.slow  # (its own programs: the fast tier's budget)
 def test_a_drive_across_the_hip_and_the_knee_costs_what_its_losses_integrate_to():
     """A trunk-tibia knee drive: C's change against `_dense_added` (1e-5; the length's
     variation is sampled in both) and its force on its knee is the joint torque it takes

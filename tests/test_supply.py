@@ -63,6 +63,7 @@ def test_a_bad_sample_count_is_refused():
         jg.supply_energy(robot, act, jg.initial_params(robot, 1.0), 1.0, n_uniform=2)
 
 
+@pytest.mark.slow  # (a program per criterion: the fast tier's budget)
 def test_each_criterion_has_one_name_and_is_made_of_its_parts():
     """`criterion=` of evaluate: "C_imp" is C plus the impact loss per metre, "supply" is
     "C_motor" plus it and equals `supply_energy`'s regenerative energy; the search
@@ -89,6 +90,7 @@ def test_each_criterion_has_one_name_and_is_made_of_its_parts():
             jg.evaluate(robot, act, p, 1.0, criterion=bad)
 
 
+@pytest.mark.slow  # (a program per criterion: the fast tier's budget)
 @pytest.mark.parametrize("knee, coulomb", [("ck", True), ("rk", False)])
 def test_the_supply_energy_without_regeneration_is_a_criterion(knee, coulomb):
     """criterion="supply_no_regen" on 33 Gauss-Lobatto nodes (its kinks smoothed) against
