@@ -38,7 +38,7 @@ def _drive_traces(robot, act, p, speed, n):
     _, wrench = traces(robot, constraint_set("paper"), *sample_table(robot), q, dq, ddq, s)
     theta = jnp.stack(joint_rates(q), axis=-1)
     # each actuator's own torque, and the states of the drives across several joints
-    own, states = actuator_torques(robot, act, list(theta.T), list(wrench.torque.T))
+    own, states = actuator_torques(robot, act.drives, list(theta.T), list(wrench.torque.T))
     out = []
     for d in act.drives:
         j = d.joint

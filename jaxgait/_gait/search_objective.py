@@ -209,9 +209,10 @@ def _penalized(robot, act, cons, p, speed, n_samples, joule_on_motor=False, elec
     step, T_raw, p_finite = prepare(robot, p, speed)
     T = step.period
     if no_regen:  # the supply's energy without regeneration (vectorised samples)
-        _, (_, _, pen) = sample_terms(step.a, step.b, 1.0 / T, robot, act, cons, n_samples, True)
+        (q, dq, _, _, wr), (_, _, pen) = sample_terms(step.a, step.b, 1.0 / T, robot, act,
+                                                      cons, n_samples, True)  # fmt: skip
         w = jnp.asarray(lobatto_nodes(n_samples)[1])
-        C = no_regen_criterion(robot, act, step, n_samples)
+        C = no_regen_criterion(robot, act, step, n_samples, (q, dq, wr.torque))
         C = C + T * jnp.sum(w * K_PENALTY * pen) / step.step_length
         return finish(C, gait_penalties(robot, cons, step, T_raw)[2], p_finite)
     integral = _sample_sum(step.a, step.b, 1.0 / T, robot, act, cons, n_samples, joule_on_motor)

@@ -6,7 +6,6 @@ constraint variables at a sample, the power integrands, the once-per-step constr
 
 from __future__ import annotations
 
-from types import SimpleNamespace
 from typing import NamedTuple
 
 import jax
@@ -82,18 +81,23 @@ def criterion_flags(criterion) -> tuple[bool, bool]:
     return CRITERIA[criterion]
 
 
-def no_regen_criterion(robot, act, step, n_samples: int):
+def no_regen_criterion(robot, act, step, n_samples: int, samples=None):
     """The supply's energy without regeneration, int sum_j max(P_j, 0) dt / L [J/m]
-    (`no_regen_powers`) on the n_samples Gauss-Lobatto nodes of the step."""
-    table, G = sample_table(robot)
-    s, w = lobatto_nodes(n_samples)
-    q, dq, ddq = sample_coefficients(step.a, step.b, 1.0 / step.period, jnp.asarray(s))
+    (`no_regen_powers`) on the n_samples Gauss-Lobatto nodes of the step; `samples`:
+    their (q, dq, torque (n, 6)) where the caller has them (`sample_terms`), else
+    computed here."""
+    w = lobatto_nodes(n_samples)[1]
+    if samples is None:
+        table, G = sample_table(robot)
+        s = jnp.asarray(lobatto_nodes(n_samples)[0])
+        q, dq, ddq = sample_coefficients(step.a, step.b, 1.0 / step.period, s)
 
-    def torque(a, b, c):
-        g = sample_dynamics(robot, table, G, a, b, c)[0]
-        return jnp.stack([g[j] for j in range(6)])
+        def one(a, b, c):
+            g = sample_dynamics(robot, table, G, a, b, c)[0]
+            return jnp.stack([g[j] for j in range(6)])
 
-    tau = jax.vmap(torque)(q, dq, ddq)
+        samples = (q, dq, jax.vmap(one)(q, dq, ddq))
+    q, dq, tau = samples
     P = no_regen_powers(act, [tau[:, j] for j in range(6)], dq, robot, q)
     return step.period * jnp.sum(jnp.asarray(w) * P) / step.step_length
 
@@ -117,22 +121,21 @@ def no_regen_powers(act, torque, dq, robot=None, q=None):
     theta = joint_rates(q) if driven else None
     states = {}
     if multi_drives(act):  # each actuator's own torque (`actuator_torques`)
-        torque, states = actuator_torques(robot, act, theta, torque)
+        torque, states = actuator_torques(robot, act.drives, theta, torque)
     total = 0.0
     for j in range(6):
         g, w = torque[j], dtheta[j]
-        if j in states:  # a drive across several joints: its force on its length's rate
-            d, (_, force, _, r) = driven[j], states[j]
-            rate = sum(r[i] * dtheta[k] for i, k in enumerate(d.joints))
-            P = (d.joule * force**2 + force * rate + d.viscous * rate**2
-                 + d.coulomb * rate * _smooth_sign(rate, RATE_SMOOTHING))  # fmt: skip
-        elif j in driven:
+        if j in driven:  # its force F and length rate dl/dt (F dl/dt = its joints' power)
             d = driven[j]
-            _, r, force, _ = jnp.vectorize(lambda t, x, d=d: drive_state(robot, d, t, x))(
-                jnp.asarray(theta[j], float), g
-            )
-            rate = r * w
-            P = (d.joule * force**2 + g * w + d.viscous * rate**2
+            if j in states:  # across several joints
+                _, force, _, r = states[j]
+                rate = sum(r[i] * dtheta[k] for i, k in enumerate(d.joints))
+            else:
+                _, r, force, _ = jnp.vectorize(lambda t, x, d=d: drive_state(robot, d, t, x))(
+                    jnp.asarray(theta[j], float), g
+                )
+                rate = r * w
+            P = (d.joule * force**2 + force * rate + d.viscous * rate**2
                  + d.coulomb * rate * _smooth_sign(rate, RATE_SMOOTHING))  # fmt: skip
         else:
             gm = g + act.viscous[j] * w + act.coulomb[j] * _smooth_sign(w, RATE_SMOOTHING)
@@ -205,13 +208,13 @@ def multi_state(robot, drive, theta, torque):
     return out[0], out[1], out[2], out[3:]
 
 
-def actuator_torques(robot, act, theta, torque):
+def actuator_torques(robot, drives, theta, torque):
     """(the torque each joint's own actuator gives (6 entries), {own joint: (l, F, sign,
     r) of each drive across several joints}): such a drive gives its own joint the whole
     torque, F r_own = Gamma_own, and each other joint k it spans F r_k, which k's own
     actuator does not then give (Gamma_k - F r_k). Without such drives: the torques."""
     torque, states = list(torque), {}
-    for d in multi_drives(act):
+    for d in (d for d in drives if len(d.joints) > 1):
         ell, F, sign, r = multi_state(robot, d, theta, torque[d.joint])
         for i, k in enumerate(d.joints):
             if k != d.joint:
@@ -227,7 +230,7 @@ def drive_values(robot, drives, q, torque) -> list:
     out = []
     multi = any(len(d.joints) > 1 for d in drives)
     if multi:  # (the actuators' own torques; the drives across several joints' states)
-        torque, states = actuator_torques(robot, SimpleNamespace(drives=drives), theta, torque)
+        torque, states = actuator_torques(robot, drives, theta, torque)
     for d in drives:
         if not d.limits:
             continue
@@ -279,7 +282,7 @@ def power_terms(act, torque, dq, joule_on_motor, robot=None, q=None):
     theta = joint_rates(q) if driven else None
     states = {}
     if multi_drives(act):  # each actuator's own torque (`actuator_torques`)
-        torque, states = actuator_torques(robot, act, theta, torque)
+        torque, states = actuator_torques(robot, act.drives, theta, torque)
     for j in range(6):
         if j in states:  # a drive across several joints: kJ_lin F^2, Fv_lin (dl/dt)^2
             d, (_, force, _, r) = driven[j], states[j]

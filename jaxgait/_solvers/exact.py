@@ -116,8 +116,8 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     step = step_from_posture(robot, q0, p, speed)
     _, w_nodes = lobatto_nodes(n_samples)
     w = jnp.asarray(w_nodes)
-    _, (joule_i, viscous_i, _) = sample_terms(step.a, step.b, 1.0 / T, robot, act, cons,
-                                              n_samples, joule_on_motor)  # fmt: skip
+    smp, (joule_i, viscous_i, _) = sample_terms(step.a, step.b, 1.0 / T, robot, act, cons,
+                                                n_samples, joule_on_motor)  # fmt: skip
     # NOTE: C as `terms.per_metre` assembles it, but in the order of the sums that certified
     # the committed optima, with autodiff through the total variation: SLSQP's path here
     # turns on rounding at 1e-14 (per_metre's order left `jaxgait optimize`'s RK optimum
@@ -129,7 +129,7 @@ def _values(robot, act, cons, u, speed, s_extra, extra_on, n_samples, n_grid, ro
     if electrical:
         C = C + step.impact_loss / L
     if no_regen:  # the supply's energy without regeneration: its own integrand
-        C = no_regen_criterion(robot, act, step, n_samples)
+        C = no_regen_criterion(robot, act, step, n_samples, (smp[0], smp[1], smp[4].torque))
     s = jnp.concatenate([jnp.asarray(_grid(n_grid)), s_extra])
     psi = _grid_traces(robot, cons, step, s)[:, np.asarray(ssp)]
     psi = psi / jnp.asarray(cons.scale("ssp")[list(ssp)])
